@@ -1,0 +1,1 @@
+"""One module per `gtp` subcommand: ``configure(parser)`` and ``main(args) -> int``."""

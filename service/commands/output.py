@@ -1,0 +1,15 @@
+"""Printing results as JSON on stdout."""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Any
+
+from pydantic import BaseModel
+
+
+def emit_json(result: BaseModel | dict[str, Any]) -> None:
+    data = result.model_dump(mode="json") if isinstance(result, BaseModel) else result
+    json.dump(data, sys.stdout, indent=2)
+    sys.stdout.write("\n")
