@@ -102,23 +102,24 @@ def _cross(o: complex, a: complex, b: complex) -> float:
     return (a - o).real * (b - o).imag - (a - o).imag * (b - o).real
 
 
-def _hull_clockwise_from_origin(points: NDArray[np.complex128]) -> list[complex]:
-    """Convex hull vertices (Andrew's monotone chain, collinear points dropped), listed clockwise
-    starting at the origin, which is always the unique rightmost vertex of a Laplacian spectrum."""
+def _hull_clockwise_from_origin(points: NDArray[np.complex128], tol: float) -> list[complex]:
+    """Convex hull vertices (Andrew's monotone chain), listed clockwise starting at the origin,
+    which is always the unique rightmost vertex of a Laplacian spectrum. A point within ``tol`` of
+    the line through its neighbours is dropped, so rounding cannot split one edge in two."""
     pts = sorted({(p.real, p.imag) for p in points})
     cpts = [complex(x, y) for x, y in pts]
     if len(cpts) <= 2:
         return cpts[::-1]
-    lower: list[complex] = []
-    for p in cpts:
-        while len(lower) >= 2 and _cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[complex] = []
-    for p in reversed(cpts):
-        while len(upper) >= 2 and _cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
+
+    def chain(seq: list[complex]) -> list[complex]:
+        out: list[complex] = []
+        for p in seq:
+            while len(out) >= 2 and _cross(out[-2], out[-1], p) <= tol * abs(p - out[-2]):
+                out.pop()
+            out.append(p)
+        return out
+
+    lower, upper = chain(cpts), chain(cpts[::-1])
     ccw = lower[:-1] + upper[:-1]
     clockwise = ccw[::-1]
     start = int(np.argmin([abs(p) for p in clockwise]))
@@ -150,7 +151,7 @@ def feasible_pairs(spec: Spectrum) -> PairAnalysis:
     """All feasible (mu_a, mu_b) pairs (SPEC section 3), ordered clockwise around the hull from the
     origin, and every rejected hull edge with its reason. A real spectrum (undirected graph) has
     no feasible pair: the hull degenerates to a segment through 0."""
-    hull = _hull_clockwise_from_origin(spec.eigenvalues)
+    hull = _hull_clockwise_from_origin(spec.eigenvalues, COLLINEAR_TOL * spec.scale)
     if len(hull) == 2:
         edges = [(hull[0], hull[1])]
     else:

@@ -1,0 +1,78 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.errors import InvalidDesign
+from analysis.graph import (
+    Edge,
+    laplacian,
+    laplacian_from_edges,
+    require_spanning_tree,
+    unreachable_agents,
+    validate_laplacian,
+)
+
+
+def test_laplacian_is_in_degree_minus_adjacency() -> None:
+    a = np.array([[0, 1, 0.5], [0, 0, 2], [3, 0, 0]], dtype=float)
+    lap = laplacian(a)
+    np.testing.assert_allclose(lap, [[1.5, -1, -0.5], [0, 2, -2], [-3, 0, 3]])
+    np.testing.assert_allclose(lap.sum(axis=1), 0)
+
+
+def test_edges_mean_to_pursues_from() -> None:
+    lap = laplacian_from_edges([Edge(1, 0, 2.0), Edge(2, 1, 1.0), Edge(0, 2, 1.0)], 3)
+    assert lap[0, 1] == -2.0 and lap[1, 2] == -1.0 and lap[2, 0] == -1.0
+
+
+def test_paper_laplacian_from_adjacency(paper_laplacian: np.ndarray) -> None:
+    adjacency = -paper_laplacian + np.diag(np.diag(paper_laplacian))
+    np.testing.assert_allclose(laplacian(adjacency), paper_laplacian)
+
+
+@pytest.mark.parametrize(
+    ("matrix", "needle"),
+    [
+        (np.ones((3, 4)), "square"),
+        (np.zeros((2, 2)), "at least 3"),
+        (np.array([[0, -1, 0], [0, 0, 1], [1, 0, 0.0]]), "negative"),
+        (np.array([[0, np.nan, 0], [0, 0, 1], [1, 0, 0.0]]), "finite"),
+    ],
+)
+def test_bad_adjacency(matrix: np.ndarray, needle: str) -> None:
+    with pytest.raises(InvalidDesign, match=needle) as err:
+        laplacian(matrix)
+    assert err.value.field == "graph.adjacency"
+
+
+def test_bad_laplacian_rows_and_signs() -> None:
+    with pytest.raises(InvalidDesign, match=r"row 1 sums to 0\.5"):
+        validate_laplacian(np.array([[1, -1, 0], [0, 0.5, 0], [-1, 0, 1.0]]))
+    with pytest.raises(InvalidDesign, match=r"off-diagonal entry \[0\]\[1\]"):
+        validate_laplacian(np.array([[-1, 1, 0], [0, 0, 0], [0, 0, 0.0]]))
+
+
+def test_edge_out_of_range_names_the_edge() -> None:
+    with pytest.raises(InvalidDesign) as err:
+        laplacian_from_edges([Edge(0, 1, 1.0), Edge(0, 7, 1.0)], 3)
+    assert err.value.field == "graph.edges[1].to"
+
+
+def test_negative_edge_weight() -> None:
+    with pytest.raises(InvalidDesign) as err:
+        laplacian_from_edges([Edge(0, 1, -1.0)], 3)
+    assert err.value.field == "graph.edges[0].weight"
+
+
+def test_spanning_tree_detection_names_unreachable_agents() -> None:
+    # 0 -> 1 -> 2 and 3 -> 4: two separate trees, no root reaches everyone.
+    lap = laplacian_from_edges([Edge(0, 1, 1), Edge(1, 2, 1), Edge(3, 4, 1)], 5)
+    root, missing = unreachable_agents(lap)
+    assert (root, missing) == (0, [3, 4])
+    with pytest.raises(InvalidDesign, match=r"agents \[3, 4\] are unreachable"):
+        require_spanning_tree(lap)
+
+
+def test_paper_graph_has_spanning_tree(paper_laplacian: np.ndarray) -> None:
+    assert unreachable_agents(paper_laplacian)[1] == []
