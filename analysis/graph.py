@@ -6,13 +6,11 @@ Convention (SPEC section 2): ``a[i][j] >= 0`` means agent i receives agent j's p
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from analysis.errors import InvalidDesign
 
@@ -49,35 +47,42 @@ def laplacian(adjacency: NDArray[np.float64]) -> NDArray[np.float64]:
     if neg.size:
         i, j = neg[0]
         raise InvalidDesign("graph.adjacency", f"weight [{i}][{j}] = {a[i, j]} is negative")
-    a = a.copy()
-    np.fill_diagonal(a, 0.0)  # self-loops do not change L = D_in - A
-    return np.diag(a.sum(axis=1)) - a
+    lap = -a  # a fresh array: the caller's matrix is left alone
+    np.fill_diagonal(lap, 0.0)  # self-loops do not change L = D_in - A
+    lap[np.diag_indices_from(lap)] = -lap.sum(axis=1)
+    return lap
 
 
-def laplacian_from_edges(edges: Iterable[Edge], n: int) -> NDArray[np.float64]:
+def laplacian_from_edges(edges: Sequence[Edge], n: int) -> NDArray[np.float64]:
     """Laplacian of the digraph given as edges ``from -> to`` (agent ``to`` pursues ``from``)."""
     if n < MIN_AGENTS:
         raise InvalidDesign("graph.n", f"needs at least {MIN_AGENTS} agents, got n = {n}")
-    a = np.zeros((n, n))
-    for k, e in enumerate(edges):
-        for name, idx in (("from", e.source), ("to", e.target)):
-            if not 0 <= idx < n:
-                raise InvalidDesign(
-                    f"graph.edges[{k}].{name}", f"agent {idx} is out of range 0..{n - 1}"
-                )
-        if not np.isfinite(e.weight) or e.weight < 0:
+    src = np.array([e.source for e in edges], dtype=np.int64)
+    dst = np.array([e.target for e in edges], dtype=np.int64)
+    weight = np.array([e.weight for e in edges], dtype=np.float64)
+    for name, idx in (("from", src), ("to", dst)):
+        bad = np.flatnonzero((idx < 0) | (idx >= n))
+        if bad.size:
+            k = int(bad[0])
             raise InvalidDesign(
-                f"graph.edges[{k}].weight", f"must be a finite number >= 0, got {e.weight}"
+                f"graph.edges[{k}].{name}", f"agent {idx[k]} is out of range 0..{n - 1}"
             )
-        a[e.target, e.source] += e.weight
+    bad = np.flatnonzero(~np.isfinite(weight) | (weight < 0))
+    if bad.size:
+        k = int(bad[0])
+        raise InvalidDesign(
+            f"graph.edges[{k}].weight", f"must be a finite number >= 0, got {weight[k]}"
+        )
+    a = np.zeros((n, n))
+    np.add.at(a, (dst, src), weight)
     return laplacian(a)
 
 
 def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
     """Check that ``matrix`` is a digraph Laplacian: off-diagonals <= 0, rows summing to 0."""
     m = _square_finite(matrix, "graph.laplacian")
-    off = m - np.diag(np.diag(m))
-    pos = np.argwhere(off > 0)
+    pos = np.argwhere(m > 0)
+    pos = pos[pos[:, 0] != pos[:, 1]]
     if pos.size:
         i, j = pos[0]
         raise InvalidDesign(
@@ -92,27 +97,57 @@ def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
     return m
 
 
+def _reach(succ: list[list[int]], root: int) -> list[bool]:
+    seen = [False] * len(succ)
+    seen[root] = True
+    stack = [root]
+    while stack:
+        for j in succ[stack.pop()]:
+            if not seen[j]:
+                seen[j] = True
+                stack.append(j)
+    return seen
+
+
+def _last_finished(succ: list[list[int]]) -> int:
+    """The vertex finishing last in a depth-first search: it lies in a source strongly connected
+    component, so if any vertex reaches all others, this one does (Kosaraju's first pass)."""
+    n = len(succ)
+    seen = [False] * n
+    last = 0
+    for start in range(n):
+        if seen[start]:
+            continue
+        seen[start] = True
+        stack = [(start, iter(succ[start]))]
+        while stack:
+            node, it = stack[-1]
+            child = next((j for j in it if not seen[j]), None)
+            if child is None:
+                stack.pop()
+                last = node
+            else:
+                seen[child] = True
+                stack.append((child, iter(succ[child])))
+    return last
+
+
 def unreachable_agents(lap: NDArray[np.float64]) -> tuple[int, list[int]]:
     """Best root candidate and the agents it cannot reach along edges ``from -> to``.
 
     A directed spanning tree exists exactly when the returned list is empty.
     """
     n = lap.shape[0]
-    # Edge j -> i whenever agent i listens to agent j (L[i, j] < 0).
-    rows, cols = np.nonzero(lap < 0)
-    forward = csr_matrix((np.ones(rows.size), (cols, rows)), shape=(n, n))
-    n_comp, labels = connected_components(forward, directed=True, connection="strong")
-    has_incoming = np.zeros(n_comp, dtype=bool)
-    cross = labels[cols] != labels[rows]
-    has_incoming[labels[rows[cross]]] = True
-    best_root, best_reach = 0, np.zeros(0, dtype=np.int64)
-    for comp in np.flatnonzero(~has_incoming):
-        root = int(np.flatnonzero(labels == comp)[0])
-        reach = breadth_first_order(forward, root, directed=True, return_predecessors=False)
-        if reach.size > best_reach.size:
-            best_root, best_reach = root, reach
-    missing = np.setdiff1d(np.arange(n), best_reach)
-    return best_root, [int(i) for i in missing]
+    succ: list[list[int]] = [[] for _ in range(n)]
+    for i, j in zip(*np.nonzero(lap < 0), strict=True):  # agent i listens to j: edge j -> i
+        succ[int(j)].append(int(i))
+    # Report from the candidate root that reaches most: the last-finished vertex, or an agent
+    # that listens to nobody (each such agent roots its own tree).
+    deaf = [i for i in range(n) if not np.any(lap[i] < 0)]
+    candidates = dict.fromkeys([_last_finished(succ), *deaf[:50]])
+    reach = {root: _reach(succ, root) for root in candidates}
+    root = max(candidates, key=lambda r: (sum(reach[r]), -r))
+    return root, [i for i in range(n) if not reach[root][i]]
 
 
 def require_spanning_tree(lap: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -20,7 +20,6 @@ from fractions import Fraction
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import lu_factor, lu_solve
 
 from analysis.errors import InfeasibleRequest, InvalidDesign
 from analysis.rotation import rotation_eigenvector
@@ -225,6 +224,8 @@ def _null_vector(
     matrix: NDArray[np.complex128], mu: complex, scale: float
 ) -> NDArray[np.complex128]:
     """Eigenvector of ``matrix`` for the simple eigenvalue ``mu`` by shifted inverse iteration."""
+    from scipy.linalg import lu_factor, lu_solve  # deferred: scipy.linalg is slow to import
+
     n = matrix.shape[0]
     shift = mu + 1e-10 * scale * (1 + 1j)
     lu = lu_factor(matrix - shift * np.eye(n))

@@ -11,5 +11,5 @@ from pydantic import BaseModel
 
 def emit_json(result: BaseModel | dict[str, Any]) -> None:
     data = result.model_dump(mode="json") if isinstance(result, BaseModel) else result
-    json.dump(data, sys.stdout, indent=2)
-    sys.stdout.write("\n")
+    # Indented for people; compact (and several times faster to encode) when piped.
+    sys.stdout.write(json.dumps(data, indent=2 if sys.stdout.isatty() else None) + "\n")
