@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.concurrency import run_in_threadpool
 
 from analysis.errors import GtpError
 from service.errors import describe_errors
+from service.jobs import JobRefused, JobService
 from service.routes import analysis as analysis_routes
+from service.routes import health as health_routes
+from service.routes import jobs as jobs_routes
 from service.settings import Settings
 
 
@@ -25,19 +32,39 @@ async def _on_domain(_: Request, exc: Exception) -> JSONResponse:
     return _error(422, str(exc))
 
 
+async def _on_refused(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, JobRefused)
+    response = _error(exc.status, str(exc))
+    if exc.retry_after is not None:
+        response.headers["Retry-After"] = str(exc.retry_after)
+    return response
+
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Open the job store, resume interrupted jobs, start the executor; drain on shutdown."""
+    jobs: JobService = app.state.jobs
+    await run_in_threadpool(jobs.start)
+    try:
+        yield
+    finally:
+        await run_in_threadpool(jobs.stop)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="gtp",
         summary="Design and robustness analysis for generalized-topology-pursuit formations",
         version="0.1.0",
+        lifespan=_lifespan,
     )
     app.state.settings = settings or Settings()
+    app.state.jobs = JobService(app.state.settings)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(GtpError, _on_domain)
+    app.add_exception_handler(JobRefused, _on_refused)
 
-    @app.get("/healthz", tags=["health"])
-    def healthz() -> dict[str, str]:
-        return {"status": "ok"}
-
+    app.include_router(health_routes.router)
     app.include_router(analysis_routes.router)
+    app.include_router(jobs_routes.router)
     return app
