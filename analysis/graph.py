@@ -97,6 +97,14 @@ def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
     return m
 
 
+def _successors(lap: NDArray[np.float64]) -> list[list[int]]:
+    """Adjacency lists of edges ``from -> to``: agent i listens to j (L_ij < 0) gives j -> i."""
+    succ: list[list[int]] = [[] for _ in range(lap.shape[0])]
+    for i, j in zip(*np.nonzero(lap < 0), strict=True):
+        succ[int(j)].append(int(i))
+    return succ
+
+
 def _reach(succ: list[list[int]], root: int) -> list[bool]:
     seen = [False] * len(succ)
     seen[root] = True
@@ -109,44 +117,75 @@ def _reach(succ: list[list[int]], root: int) -> list[bool]:
     return seen
 
 
-def _last_finished(succ: list[list[int]]) -> int:
-    """The vertex finishing last in a depth-first search: it lies in a source strongly connected
-    component, so if any vertex reaches all others, this one does (Kosaraju's first pass)."""
+def _tarjan(succ: list[list[int]]) -> list[list[int]]:
+    """Strongly connected components (Tarjan, iterative), sinks of the condensation first."""
     n = len(succ)
-    seen = [False] * n
-    last = 0
+    index = [-1] * n
+    low = [0] * n
+    on_stack = [False] * n
+    stack: list[int] = []
+    components: list[list[int]] = []
+    counter = 0
     for start in range(n):
-        if seen[start]:
+        if index[start] >= 0:
             continue
-        seen[start] = True
-        stack = [(start, iter(succ[start]))]
-        while stack:
-            node, it = stack[-1]
-            child = next((j for j in it if not seen[j]), None)
-            if child is None:
-                stack.pop()
-                last = node
-            else:
-                seen[child] = True
-                stack.append((child, iter(succ[child])))
-    return last
+        work = [(start, 0)]
+        while work:
+            node, k = work.pop()
+            if k == 0:
+                index[node] = low[node] = counter
+                counter += 1
+                stack.append(node)
+                on_stack[node] = True
+            children = succ[node]
+            while k < len(children) and index[children[k]] >= 0:
+                child = children[k]
+                if on_stack[child]:
+                    low[node] = min(low[node], index[child])
+                k += 1
+            if k < len(children):
+                work.append((node, k + 1))
+                work.append((children[k], 0))
+                continue
+            if low[node] == index[node]:
+                comp = []
+                while True:
+                    top = stack.pop()
+                    on_stack[top] = False
+                    comp.append(top)
+                    if top == node:
+                        break
+                components.append(comp)
+            if work:
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[node])
+    return components
+
+
+def strongly_connected_components(lap: NDArray[np.float64]) -> list[NDArray[np.int64]]:
+    """Vertex sets of the strongly connected components of the digraph of ``lap``. Permuting L
+    to follow them makes it block triangular, so its eigenvalues are those of the blocks
+    ``L[C, C]``."""
+    return [np.array(sorted(c), dtype=np.int64) for c in _tarjan(_successors(lap))]
 
 
 def unreachable_agents(lap: NDArray[np.float64]) -> tuple[int, list[int]]:
     """Best root candidate and the agents it cannot reach along edges ``from -> to``.
 
-    A directed spanning tree exists exactly when the returned list is empty.
+    A directed spanning tree exists exactly when the condensation has one source component;
+    otherwise the report comes from the source component that reaches most agents.
     """
     n = lap.shape[0]
-    succ: list[list[int]] = [[] for _ in range(n)]
-    for i, j in zip(*np.nonzero(lap < 0), strict=True):  # agent i listens to j: edge j -> i
-        succ[int(j)].append(int(i))
-    # Report from the candidate root that reaches most: the last-finished vertex, or an agent
-    # that listens to nobody (each such agent roots its own tree).
-    deaf = [i for i in range(n) if not np.any(lap[i] < 0)]
-    candidates = dict.fromkeys([_last_finished(succ), *deaf[:50]])
-    reach = {root: _reach(succ, root) for root in candidates}
-    root = max(candidates, key=lambda r: (sum(reach[r]), -r))
+    succ = _successors(lap)
+    label = [0] * n
+    components = _tarjan(succ)
+    for k, comp in enumerate(components):
+        for v in comp:
+            label[v] = k
+    fed = {label[i] for j in range(n) for i in succ[j] if label[i] != label[j]}
+    roots = [min(comp) for k, comp in enumerate(components) if k not in fed][:50]
+    reach = {root: _reach(succ, root) for root in roots}
+    root = max(roots, key=lambda r: (sum(reach[r]), -r))
     return root, [i for i in range(n) if not reach[root][i]]
 
 

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.graph import strongly_connected_components
+
 # Relative tolerances (times the spectral radius). Defective eigenvalues of multiplicity m split
 # by about eps^(1/m), hence the loose clustering tolerance.
 REAL_SNAP_TOL = 1e-10
@@ -56,9 +58,20 @@ def _multiplicities(mu: NDArray[np.complex128], scale: float) -> NDArray[np.int6
     return counts
 
 
+def _block_eigenvalues(lap: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """Eigenvalues of -L block by block over the strongly connected components: L is block
+    triangular in their order, so this is exact, costs sum |C|^3 instead of n^3, and is more
+    accurate (a leader-follower tree has singleton blocks: its eigenvalues are the diagonal)."""
+    parts = []
+    for comp in strongly_connected_components(lap):
+        block = -lap[np.ix_(comp, comp)]
+        parts.append(block[0].astype(np.complex128) if comp.size == 1 else np.linalg.eigvals(block))
+    return np.concatenate(parts).astype(np.complex128)
+
+
 def spectrum(lap: NDArray[np.float64]) -> Spectrum:
     """Eigenvalues mu_i of -L from the n x n Laplacian alone (never the 3n x 3n system)."""
-    mu = np.linalg.eigvals(-np.asarray(lap, dtype=np.float64)).astype(np.complex128)
+    mu = _block_eigenvalues(np.asarray(lap, dtype=np.float64))
     scale = max(float(np.abs(mu).max()), 1e-300)
     mu = _snap(mu, scale)
     order = np.lexsort((mu.imag, -mu.real))

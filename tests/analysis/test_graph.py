@@ -9,6 +9,7 @@ from analysis.graph import (
     laplacian,
     laplacian_from_edges,
     require_spanning_tree,
+    strongly_connected_components,
     unreachable_agents,
     validate_laplacian,
 )
@@ -76,3 +77,11 @@ def test_spanning_tree_detection_names_unreachable_agents() -> None:
 
 def test_paper_graph_has_spanning_tree(paper_laplacian: np.ndarray) -> None:
     assert unreachable_agents(paper_laplacian)[1] == []
+
+
+def test_strongly_connected_components() -> None:
+    # 0 <-> 1 cycle, 2 listens to 1, 3 <-> 4 cycle listening to 2.
+    edges = [Edge(0, 1, 1), Edge(1, 0, 1), Edge(1, 2, 1), Edge(2, 3, 1), Edge(3, 4, 1),
+             Edge(4, 3, 1)]
+    comps = strongly_connected_components(laplacian_from_edges(edges, 5))
+    assert sorted(c.tolist() for c in comps) == [[0, 1], [2], [3, 4]]

@@ -2,6 +2,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from analysis.spectrum import spectrum
 
@@ -36,3 +38,29 @@ def test_repeated_eigenvalues_are_counted() -> None:
     lap[0, 0] = 0
     spec = spectrum(lap)
     assert sorted(spec.multiplicity.tolist()) == [1, 4, 4, 4, 4]
+
+
+def test_leader_follower_tree_spectrum_is_the_diagonal() -> None:
+    # Agent k follows agent (k - 1) // 2 with weight k: every block is a single agent.
+    n = 15
+    lap = np.zeros((n, n))
+    for k in range(1, n):
+        lap[k, (k - 1) // 2] = -float(k)
+        lap[k, k] = float(k)
+    np.testing.assert_array_equal(np.sort(spectrum(lap).eigenvalues.real), np.sort(-np.diag(lap)))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(3, 12), st.integers(0, 2**32 - 1), st.floats(0.05, 0.6))
+def test_block_spectrum_equals_dense_eigvals(n: int, seed: int, density: float) -> None:
+    """Random digraphs, often reducible: the per-component spectrum is the dense one."""
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(0.1, 2.0, (n, n)) * (rng.uniform(size=(n, n)) < density)
+    for k in range(1, n):  # keep a spanning tree so the zero eigenvalue is simple
+        a[k, rng.integers(0, k)] = rng.uniform(0.1, 2.0)
+    np.fill_diagonal(a, 0.0)
+    lap = np.diag(a.sum(1)) - a
+    ours = spectrum(lap).eigenvalues
+    dense = np.linalg.eigvals(-lap)
+    dist = np.abs(ours[:, None] - dense[None, :])
+    assert np.max(dist.min(axis=0)) < 1e-6 and np.max(dist.min(axis=1)) < 1e-6
