@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
@@ -13,9 +13,13 @@ from starlette.concurrency import run_in_threadpool
 from analysis.errors import GtpError
 from service.errors import describe_errors
 from service.jobs import JobRefused, JobService
+from service.limits import install_limits
+from service.observability import install_observability
 from service.routes import analysis as analysis_routes
 from service.routes import health as health_routes
 from service.routes import jobs as jobs_routes
+from service.schemas.errors import V1_ERRORS
+from service.security import BearerAuth
 from service.settings import Settings
 
 
@@ -65,6 +69,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(JobRefused, _on_refused)
 
     app.include_router(health_routes.router)
-    app.include_router(analysis_routes.router)
-    app.include_router(jobs_routes.router)
+    # Every /v1 router: bearer auth (when tokens are set) and the documented error bodies.
+    auth = [Depends(BearerAuth(app.state.settings))]
+    for router in (analysis_routes.router, jobs_routes.router):
+        app.include_router(router, dependencies=auth, responses=V1_ERRORS)
+    install_limits(app, app.state.settings)
+    install_observability(app, app.state.settings)  # last: outermost middleware
     return app

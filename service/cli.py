@@ -17,6 +17,7 @@ from analysis.errors import GtpError
 
 COMMANDS: dict[str, str] = {
     "spectrum": "eigenvalues of -L, feasible pairs, critical gains and patterns",
+    "check": "evaluate each design's requirements (CI): exit 1 when one fails; JUnit/markdown",
     "serve": "run the HTTP service",
 }
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from functools import cached_property
-from typing import Annotated, Literal, Self
+from typing import Annotated, Any, Literal, Self
 
 import numpy as np
 from pydantic import Field, PositiveFloat, model_validator
@@ -19,6 +19,7 @@ from analysis.graph import (
 )
 from analysis.network import Network
 from analysis.rotation import unit_axis
+from service.limits import check_agents, check_steps
 from service.schemas.common import StrictModel
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
@@ -42,6 +43,16 @@ class GraphSpec(StrictModel):
     adjacency: list[list[float]] | None = None
     edges: list[EdgeSpec] | None = None
     n: int | None = Field(None, description="number of agents (with `edges`)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _within_server_limit(cls, data: Any) -> Any:
+        # Before any field is parsed: an oversized graph is refused without building it.
+        try:
+            check_agents(data)
+        except InvalidDesign as err:
+            raise _invalid(err) from None
+        return data
 
     @model_validator(mode="after")
     def _one_form(self) -> Self:
@@ -98,6 +109,14 @@ class SimulationSpec(StrictModel):
     t_sim: PositiveFloat = Field(100.0, description="simulated time (s)")
     dt: PositiveFloat = Field(1e-3, description="RK4 step (s)")
     controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
+
+    @model_validator(mode="after")
+    def _within_step_limit(self) -> Self:
+        try:
+            check_steps(self.t_sim, self.dt)
+        except InvalidDesign as err:
+            raise _invalid(err) from None
+        return self
 
 
 class DesignDocument(StrictModel):

@@ -1,0 +1,170 @@
+"""Request limits, enforced before any work starts.
+
+- Body size: an ASGI middleware answers 413 from the Content-Length header alone, and stops a
+  body without one (chunked) as soon as it passes the cap, so an oversized upload is never buffered.
+- Design size: agents per design (``max_agents``) and simulation steps (``max_sim_steps``) are
+  checked by the design schema's validators, before the Laplacian is even built, so a refusal is
+  a 422 naming the field. The middleware publishes the server's caps in a context variable for
+  the duration of each request; outside a request (the CLI, batch workers) there is no cap.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from starlette.exceptions import HTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from analysis.errors import InvalidDesign
+
+if TYPE_CHECKING:  # the design schema imports this module: keep the CLI's start-up light
+    from fastapi import FastAPI
+
+    from service.settings import Settings
+
+
+@dataclass(frozen=True)
+class DesignLimits:
+    max_agents: int | None = None
+    max_sim_steps: int | None = None
+
+
+_ACTIVE: ContextVar[DesignLimits | None] = ContextVar("gtp_design_limits", default=None)
+_UNLIMITED = DesignLimits()
+
+
+def active_limits() -> DesignLimits:
+    return _ACTIVE.get() or _UNLIMITED
+
+
+@contextmanager
+def design_limits(limits: DesignLimits) -> Iterator[None]:
+    """Apply ``limits`` to every design validated inside the block."""
+    token = _ACTIVE.set(limits)
+    try:
+        yield
+    finally:
+        _ACTIVE.reset(token)
+
+
+def declared_agents(graph: Any) -> int | None:
+    """Number of agents a raw ``graph`` mapping declares (rows or ``n``), without building it."""
+    if not isinstance(graph, Mapping):
+        return None
+    for key in ("laplacian", "adjacency"):
+        if isinstance(graph.get(key), list):
+            return len(graph[key])
+    n = graph.get("n")
+    return n if isinstance(n, int) and not isinstance(n, bool) else None
+
+
+def check_agents(graph: Any) -> None:
+    """InvalidDesign naming ``graph`` when it declares more agents than the server accepts."""
+    cap = active_limits().max_agents
+    n = declared_agents(graph)
+    if cap is not None and n is not None and n > cap:
+        raise InvalidDesign(
+            "graph", f"{n} agents exceed this server's limit of {cap} (GTP_MAX_AGENTS)"
+        )
+
+
+def check_steps(t_sim: float, dt: float) -> None:
+    """InvalidDesign naming ``simulation`` when t_sim/dt exceeds the server's step cap."""
+    cap = active_limits().max_sim_steps
+    steps = t_sim / dt
+    if cap is not None and steps > cap:
+        raise InvalidDesign(
+            "simulation",
+            f"t_sim/dt = {steps:.4g} steps exceed this server's limit of {cap} "
+            "(GTP_MAX_SIM_STEPS): shorten t_sim or enlarge dt",
+        )
+
+
+class BodyTooLarge(HTTPException):
+    """Raised from ``receive``; an HTTPException so FastAPI's body reader re-raises it as is."""
+
+    def __init__(self, cap: int) -> None:
+        super().__init__(
+            status_code=413,
+            detail=f"request body exceeds this server's limit of {cap} bytes (GTP_MAX_BODY_BYTES)",
+        )
+
+
+class LimitsMiddleware:
+    """413 for oversized bodies; publishes the design limits while the request runs."""
+
+    def __init__(self, app: ASGIApp, max_body_bytes: int, limits: DesignLimits) -> None:
+        self.app = app
+        self.max_body_bytes = max_body_bytes
+        self.limits = limits
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        too_large = BodyTooLarge(self.max_body_bytes)
+        declared = _content_length(scope)
+        if declared is not None and declared > self.max_body_bytes:
+            await _send_error(send, too_large)
+            return
+        received = 0
+        started = False
+
+        async def receive_capped() -> Message:
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > self.max_body_bytes:
+                    raise too_large
+            return message
+
+        async def send_tracked(message: Message) -> None:
+            nonlocal started
+            started = started or message["type"] == "http.response.start"
+            await send(message)
+
+        with design_limits(self.limits):
+            try:
+                await self.app(scope, receive_capped, send_tracked)
+            except BodyTooLarge:
+                if started:
+                    raise
+                await _send_error(send, too_large)
+
+
+def _content_length(scope: Scope) -> int | None:
+    for name, value in scope.get("headers", ()):
+        if name == b"content-length":
+            try:
+                return int(value)
+            except ValueError:
+                return None
+    return None
+
+
+async def _send_error(send: Send, error: HTTPException) -> None:
+    body = json.dumps({"detail": error.detail}).encode()
+    await send({
+        "type": "http.response.start",
+        "status": error.status_code,
+        "headers": [
+            (b"content-type", b"application/json"),
+            (b"content-length", str(len(body)).encode()),
+            (b"connection", b"close"),
+        ],
+    })
+    await send({"type": "http.response.body", "body": body})
+
+
+def install_limits(app: FastAPI, settings: Settings) -> None:
+    app.add_middleware(
+        LimitsMiddleware,
+        max_body_bytes=settings.max_body_bytes,
+        limits=DesignLimits(settings.max_agents, settings.max_sim_steps),
+    )
