@@ -19,6 +19,8 @@ COMMANDS: dict[str, str] = {
     "spectrum": "eigenvalues of -L, feasible pairs, critical gains and patterns",
     "check": "evaluate each design's requirements (CI): exit 1 when one fails; JUnit/markdown",
     "serve": "run the HTTP service",
+    "submit": "submit designs as a batch job to a running service (prints the job id)",
+    "status": "show a batch job's status, progress and results",
 }
 
 EXIT_INVALID = 2
