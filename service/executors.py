@@ -94,6 +94,11 @@ class TaskExecutor(ABC):
         """Stop now: queued work is dropped, running work abandoned (the store re-queues it)."""
 
 
+def _ignore_interrupts() -> None:
+    # Ctrl+C reaches the whole process group; the server drains and stops workers itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 class LocalPool(TaskExecutor):
     """A process pool on this machine (``--workers N``, default one per core)."""
 
@@ -104,7 +109,9 @@ class LocalPool(TaskExecutor):
         context = multiprocessing.get_context("forkserver")
         # Its default preload is __main__, which re-runs an unguarded calling script.
         context.set_forkserver_preload(["service.executors"])
-        super().__init__(ProcessPoolExecutor(max_workers=workers, mp_context=context))
+        super().__init__(ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=_ignore_interrupts
+        ))
         self.workers = workers
 
     @property

@@ -224,6 +224,8 @@ class JobRunner:
             for item in failed
         ])
         self.store.requeue(retry)
+        if self._stop.is_set():  # draining: the items are back in the store, no new pool
+            return
         log.warning("executor broken; re-queued %d item(s), restarting it", len(retry))
         for flight in self._flights.values():
             self.store.requeue(flight.items)

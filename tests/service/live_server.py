@@ -1,0 +1,102 @@
+"""Starting a real `gtp serve` on a free loopback port for the end-to-end tests."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@dataclass
+class Server:
+    process: subprocess.Popen[bytes]
+    url: str
+    log: Path
+
+    def client(self, **kwargs: Any) -> httpx.Client:
+        return httpx.Client(base_url=self.url, timeout=30, **kwargs)
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")
+
+
+def _wait_ready(server: Server, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if server.process.poll() is not None:
+            raise RuntimeError(f"server exited during start-up:\n{server.output()}")
+        try:
+            if httpx.get(server.url + "/readyz", timeout=2).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    raise RuntimeError(f"server not ready after {timeout} s:\n{server.output()}")
+
+
+def kill_group(process: subprocess.Popen[bytes]) -> None:
+    """SIGKILL the server's whole session (server and its worker processes)."""
+    with suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGKILL)
+    process.wait(timeout=10)
+
+
+@contextmanager
+def serve(db: Path, workers: int = 2, env: dict[str, str] | None = None,
+          timeout: float = 60) -> Iterator[Server]:
+    """A running server on ``db``; always killed (with its workers) on exit."""
+    port = free_port()
+    log = db.with_name(f"{db.name}.{port}.log")
+    full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+    with log.open("wb") as out:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--db", str(db),
+             "--workers", str(workers)],
+            cwd=ROOT, env=full_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+        )
+    server = Server(process, f"http://127.0.0.1:{port}", log)
+    try:
+        _wait_ready(server, timeout)
+        yield server
+    finally:
+        kill_group(process)
+
+
+def wait_job(client: httpx.Client, job_id: str, timeout: float = 120,
+             until: tuple[str, ...] = ("succeeded", "failed", "cancelled")) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        doc: dict[str, Any] = client.get(f"/v1/jobs/{job_id}",
+                                         params={"results": "false"}).json()
+        if doc["status"] in until:
+            return doc
+        time.sleep(0.1)
+    raise TimeoutError(f"job {job_id} still {doc['status']} after {timeout} s")
+
+
+def ring_design(n: int, skew: float = 0.0) -> dict[str, Any]:
+    """A directed ring of n agents (agent i pursues i+1), optionally with one heavier edge."""
+    adjacency = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        adjacency[i][(i + 1) % n] = 1.0
+    adjacency[0][1] += skew
+    return {"graph": {"adjacency": adjacency}, "dimension": 3, "axis": [1, 2, 3]}
