@@ -35,14 +35,19 @@ np.linalg.eigvals(-lap)
 """
 
 
-def random_design(n: int, seed: int) -> dict[str, object]:
+def random_design(n: int, seed: int, strongly_connected: bool = False) -> dict[str, object]:
+    """A random spanning tree plus 2n random edges; with ``strongly_connected`` a ring through all
+    agents instead of the tree, so the Laplacian is irreducible (one block of size n)."""
     rng = np.random.default_rng(seed)
     order = rng.permutation(n)
+    parents = [order[k - 1] if strongly_connected else order[rng.integers(0, k)]
+               for k in range(1, n)]
     edges = [
-        {"from": int(order[rng.integers(0, k)]), "to": int(order[k]),
-         "weight": float(rng.uniform(0.5, 2.0))}
-        for k in range(1, n)
+        {"from": int(p), "to": int(order[k]), "weight": float(rng.uniform(0.5, 2.0))}
+        for k, p in enumerate(parents, start=1)
     ]
+    if strongly_connected:
+        edges.append({"from": int(order[-1]), "to": int(order[0]), "weight": 1.0})
     for _ in range(2 * n):
         i, j = rng.integers(0, n, size=2)
         if i != j:
@@ -58,13 +63,15 @@ def main() -> None:
     gtp = str(Path(sys.executable).with_name("gtp"))
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for n in args.sizes:
-            path = Path(tmp) / f"design_{n}.json"
-            path.write_text(json.dumps(random_design(n, seed=n)))
+        cases = [(n, False) for n in args.sizes] + [(max(args.sizes), True)]
+        for n, irreducible in cases:
+            label = f"{n} (strongly connected)" if irreducible else str(n)
+            path = Path(tmp) / f"design_{n}_{irreducible}.json"
+            path.write_text(json.dumps(random_design(n, seed=n, strongly_connected=irreducible)))
             base = median_run([sys.executable, "-c", BASELINE, str(path)], args.repeats)
             ours = median_run([gtp, "spectrum", str(path)], args.repeats)
-            rows.append((n, ours, base))
-            print(f"n={n}: gtp {ours.wall:.3f}s ({ours.peak_rss_mib:.0f} MiB), "
+            rows.append((label, ours, base))
+            print(f"n={label}: gtp {ours.wall:.3f}s ({ours.peak_rss_mib:.0f} MiB), "
                   f"numpy {base.wall:.3f}s ({base.peak_rss_mib:.0f} MiB), "
                   f"ratio {ours.wall / base.wall:.2f}", file=sys.stderr)
     print("| n | `gtp spectrum` (s) | numpy eigvals process (s) | ratio "
