@@ -1,7 +1,8 @@
 """Request limits, enforced before any work starts.
 
-- Body size: an ASGI middleware answers 413 from the Content-Length header alone, and stops a
-  body without one (chunked) as soon as it passes the cap, so an oversized upload is never buffered.
+- Body size: an ASGI middleware answers 413 from the Content-Length header alone (at the route's
+  first read, before a byte of the body is read), and stops a body without one (chunked) as soon
+  as it passes the cap, so an oversized upload is never buffered.
 - Design size: agents per design (``max_agents``) and simulation steps (``max_sim_steps``) are
   checked by the design schema's validators, before the Laplacian is even built, so a refusal is
   a 422 naming the field. The middleware publishes the server's caps in a context variable for
@@ -109,14 +110,14 @@ class LimitsMiddleware:
             return
         too_large = BodyTooLarge(self.max_body_bytes)
         declared = _content_length(scope)
-        if declared is not None and declared > self.max_body_bytes:
-            await _send_error(send, too_large)
-            return
         received = 0
         started = False
 
         async def receive_capped() -> Message:
             nonlocal received
+            # Refused at the first read, not before routing, so metrics see the route's name.
+            if declared is not None and declared > self.max_body_bytes:
+                raise too_large
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))

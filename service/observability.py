@@ -37,10 +37,12 @@ from prometheus_client import (
 from prometheus_client.gc_collector import GCCollector
 from prometheus_client.platform_collector import PlatformCollector
 from prometheus_client.process_collector import ProcessCollector
+from starlette.routing import BaseRoute, Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from analysis.errors import GtpError, SolverFailure
 from service.settings import Settings
+from service.tasks import TASK_OBSERVERS
 
 log = logging.getLogger("gtp.http")
 
@@ -227,7 +229,7 @@ class ObservabilityMiddleware:
 
     @staticmethod
     def _record(scope: Scope, status: int, seconds: float) -> None:
-        route = getattr(scope.get("route"), "path", None) or "unmatched"
+        route = _route_template(scope)
         method = scope.get("method", "")
         HTTP_REQUESTS.labels(method, route, str(status)).inc()
         HTTP_LATENCY.labels(method, route).observe(seconds)
@@ -235,6 +237,19 @@ class ObservabilityMiddleware:
             "method": method, "path": scope.get("path"), "route": route, "status": status,
             "duration_ms": round(seconds * 1000, 3),
         })
+
+
+def _route_template(scope: Scope) -> str:
+    """The matched route's path template (also for the plain Starlette routes: /openapi.json,
+    /docs), or "unmatched" (404s: one label, whatever the path)."""
+    matched = getattr(scope.get("route"), "path", None)
+    if matched:
+        return str(matched)
+    app = scope.get("app")
+    for route in getattr(app, "routes", ()):
+        if isinstance(route, BaseRoute) and route.matches(scope)[0] is Match.FULL:
+            return str(getattr(route, "path", "unmatched"))
+    return "unmatched"
 
 
 def _incoming_id(scope: Scope) -> str | None:
@@ -265,6 +280,8 @@ def install_observability(app: FastAPI, settings: Settings) -> None:
         ObservabilityMiddleware, log_format=settings.log_format, log_level=settings.log_level
     )
     configure_logging(settings.log_format, settings.log_level)
+    if observe_task not in TASK_OBSERVERS:
+        TASK_OBSERVERS.append(observe_task)
 
     @app.get("/metrics", include_in_schema=False)
     def metrics(request: Request) -> Response:

@@ -6,6 +6,8 @@ and the batch executors all call :func:`run_task`.
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from importlib import import_module
 from typing import Any
 
@@ -19,8 +21,21 @@ TASKS: dict[str, str] = {
 }
 
 
+# Called as observer(kind, seconds, error or None) after each task run in this process; the HTTP
+# app registers its metrics here (service.observability), the CLI registers nothing.
+TASK_OBSERVERS: list[Callable[[str, float, BaseException | None], None]] = []
+
+
 def run_task(kind: str, design: DesignDocument | DesignContext, **options: Any) -> BaseModel:
     ctx = design if isinstance(design, DesignContext) else DesignContext(design)
     module = import_module(TASKS[kind])
-    result: BaseModel = module.run(ctx, **options)
+    start, error = time.perf_counter(), None
+    try:
+        result: BaseModel = module.run(ctx, **options)
+    except BaseException as exc:
+        error = exc
+        raise
+    finally:
+        for observe in TASK_OBSERVERS:
+            observe(kind, time.perf_counter() - start, error)
     return result

@@ -1,0 +1,31 @@
+# gtp service image: `docker build -t gtp .` then
+#   docker run -p 8000:8000 -v gtp-data:/data -e GTP_API_TOKENS=secret gtp
+# Stage 1 builds wheels for gtp and every dependency; stage 2 installs them offline, so the
+# runtime image carries no compiler, no pip cache and no source tree.
+
+FROM python:3.11-slim AS build
+WORKDIR /src
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+COPY pyproject.toml README.md ./
+COPY analysis ./analysis
+COPY solvers ./solvers
+COPY service ./service
+RUN pip wheel --wheel-dir /wheels .
+
+FROM python:3.11-slim
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    PYTHONDONTWRITEBYTECODE=1 PYTHONUNBUFFERED=1 \
+    GTP_DB=/data/gtp.sqlite3
+RUN useradd --system --uid 10001 --create-home --home-dir /home/gtp gtp \
+    && mkdir /data && chown gtp:gtp /data
+COPY --from=build /wheels /tmp/wheels
+# The gtp wheel by path (its version comes from pyproject.toml); dependencies from the wheelhouse.
+RUN pip install --no-index --find-links=/tmp/wheels /tmp/wheels/gtp-*.whl \
+    && rm -rf /tmp/wheels
+USER 10001:10001
+WORKDIR /home/gtp
+VOLUME ["/data"]
+EXPOSE 8000
+HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \
+    CMD ["python", "-c", "import os, urllib.request; urllib.request.urlopen('http://127.0.0.1:' + os.environ.get('GTP_PORT', '8000') + '/healthz', timeout=4)"]
+CMD ["gtp", "serve", "--host", "0.0.0.0"]
