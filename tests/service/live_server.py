@@ -17,6 +17,7 @@ from typing import Any
 import httpx
 
 ROOT = Path(__file__).resolve().parents[2]
+PAPER_JSON_PATH = ROOT / "examples" / "paper.json"
 
 
 def free_port() -> int:

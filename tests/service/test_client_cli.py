@@ -1,0 +1,75 @@
+"""`gtp submit` and `gtp status` against a real server."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from service.cli import main
+from tests.service.live_server import PAPER_JSON_PATH, Server, free_port, serve, wait_job
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    with serve(tmp_path_factory.mktemp("cli") / "jobs.sqlite3") as running:
+        yield running
+
+
+def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_submit_prints_the_id_and_status_prints_the_job(server: Server,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = _run(capsys, "submit", str(PAPER_JSON_PATH), "--url", server.url)
+    assert code == 0
+    job_id = out.strip()
+    assert len(job_id) == 32
+    with server.client() as client:
+        wait_job(client, job_id)
+    code, out, _ = _run(capsys, "status", job_id, "--url", server.url)
+    doc = json.loads(out)
+    assert code == 0 and doc["id"] == job_id and doc["status"] == "succeeded"
+    assert doc["results"][0]["result"]["n"] == 5
+    code, out, _ = _run(capsys, "status", job_id, "--url", server.url, "--no-results")
+    assert json.loads(out)["results"] == []
+
+
+def test_submit_wait_shows_progress_and_prints_results(server: Server, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"graph": {}}))
+    code, out, err = _run(capsys, "submit", str(PAPER_JSON_PATH), str(bad), "--wait",
+                          "--interval", "0.1", "--url", server.url)
+    assert code == 0
+    assert "2/2 succeeded" in err and "[" in err
+    doc: dict[str, Any] = json.loads(out)
+    assert [r["status"] for r in doc["results"]] == ["done", "error"]
+    assert doc["results"][1]["error"].startswith("designs[1]: graph")
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["submit", str(PAPER_JSON_PATH), "--tasks", "nope"], "server answered 422: tasks: unknown"),
+    (["status", "0123"], "server answered 404: job '0123' not found"),
+    (["submit", "missing.json"], "missing.json: no such file"),
+    (["submit", str(PAPER_JSON_PATH), "--tasks", ","], "--tasks: give at least one task"),
+])
+def test_client_errors_exit_2(server: Server, capsys: pytest.CaptureFixture[str],
+                              argv: list[str], message: str) -> None:
+    code, out, err = _run(capsys, *argv, "--url", server.url)
+    assert code == 2 and out == ""
+    assert err.startswith("error: ") and message in err
+
+
+def test_unreachable_server_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    url = f"http://127.0.0.1:{free_port()}"
+    code, _, err = _run(capsys, "status", "abc", "--url", url)
+    assert code == 2 and err.startswith(f"error: --url: cannot reach the server at {url}")
