@@ -1,0 +1,61 @@
+"""Responses of `gtp simulate` / `POST /v1/simulate` and `gtp analyze` (SPEC sections 5, 6)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field
+
+
+class MetricsOut(BaseModel):
+    control_effort: float = Field(
+        description="int u^2 dt: angle input (DOB, ISC), corrective velocity (MRAC), 0 (fixed)")
+    relative_effort: float = Field(description="control_effort / the largest among controllers")
+    gain_variation: float = Field(description="int ||dA_i/dt||_F dt of the agents' gain matrices")
+    max_error: float = Field(description="max over time of |p_i - p_ref_i|")
+    rms_error: float = Field(description="RMS over time (and agents) of |p_i - p_ref_i|")
+    theta_error_final: float = Field(
+        description="|theta_i(t_sim) - theta_f| of the gain angle in use (rad)")
+    radius_ratio: float = Field(
+        description="RMS distance from the origin over the last 20 %, over the reference's")
+    mode_amplitude_ratio: list[float | None] = Field(
+        description="[r_a, r_b] = |w_k^H x(t_sim)| / |w_k^H x_ref(t_sim)| (null: not excited)")
+    kept: bool = Field(description="both mode ratios within [1/(1+tol), 1+tol]")
+
+
+class ControllerOut(MetricsOut):
+    applicable: Literal[True] = True
+    agent0: MetricsOut = Field(description="the same metrics for agent 0 (the paper's plots)")
+
+
+class NotApplicableOut(BaseModel):
+    applicable: Literal[False] = False
+    reason: str
+
+
+class RunInfo(BaseModel):
+    pair: int
+    t_sim: float
+    dt: float
+    steps: int = Field(description="RK4 steps taken (grid refined at the input switching times)")
+    engine: Literal["compiled", "virtual machine"]
+    seed: int
+    initial_positions: str = Field(description="where x(0) came from")
+    tolerance: float = Field(description="uncertainty.tolerance used by `kept`")
+    mrac_stable_dt: float | None = Field(
+        None, description="largest stable RK4 step of the MRAC loop at x(0) (s)")
+
+
+class SimulateResponse(BaseModel):
+    controllers: dict[str, ControllerOut | NotApplicableOut]
+    series: dict[str, list[Any]] | None = Field(
+        None, description='{"t": [K+1 times], "reference": [[[x, y, z] per agent] per time], '
+                          '<controller>: ...} with --series K')
+    info: RunInfo
+
+
+class AnalyzeResponse(BaseModel):
+    spectrum: dict[str, Any]
+    margins: dict[str, Any] | None = Field(None, description="when the margins task exists")
+    simulate: SimulateResponse
+    plots: list[str] | None = Field(None, description="PNG files written (with --plots)")
