@@ -1,0 +1,115 @@
+"""Robustness margins (SPEC section 4): the largest uniform bound eps that keeps the formation's
+radius within ``[1/(1+tau), 1+tau]`` over the mission horizon T, i.e.
+
+    ``max(alpha(eps), beta(eps)) * T <= ln(1 + tau)``.
+
+The attained margin uses the worst case (:mod:`solvers.worst_case`); the guaranteed margin uses the
+certified growth bound ``alpha_upper`` (:mod:`solvers.certificate`, valid for time-varying errors)
+in place of alpha. The certificate bounds growth only, so the decay side of the guaranteed margin
+still rests on the attained beta. The rates grow about linearly with eps, so the root search
+starts from the first-order estimate and needs only a few evaluations.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+
+from analysis.errors import InvalidDesign
+from analysis.pattern import Pair
+from analysis.sensitivity import sensitivities
+from solvers.certificate import certified_bound
+from solvers.worst_case import worst_case
+
+REL_TOL = 1e-3  # relative accuracy of the attained margin
+# Each certificate costs a few SDPs; its rate is close to linear in eps, so the first guess
+# (the attained margin divided by the gap there) is nearly right and a 1 % answer is cheap.
+GUARANTEED_REL_TOL = 1e-2
+MAX_BOUND = 1.0  # rad: a larger margin is reported as "at least MAX_BOUND"
+BRACKET_STEP = 1.25
+
+
+@dataclass(frozen=True)
+class Margin:
+    """``bound`` = attained margin eps*, ``guaranteed_bound`` = certified one (None when not
+    asked for); ``rate_limit = ln(1 + tolerance) / horizon``."""
+
+    bound: float
+    horizon: float
+    tolerance: float
+    rate_limit: float
+    guaranteed_bound: float | None
+    evaluations: int
+    guaranteed_evaluations: int
+
+
+def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol: float,
+             step: float) -> tuple[float, int]:
+    """Largest eps in (0, MAX_BOUND] with ``rate(eps) <= limit`` (rate nondecreasing), to
+    ``rel_tol``; the bracket grows from ``guess`` by factors ``step``."""
+    calls = 0
+
+    def excess(eps: float) -> float:
+        nonlocal calls
+        calls += 1
+        return rate(eps) - limit
+
+    lo, hi = None, None
+    eps = min(guess, MAX_BOUND)
+    while lo is None or hi is None:
+        if excess(eps) <= 0.0:
+            lo = eps
+            if eps >= MAX_BOUND:
+                return MAX_BOUND, calls
+            eps = min(eps * step, MAX_BOUND)
+        else:
+            hi = eps
+            eps /= step
+        if eps < 1e-12:
+            return 0.0, calls
+    root = brentq(excess, lo, hi, xtol=rel_tol * lo, rtol=rel_tol)
+    return max(lo, float(root) * (1.0 - rel_tol)), calls  # on the safe side of the tolerance
+
+
+def margin(
+    lap: NDArray[np.float64],
+    pair: Pair,
+    axis: NDArray[np.float64],
+    dimension: int,
+    horizon: float,
+    tolerance: float,
+    *,
+    guaranteed: bool = True,
+) -> Margin:
+    """Attained margin eps* (worst case) and, when ``guaranteed``, the certified margin."""
+    if not horizon > 0:
+        raise InvalidDesign("uncertainty.horizon", "must be > 0 (s)")
+    if not tolerance > 0:
+        raise InvalidDesign("uncertainty.tolerance", "must be > 0")
+    n = lap.shape[0]
+    limit = math.log1p(tolerance) / horizon
+    slope = float(np.abs(sensitivities(lap, pair, axis, dimension).rate).sum(axis=0).max())
+    guess = limit / slope if slope > 0 else MAX_BOUND
+
+    def attained(eps: float) -> float:
+        wc = worst_case(lap, pair, axis, dimension, np.full(n, eps))
+        return max(wc.alpha, wc.beta)
+
+    bound, calls = _largest(attained, limit, guess, REL_TOL, BRACKET_STEP)
+    certified, cert_calls = None, 0
+    if guaranteed and bound > 0:
+        def upper(eps: float) -> float:
+            wc = worst_case(lap, pair, axis, dimension, np.full(n, eps))
+            cert = certified_bound(lap, pair, dimension, np.full(n, eps), lower=wc.alpha)
+            return max(cert.alpha_upper, wc.beta)
+
+        gap_guess = upper(bound) / limit  # the rate is about linear in eps
+        certified, cert_calls = _largest(upper, limit, bound / max(gap_guess, 1.0),
+                                         GUARANTEED_REL_TOL, 1.0 + 2.0 * GUARANTEED_REL_TOL)
+        cert_calls += 1
+    return Margin(bound, horizon, tolerance, limit, certified, calls, cert_calls)
