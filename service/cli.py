@@ -17,6 +17,9 @@ from analysis.errors import GtpError
 
 COMMANDS: dict[str, str] = {
     "spectrum": "eigenvalues of -L, feasible pairs, critical gains and patterns",
+    "margins": "worst-case drift, certified bound, robustness margin and sensitivities",
+    "simulate": "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
+    "analyze": "spectrum + margins + simulation in one document (--plots DIR for figures)",
     "check": "evaluate each design's requirements (CI): exit 1 when one fails; JUnit/markdown",
     "serve": "run the HTTP service",
     "submit": "submit designs as a batch job to a running service (prints the job id)",

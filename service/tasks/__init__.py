@@ -18,6 +18,9 @@ from service.tasks.context import DesignContext
 
 TASKS: dict[str, str] = {
     "spectrum": "service.tasks.spectrum",
+    "margins": "service.tasks.margins",
+    "simulate": "service.tasks.simulate",
+    "analyze": "service.tasks.analyze",
 }
 
 
