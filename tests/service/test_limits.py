@@ -1,0 +1,157 @@
+"""Request limits: 413 for big bodies before they are read, 422 naming the field for designs
+with too many agents or simulation steps before any work, and error bodies without tracebacks."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+import service.routes.analysis
+import service.schemas.design
+from service.app import create_app
+from service.limits import active_limits
+from service.loading import validate_design
+from service.settings import Settings
+from tests.conftest import PAPER_JSON
+
+MIB = 1024 * 1024
+JSON = {"content-type": "application/json"}
+
+
+def _client(tmp_path: Path, **limits: Any) -> TestClient:
+    return TestClient(create_app(Settings(db=str(tmp_path / "jobs.sqlite3"), workers=1,
+                                          **limits)))
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    with _client(tmp_path, max_agents=10, max_sim_steps=200_000) as c:
+        yield c
+
+
+def test_defaults() -> None:
+    s = Settings()
+    assert (s.max_body_bytes, s.max_agents, s.max_sim_steps) == (16 * MIB, 2000, 2_000_000)
+
+
+@pytest.mark.parametrize("path", ["/v1/spectrum", "/v1/jobs"])
+def test_24_mib_body_is_refused_with_413(client: TestClient, path: str) -> None:
+    r = client.post(path, content=b" " * (24 * MIB), headers=JSON)
+    assert r.status_code == 413
+    assert r.json() == {"detail": f"request body exceeds this server's limit of {16 * MIB} bytes "
+                                  "(GTP_MAX_BODY_BYTES)"}
+
+
+def test_body_under_the_cap_is_served(tmp_path: Path) -> None:
+    body = PAPER_JSON.read_bytes()
+    with _client(tmp_path, max_body_bytes=len(body)) as c:
+        assert c.post("/v1/spectrum", content=body, headers=JSON).status_code == 200
+    with _client(tmp_path, max_body_bytes=len(body) - 1) as c:
+        assert c.post("/v1/spectrum", content=body, headers=JSON).status_code == 413
+
+
+def test_chunked_body_is_cut_off_at_the_cap(tmp_path: Path) -> None:
+    """No Content-Length: the middleware stops reading as soon as the cap is passed."""
+    app = create_app(Settings(db=str(tmp_path / "jobs.sqlite3"), workers=1, max_body_bytes=1000))
+    reads = 0
+
+    async def receive() -> dict[str, Any]:
+        nonlocal reads
+        reads += 1
+        return {"type": "http.request", "body": b" " * 400, "more_body": reads < 100}
+
+    sent: list[dict[str, Any]] = []
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {"type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+             "scheme": "http", "path": "/v1/spectrum", "raw_path": b"/v1/spectrum",
+             "root_path": "", "query_string": b"", "server": ("test", 80),
+             "headers": [(b"content-type", b"application/json"), (b"host", b"test")]}
+    asyncio.run(app(scope, receive, send))
+    assert sent[0]["status"] == 413
+    assert reads == 3  # 1200 bytes > 1000: nothing after the chunk that crossed the cap
+    assert b"GTP_MAX_BODY_BYTES" in sent[1]["body"]
+
+
+def _never(*_: Any) -> Any:
+    raise AssertionError("the graph was built although the design is over the limit")
+
+
+@pytest.mark.parametrize("graph", [
+    {"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11},
+    {"adjacency": [[0.0] * 11 for _ in range(11)]},
+    {"laplacian": [[0.0] * 11 for _ in range(11)]},
+])
+def test_too_many_agents_is_422_naming_graph_before_any_work(
+    client: TestClient, graph: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    for builder in ("laplacian", "laplacian_from_edges", "validate_laplacian"):
+        monkeypatch.setattr(service.schemas.design, builder, _never)
+    r = client.post("/v1/spectrum", json={"graph": graph})
+    assert r.status_code == 422
+    assert r.json() == {"detail": "graph: 11 agents exceed this server's limit of 10 "
+                                  "(GTP_MAX_AGENTS)"}
+
+
+def test_too_many_simulation_steps_is_422_naming_simulation(client: TestClient) -> None:
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"]["dt"] = 1e-4  # 1e6 steps over t_sim = 100 s: more than 2e5
+    r = client.post("/v1/spectrum", json=doc)
+    assert r.status_code == 422
+    assert r.json()["detail"].startswith("simulation: t_sim/dt = 1e+06 steps exceed this "
+                                         "server's limit of 200000 (GTP_MAX_SIM_STEPS)")
+    doc["simulation"]["dt"] = 1e-3
+    assert client.post("/v1/spectrum", json=doc).status_code == 200
+
+
+def test_job_designs_are_held_to_the_same_limits(client: TestClient) -> None:
+    big = {"graph": {"edges": [], "n": 11}}
+    r = client.post("/v1/jobs", json={"designs": [big], "tasks": ["spectrum"]})
+    assert r.status_code == 202
+    results = client.get(f"/v1/jobs/{r.json()['id']}").json()["results"]
+    assert [res["status"] for res in results] == ["error"]
+    assert "GTP_MAX_AGENTS" in results[0]["error"]
+
+
+def test_no_limits_outside_a_request() -> None:
+    """The CLI and batch workers validate without the server's caps."""
+    assert active_limits().max_agents is None and active_limits().max_sim_steps is None
+    chain = {"graph": {"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11},
+             "simulation": {"t_sim": 100.0, "dt": 1e-4}}
+    assert validate_design(chain).network.n == 11
+
+
+def test_internal_error_body_has_no_traceback(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    def broken(*_: Any, **__: Any) -> Any:
+        raise RuntimeError("secret internal state")
+
+    monkeypatch.setattr(service.routes.analysis, "run_task", broken)
+    r = client.post("/v1/spectrum", content=PAPER_JSON.read_bytes(), headers=JSON)
+    assert r.status_code == 500
+    detail = r.json()["detail"]
+    assert detail.startswith("internal error (request id ")
+    assert r.headers["x-request-id"] in detail
+    assert "Traceback" not in r.text and "secret" not in r.text
+
+
+def test_unwritable_database_is_a_clear_startup_error(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from service.cli import main
+
+    blocker = tmp_path / "not-a-directory"
+    blocker.write_text("")
+    code = main(["serve", "--db", str(blocker / "gtp.sqlite3"), "--port", "0"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert err.startswith("error: db: cannot open the job store"), err
+    assert "Traceback" not in err
