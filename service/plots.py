@@ -6,6 +6,7 @@ Imported only when figures are asked for (matplotlib is slow to import).
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -21,7 +22,7 @@ from analysis.metrics import gain_matrices, positions
 from service.tasks.context import DesignContext
 from service.tasks.simulate import SimulationRun, gain_angles
 
-STYLE = {
+STYLE: dict[str, dict[str, Any]] = {
     "reference": {"color": "black", "linestyle": "--", "label": "reference"},
     "dob": {"color": "tab:blue", "label": "DOB"},
     "isc": {"color": "tab:orange", "label": "ISC"},
@@ -70,7 +71,7 @@ def _reference_patterns(run: SimulationRun) -> Figure:
     traj = run.trajectory
     ref = positions(traj.states, traj.layout, "reference")  # (T, n, d)
     fig = plt.figure(figsize=(6.5, 5.5))
-    ax = fig.add_subplot(projection="3d" if traj.layout.dimension == 3 else None)
+    ax: Any = fig.add_subplot(projection="3d" if traj.layout.dimension == 3 else None)
     for i in range(ref.shape[1]):
         ax.plot(*ref[:, i, :].T, linewidth=0.8, label=f"agent {i}")
     ax.set(xlabel="x", ylabel="y", title="Reference patterns (theta_i = theta_f, no disturbance)")
@@ -88,7 +89,8 @@ def _agent0_3d(run: SimulationRun) -> Figure:
     ref = positions(traj.states, lay, "reference")[:, 0, :]
     three = lay.dimension == 3
     for k, system in enumerate(systems):
-        ax = fig.add_subplot(1, max(1, len(systems)), k + 1, projection="3d" if three else None)
+        ax: Any = fig.add_subplot(1, max(1, len(systems)), k + 1,
+                                  projection="3d" if three else None)
         path = positions(traj.states, lay, system)[:, 0, :]
         ax.plot(*ref.T, **STYLE["reference"], linewidth=0.8)
         ax.plot(*path.T, color=STYLE[system]["color"], linewidth=0.8, label=STYLE[system]["label"])
