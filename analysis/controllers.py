@@ -22,6 +22,7 @@ from analysis.errors import InvalidDesign, NotApplicable
 from analysis.rotation import rotation
 
 Vec = Any  # a length-n numpy array or a CasADi column
+HURWITZ_TOL = 1e-9  # relative: A_ref eigenvalues closer than this to the axis are not Hurwitz
 Comp = list[Any]  # d component vectors
 
 
@@ -135,7 +136,8 @@ def mrac_reference(lap: NDArray[np.float64], theta_f: float, g_f: float,
     a_ref = np.array([-g_f * eye - lap[i, i] * rot for i in range(lap.shape[0])])
     for i, a in enumerate(a_ref):
         worst = float(np.linalg.eigvals(a).real.max())
-        if worst >= 0:
+        # An eigenvalue mu_a = -L_ii puts A_ref_i exactly on the axis: round-off decides its sign.
+        if worst >= -HURWITZ_TOL * max(1.0, abs(g_f) + abs(lap[i, i])):
             raise NotApplicable(
                 "simulation.controllers",
                 f"MRAC is not applicable: the reference model A_ref of agent {i} is not Hurwitz "
