@@ -1,0 +1,90 @@
+"""Analytic critical-mode sensitivities against finite differences, and the circular block."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.network import gain_for_angle, system_matrix
+from analysis.pattern import Pair, feasible_pairs
+from analysis.rotation import unit_axis
+from analysis.sensitivity import circular_block, circular_block_derivative, sensitivities
+from analysis.spectrum import spectrum
+from tests.conftest import PAPER_L
+
+AXIS = unit_axis([1.0, 2.0, 3.0])
+
+
+def random_design(seed: int, n: int) -> tuple[np.ndarray, Pair]:
+    """The first random weighted digraph from ``seed`` with a Hamiltonian cycle (so a spanning
+    tree) and a feasible pair."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        adj = np.where(rng.random((n, n)) < 0.3, rng.uniform(0.2, 2.0, (n, n)), 0.0)
+        adj[np.arange(n), (np.arange(n) + 1) % n] = rng.uniform(0.5, 2.0, n)
+        np.fill_diagonal(adj, 0.0)
+        lap = np.diag(adj.sum(axis=1)) - adj
+        pairs = feasible_pairs(spectrum(lap)).pairs
+        if pairs:
+            return lap, pairs[0]
+    raise AssertionError("no random digraph with a feasible pair")
+
+
+def _rates(lap: np.ndarray, pair: Pair, delta: np.ndarray, dim: int) -> np.ndarray:
+    th = pair.theta_f + delta
+    ev = np.linalg.eigvals(system_matrix(lap, th, gain_for_angle(pair.mu_a, th), AXIS, dim))
+    targets = (1j * pair.omega_a, 1j * pair.omega_b)
+    return np.array([ev[np.argmin(np.abs(ev - t))].real for t in targets])
+
+
+def _finite_differences(lap: np.ndarray, pair: Pair, dim: int, h: float = 1e-6) -> np.ndarray:
+    n = lap.shape[0]
+    out = np.empty((n, 2))
+    for i in range(n):
+        e = np.zeros(n)
+        e[i] = h
+        out[i] = (_rates(lap, pair, e, dim) - _rates(lap, pair, -e, dim)) / (2 * h)
+    return out
+
+
+def test_paper_sensitivities_match_finite_differences_and_agent_4_is_zero() -> None:
+    pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
+    sens = sensitivities(PAPER_L, pair, AXIS, 3)
+    assert sens.rate.shape == (5, 2)
+    np.testing.assert_allclose(sens.rate, _finite_differences(PAPER_L, pair, 3), atol=1e-7)
+    assert np.all(sens.rate[4] == 0.0)
+    assert np.all(np.abs(sens.rate[:4]) > 1e-3)
+    # First order at the vertex [eps]*4: sum of |dRe(lambda_b)/dtheta_i| eps ~ alpha.
+    assert np.abs(sens.rate[:, 1]).sum() * 0.01 == pytest.approx(0.0129454, rel=1e-3)
+
+
+@pytest.mark.parametrize(("seed", "n", "dim"), [(1, 5, 3), (2, 6, 2), (3, 7, 3), (4, 8, 2)])
+def test_random_digraphs_match_finite_differences(seed: int, n: int, dim: int) -> None:
+    lap, pair = random_design(seed, n)
+    sens = sensitivities(lap, pair, AXIS, dim)
+    np.testing.assert_allclose(sens.rate, _finite_differences(lap, pair, dim), atol=1e-6)
+
+
+def test_circular_block_carries_the_spectrum_of_a() -> None:
+    """eig(A) = eig(M) + conj(eig(M)) + eig(-diag(g) - L) (3-D), for any per-agent angles."""
+    pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
+    th = pair.theta_f + np.random.default_rng(0).uniform(-0.5, 0.5, 5)
+    g = gain_for_angle(pair.mu_a, th)
+    m = np.linalg.eigvals(circular_block(PAPER_L, pair.mu_a, th))
+    axis_part = np.linalg.eigvals(-np.diag(g) - PAPER_L)
+    expected = np.sort_complex(np.concatenate([m, m.conj(), axis_part]))
+    full = np.sort_complex(np.linalg.eigvals(system_matrix(PAPER_L, th, g, AXIS, 3)))
+    np.testing.assert_allclose(full, expected, atol=1e-9)
+    planar = np.sort_complex(np.linalg.eigvals(system_matrix(PAPER_L, th, g, AXIS, 2)))
+    np.testing.assert_allclose(planar, np.sort_complex(np.concatenate([m, m.conj()])), atol=1e-9)
+
+
+def test_rows_are_exact_in_cos_and_sin() -> None:
+    pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
+    nominal = np.full(5, pair.theta_f)
+    m0 = circular_block(PAPER_L, pair.mu_a, nominal)
+    n0 = circular_block_derivative(PAPER_L, pair.mu_a, nominal)
+    delta = np.array([0.3, -1.2, 2.0, 0.0, -0.01])
+    exact = circular_block(PAPER_L, pair.mu_a, nominal + delta)
+    np.testing.assert_allclose(np.cos(delta)[:, None] * m0 + np.sin(delta)[:, None] * n0, exact,
+                               atol=1e-13)

@@ -1,0 +1,128 @@
+"""Certified growth bound: above the attained worst case, and sound for time-varying errors."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.linalg import eigh, expm
+
+from analysis.network import gain_for_angle, system_matrix
+from analysis.pattern import Pair, feasible_pairs
+from analysis.sensitivity import circular_block
+from analysis.spectrum import spectrum
+from solvers.certificate import Certificate, certified_bound
+from solvers.worst_case import worst_case
+from tests.analysis.test_sensitivity import AXIS, random_design
+from tests.conftest import PAPER_L
+
+PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+EPS = 0.01
+
+
+@pytest.fixture(scope="module")
+def paper() -> tuple[float, Certificate]:
+    alpha = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, EPS).alpha
+    return alpha, certified_bound(PAPER_L, PAPER_PAIR, 3, EPS, lower=alpha)
+
+
+def _block(lap: np.ndarray, pair: Pair, delta: np.ndarray) -> np.ndarray:
+    return circular_block(lap, pair.mu_a, pair.theta_f + delta)
+
+
+def test_paper_bound_is_above_alpha_with_a_small_gap(paper: tuple[float, Certificate]) -> None:
+    alpha, cert = paper
+    assert cert.alpha_upper >= alpha
+    assert cert.alpha_upper / alpha <= 1.5
+    assert cert.lower >= alpha * (1 - 1e-9)
+    g = gain_for_angle(PAPER_PAIR.mu_a, PAPER_PAIR.theta_f + np.array([-EPS, EPS]))
+    assert cert.axis == pytest.approx(-g.min(), rel=1e-12)
+    assert cert.alpha_upper == cert.circular  # the axis part decays at about -g_f
+
+
+def test_lyapunov_inequality_holds_on_vertices_and_samples(paper: tuple[float, Certificate]
+                                                           ) -> None:
+    _, cert = paper
+    p, gamma = cert.lyapunov, cert.circular
+    rng = np.random.default_rng(0)
+    points = np.vstack([np.array(list(itertools.product([-EPS, EPS], repeat=5))),
+                        rng.uniform(-EPS, EPS, (300, 5))])
+    for delta in points:
+        m = _block(PAPER_L, PAPER_PAIR, delta)
+        worst = eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2.0
+        assert worst <= gamma
+
+
+def _p_norm_rate(p: np.ndarray, steps: list[np.ndarray], z0: np.ndarray, h: float) -> float:
+    """Largest per-step growth rate of z^H P z / 2 along the switched trajectory."""
+    z, worst = z0, -np.inf
+    for step in steps:
+        nxt = step @ z
+        worst = max(worst, np.log(np.real(nxt.conj() @ p @ nxt) / np.real(z.conj() @ p @ z))
+                    / (2.0 * h))
+        z = nxt / np.linalg.norm(nxt)
+    return float(worst)
+
+
+def test_random_fast_switching_stays_below_the_bound(paper: tuple[float, Certificate]) -> None:
+    alpha, cert = paper
+    h, rng = 0.02, np.random.default_rng(1)
+    vertices = np.array(list(itertools.product([-EPS, EPS], repeat=5)))
+    flows = [expm(_block(PAPER_L, PAPER_PAIR, v) * h) for v in vertices]
+    # Random vertices and random interior points, switched every h.
+    steps = [flows[k] for k in rng.integers(0, len(flows), 2000)]
+    steps += [expm(_block(PAPER_L, PAPER_PAIR, rng.uniform(-EPS, EPS, 5)) * h)
+              for _ in range(300)]
+    z0 = rng.normal(size=5) + 1j * rng.normal(size=5)
+    assert _p_norm_rate(cert.lyapunov, steps, z0, h) <= cert.circular
+    # Greedy switching, the worst for this Lyapunov function: still below, and above alpha's
+    # frozen-parameter growth only by what the gap allows.
+    z, total = z0 / np.linalg.norm(z0), 0.0
+    p = cert.lyapunov
+    for _ in range(3000):
+        cands = [f @ z for f in flows]
+        vals = [np.real(c.conj() @ p @ c) for c in cands]
+        best = int(np.argmax(vals))
+        total += np.log(vals[best] / np.real(z.conj() @ p @ z)) / 2.0
+        z = cands[best] / np.linalg.norm(cands[best])
+    assert total / (3000 * h) <= cert.circular
+    assert total / (3000 * h) >= 0.5 * alpha  # the switching really does push the modes
+
+
+def test_full_system_growth_under_switching_is_below_alpha_upper(
+        paper: tuple[float, Certificate]) -> None:
+    _, cert = paper
+    h, t_end, rng = 0.05, 400.0, np.random.default_rng(2)
+    flows = []
+    for vertex in itertools.product([-EPS, EPS], repeat=5):
+        th = PAPER_PAIR.theta_f + np.array(vertex)
+        a = system_matrix(PAPER_L, th, gain_for_angle(PAPER_PAIR.mu_a, th), AXIS, 3)
+        flows.append(expm(a * h))
+    x = rng.normal(size=15)
+    x0 = np.linalg.norm(x)
+    for k in rng.integers(0, len(flows), int(t_end / h)):
+        x = flows[k] @ x
+    # Euclidean norm: the P-norm bound up to sqrt(cond P), a constant factor.
+    slack = 0.5 * np.log(np.linalg.cond(cert.lyapunov)) / t_end
+    assert np.log(np.linalg.norm(x) / x0) / t_end <= cert.alpha_upper + slack
+
+
+@pytest.mark.parametrize(("seed", "n", "dim", "eps"),
+                         [(21, 4, 3, 0.02), (22, 6, 2, 0.01), (23, 7, 3, 0.005)])
+def test_random_digraphs_bound_is_above_alpha(seed: int, n: int, dim: int, eps: float) -> None:
+    lap, pair = random_design(seed, n)
+    alpha = worst_case(lap, pair, AXIS, dim, eps).alpha
+    cert = certified_bound(lap, pair, dim, eps, lower=alpha)
+    assert cert.alpha_upper >= alpha
+    assert (cert.axis is None) == (dim == 2)
+    # Sound without the worst case's help too (a cold bisection from 0).
+    cold = certified_bound(lap, pair, dim, eps)
+    assert cold.alpha_upper >= alpha
+
+
+def test_per_agent_bounds() -> None:
+    eps = [0.02, 0.001, 0.01, 0.005, 0.03]
+    alpha = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, eps).alpha
+    cert = certified_bound(PAPER_L, PAPER_PAIR, 3, eps, lower=alpha)
+    assert alpha <= cert.alpha_upper <= 1.5 * alpha

@@ -1,0 +1,97 @@
+"""CasADi/IPOPT worst case: the paper's alpha, witnesses reproduced by numpy, never beaten by a
+vertex or a sample of the box."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from analysis.errors import InvalidDesign
+from analysis.network import gain_for_angle, system_matrix
+from analysis.pattern import Pair, feasible_pairs
+from analysis.spectrum import spectrum
+from solvers.status import SolverStatus
+from solvers.worst_case import _eigenpair_nlp, worst_case
+from tests.analysis.test_sensitivity import AXIS, random_design
+from tests.conftest import PAPER_L
+
+PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+
+
+def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.ndarray:
+    """Re(lambda_k) of both critical modes at each row of ``deltas`` (plain numpy on full A),
+    following each mode from the nominal eigenvalue along the segment from 0."""
+    out = np.empty((len(deltas), 2))
+    for row, delta in enumerate(deltas):
+        targets = np.array([1j * pair.omega_a, 1j * pair.omega_b])
+        for step in np.linspace(0.25, 1.0, 4):  # continuation: the box is small, 4 steps do
+            th = pair.theta_f + step * delta
+            ev = np.linalg.eigvals(system_matrix(lap, th, gain_for_angle(pair.mu_a, th), AXIS,
+                                                 dim))
+            targets = np.array([ev[np.argmin(np.abs(ev - t))] for t in targets])
+        out[row] = targets.real
+    return out
+
+
+def test_paper_design_known_answer() -> None:
+    wc = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, 0.01)
+    assert wc.alpha == pytest.approx(0.0129454, abs=1e-6)
+    assert wc.mode == "b"
+    assert wc.status is SolverStatus.OPTIMAL
+    np.testing.assert_allclose(wc.delta_theta[:4], 0.01, atol=1e-9)
+    assert np.all(np.abs(wc.delta_theta) <= 0.01)
+    assert wc.beta == pytest.approx(0.0129454, abs=1e-6)
+    np.testing.assert_allclose(wc.beta_delta_theta[:4], -0.01, atol=1e-9)
+    # The reported number is numpy's eigenvalue of A at the witness.
+    assert mode_rates(PAPER_L, PAPER_PAIR, wc.delta_theta[None, :], 3)[0, 1] == pytest.approx(
+        wc.alpha, abs=1e-10)
+
+
+def test_per_agent_bounds_and_witness_inside() -> None:
+    eps = np.array([0.02, 0.001, 0.01, 0.005, 0.03])
+    wc = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, eps.tolist())
+    assert np.all(np.abs(wc.delta_theta) <= eps)
+    vertices = np.array(list(itertools.product([-1.0, 1.0], repeat=5))) * eps
+    assert wc.alpha >= mode_rates(PAPER_L, PAPER_PAIR, vertices, 3).max() - 1e-12
+
+
+@pytest.mark.parametrize(("seed", "n", "dim", "eps"),
+                         [(11, 4, 3, 0.02), (12, 5, 2, 0.05), (13, 6, 3, 0.01),
+                          (14, 7, 2, 0.03), (15, 8, 3, 0.02)])
+def test_random_digraphs_beat_vertices_and_samples(seed: int, n: int, dim: int, eps: float
+                                                   ) -> None:
+    lap, pair = random_design(seed, n)
+    wc = worst_case(lap, pair, AXIS, dim, eps)
+    rng = np.random.default_rng(seed)
+    points = np.vstack([np.array(list(itertools.product([-eps, eps], repeat=n))),
+                        rng.uniform(-eps, eps, (500, n))])
+    sampled = mode_rates(lap, pair, points, dim)
+    assert wc.alpha >= sampled.max() - 1e-12
+    assert wc.beta >= -sampled.min() - 1e-12
+    assert np.all(np.abs(wc.delta_theta) <= eps)
+    assert np.all(np.abs(wc.beta_delta_theta) <= eps)
+    k = "ab".index(wc.mode)
+    again = mode_rates(lap, pair, wc.delta_theta[None, :], dim)[0, k]
+    assert again == pytest.approx(wc.alpha, abs=1e-8)
+
+
+@pytest.mark.parametrize("bound", [0.0, -0.01, [0.01, 0.01, 0.0, 0.01, 0.01], float("nan")])
+def test_nonpositive_bound_is_rejected(bound: float | list[float]) -> None:
+    with pytest.raises(InvalidDesign, match=r"uncertainty\.bound"):
+        worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, bound)
+
+
+def test_wrong_number_of_bounds_is_rejected() -> None:
+    with pytest.raises(InvalidDesign, match="one value per agent"):
+        worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, [0.01, 0.02])
+
+
+def test_nlp_is_built_once_per_size() -> None:
+    worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, 0.01)
+    before = _eigenpair_nlp.cache_info()
+    worst_case(PAPER_L, PAPER_PAIR, AXIS, 2, 0.02)
+    after = _eigenpair_nlp.cache_info()
+    assert after.misses == before.misses
+    assert after.hits > before.hits
