@@ -43,6 +43,7 @@ from analysis.simulation import (
 )
 from solvers.status import SolverStatus
 
+MAX_FOLD = 2000  # steps per fold call: building a fold costs superlinearly in its length
 COMPILE_WORK = 1.5e9  # instructions x steps above which compiling (~5 s) pays off in "auto"
 CompileMode = Literal["auto", "always", "never"]
 _VECTORS = ("lii", "k_p", "k_v", "h_p", "h_v", "m", "phi", "gamma_p", "gamma_v", "theta0",
@@ -225,20 +226,25 @@ def simulate(
     shape = _shape_of(prm, controllers)
     lay = layout(controllers, shape.n, shape.dimension)
     width = segments[0].h.size
+    n_chunks = -(-width // MAX_FOLD)
+    chunk = -(-width // n_chunks)  # pads each segment by fewer than n_chunks empty steps
     compiled = _use_compiled(shape, width * len(segments), compile_mode)
-    fold = _segment(shape, width, compiled)
-    pvals = _values(prm)
+    fold = _segment(shape, chunk, compiled)
     window_start = (1.0 - WINDOW_FRACTION) * disturbance.t_sim
-    acc = np.concatenate([initial, pvals])
-    states = [initial]
-    times = [0.0]
+    acc = np.concatenate([initial, _values(prm)])
+    states, times = [initial], [0.0]
     status = SolverStatus.OPTIMAL
     for k, seg in enumerate(segments):
-        mid = seg.t0 + 0.5 * seg.h
+        pad = n_chunks * chunk - width
+        t0 = np.concatenate([seg.t0, np.full(pad, seg.t0[-1] + seg.h[-1])])
+        h = np.concatenate([seg.h, np.zeros(pad)])
+        mid = t0 + 0.5 * h
         d_pc = disturbance.piecewise(mid).T
-        window = (mid >= window_start).astype(np.float64)[None, :]
-        out = fold(acc, seg.t0[None, :], seg.h[None, :], d_pc, window)
-        acc = np.asarray(out, dtype=np.float64).reshape(-1)
+        window = (mid >= window_start).astype(np.float64)
+        for c in range(n_chunks):
+            part = slice(c * chunk, (c + 1) * chunk)
+            out = fold(acc, t0[None, part], h[None, part], d_pc[:, part], window[None, part])
+            acc = np.asarray(out, dtype=np.float64).reshape(-1)
         states.append(acc[:lay.size].copy())
         times.append(float(seg.t0[-1] + seg.h[-1]))
         if not np.all(np.isfinite(acc[:lay.size])):

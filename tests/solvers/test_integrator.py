@@ -1,0 +1,122 @@
+"""The CasADi RK4 engine: exact against the matrix exponential, exact switching, reproducible."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from analysis.simulation import initial_state, time_grid
+from service.loading import validate_design
+from service.tasks.context import DesignContext
+from service.tasks.simulate import SimulationRun, run_simulation
+from solvers.integrator import simulate
+from solvers.status import SolverStatus
+from tests.conftest import PAPER_JSON
+
+
+def _run(segments: int, **simulation: Any) -> SimulationRun:
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = simulation
+    return run_simulation(DesignContext(validate_design(doc)), segments)
+
+
+def _positions(run: SimulationRun, system: str) -> np.ndarray:
+    lay = run.trajectory.layout
+    return np.asarray(run.trajectory.states[lay.slices[(system, "p")]])
+
+
+def test_reference_matches_matrix_exponential() -> None:
+    """theta = theta_f: x(t) = expm(A(theta_f) t) x(0); RK4 at dt = 1e-3 to 1e-8 after 100 s."""
+    run = _run(10, t_sim=100.0, dt=1e-3, controllers=[])
+    assert run.trajectory.status is SolverStatus.OPTIMAL
+    assert run.trajectory.steps == 100_000
+    doc = json.loads(PAPER_JSON.read_text())
+    ctx = DesignContext(validate_design(doc))
+    pair = ctx.pair()
+    a = ctx.network.system_matrix(np.full(5, pair.theta_f), np.full(5, pair.g_f))
+    x0 = np.array(doc["initial_positions"], dtype=float).reshape(-1)  # agent-major
+    ours = _positions(run, "reference").reshape(3, 5, -1).transpose(1, 0, 2).reshape(15, -1)
+    for k, t in enumerate(run.trajectory.times):
+        assert np.max(np.abs(ours[:, k] - expm(a * t) @ x0)) <= 1e-8
+
+
+def test_time_grid_refines_at_switches_and_pads() -> None:
+    segments = time_grid(1.0, 0.1, np.array([0.25, 0.3, 0.7000000000001]), 3)
+    widths = {s.h.size for s in segments}
+    assert len(widths) == 1
+    t0 = np.concatenate([s.t0 for s in segments])
+    h = np.concatenate([s.h for s in segments])
+    assert h.sum() == pytest.approx(1.0, abs=1e-15)
+    starts = t0[h > 0]
+    assert np.any(np.isclose(starts, 0.25, atol=0, rtol=1e-15))
+    assert np.any(np.isclose(starts, 0.8, atol=1e-15))  # the metric window start (last 20 %)
+    assert not np.any(np.isclose(starts, 0.7000000000001, atol=1e-15, rtol=0)
+                      & ~np.isclose(starts, 0.7, atol=1e-16))  # snapped onto the grid point 0.7
+    ends = [s.t0[-1] + s.h[-1] for s in segments]
+    assert ends == pytest.approx([1 / 3, 2 / 3, 1.0], abs=1e-15)
+
+
+def test_off_grid_step_is_integrated_exactly() -> None:
+    """A step at t = 0.2954 s (off the 1e-3 grid, on the 2e-4 grid): both runs agree to RK4
+    accuracy; moving the step to the nearest grid point instead changes the answer by ~1e-5."""
+    quiet = {"t_sim": 1.0, "controllers": ["fixed"], "delta": 0.0, "noise_std": 0.0,
+             "step_sizes": 2.0}
+    coarse = _run(1, dt=1e-3, step_times=29.54, **quiet)
+    fine = _run(1, dt=2e-4, step_times=29.54, **quiet)
+    snapped = _run(1, dt=1e-3, step_times=29.5, **quiet)
+    diff = np.abs(_positions(coarse, "fixed")[:, -1] - _positions(fine, "fixed")[:, -1]).max()
+    moved = np.abs(_positions(coarse, "fixed")[:, -1] - _positions(snapped, "fixed")[:, -1]).max()
+    assert diff < 1e-9
+    assert moved > 1e3 * diff
+
+
+def test_same_seed_identical_and_seed_matters() -> None:
+    a = _run(5, t_sim=1.0, controllers=["dob", "fixed"], seed=7)
+    b = _run(5, t_sim=1.0, controllers=["dob", "fixed"], seed=7)
+    c = _run(5, t_sim=1.0, controllers=["dob", "fixed"], seed=8)
+    assert np.array_equal(a.trajectory.states, b.trajectory.states)
+    assert not np.array_equal(a.trajectory.states, c.trajectory.states)
+
+
+def test_noise_response_independent_of_dt() -> None:
+    """Pure held noise (no sine, no step): the DOB effort and the fixed-gain drift are the same
+    at dt = 1e-3 and 2.5e-4, because the noise lives on its own 100 Hz clock."""
+    noise_only = {"t_sim": 3.0, "controllers": ["dob", "fixed"], "delta": 0.0,
+                  "step_sizes": 0.0, "noise_std": 0.05}
+    coarse = _run(1, dt=1e-3, **noise_only)
+    fine = _run(1, dt=2.5e-4, **noise_only)
+    for system in ("dob", "fixed"):
+        assert coarse.metrics[system].overall.max_error == pytest.approx(
+            fine.metrics[system].overall.max_error, rel=1e-3)
+    assert coarse.metrics["dob"].overall.control_effort == pytest.approx(
+        fine.metrics["dob"].overall.control_effort, rel=1e-3)
+
+
+@pytest.mark.slow
+def test_compiled_step_equals_virtual_machine() -> None:
+    run = _run(4, t_sim=0.5, dt=1e-3)
+    prm, dist = run.params, run.disturbance
+    lay = run.trajectory.layout
+    x_init = initial_state(prm, lay, np.asarray(_positions(run, "reference")[:, 0]
+                                               .reshape(3, 5).T))
+    segments = time_grid(0.5, 1e-3, dist.switch_times(), 4)
+    controllers = lay.systems[1:]
+    vm = simulate(prm, controllers, dist, segments, x_init, compile_mode="never")
+    cc = simulate(prm, controllers, dist, segments, x_init, compile_mode="always")
+    assert not vm.compiled and cc.compiled
+    assert np.max(np.abs(vm.states - cc.states)) <= 1e-12 * max(1.0, np.abs(vm.states).max())
+    assert np.max(np.abs(vm.states - run.trajectory.states)) <= 1e-12 * np.abs(vm.states).max()
+
+
+def test_progress_is_reported_per_segment() -> None:
+    run = _run(1, t_sim=0.2, dt=1e-3, controllers=["dob"])
+    seen: list[tuple[int, int]] = []
+    segments = time_grid(0.2, 1e-3, run.disturbance.switch_times(), 4)
+    x_init = run.trajectory.states[:, 0]
+    simulate(run.params, ("dob",), run.disturbance, segments, x_init, progress=lambda *a:
+             seen.append(a))
+    assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
