@@ -1,0 +1,95 @@
+"""Metrics of the simulated comparison: known answers for each formula."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.disturbance import Disturbance
+from analysis.metrics import (
+    angle_jump_variation,
+    controller_metrics,
+    gain_matrices,
+    is_kept,
+    mode_ratios,
+    relative_efforts,
+)
+from analysis.network import system_matrix
+from analysis.pattern import critical_modes, feasible_pairs
+from analysis.rotation import rotation, unit_axis
+from analysis.simulation import layout
+from analysis.spectrum import spectrum
+from tests.conftest import PAPER_L
+
+AXIS = unit_axis([1, 2, 3])
+MU_A = complex(-2.138940045537579, -1.2918873647591618)
+
+
+def test_gain_matrices_are_the_diagonal_blocks_of_a() -> None:
+    thetas = np.array([3.0, 3.1, 2.9, 3.05, 3.2])
+    gains = np.real(MU_A * np.exp(1j * thetas))
+    a = system_matrix(PAPER_L, thetas, gains, AXIS, 3)
+    mats = gain_matrices(thetas, MU_A, np.diag(PAPER_L), AXIS, 3)
+    for i in range(5):
+        assert np.allclose(mats[i], a[3 * i:3 * i + 3, 3 * i:3 * i + 3])
+
+
+def test_angle_jump_variation_of_one_step() -> None:
+    dist = Disturbance(np.zeros(1), np.ones(1), np.array([2.0]), np.array([0.4]), 0.0, 10.0, 0,
+                       5.0)
+    theta0, k_p, lii = np.array([3.0]), np.array([10.0]), np.array([1.5])
+    jumps = angle_jump_variation(dist, theta0, k_p, MU_A, lii, AXIS, 3)
+    g = lambda t: np.real(MU_A * np.exp(1j * t))  # noqa: E731
+    expected = np.linalg.norm((-g(3.04) * np.eye(3) - 1.5 * rotation(3.04, AXIS, 3))
+                              - (-g(3.0) * np.eye(3) - 1.5 * rotation(3.0, AXIS, 3)))
+    assert jumps[0] == pytest.approx(expected, rel=1e-9)
+
+
+def test_mode_ratios_and_kept_band() -> None:
+    pair = feasible_pairs(spectrum(PAPER_L)).pairs[0]
+    left = critical_modes(PAPER_L, pair, AXIS, 3).left
+    rng = np.random.default_rng(0)
+    x_ref = rng.normal(size=15)
+    assert mode_ratios(left, x_ref, x_ref) == pytest.approx((1.0, 1.0))
+    assert mode_ratios(left, 2.0 * x_ref, x_ref) == pytest.approx((2.0, 2.0))
+    # A mode the reference does not excite has no ratio (and is not "kept").
+    orth = x_ref - np.vdot(left[0], x_ref) / np.vdot(left[0], left[0]) * left[0]
+    ratios = mode_ratios(left, x_ref, orth)
+    assert ratios[0] is None and ratios[1] is not None
+    assert is_kept((1.05, 0.95), 0.1) and not is_kept((1.05, 1.2), 0.1)
+    assert not is_kept(ratios, 0.1)
+    assert is_kept((1 / 1.1 + 1e-12, 1.1), 0.1)
+
+
+def test_relative_efforts() -> None:
+    assert relative_efforts({"dob": 1.0, "isc": 2.0, "mrac": 4.0, "fixed": 0.0}) == {
+        "dob": 0.25, "isc": 0.5, "mrac": 1.0, "fixed": 0.0}
+    assert relative_efforts({"fixed": 0.0}) == {"fixed": 0.0}
+
+
+def test_controller_metrics_from_a_state() -> None:
+    """Hand-built final state: every metric is its formula of the integrals stored there."""
+    lay = layout(("dob",), 5, 3)
+    x = np.zeros(lay.size)
+    ref_p = np.arange(15, dtype=float) + 1.0
+    x[lay.slices[("reference", "p")]] = ref_p
+    x[lay.slices[("dob", "p")]] = 1.05 * ref_p
+    x[lay.slices[("dob", "effort")]] = [1, 2, 3, 4, 5]
+    x[lay.slices[("dob", "gain_variation")]] = 0.5
+    x[lay.slices[("dob", "error2")]] = [4.0, 0, 0, 0, 0]
+    x[lay.slices[("dob", "window2")]] = 4.0
+    x[lay.slices[("reference", "window2")]] = 1.0
+    x[lay.max_error["dob"]] = [0.1, 0.7, 0.2, 0.3, 0.4]
+    pair = feasible_pairs(spectrum(PAPER_L)).pairs[0]
+    left = critical_modes(PAPER_L, pair, AXIS, 3).left
+    m = controller_metrics(x, lay, "dob", 10.0, np.full(5, pair.theta_f + 0.01), pair.theta_f,
+                           np.full(5, 0.1), left, 0.1)
+    assert m.overall.control_effort == 15.0 and m.agent0.control_effort == 1.0
+    assert m.overall.gain_variation == pytest.approx(3.0)
+    assert m.overall.max_error == 0.7 and m.agent0.max_error == 0.1
+    assert m.overall.rms_error == pytest.approx(np.sqrt(4.0 / 50.0))
+    assert m.agent0.rms_error == pytest.approx(np.sqrt(0.4))
+    assert m.overall.radius_ratio == pytest.approx(2.0)
+    assert m.overall.theta_error_final == pytest.approx(0.01)
+    assert m.overall.mode_amplitude_ratio == pytest.approx((1.05, 1.05))
+    assert m.overall.kept
