@@ -38,7 +38,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import cholesky, eigvalsh, solve_triangular
 
 from analysis.errors import SolverFailure
 from analysis.pattern import Pair
@@ -75,6 +74,18 @@ class Certificate:
     lyapunov: NDArray[np.complex128]
     status: SolverStatus
     solves: int
+    multiplier: Multiplier
+
+
+@dataclass(frozen=True)
+class Multiplier:
+    """The S-procedure solution behind a certificate: Q = P^{-1}, D, G at gamma for box eps."""
+
+    q: NDArray[np.complex128]
+    d: NDArray[np.float64]
+    g: NDArray[np.float64]
+    gamma: float
+    eps: NDArray[np.float64]
 
 
 @dataclass
@@ -146,12 +157,12 @@ def certified_gamma(
     y = q @ lft.channels.conj().T + 1j * np.diag(g)
     s = x + (y / d) @ y.conj().T
     try:
-        chol = cholesky(q, lower=True)
+        chol_inv = np.linalg.inv(np.linalg.cholesky(q))  # Q = C C^H, P = Q^{-1} = C^{-H} C^{-1}
     except np.linalg.LinAlgError:
         return math.inf, math.inf
-    half = solve_triangular(chol, solve_triangular(chol, s, lower=True).conj().T, lower=True)
-    shifted = gamma + float(eigvalsh((half + half.conj().T) / 2.0)[-1]) / 2.0
-    p_diag = np.real(np.diag(np.linalg.inv(q)))
+    half = chol_inv @ s @ chol_inv.conj().T
+    shifted = gamma + float(np.linalg.eigvalsh((half + half.conj().T) / 2.0)[-1]) / 2.0
+    p_diag = np.sum(np.abs(chol_inv) ** 2, axis=0)
     row_norms = np.real(np.einsum("ij,jk,ik->i", lft.m0, q, lft.m0.conj()))
     arc = float(lft.r_p @ np.sqrt(np.maximum(p_diag, 0.0) * np.maximum(row_norms, 0.0)))
     return shifted, shifted + arc + STRICT * max(abs(shifted + arc), 1e-12)
@@ -176,6 +187,8 @@ def _solve(lmi: _Lmi, gamma: float) -> tuple[float, SolverStatus]:
 
     lmi.gamma.value = gamma
     try:
+        # warm_start=False: a Clarabel solver re-used through update() keeps state from the
+        # previous design, which made results depend on what was solved before.
         with warnings.catch_warnings():  # "inaccurate" is handled: the result is re-checked
             warnings.simplefilter("ignore", UserWarning)
             lmi.problem.solve(solver=cp.CLARABEL, warm_start=False, **CLARABEL_SETTINGS)
@@ -207,10 +220,9 @@ def certified_bound(
     lmi.channels.value = lft.channels
     lo = max(lower, 0.0)
     scale = max(lo, float(np.abs(lft.channels).max()) * 1e-3, 1e-12)
-    # Clarabel re-used through update() keeps state across designs: a fresh solver each time
-    # (warm_start=False above) makes results reproducible.
     # hi: best q-channel bound (drives the bisection); best: best whole-box bound (reported).
-    hi, best, best_q, status = math.inf, math.inf, None, SolverStatus.FAILED
+    hi, best, status = math.inf, math.inf, SolverStatus.FAILED
+    found: Multiplier | None = None
     gamma, solves = lo + FIRST_STEP * scale, 0
     while solves < MAX_SOLVES and (math.isinf(hi) or hi - lo > rel_tol * hi):
         t, st = _solve(lmi, gamma)
@@ -219,17 +231,37 @@ def certified_bound(
             part, whole = certified_gamma(lft, gamma, lmi.q.value, lmi.d.value, lmi.g.value)
             hi = min(hi, part)
             if whole < best:
-                best, best_q, status = whole, np.array(lmi.q.value), st
+                best, status = whole, st
+                found = Multiplier(np.array(lmi.q.value), np.array(lmi.d.value),
+                                   np.array(lmi.g.value), gamma, eps)
         if t <= 0.0:
             lo = max(lo, gamma)
         gamma = 2.0 * gamma + scale if math.isinf(hi) else (lo + hi) / 2.0
-    if best_q is None:
+    if found is None:
         raise SolverFailure("uncertainty.bound",
                             f"no common Lyapunov matrix certifies this box (tried up to gamma = "
                             f"{gamma:.3g}); the bound is too large for a quadratic certificate")
     axis = axis_bound(pair, eps) if dimension == 3 else None
     return Certificate(
         alpha_upper=max(best, axis) if axis is not None else best,
-        circular=best, axis=axis, lower=lo, lyapunov=np.linalg.inv(best_q),
-        status=status, solves=solves,
+        circular=best, axis=axis, lower=lo, lyapunov=np.linalg.inv(found.q).astype(np.complex128),
+        status=status, solves=solves, multiplier=found,
     )
+
+
+def recertified_bound(
+    lap: NDArray[np.float64],
+    pair: Pair,
+    dimension: int,
+    bound: float | list[float] | NDArray[np.float64],
+    certificate: Certificate,
+) -> float:
+    """The growth bound an existing certificate's multipliers prove for another box (numpy, no
+    SDP): the channels scale by ``s_i = sin eps'_i / sin eps_i`` and so, to first order, do D
+    and G, which keeps ``Y D^{-1} Y^H`` consistent. Valid for any box; tight near the original."""
+    lap = np.asarray(lap, dtype=np.float64)
+    eps = box_bound(bound, lap.shape[0])
+    mult = certificate.multiplier
+    s = np.sin(eps) / np.sin(mult.eps)
+    _, whole = certified_gamma(_lft(lap, pair, eps), mult.gamma, mult.q, s * mult.d, s * mult.g)
+    return max(whole, axis_bound(pair, eps)) if dimension == 3 else whole

@@ -23,13 +23,11 @@ from scipy.optimize import brentq
 from analysis.errors import InvalidDesign
 from analysis.pattern import Pair
 from analysis.sensitivity import sensitivities
-from solvers.certificate import certified_bound
+from solvers.certificate import Certificate, certified_bound, recertified_bound
 from solvers.worst_case import worst_case
 
 REL_TOL = 1e-3  # relative accuracy of the attained margin
-# Each certificate costs a few SDPs; its rate is close to linear in eps, so the first guess
-# (the attained margin divided by the gap there) is nearly right and a 1 % answer is cheap.
-GUARANTEED_REL_TOL = 1e-2
+GUARANTEED_REL_TOL = 1e-3  # cheap: numpy re-checks of two certificates
 MAX_BOUND = 1.0  # rad: a larger margin is reported as "at least MAX_BOUND"
 BRACKET_STEP = 1.25
 
@@ -37,7 +35,8 @@ BRACKET_STEP = 1.25
 @dataclass(frozen=True)
 class Margin:
     """``bound`` = attained margin eps*, ``guaranteed_bound`` = certified one (None when not
-    asked for); ``rate_limit = ln(1 + tolerance) / horizon``."""
+    asked for); ``rate_limit = ln(1 + tolerance) / horizon``; ``evaluations`` worst cases in the
+    attained search, ``certificates`` SDP bisections for the guaranteed one."""
 
     bound: float
     horizon: float
@@ -45,7 +44,7 @@ class Margin:
     rate_limit: float
     guaranteed_bound: float | None
     evaluations: int
-    guaranteed_evaluations: int
+    certificates: int
 
 
 def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol: float,
@@ -101,15 +100,29 @@ def margin(
         return max(wc.alpha, wc.beta)
 
     bound, calls = _largest(attained, limit, guess, REL_TOL, BRACKET_STEP)
-    certified, cert_calls = None, 0
+    certified, sdps = None, 0
     if guaranteed and bound > 0:
-        def upper(eps: float) -> float:
-            wc = worst_case(lap, pair, axis, dimension, np.full(n, eps))
-            cert = certified_bound(lap, pair, dimension, np.full(n, eps), lower=wc.alpha)
-            return max(cert.alpha_upper, wc.beta)
+        certified, sdps = _guaranteed(lap, pair, axis, dimension, bound, limit)
+    return Margin(bound, horizon, tolerance, limit, certified, calls, sdps)
 
-        gap_guess = upper(bound) / limit  # the rate is about linear in eps
-        certified, cert_calls = _largest(upper, limit, bound / max(gap_guess, 1.0),
-                                         GUARANTEED_REL_TOL, 1.0 + 2.0 * GUARANTEED_REL_TOL)
-        cert_calls += 1
-    return Margin(bound, horizon, tolerance, limit, certified, calls, cert_calls)
+
+def _guaranteed(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64],
+                dimension: int, attained: float, limit: float) -> tuple[float, int]:
+    """Largest eps <= eps* whose growth is certified below ``limit``. One certificate (SDP
+    bisection) at eps*, then at the eps its multipliers reach; between them the search only
+    re-checks those multipliers in numpy. Every eps returned is certified. Below eps* the
+    decay side holds already (beta is nondecreasing in eps)."""
+    n = lap.shape[0]
+    best, centre, sdps = 0.0, attained, 0
+    for _ in range(2):
+        alpha = worst_case(lap, pair, axis, dimension, np.full(n, centre)).alpha
+        cert = certified_bound(lap, pair, dimension, np.full(n, centre), lower=alpha)
+        sdps += 1
+
+        def upper(eps: float, cert: Certificate = cert) -> float:
+            return recertified_bound(lap, pair, dimension, np.full(n, eps), cert)
+
+        found, _ = _largest(upper, limit, centre * limit / max(cert.alpha_upper, limit),
+                            GUARANTEED_REL_TOL, 1.0 + 2.0 * GUARANTEED_REL_TOL)
+        best, centre = max(best, min(found, attained)), found
+    return best, sdps

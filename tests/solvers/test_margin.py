@@ -32,7 +32,7 @@ def test_paper_margin() -> None:
     # The defining inequality holds at eps* and fails just above it.
     assert _rate(m.bound) * 100.0 <= math.log(1.1)
     assert _rate(m.bound * 1.003) * 100.0 > math.log(1.1)
-    assert m.evaluations <= 10
+    assert m.evaluations <= 10 and m.certificates == 2
     # Guaranteed: certified at its value, and below the attained margin by about the gap.
     assert m.guaranteed_bound is not None
     assert m.guaranteed_bound < m.bound
