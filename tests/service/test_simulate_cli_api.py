@@ -1,0 +1,190 @@
+"""`gtp simulate` / `gtp analyze` and `POST /v1/simulate` / `/v1/analyze` (SPEC sections 5, 6)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.app import create_app
+from service.cli import main
+from service.loading import validate_design
+from service.tasks import TASKS, run_task
+from service.tasks.context import DesignContext
+from tests.conftest import PAPER_JSON
+
+METRIC_KEYS = {"control_effort", "relative_effort", "gain_variation", "max_error", "rms_error",
+               "theta_error_final", "radius_ratio", "mode_amplitude_ratio", "kept"}
+
+
+def _design(**simulation: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 1.0, "dt": 1e-3, **simulation}
+    return doc
+
+
+def _write(tmp_path: Path, doc: dict[str, Any]) -> str:
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+def test_cli_simulate_keys_and_series(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", _write(tmp_path, _design()), "--series", "4"]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == ""  # no progress bar when stderr is not a terminal
+    doc = json.loads(captured.out)
+    assert list(doc["controllers"]) == ["dob", "isc", "mrac", "fixed"]
+    for metrics in doc["controllers"].values():
+        assert set(metrics) >= METRIC_KEYS and set(metrics["agent0"]) >= METRIC_KEYS
+        assert len(metrics["mode_amplitude_ratio"]) == 2
+    assert max(m["relative_effort"] for m in doc["controllers"].values()) == 1.0
+    series = doc["series"]
+    assert series["t"] == pytest.approx([0.0, 0.25, 0.5, 0.75, 1.0])
+    for name in ("reference", "dob", "isc", "mrac", "fixed"):
+        assert len(series[name]) == 5 and len(series[name][0]) == 5
+        assert len(series[name][0][0]) == 3
+    assert series["dob"][0] == json.loads(PAPER_JSON.read_text())["initial_positions"]
+
+
+def test_cli_simulate_without_series(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", _write(tmp_path, _design(controllers=["fixed"]))]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert "series" not in doc and list(doc["controllers"]) == ["fixed"]
+    assert doc["controllers"]["fixed"]["control_effort"] == 0.0
+    assert doc["info"]["initial_positions"] == "design"
+
+
+INVALID: list[tuple[str, dict[str, Any], str]] = [
+    ("dt zero", {"dt": 0.0}, "simulation.dt"),
+    ("dt negative", {"dt": -1e-3}, "simulation.dt"),
+    ("step cap", {"t_sim": 100.0, "dt": 1e-5}, "steps exceed"),
+    ("lowered step cap", {"t_sim": 1.0, "dt": 1e-3, "max_steps": 100}, "max_steps = 100"),
+    ("delta length", {"delta": [0.1, 0.2]}, "simulation.delta: needs one value per agent (5)"),
+    ("gamma length", {"gamma_p": [1.0] * 6}, "simulation.gamma_p"),
+    ("theta0 length", {"theta0": [3.0]}, "simulation.theta0"),
+    ("negative k_p", {"k_p": -1.0}, "simulation.k_p"),
+    ("step time", {"step_times": 120.0}, "simulation.step_times"),
+    ("unknown controller", {"controllers": ["pid"]}, "simulation.controllers"),
+    ("unknown key", {"noise_sdt": 0.1}, "noise_sdt"),
+]
+
+
+@pytest.mark.parametrize(("name", "sim", "needle"), INVALID, ids=[c[0] for c in INVALID])
+def test_cli_invalid(name: str, sim: dict[str, Any], needle: str, tmp_path: Path,
+                     capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", _write(tmp_path, _design(**sim))]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and needle in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(("name", "sim", "needle"), INVALID, ids=[c[0] for c in INVALID])
+def test_api_invalid(name: str, sim: dict[str, Any], needle: str) -> None:
+    client = TestClient(create_app())
+    for route in ("/v1/simulate", "/v1/analyze"):
+        response = client.post(route, json=_design(**sim))
+        assert response.status_code == 422
+        assert needle in response.json()["detail"]
+
+
+def test_series_option_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", _write(tmp_path, _design()), "--series", "0"])
+    assert exc.value.code == 2 and "--series" in capsys.readouterr().err
+    response = TestClient(create_app()).post("/v1/simulate?series=0", json=_design())
+    assert response.status_code == 422 and "series" in response.json()["detail"]
+
+
+def test_raw_mrac_refused_beyond_stable_dt(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    doc = _design(dt=0.02, normalized=False, controllers=["mrac"])
+    assert main(["simulate", _write(tmp_path, doc)]) == 2
+    err = capsys.readouterr().err
+    assert "simulation.dt" in err and "0.01224" in err and "normalized" in err
+
+
+def test_mrac_not_applicable_is_reported_not_fatal(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    doc = _design(controllers=["dob", "mrac"])
+    doc["graph"]["laplacian"][4] = [0, 0, 0, -3.0, 3.0]
+    assert main(["simulate", _write(tmp_path, doc)]) == 0
+    out = json.loads(capsys.readouterr().out)["controllers"]
+    assert out["mrac"]["applicable"] is False and "agent 4" in out["mrac"]["reason"]
+    assert out["dob"]["applicable"] is True
+
+
+def test_two_dimensional_design_and_default_positions() -> None:
+    doc = _design(controllers=["dob", "fixed"])
+    doc["dimension"] = 2
+    doc["initial_positions"] = [row[:2] for row in doc["initial_positions"]]
+    result = run_task("simulate", validate_design(doc), series=2).model_dump()
+    assert len(result["series"]["dob"][0][0]) == 2
+    del doc["initial_positions"]
+    seeded = run_task("simulate", validate_design(doc)).model_dump()
+    assert "seeded" in seeded["info"]["initial_positions"]
+
+
+def test_api_simulate_and_analyze() -> None:
+    client = TestClient(create_app())
+    response = client.post("/v1/simulate?series=2", json=_design(controllers=["dob", "isc"]))
+    assert response.status_code == 200
+    body = response.json()
+    assert set(body["controllers"]) == {"dob", "isc"} and len(body["series"]["t"]) == 3
+    response = client.post("/v1/analyze", json=_design(controllers=["dob"]))
+    assert response.status_code == 200
+    body = response.json()
+    assert body["spectrum"]["pairs"][0]["theta_f"] == pytest.approx(3.0772951, abs=1e-7)
+    assert set(body["simulate"]["controllers"]) == {"dob"}
+    assert ("margins" in body) == ("margins" in TASKS)
+
+
+def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    import service.tasks.context as context
+
+    calls: list[int] = []
+    real = context.spectrum
+
+    def counting(lap: Any) -> Any:
+        calls.append(1)
+        return real(lap)
+
+    monkeypatch.setattr(context, "spectrum", counting)
+    doc = run_task("analyze", DesignContext(validate_design(_design(controllers=["fixed"]))))
+    assert calls == [1]
+    assert doc.model_dump()["simulate"]["controllers"]["fixed"]["applicable"] is True
+
+
+def test_simulate_command_stays_light(tmp_path: Path) -> None:
+    path = _write(tmp_path, _design(t_sim=0.05, controllers=["dob"]))
+    code = (
+        f"import sys; from service.cli import main; assert main(['simulate', {path!r}]) == 0;"
+        "heavy = [m for m in ('cvxpy', 'matplotlib', 'fastapi') if m in sys.modules];"
+        "sys.stderr.write(repr(heavy))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert run.stderr.strip() == "[]"
+    assert json.loads(run.stdout)["controllers"]["dob"]["applicable"] is True
+
+
+@pytest.mark.slow
+def test_paper_scenario_conclusions() -> None:
+    """The paper's experiment at full length (100 s, dt = 1e-3): DOB, ISC and MRAC keep the
+    formation, fixed gains do not; DOB needs less effort than ISC, MRAC the most (Table 2)."""
+    doc = json.loads(PAPER_JSON.read_text())
+    first = run_task("simulate", validate_design(doc)).model_dump()
+    out = first["controllers"]
+    assert out["dob"]["kept"] and out["isc"]["kept"] and out["mrac"]["kept"]
+    assert not out["fixed"]["kept"]
+    assert out["dob"]["control_effort"] < out["isc"]["control_effort"]
+    assert out["isc"]["control_effort"] < out["mrac"]["control_effort"]
+    assert out["mrac"]["relative_effort"] == 1.0
+    assert out["fixed"]["max_error"] > 10 * out["dob"]["max_error"]
+    assert out["dob"]["theta_error_final"] < 1e-3 and out["isc"]["theta_error_final"] < 1e-3
+    assert first["info"]["steps"] == 100_000
+    again = run_task("simulate", validate_design(doc)).model_dump()
+    assert again == first  # same seed -> identical output
