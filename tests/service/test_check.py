@@ -1,0 +1,180 @@
+"""`gtp check`: exit codes on passing, failing and broken designs; JUnit XML with the right
+failures (measured and required values), markdown summary."""
+
+from __future__ import annotations
+
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from service.cli import main
+from tests.conftest import PAPER_JSON, PAPER_L, ROOT
+
+FRAGILE_JSON = ROOT / "examples" / "fragile.json"
+CYCLE3 = {"graph": {"laplacian": [[1, -1, 0], [0, 1, -1], [-1, 0, 1]]}}  # no feasible pair
+PAPER = {"graph": {"laplacian": PAPER_L.tolist()}}  # two feasible pairs
+
+
+def _write(tmp_path: Path, name: str, doc: dict[str, Any] | str) -> str:
+    path = tmp_path / name
+    path.write_text(doc if isinstance(doc, str) else json.dumps(doc))
+    return str(path)
+
+
+def _check(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, dict[str, Any], str]:
+    code = main(["check", *argv])
+    out, err = capsys.readouterr()
+    return code, json.loads(out), err
+
+
+def _cases(junit: Path) -> dict[tuple[str, str], ET.Element]:
+    root = ET.parse(junit).getroot()
+    assert root.tag == "testsuites"
+    return {(c.get("classname", ""), c.get("name", "")): c for c in root.iter("testcase")}
+
+
+def test_passing_design_exits_0(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    design = _write(tmp_path, "paper.json",
+                    {**PAPER, "requirements": {"min_feasible_pairs": 2}})
+    junit = tmp_path / "report.xml"
+    code, doc, err = _check(capsys, design, "--junit", str(junit))
+    assert code == 0 and err == ""
+    assert doc["passed"] is True
+    [check] = doc["designs"][0]["checks"]
+    assert check == {"requirement": "min_feasible_pairs", "passed": True, "measured": 2,
+                     "required": 2, "detail": check["detail"]}
+    case = _cases(junit)[(design, "min_feasible_pairs")]
+    assert list(case) == []  # no failure, error or skipped child
+
+
+def test_failing_design_exits_1_with_numbers(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    design = _write(tmp_path, "cycle3.json", {**CYCLE3, "requirements": {
+        "min_feasible_pairs": 1, "min_margin": 1e-3, "controllers_keep_formation": ["dob"]}})
+    junit, md = tmp_path / "out" / "report.xml", tmp_path / "out" / "summary.md"
+    code, doc, err = _check(capsys, design, "--junit", str(junit), "--markdown", str(md))
+    assert code == 1
+    checks = {c["requirement"]: c for c in doc["designs"][0]["checks"]}
+    assert set(checks) == {"min_feasible_pairs", "min_margin", "controllers_keep_formation[dob]"}
+    assert not any(c["passed"] for c in checks.values())
+    assert (checks["min_feasible_pairs"]["measured"], checks["min_feasible_pairs"]["required"]) \
+        == (0, 1)
+    # Without a feasible pair there is no margin to measure: a failure that says why.
+    assert checks["min_margin"]["measured"] is None
+    assert "not available" in checks["min_margin"]["detail"]
+    lines = err.splitlines()
+    assert len(lines) == 3 and all(line.startswith(f"FAIL {design}: ") for line in lines)
+    assert "measured 0 feasible pair(s), required >= 1" in lines[0]
+
+    root = ET.parse(junit).getroot()
+    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("3", "3", "0")
+    failure = _cases(junit)[(design, "min_feasible_pairs")].find("failure")
+    assert failure is not None and failure.get("type") == "RequirementNotMet"
+    assert "measured 0 feasible pair(s), required >= 1" in failure.get("message", "")
+    assert "measured: 0 feasible pair(s)" in (failure.text or "")
+    summary = md.read_text()
+    assert summary.startswith("### ❌ gtp check: 3 of 3 requirement(s) failed")
+    assert "| min_feasible_pairs | 0 feasible pair(s) | >= 1 | ❌ **fail** |" in summary
+
+
+BROKEN: list[tuple[str, str, str]] = [
+    ("missing file", "", "no such file"),
+    ("not JSON or YAML", "{graph: [", "neither valid JSON"),
+    ("bad graph", json.dumps({"graph": {"laplacian": [[1, -1], [0, 0, 1]]}}), "graph.laplacian"),
+    ("bad requirement", json.dumps({**PAPER, "requirements": {"min_margin": -1}}),
+     "requirements.min_margin"),
+    ("unknown controller",
+     json.dumps({**PAPER, "requirements": {"controllers_keep_formation": ["pid"]}}),
+     "requirements.controllers_keep_formation"),
+]
+
+
+@pytest.mark.parametrize(("label", "text", "expect"), BROKEN, ids=[b[0] for b in BROKEN])
+def test_broken_design_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str], label: str,
+                               text: str, expect: str) -> None:
+    design = str(tmp_path / "absent.json") if label == "missing file" else \
+        _write(tmp_path, "broken.json", text)
+    junit = tmp_path / "report.xml"
+    code, doc, err = _check(capsys, design, "--junit", str(junit))
+    assert code == 2
+    assert err.startswith("error: ") and expect in err and "Traceback" not in err
+    assert doc["designs"][0]["error"] is not None
+    error = _cases(junit)[(design, "design")].find("error")
+    assert error is not None and expect in error.get("message", "")
+
+
+def test_every_file_is_checked_and_invalid_wins(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    good = _write(tmp_path, "good.json", {**PAPER, "requirements": {"min_feasible_pairs": 1}})
+    failing = _write(tmp_path, "failing.json", {**CYCLE3, "requirements": {
+        "min_feasible_pairs": 1}})
+    broken = _write(tmp_path, "broken.json", {"graph": {}})
+    junit = tmp_path / "r.xml"
+    code, doc, err = _check(capsys, good, failing, broken, "--junit", str(junit))
+    assert code == 2
+    assert [d["passed"] for d in doc["designs"]] == [True, False, False]
+    assert doc["summary"] == {"designs": 3, "checks": 2, "failed": 1, "errors": 1}
+    assert f"FAIL {failing}: " in err and f"error: {broken}" in err
+    suites = ET.parse(junit).getroot().findall("testsuite")
+    assert [s.get("name") for s in suites] == [good, failing, broken]
+    assert [s.get("failures") for s in suites] == ["0", "1", "0"]
+    assert [s.get("errors") for s in suites] == ["0", "0", "1"]
+
+
+def test_design_without_requirements(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    design = _write(tmp_path, "plain.json", PAPER)
+    junit = tmp_path / "r.xml"
+    code, doc, _ = _check(capsys, design, "--junit", str(junit))
+    assert code == 0 and doc["designs"][0]["checks"] == []
+    skipped = _cases(junit)[(design, "requirements")].find("skipped")
+    assert skipped is not None and "no requirements" in skipped.get("message", "")
+
+
+def test_unwritable_report_is_invalid_input(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    design = _write(tmp_path, "plain.json", PAPER)
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code = main(["check", design, "--junit", str(blocker / "r.xml")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("error: --junit: cannot write")
+
+
+def test_requires_a_file(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["check"])
+    assert exc.value.code == 2 and capsys.readouterr().err.startswith("error: ")
+
+
+@pytest.mark.slow
+def test_paper_passes_and_fragile_loses_its_margin(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    """The examples/ pair a CI pipeline runs: the paper design holds (margin ~7.4e-4 rad >= 5e-4,
+    DOB keeps the formation); fragile.json asks for 1e-3 rad and for fixed gains to keep it."""
+    junit, md = tmp_path / "report.xml", tmp_path / "summary.md"
+    code, doc, err = _check(capsys, str(PAPER_JSON), str(FRAGILE_JSON), "--junit", str(junit),
+                            "--markdown", str(md))
+    assert code == 1
+    paper, fragile = ({c["requirement"]: c for c in d["checks"]} for d in doc["designs"])
+    assert all(c["passed"] for c in paper.values()) and len(paper) == 3
+    assert paper["min_margin"]["measured"] == pytest.approx(7.4e-4, rel=0.02)
+    assert fragile["min_margin"]["measured"] == pytest.approx(paper["min_margin"]["measured"])
+    assert not fragile["min_margin"]["passed"] and fragile["min_margin"]["required"] == 1e-3
+    assert fragile["controllers_keep_formation[dob]"]["passed"]
+    kept = fragile["controllers_keep_formation[fixed]"]
+    assert not kept["passed"] and kept["required"] == pytest.approx([1 / 1.1, 1.1])
+    assert max(kept["measured"]) > 1.1  # fixed gains: the pattern grows out of the band
+
+    cases = _cases(junit)
+    for name in ("min_margin", "controllers_keep_formation[fixed]"):
+        failure = cases[(str(FRAGILE_JSON), name)].find("failure")
+        assert failure is not None
+        assert "measured" in (failure.text or "") and "required" in (failure.text or "")
+    assert "eps* = 0.000736" in (cases[(str(FRAGILE_JSON), "min_margin")].find("failure")
+                                 .get("message", ""))  # type: ignore[union-attr]
+    assert all(list(cases[(str(PAPER_JSON), n)]) == [] for n in paper)
+    assert err.count("FAIL ") == 2
+    assert "2 of 7 requirement(s) failed" in md.read_text()
