@@ -1,0 +1,68 @@
+"""`gtp analyze --plots DIR`: the paper's figures as PNG files, and the data behind Fig. 9."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.metrics import gain_matrices
+from service.cli import main
+from service.loading import validate_design
+from service.tasks.context import DesignContext
+from service.tasks.simulate import run_simulation
+from tests.conftest import PAPER_JSON
+
+FIGURES = ["fig02_05_spectrum.png", "fig05_reference_patterns.png", "fig07_agent0_pattern.png",
+           "fig08_agent0_components.png", "fig09_agent0_gain_matrix.png",
+           "fig10_theta_effort.png", "fig11_eigen_migration.png"]
+
+
+def _short(tmp_path: Path) -> str:
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 3.0, "dt": 1e-3}
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+def test_analyze_writes_every_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out_dir = tmp_path / "out" / "plots"
+    assert main(["analyze", _short(tmp_path), "--plots", str(out_dir)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["plots"] == FIGURES
+    for name in FIGURES:
+        data = (out_dir / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert set(doc) >= {"spectrum", "simulate", "plots"}
+    assert "series" not in doc["simulate"]
+
+
+def test_plots_directory_that_cannot_be_created(tmp_path: Path,
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert main(["analyze", _short(tmp_path), "--plots", str(blocker / "sub")]) == 2
+    assert "--plots" in capsys.readouterr().err
+
+
+def test_agent0_gain_matrix_series() -> None:
+    """Fig. 9's data: A_0(theta_0(t)) for DOB; for MRAC A_0(theta_u(t)) + dK_p (dK_p(0) = 0)."""
+    from service.plots import agent0_gain_matrix
+
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 0.5, "dt": 1e-3, "controllers": ["dob", "mrac"]}
+    run = run_simulation(DesignContext(validate_design(doc)), 5)
+    dob = agent0_gain_matrix(run, "dob")
+    theta = run.trajectory.states[run.trajectory.layout.slices[("dob", "theta")]][0]
+    mu = complex(run.params.mu_re, run.params.mu_im)
+    expected = gain_matrices(theta[:, None], mu, np.full((6, 1), 1.5), run.params.axis, 3)[:, 0]
+    assert np.allclose(dob, expected)
+    mrac = agent0_gain_matrix(run, "mrac")
+    theta_u0 = run.params.theta0[0] + run.disturbance(np.array([0.0]))[0, 0] / 10.0
+    assert np.allclose(mrac[0], gain_matrices(np.array([theta_u0]), mu, np.array([1.5]),
+                                              run.params.axis, 3)[0])
+    assert not np.allclose(mrac[-1], gain_matrices(np.array([theta_u0]), mu, np.array([1.5]),
+                                                   run.params.axis, 3)[0], atol=1e-6)
