@@ -202,12 +202,17 @@ def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
     return fig
 
 
-def write_figures(ctx: DesignContext, run: SimulationRun, directory: Path) -> list[str]:
-    """Write every figure into ``directory`` (created); returns the file names."""
+def prepare_directory(directory: Path) -> None:
+    """Create the figures' directory up front, so a bad path fails before the simulation."""
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise InvalidDesign("--plots", f"cannot create {directory}: {err.strerror}") from None
+
+
+def write_figures(ctx: DesignContext, run: SimulationRun, directory: Path) -> list[str]:
+    """Write every figure into ``directory`` (created); returns the file names."""
+    prepare_directory(directory)
     systems = run.trajectory.layout.systems
     files = [
         _save(_spectrum(ctx, run), directory, "fig02_05_spectrum.png"),

@@ -19,12 +19,12 @@ def run(ctx: DesignContext, plots: str | None = None, series: int | None = None,
     margins = run_task("margins", ctx).model_dump(mode="json") if "margins" in TASKS else None
     k = series if series is not None else ctx.design.simulation.series
     segments = k or (PLOT_SEGMENTS if plots else DEFAULT_SEGMENTS)
-    sim_run = run_simulation(ctx, segments, progress)
-    files = None
     if plots is not None:
-        from service.plots import write_figures  # matplotlib only when figures are asked for
+        from service import plots as figures  # matplotlib only when figures are asked for
 
-        files = write_figures(ctx, sim_run, Path(plots))
+        figures.prepare_directory(Path(plots))
+    sim_run = run_simulation(ctx, segments, progress)
+    files = None if plots is None else figures.write_figures(ctx, sim_run, Path(plots))
     return AnalyzeResponse(spectrum=spectrum, margins=margins,
                            simulate=response(ctx, sim_run, with_series=k is not None),
                            plots=files)

@@ -28,6 +28,7 @@ def _short(tmp_path: Path) -> str:
     return str(path)
 
 
+@pytest.mark.slow
 def test_analyze_writes_every_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out_dir = tmp_path / "out" / "plots"
     assert main(["analyze", _short(tmp_path), "--plots", str(out_dir)]) == 0
