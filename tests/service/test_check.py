@@ -178,3 +178,34 @@ def test_paper_passes_and_fragile_loses_its_margin(tmp_path: Path,
     assert all(list(cases[(str(PAPER_JSON), n)]) == [] for n in paper)
     assert err.count("FAIL ") == 2
     assert "2 of 7 requirement(s) failed" in md.read_text()
+
+
+def _ci_commands(doc: Any) -> list[str]:
+    """Every shell line of a CI file that runs `gtp check`."""
+    if isinstance(doc, dict):
+        return [c for v in doc.values() for c in _ci_commands(v)]
+    if isinstance(doc, list):
+        return [c for v in doc for c in _ci_commands(v)]
+    return [doc] if isinstance(doc, str) and "gtp check $GTP_DESIGNS" in doc else []
+
+
+@pytest.mark.parametrize("name", ["github-actions.yml", "gitlab-ci.yml"])
+def test_ci_examples_run_gtp_check_on_the_examples(name: str) -> None:
+    import shlex
+
+    import yaml
+
+    from service.cli import build_parser
+
+    doc = yaml.safe_load((ROOT / "examples" / "ci" / name).read_text())
+    designs = doc.get("env", doc.get("variables"))["GTP_DESIGNS"]
+    assert sorted(p.name for p in ROOT.glob(designs)) == ["fragile.json", "paper.json"]
+    commands = _ci_commands(doc)
+    assert len(commands) == 2  # via pip and via the container
+    for command in commands:
+        argv = shlex.split(command[command.index("gtp check"):].replace("$GTP_DESIGNS", designs))
+        args = build_parser().parse_args(argv[1:])
+        assert (args.junit, args.markdown) == ("gtp-report.xml", "gtp-summary.md")
+    if name == "gitlab-ci.yml":
+        assert doc[".gtp-check"]["artifacts"]["reports"]["junit"] == "gtp-report.xml"
+        assert doc[".gtp-check"]["artifacts"]["when"] == "always"
