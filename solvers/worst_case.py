@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lu_factor, lu_solve
 
 from analysis.errors import InvalidDesign
 from analysis.network import gain_for_angle, system_matrix
@@ -155,7 +156,7 @@ def _problem(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64], di
     )
 
 
-def _nearest(values: NDArray[np.complex128], target: complex) -> complex:
+def _nearest(values: NDArray[np.complexfloating[Any, Any]], target: complex) -> complex:
     return complex(values[int(np.argmin(np.abs(values - target)))])
 
 
@@ -168,10 +169,35 @@ def _starts(prob: _Problem, k: int, sign: float, count: int, rng: np.random.Gene
 
 def _evaluate(prob: _Problem, k: int, delta: NDArray[np.float64], guess: complex
               ) -> tuple[float, complex]:
-    """Rate of mode k at ``delta`` with numpy on the full A, following the eigenvalue closest to
-    ``guess`` (its conjugate twin has the same real part)."""
-    lam = _nearest(prob.full_eigenvalues(delta), guess)
+    """Rate of mode k at ``delta`` from the n x n block (same eigenvalues as A, a fraction of the
+    cost: candidates are ranked with it), following the eigenvalue closest to ``guess``."""
+    lam = _nearest(np.linalg.eigvals(prob.block(delta)), guess)
     return lam.real, lam
+
+
+def _reported(prob: _Problem, best: Extreme) -> Extreme:
+    """The winner re-evaluated with numpy on the full dn x dn A: the number reported."""
+    lam = _nearest(prob.full_eigenvalues(best.delta_theta), best.eigenvalue)
+    return Extreme(best.mode, best.direction, lam.real, lam, best.delta_theta, best.status)
+
+
+def _eigenpair_guess(prob: _Problem, k: int, start: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.complex128], complex]:
+    """(v, lambda) of mode k at ``start`` by two inverse iterations from the nominal vector,
+    shifted at the first-order prediction, normalised ``u_k^H v = 1``."""
+    m, u = prob.block(start), prob.u[k]
+    lam = _predicted(prob, k, start)
+    try:
+        lu = lu_factor(m - lam * np.eye(prob.n))
+        v = u.copy()
+        for _ in range(2):
+            v = lu_solve(lu, v)
+            v = v / np.vdot(u, v)
+    except (np.linalg.LinAlgError, ValueError):
+        return u, lam
+    if not np.all(np.isfinite(v)):
+        return u, lam
+    return v, complex(np.vdot(u, m @ v))
 
 
 def _predicted(prob: _Problem, k: int, delta: NDArray[np.float64]) -> complex:
@@ -180,14 +206,10 @@ def _predicted(prob: _Problem, k: int, delta: NDArray[np.float64]) -> complex:
 
 def _solve_from(prob: _Problem, k: int, sign: float, start: NDArray[np.float64]
                 ) -> tuple[NDArray[np.float64], complex, SolverStatus]:
-    """One IPOPT run from ``start``: the eigenpair of M(start) nearest to the first-order
-    prediction seeds v and lambda."""
+    """One IPOPT run from ``start``, seeded with mode k's eigenpair there."""
     n = prob.n
-    values, vectors = np.linalg.eig(prob.block(start))
-    j = int(np.argmin(np.abs(values - _predicted(prob, k, start))))
     u = prob.u[k]
-    v = vectors[:, j] / np.vdot(u, vectors[:, j])
-    lam = complex(values[j])
+    v, lam = _eigenpair_guess(prob, k, start)
     x0 = np.concatenate([start, v.real, v.imag, [lam.real, lam.imag]])
     params = np.concatenate([
         prob.m0.real.ravel(order="F"), prob.m0.imag.ravel(order="F"),
@@ -238,7 +260,7 @@ def _extreme(prob: _Problem, k: int, direction: str, starts: int, rng: np.random
             if best is None or sign * rate > sign * best.rate:
                 best = Extreme(MODES[k], direction, rate, lam_c, delta_c, status)
     assert best is not None
-    return best
+    return _reported(prob, best)
 
 
 def worst_case(

@@ -78,16 +78,16 @@ def test_random_fast_switching_stays_below_the_bound(paper: tuple[float, Certifi
     assert _p_norm_rate(cert.lyapunov, steps, z0, h) <= cert.circular
     # Greedy switching, the worst for this Lyapunov function: still below, and above alpha's
     # frozen-parameter growth only by what the gap allows.
-    z, total = z0 / np.linalg.norm(z0), 0.0
-    p = cert.lyapunov
+    z, p, logs = z0 / np.linalg.norm(z0), cert.lyapunov, []
     for _ in range(3000):
         cands = [f @ z for f in flows]
         vals = [np.real(c.conj() @ p @ c) for c in cands]
         best = int(np.argmax(vals))
-        total += np.log(vals[best] / np.real(z.conj() @ p @ z)) / 2.0
+        logs.append(np.log(vals[best] / np.real(z.conj() @ p @ z)) / (2.0 * h))
         z = cands[best] / np.linalg.norm(cands[best])
-    assert total / (3000 * h) <= cert.circular
-    assert total / (3000 * h) >= 0.5 * alpha  # the switching really does push the modes
+    assert max(logs) <= cert.circular
+    # After the stable modes' transient, the switching really does push the critical modes.
+    assert np.mean(logs[1000:]) >= 0.5 * alpha
 
 
 def test_full_system_growth_under_switching_is_below_alpha_upper(
