@@ -6,9 +6,11 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import Depends, FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from analysis.errors import GtpError
 from service.errors import describe_errors
@@ -18,7 +20,7 @@ from service.observability import install_observability
 from service.routes import analysis as analysis_routes
 from service.routes import health as health_routes
 from service.routes import jobs as jobs_routes
-from service.schemas.errors import V1_ERRORS
+from service.schemas.errors import JOB_ERRORS, V1_ERRORS
 from service.security import BearerAuth
 from service.settings import Settings
 
@@ -30,6 +32,18 @@ def _error(status: int, message: str) -> JSONResponse:
 async def _on_validation(_: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
     return _error(422, describe_errors(exc.errors()))
+
+
+async def _on_http(request: Request, exc: Exception) -> Response:
+    """FastAPI answers a body it cannot decode (not UTF-8, ...) with a bare 400: that is invalid
+    input, so a 422 naming the body; every other HTTP error as usual (headers kept)."""
+    assert isinstance(exc, StarletteHTTPException)
+    cause = exc.__cause__
+    if exc.status_code == 400 and cause is not None and request.method in ("POST", "PUT"):
+        reason = "not UTF-8 text" if isinstance(cause, UnicodeDecodeError) else \
+            cause.__class__.__name__
+        return _error(422, f"body: cannot be read as JSON ({reason})")
+    return await http_exception_handler(request, exc)
 
 
 async def _on_domain(_: Request, exc: Exception) -> JSONResponse:
@@ -65,14 +79,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings or Settings()
     app.state.jobs = JobService(app.state.settings)
     app.add_exception_handler(RequestValidationError, _on_validation)
+    app.add_exception_handler(StarletteHTTPException, _on_http)
     app.add_exception_handler(GtpError, _on_domain)
     app.add_exception_handler(JobRefused, _on_refused)
 
     app.include_router(health_routes.router)
     # Every /v1 router: bearer auth (when tokens are set) and the documented error bodies.
     auth = [Depends(BearerAuth(app.state.settings))]
-    for router in (analysis_routes.router, jobs_routes.router):
-        app.include_router(router, dependencies=auth, responses=V1_ERRORS)
+    for router, errors in ((analysis_routes.router, V1_ERRORS), (jobs_routes.router, JOB_ERRORS)):
+        app.include_router(router, dependencies=auth, responses=errors)
     install_limits(app, app.state.settings)
     install_observability(app, app.state.settings)  # last: outermost middleware
     return app

@@ -38,7 +38,8 @@ def submit_job(body: JobRequest, request: Request, response: Response) -> JobSum
 def list_jobs(
     request: Request,
     limit: int = Query(50, ge=1, le=500, description="jobs per page"),
-    offset: int = Query(0, ge=0, description="jobs to skip (newest first)"),
+    # le: SQLite's INTEGER range (a larger offset was a 500, found by the schemathesis run).
+    offset: int = Query(0, ge=0, le=2**63 - 1, description="jobs to skip (newest first)"),
 ) -> JobPage:
     return jobs(request).page(principal(request), limit, offset)
 

@@ -21,3 +21,6 @@ V1_ERRORS: dict[int | str, dict[str, Any]] = {
     413: _doc("request body or batch larger than this server accepts"),
     422: _doc("invalid input: the message names the field and the problem"),
 }
+JOB_ERRORS: dict[int | str, dict[str, Any]] = {
+    **V1_ERRORS, 404: _doc("no such job for this caller (jobs are visible to their owner only)"),
+}
