@@ -19,7 +19,7 @@ import re
 import sys
 import time
 import uuid
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
 from datetime import UTC, datetime
@@ -133,7 +133,8 @@ def queue_depth(app: FastAPI) -> int | None:
 # --- logs ------------------------------------------------------------------------------------
 
 # Attributes every LogRecord has; anything else was passed as ``extra=`` and is logged as a field.
-_STANDARD = set(logging.makeLogRecord({}).__dict__) | {"message", "asctime", "taskName"}
+_STANDARD = set(logging.makeLogRecord({}).__dict__) | {"message", "asctime", "taskName",
+                                                        "color_message"}
 
 
 class JsonFormatter(logging.Formatter):
@@ -204,13 +205,14 @@ class ObservabilityMiddleware:
             return
         request_id = _incoming_id(scope) or uuid.uuid4().hex
         token = _request_id.set(request_id)
-        status, started = 500, False
+        status, started, created = 500, False, None
         start = time.perf_counter()
 
         async def send_with_id(message: Message) -> None:
-            nonlocal status, started
+            nonlocal status, started, created
             if message["type"] == "http.response.start":
                 status, started = message["status"], True
+                created = _created_job(message.get("headers", []))
                 message["headers"] = [*message.get("headers", []),
                                       (b"x-request-id", request_id.encode())]
             await send(message)
@@ -224,19 +226,31 @@ class ObservabilityMiddleware:
                 raise
             await _internal_error(send_with_id, request_id)
         finally:
-            self._record(scope, status, time.perf_counter() - start)
+            self._record(scope, status, time.perf_counter() - start, created)
             _request_id.reset(token)
 
     @staticmethod
-    def _record(scope: Scope, status: int, seconds: float) -> None:
+    def _record(scope: Scope, status: int, seconds: float, created: str | None) -> None:
         route = _route_template(scope)
         method = scope.get("method", "")
         HTTP_REQUESTS.labels(method, route, str(status)).inc()
         HTTP_LATENCY.labels(method, route).observe(seconds)
-        log.info("request", extra={
+        fields: dict[str, Any] = {
             "method": method, "path": scope.get("path"), "route": route, "status": status,
             "duration_ms": round(seconds * 1000, 3),
-        })
+        }
+        # The job a request created (Location header) or addresses (path), to follow it in logs.
+        job_id = created or scope.get("path_params", {}).get("job_id")
+        if job_id:
+            fields["job_id"] = job_id
+        log.info("request", extra=fields)
+
+
+def _created_job(headers: Iterable[tuple[bytes, bytes]]) -> str | None:
+    for name, value in headers:
+        if name.lower() == b"location" and value.startswith(b"/v1/jobs/"):
+            return value.decode("latin-1").removeprefix("/v1/jobs/").split("/")[0]
+    return None
 
 
 def _route_template(scope: Scope) -> str:

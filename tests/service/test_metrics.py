@@ -122,6 +122,8 @@ def test_json_request_log_with_request_id(tmp_path: Path, capsys: pytest.Capture
         with TestClient(app) as c:
             given = c.post("/v1/spectrum", json=CYCLE4, headers={"X-Request-ID": "ci-run-17"})
             fresh = c.post("/v1/spectrum", json=CYCLE4, headers={"X-Request-ID": "bad id\n"})
+            job_id = c.post("/v1/jobs", json={"designs": [CYCLE4]}).json()["id"]
+            c.get(f"/v1/jobs/{job_id}")
         requests = [e for e in _log_lines(capsys.readouterr().err)
                     if e["logger"] == "gtp.http" and e["message"] == "request"]
     finally:
@@ -135,6 +137,8 @@ def test_json_request_log_with_request_id(tmp_path: Path, capsys: pytest.Capture
     assert entry["route"] == "/v1/spectrum" and entry["status"] == 200
     assert entry["method"] == "POST" and entry["duration_ms"] > 0 and entry["level"] == "INFO"
     assert fresh.headers["x-request-id"] in by_id
+    jobs = [(e["route"], e["status"]) for e in requests if e.get("job_id") == job_id]
+    assert jobs == [("/v1/jobs", 202), ("/v1/jobs/{job_id}", 200)]
 
 
 def test_json_formatter_job_id_extras_and_exceptions() -> None:
