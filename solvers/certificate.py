@@ -30,6 +30,7 @@ the solver's tolerances.
 
 from __future__ import annotations
 
+import itertools
 import math
 import warnings
 from dataclasses import dataclass
@@ -52,6 +53,7 @@ MAX_SOLVES = 24
 CLARABEL_SETTINGS = {"chordal_decomposition_enable": False, "tol_gap_abs": 1e-7,
                      "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
 STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
+ARC_VERTICES_MAX_N = 10  # exact vertex check of the cos-term up to 2^10 vertices
 
 _CLARABEL_STATUS = {
     "optimal": SolverStatus.OPTIMAL,
@@ -102,8 +104,9 @@ class _Lmi:
 
 @lru_cache(maxsize=8)
 def _lmi(n: int) -> _Lmi:
-    """max t s.t. F(Q, d, g; gamma) <= -t I, tr Q = 1: always feasible, t > 0 iff gamma is
-    certified. Built once per n; the design enters through Parameters (DPP)."""
+    """max t s.t. F(Q, d, g; gamma) <= -t I, Q >= t I, tr Q = 1: always feasible, t > 0 iff
+    gamma is certified; ``Q >= t I`` keeps P = Q^{-1} well conditioned, which keeps the cos-term
+    added a posteriori small. Built once per n; the design enters through Parameters (DPP)."""
     import cvxpy as cp
 
     centre = cp.Parameter((n, n), complex=True)
@@ -116,7 +119,8 @@ def _lmi(n: int) -> _Lmi:
     x = centre @ q + q @ centre.H - 2 * gamma * q + cp.diag(d)
     y = q @ channels.H + 1j * cp.diag(g)
     f = cp.bmat([[x, y], [y.H, -cp.diag(d)]])
-    problem = cp.Problem(cp.Maximize(t), [f << -t * np.eye(2 * n), cp.real(cp.trace(q)) == 1])
+    problem = cp.Problem(cp.Maximize(t), [f << -t * np.eye(2 * n), q >> t * np.eye(n),
+                                          cp.real(cp.trace(q)) == 1])
     return _Lmi(problem, centre, channels, gamma, q, d, g, t)
 
 
@@ -149,8 +153,10 @@ def certified_gamma(
     q-channels: F < 0 iff D > 0 and ``S = X + Y D^{-1} Y^H < 0``; with
     ``X(gamma') = X(gamma) - 2 (gamma' - gamma) Q`` this is
     ``gamma' > gamma + lambda_max(Q^{-1/2} S Q^{-1/2}) / 2``. The pt term ``E = diag(pt) M0``
-    (|pt_i| <= r_p_i ~ eps^2 / 4) adds ``||P^{1/2} E P^{-1/2}|| <=
-    sum_i r_p_i sqrt(P_ii) sqrt(M0_i Q M0_i^H)`` (P = Q^{-1}, rank-one terms)."""
+    (|pt_i| <= r_p_i ~ eps^2 / 4) is part of the nominal for the S-procedure, so the whole box
+    needs ``S + E Q + Q E^H`` in place of S; that is convex in pt, hence checked exactly on the
+    2^n vertices of the pt box (n <= ARC_VERTICES_MAX_N), otherwise bounded by
+    ``||P^{1/2} E P^{-1/2}|| <= sum_i r_p_i sqrt(P_ii) sqrt(M0_i Q M0_i^H)`` (rank-one terms)."""
     q = (q + q.conj().T) / 2.0
     d = np.maximum(d, 1e-12 * max(float(d.max()), 1e-300))  # D must be strictly positive
     x = lft.centre @ q + q @ lft.centre.conj().T - 2.0 * gamma * q + np.diag(d)
@@ -160,12 +166,26 @@ def certified_gamma(
         chol_inv = np.linalg.inv(np.linalg.cholesky(q))  # Q = C C^H, P = Q^{-1} = C^{-H} C^{-1}
     except np.linalg.LinAlgError:
         return math.inf, math.inf
+    shifted = gamma + _largest_generalized(s, chol_inv) / 2.0
+    n = q.shape[0]
+    if n <= ARC_VERTICES_MAX_N:
+        signs = np.array(list(itertools.product([-1.0, 1.0], repeat=n)))
+        e_q = (signs * lft.r_p)[:, :, None] * (lft.m0 @ q)[None, :, :]  # diag(pt) M0 Q
+        whole = gamma + _largest_generalized(s + e_q + e_q.conj().transpose(0, 2, 1),
+                                             chol_inv) / 2.0
+    else:
+        p_diag = np.sum(np.abs(chol_inv) ** 2, axis=0)
+        row_norms = np.real(np.einsum("ij,jk,ik->i", lft.m0, q, lft.m0.conj()))
+        whole = shifted + float(lft.r_p @ np.sqrt(np.maximum(p_diag, 0.0)
+                                                  * np.maximum(row_norms, 0.0)))
+    return shifted, whole + STRICT * max(abs(whole), 1e-12)
+
+
+def _largest_generalized(s: NDArray[np.complex128], chol_inv: NDArray[np.complex128]) -> float:
+    """Largest eigenvalue of ``C^{-1} S C^{-H}`` (``Q = C C^H``), over a stack of S too."""
     half = chol_inv @ s @ chol_inv.conj().T
-    shifted = gamma + float(np.linalg.eigvalsh((half + half.conj().T) / 2.0)[-1]) / 2.0
-    p_diag = np.sum(np.abs(chol_inv) ** 2, axis=0)
-    row_norms = np.real(np.einsum("ij,jk,ik->i", lft.m0, q, lft.m0.conj()))
-    arc = float(lft.r_p @ np.sqrt(np.maximum(p_diag, 0.0) * np.maximum(row_norms, 0.0)))
-    return shifted, shifted + arc + STRICT * max(abs(shifted + arc), 1e-12)
+    half = (half + np.swapaxes(half, -1, -2).conj()) / 2.0
+    return float(np.linalg.eigvalsh(half)[..., -1].max())
 
 
 def axis_bound(pair: Pair, eps: NDArray[np.float64]) -> float:
