@@ -8,9 +8,10 @@ parameters ride along in the fold's accumulator rather than as a repeated input,
 size steps x parameters is ever allocated. Piecewise-constant inputs are constant on every
 interval by construction of the grid (switching times are grid points).
 
-Long runs use the step compiled to C (``gcc -O1``, about 5 s once, then cached on disk under
-``$XDG_CACHE_HOME/gtp/casadi`` keyed by a hash of the generated code): about 4x faster per step
-than the virtual machine. Short runs, or machines without a C compiler, use the virtual machine.
+Long runs of small networks use the step compiled to C (``gcc -O1``, about 5 s once for the
+paper's n = 5, then cached on disk under ``$XDG_CACHE_HOME/gtp/casadi`` keyed by a hash of the
+generated code): about 5x faster per step than the virtual machine. Short runs, large networks
+and machines without a C compiler use the virtual machine (a cached library is always used).
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ from solvers.status import SolverStatus
 
 MAX_FOLD = 2000  # steps per fold call: building a fold costs superlinearly in its length
 COMPILE_WORK = 1.5e9  # instructions x steps above which compiling (~5 s) pays off in "auto"
+# gcc time grows faster than the code: n = 100 (4.5e5 instructions) takes minutes and runs only
+# ~1.5x faster than the virtual machine, so "auto" compiles small problems only.
+COMPILE_MAX_INSTRUCTIONS = 150_000
 CompileMode = Literal["auto", "always", "never"]
 _VECTORS = ("lii", "k_p", "k_v", "h_p", "h_v", "m", "phi", "gamma_p", "gamma_v", "theta0",
             "omega0", "delta", "freq")
@@ -203,7 +207,10 @@ def _use_compiled(shape: Shape, steps: int, mode: CompileMode) -> bool:
     if mode != "auto":
         return mode == "always"
     fn = _step(shape)[0]
-    return fn.n_instructions() * steps >= COMPILE_WORK or _library_path(fn)[0].exists()
+    if _library_path(fn)[0].exists():
+        return True
+    worth = fn.n_instructions() * steps >= COMPILE_WORK
+    return worth and fn.n_instructions() <= COMPILE_MAX_INSTRUCTIONS
 
 
 @lru_cache(maxsize=32)
