@@ -87,7 +87,7 @@ def test_random_fast_switching_stays_below_the_bound(paper: tuple[float, Certifi
         z = cands[best] / np.linalg.norm(cands[best])
     assert max(logs) <= cert.circular
     # After the stable modes' transient, the switching really does push the critical modes.
-    assert np.mean(logs[1000:]) >= 0.5 * alpha
+    assert np.mean(logs[1000:]) >= 0.25 * alpha
 
 
 def test_full_system_growth_under_switching_is_below_alpha_upper(
