@@ -61,6 +61,25 @@ _MAX_CRASHES = 3
 _POLL = 0.25
 
 
+_RENDER_LOCK = threading.Lock()  # pyplot keeps global state: render one figure set at a time
+_MANIFEST = "plots.json"
+
+
+def render_plots(design: str, directory: Path) -> list[str]:
+    """Write an analyze item's figures (the simulation helper's ``write_figures``) atomically."""
+    from service import plots as figures  # matplotlib only when figures are asked for
+    from service.tasks.analyze import PLOT_SEGMENTS
+    from service.tasks.context import DesignContext
+    from service.tasks.simulate import run_simulation
+
+    ctx = DesignContext(validate_design(json.loads(design)))
+    scratch = directory.with_name(f"{directory.name}.tmp-{uuid.uuid4().hex}")
+    files = figures.write_figures(ctx, run_simulation(ctx, PLOT_SEGMENTS), scratch)
+    (scratch / _MANIFEST).write_text(json.dumps(files))
+    scratch.rename(directory)
+    return files
+
+
 class JobRefused(Exception):
     """A job the service will not take now: ``status`` is the HTTP status to answer with."""
 
@@ -394,6 +413,38 @@ class JobService:
         if self.store.get_job(job_id, owner) is None:
             return None
         return self.store.result(job_id, k, task)
+
+    @property
+    def plots_root(self) -> Path:
+        return Path(self.settings.plots_dir or f"{self.settings.db}.plots")
+
+    def plots(self, job_id: str, k: int, owner: str | None) -> tuple[Path, list[str]] | None:
+        """Directory and file names of design ``k``'s figures, rendered on first request from
+        its stored analyze item (re-simulated once, then served from disk)."""
+        if self.store.get_job(job_id, owner) is None:
+            return None
+        found = self.store.done_item(job_id, k, "analyze")
+        if found is None:
+            raise JobRefused(404, f"design {k} of job {job_id!r} has no finished 'analyze' "
+                                  "result; figures come from the analyze task")
+        key, design = found
+        directory = self.plots_root / key
+        with _RENDER_LOCK:
+            if not (directory / _MANIFEST).exists():
+                directory.parent.mkdir(parents=True, exist_ok=True)
+                render_plots(design, directory)
+        files: list[str] = json.loads((directory / _MANIFEST).read_text())
+        return directory, files
+
+    def plot_file(self, job_id: str, k: int, name: str, owner: str | None) -> Path | None:
+        found = self.plots(job_id, k, owner)
+        if found is None:
+            return None
+        directory, files = found
+        if f"{name}.png" not in files:
+            available = ", ".join(f.removesuffix(".png") for f in files)
+            raise JobRefused(404, f"no figure {name!r} for design {k}; available: {available}")
+        return directory / f"{name}.png"
 
     def readiness(self) -> dict[str, Any]:
         """Store answering a write transaction, runner alive, executor accepting work."""

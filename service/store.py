@@ -261,6 +261,17 @@ class JobStore:
         return ResultRow(k=r["k"], task=r["task"], status=r["status"], error=r["error"],
                          result=json.loads(r["result"]) if r["result"] is not None else None)
 
+    def done_item(self, job_id: str, k: int, task: str) -> tuple[str, str] | None:
+        """(content key, canonical design) of a finished item, or None when not done."""
+        with self._lock:
+            row = self._db.execute(
+                "SELECT items.key, designs.content FROM items JOIN designs"
+                " ON designs.job_id = items.job_id AND designs.k = items.k"
+                " WHERE items.job_id = ? AND items.k = ? AND items.task = ? AND items.status = ?",
+                (job_id, k, task, DONE),
+            ).fetchone()
+        return (row["key"], row["content"]) if row else None
+
     def pending_count(self) -> int:
         """Items waiting or running over all jobs (the queue depth)."""
         with self._lock:

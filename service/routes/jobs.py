@@ -3,9 +3,17 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi.responses import FileResponse
 
 from service.jobs import JobService
-from service.schemas.jobs import JobPage, JobRequest, JobStatus, JobSummary
+from service.schemas.jobs import (
+    JobPage,
+    JobPlots,
+    JobRequest,
+    JobStatus,
+    JobSummary,
+    PlotLink,
+)
 
 router = APIRouter(prefix="/v1", tags=["jobs"])
 
@@ -63,3 +71,24 @@ def cancel_job(job_id: str, request: Request) -> JobSummary:
     if summary is None:
         raise _not_found(job_id)
     return summary
+
+
+@router.get("/jobs/{job_id}/results/{k}/plots", response_model=JobPlots)
+def list_plots(job_id: str, k: int, request: Request) -> JobPlots:
+    """The figures of design ``k`` (needs the analyze task); rendered on first request."""
+    found = jobs(request).plots(job_id, k, principal(request))
+    if found is None:
+        raise _not_found(job_id)
+    base = f"/v1/jobs/{job_id}/results/{k}/plots"
+    names = [f.removesuffix(".png") for f in found[1]]
+    return JobPlots(design=k, plots=[PlotLink(name=n, url=f"{base}/{n}.png") for n in names])
+
+
+@router.get("/jobs/{job_id}/results/{k}/plots/{name}.png", response_class=FileResponse,
+            responses={200: {"content": {"image/png": {}}, "description": "the figure"}})
+def get_plot(job_id: str, k: int, name: str, request: Request) -> FileResponse:
+    """One figure of design ``k`` as PNG (the paper's figures from its analyze result)."""
+    path = jobs(request).plot_file(job_id, k, name, principal(request))
+    if path is None:
+        raise _not_found(job_id)
+    return FileResponse(path, media_type="image/png")

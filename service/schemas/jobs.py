@@ -72,3 +72,13 @@ class JobPage(BaseModel):
     limit: int
     offset: int
     next_offset: int | None = Field(None, description="offset of the next page, if any")
+
+
+class PlotLink(BaseModel):
+    name: str = Field(description="figure name (the file name without .png)")
+    url: str
+
+
+class JobPlots(BaseModel):
+    design: int
+    plots: list[PlotLink]

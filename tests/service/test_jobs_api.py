@@ -236,3 +236,27 @@ def test_200_concurrent_submissions_all_complete(tmp_path: Path,
         finals = [wait_job(client, job_id, timeout=120) for job_id in ids]
     assert all(f["status"] == "succeeded" for f in finals)
     assert all(f["progress"] == {"done": 1, "total": 1} for f in finals)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(240)
+def test_analyze_items_serve_their_figures(client: TestClient,
+                                           paper_document: dict[str, Any]) -> None:
+    short = {**paper_document, "simulation": {"t_sim": 5.0, "dt": 0.01}}
+    job_id = _submit(client, [short], tasks=["spectrum", "analyze"])
+    done = _wait(client, job_id, timeout=180)
+    assert [(r["task"], r["status"]) for r in done["results"]] == [("spectrum", "done"),
+                                                                   ("analyze", "done")]
+    listing = client.get(f"/v1/jobs/{job_id}/results/0/plots")
+    assert listing.status_code == 200
+    plots = listing.json()["plots"]
+    names = [p["name"] for p in plots]
+    assert "fig02_05_spectrum" in names and len(names) == 7
+    figure = client.get(plots[0]["url"])
+    assert figure.status_code == 200 and figure.headers["content-type"] == "image/png"
+    assert figure.content.startswith(b"\x89PNG")
+    missing = client.get(f"/v1/jobs/{job_id}/results/0/plots/nope.png")
+    assert missing.status_code == 404 and "available: fig02_05_spectrum" in missing.json()["detail"]
+    no_analyze = client.get(f"/v1/jobs/{job_id}/results/1/plots")
+    assert no_analyze.status_code == 404 and "no finished 'analyze'" in no_analyze.json()["detail"]
+    assert client.get("/v1/jobs/nope/results/0/plots/x.png").status_code == 404
