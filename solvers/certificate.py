@@ -72,7 +72,7 @@ class Certificate:
     alpha_upper: float
     circular: float
     axis: float | None  # 3-D only
-    lower: float  # largest gamma the LMI found infeasible (or the given lower bound)
+    lower: float  # largest gamma Clarabel found the LMI infeasible at (or the given lower bound)
     lyapunov: NDArray[np.complex128]
     status: SolverStatus
     solves: int
@@ -254,7 +254,7 @@ def certified_bound(
                 best, status = whole, st
                 found = Multiplier(np.array(lmi.q.value), np.array(lmi.d.value),
                                    np.array(lmi.g.value), gamma, eps)
-        if t <= 0.0:
+        if t <= 0.0 and gamma < hi:  # a solver's "infeasible" never overrides a certificate
             lo = max(lo, gamma)
         gamma = 2.0 * gamma + scale if math.isinf(hi) else (lo + hi) / 2.0
     if found is None:

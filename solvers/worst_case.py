@@ -8,9 +8,11 @@ For each critical mode k and each direction (max / min) we solve the eigenpair N
 with ``M(theta_f + dtheta) = diag(cos dtheta) M0 + diag(sin dtheta) N0`` the n x n complex block of
 A on ``C^n (x) r`` (see :mod:`analysis.sensitivity`): the same eigenvalues as the dn x dn real A,
 so the NLP is 3n + 2 real unknowns in 2-D and 3-D alike. The normalisation ``u_k^H v = 1`` (u_k the
-nominal eigenvector) follows the mode by continuation. Starts: the box vertex the first-order
-sensitivities point to, then seeded random points. Every candidate is polished: clipped to the box
-and re-evaluated with numpy on the full A, which is the number reported.
+nominal eigenvector) follows the mode by continuation. The NLP depends on n only (the design
+enters as parameters), so it is built once per n and reused. Starts: the box vertex the
+first-order sensitivities point to, then seeded random points. Every candidate is polished
+(clipped to the box, near-bound coordinates tried on the bound) and ranked by numpy eigenvalues
+of the n x n block; the winner is re-evaluated with numpy on the full A, the number reported.
 """
 
 from __future__ import annotations

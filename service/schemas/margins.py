@@ -38,7 +38,8 @@ class CertifiedOut(BaseModel):
     gap: float | None = Field(description="alpha_upper / alpha (null when alpha = 0)")
     circular: float = Field(description="bound on the C^n (x) r part (common Lyapunov matrix)")
     axis: float | None = Field(description="bound on the axis part -min g_i (3-D only)")
-    lmi_lower: float = Field(description="largest gamma the LMI was found infeasible for")
+    lmi_lower: float = Field(description="largest gamma Clarabel reported the LMI infeasible at "
+                                         "(a solver claim, not certified): the bisection's floor")
     status: str = Field(description="Clarabel status of the SDP behind the bound (the bound "
                                     "itself is re-verified in numpy)")
     solves: int = Field(description="SDPs solved in the bisection on gamma")
