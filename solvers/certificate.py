@@ -163,7 +163,7 @@ def certified_gamma(
     y = q @ lft.channels.conj().T + 1j * np.diag(g)
     s = x + (y / d) @ y.conj().T
     try:
-        chol_inv = np.linalg.inv(np.linalg.cholesky(q))  # Q = C C^H, P = Q^{-1} = C^{-H} C^{-1}
+        chol_inv = np.linalg.inv(np.linalg.cholesky(q)).astype(np.complex128)  # Q = C C^H
     except np.linalg.LinAlgError:
         return math.inf, math.inf
     shifted = gamma + _largest_generalized(s, chol_inv) / 2.0
