@@ -24,7 +24,7 @@ from analysis.errors import InvalidDesign
 from analysis.pattern import Pair
 from analysis.sensitivity import sensitivities
 from solvers.certificate import Certificate, certified_bound, recertified_bound
-from solvers.worst_case import worst_case
+from solvers.worst_case import DEFAULT_STARTS, worst_case
 
 REL_TOL = 1e-3  # relative accuracy of the attained margin
 GUARANTEED_REL_TOL = 1e-3  # cheap: numpy re-checks of two certificates
@@ -95,11 +95,18 @@ def margin(
     slope = float(np.abs(sensitivities(lap, pair, axis, dimension).rate).sum(axis=0).max())
     guess = limit / slope if slope > 0 else MAX_BOUND
 
-    def attained(eps: float) -> float:
-        wc = worst_case(lap, pair, axis, dimension, np.full(n, eps))
+    def attained(eps: float, starts: int = 0) -> float:
+        wc = worst_case(lap, pair, axis, dimension, np.full(n, eps), starts=starts)
         return max(wc.alpha, wc.beta)
 
+    # The search uses the sensitivity-vertex start only; the answer is re-checked with the
+    # random multi-starts too, and searched again with them if they find a worse rate.
     bound, calls = _largest(attained, limit, guess, REL_TOL, BRACKET_STEP)
+    calls += 1
+    if attained(bound, DEFAULT_STARTS) > limit:
+        bound, more = _largest(lambda eps: attained(eps, DEFAULT_STARTS), limit, bound,
+                               REL_TOL, BRACKET_STEP)
+        calls += more
     certified, sdps = None, 0
     if guaranteed and bound > 0:
         certified, sdps = _guaranteed(lap, pair, axis, dimension, bound, limit)
@@ -115,7 +122,8 @@ def _guaranteed(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64],
     n = lap.shape[0]
     best, centre, sdps = 0.0, attained, 0
     for _ in range(2):
-        alpha = worst_case(lap, pair, axis, dimension, np.full(n, centre)).alpha
+        # alpha only seeds the bisection's floor: the vertex start is enough
+        alpha = worst_case(lap, pair, axis, dimension, np.full(n, centre), starts=0).alpha
         cert = certified_bound(lap, pair, dimension, np.full(n, centre), lower=alpha)
         sdps += 1
 
