@@ -19,7 +19,7 @@ from __future__ import annotations
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from analysis.errors import GtpError, InvalidDesign
@@ -76,16 +76,16 @@ class DesignReport:
 @dataclass(frozen=True)
 class CheckRun:
     reports: tuple[DesignReport, ...]
-    counts: dict[str, int] = field(init=False)
 
-    def __post_init__(self) -> None:
+    @property
+    def counts(self) -> dict[str, int]:
         checks = [c for r in self.reports for c in r.checks]
-        object.__setattr__(self, "counts", {
+        return {
             "designs": len(self.reports),
             "checks": len(checks),
             "failed": sum(not c.passed for c in checks),
             "errors": sum(r.error is not None for r in self.reports),
-        })
+        }
 
     @property
     def passed(self) -> bool:
