@@ -44,7 +44,7 @@ from analysis.simulation import (
 )
 from solvers.status import SolverStatus
 
-MAX_FOLD = 2000  # steps per fold call: building a fold costs superlinearly in its length
+MAX_FOLD = 500  # steps per fold call: building a fold costs superlinearly beyond ~500
 COMPILE_WORK = 1.5e9  # instructions x steps above which compiling (~5 s) pays off in "auto"
 # gcc time grows faster than the code: n = 100 (4.5e5 instructions) takes minutes and runs only
 # ~1.5x faster than the virtual machine, so "auto" compiles small problems only.
@@ -156,7 +156,7 @@ def _step(shape: Shape) -> tuple[ca.Function, int]:
     full_new = ca.vertcat(x_new, x[lay.ode_size:])
     maxima = [ca.fmax(x[sl], position_errors(full_new, lay, system, ca))
               for system, sl in lay.max_error.items()]
-    acc = ca.vertcat(x_new, *maxima, pvec)
+    acc = ca.cse(ca.vertcat(x_new, *maxima, pvec))  # shared sin/cos across RK4 stages
     fn = ca.Function("rk4_step", [ca.vertcat(x, pvec), t0, h, d_pc, win], [acc])
     return fn, int(pvec.numel())
 
@@ -166,7 +166,10 @@ def _cache_dir() -> Path:
     return Path(base) / "gtp" / "casadi"
 
 
-def _library_path(fn: ca.Function) -> tuple[Path, str]:
+@lru_cache(maxsize=16)
+def _library_path(shape: Shape) -> tuple[Path, str]:
+    """Where the compiled step of ``shape`` lives (keyed by its generated code) and that code."""
+    fn = _step(shape)[0]
     gen = ca.CodeGenerator(f"{fn.name()}.c")
     gen.add(fn)
     code: str = gen.dump()
@@ -197,7 +200,7 @@ def _kernel(shape: Shape, compiled: bool) -> ca.Function:
     fn = _step(shape)[0]
     if not compiled:
         return fn
-    path, code = _library_path(fn)
+    path, code = _library_path(shape)
     if path.exists() or _build_library(path, code):
         return ca.external(fn.name(), str(path))
     return fn
@@ -207,7 +210,7 @@ def _use_compiled(shape: Shape, steps: int, mode: CompileMode) -> bool:
     if mode != "auto":
         return mode == "always"
     fn = _step(shape)[0]
-    if _library_path(fn)[0].exists():
+    if _library_path(shape)[0].exists():
         return True
     worth = fn.n_instructions() * steps >= COMPILE_WORK
     return worth and fn.n_instructions() <= COMPILE_MAX_INSTRUCTIONS
