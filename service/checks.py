@@ -183,6 +183,9 @@ def _keep_name(controller: str) -> str:
 
 def _kept(name: str, metrics: dict[str, Any], band: list[float], required_text: str,
           context: str) -> Check:
+    if metrics.get("applicable") is False:  # e.g. MRAC with a non-Hurwitz reference model
+        return Check(_keep_name(name), False, None, band,
+                     f"nothing (not applicable: {metrics.get('reason')})", required_text, context)
     ratios = [float(r) for r in metrics["mode_amplitude_ratio"]]
     shown = f"mode amplitude ratios r_a = {ratios[0]:.4g}, r_b = {ratios[1]:.4g}"
     return Check(_keep_name(name), bool(metrics["kept"]), ratios, band, shown, required_text,

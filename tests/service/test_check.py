@@ -209,3 +209,12 @@ def test_ci_examples_run_gtp_check_on_the_examples(name: str) -> None:
     if name == "gitlab-ci.yml":
         assert doc[".gtp-check"]["artifacts"]["reports"]["junit"] == "gtp-report.xml"
         assert doc[".gtp-check"]["artifacts"]["when"] == "always"
+
+
+def test_controller_not_applicable_fails_with_the_reason() -> None:
+    from service.checks import _kept
+
+    check = _kept("mrac", {"applicable": False, "reason": "A_ref_2 is not Hurwitz"},
+                  [1 / 1.1, 1.1], "within band", "t_sim = 100 s")
+    assert not check.passed and check.measured is None
+    assert "not applicable: A_ref_2 is not Hurwitz" in check.detail
