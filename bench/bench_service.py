@@ -80,11 +80,12 @@ def _wrk(url: str, method: str, body: Path | None, connections: int, duration: f
                 if body else "")
         script.write(WRK_SCRIPT.format(method=method, body=read))
     out = subprocess.run(
-        ["wrk", "-t2", f"-c{connections}", f"-d{duration:g}s", "--latency", "-s", script.name, url],
+        ["wrk", "-t2", f"-c{connections}", f"-d{duration:g}s", "--timeout", "30s", "--latency",
+         "-s", script.name, url],
         capture_output=True, text=True, check=True,
     ).stdout
     os.unlink(script.name)
-    latency = dict(re.findall(r"^\s+(50|99)%\s+(\S+)$", out, re.M))
+    latency = dict(re.findall(r"^\s*(50|99)(?:\.0+)?%\s+(\S+)\s*$", out, re.M))
     errors = sum(int(n) for n in re.findall(r"(?:connect|read|write|timeout) (\d+)", out))
     non2xx = re.search(r"Non-2xx or 3xx responses: (\d+)", out)
     return Load(
@@ -134,7 +135,7 @@ def _load(url: str, method: str, body: Path | None, connections: int, duration: 
 # --- the server -----------------------------------------------------------------------------
 
 class Server:
-    def __init__(self, http_workers: int, db: Path) -> None:
+    def __init__(self, http_workers: int, db: Path, cache: int) -> None:
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
         cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
@@ -142,9 +143,10 @@ class Server:
         # Access logs go to a file: a pipe nobody reads would fill and stall the server.
         self._time = db.with_suffix(".time")
         self._log = (db.with_suffix(".log")).open("wb")
+        env = {**os.environ, "GTP_SYNC_CACHE": str(cache)}
         self.proc = subprocess.Popen([TIME_BIN, "-o", str(self._time), "-v", *cmd], cwd=ROOT,
                                      stdout=self._log, stderr=subprocess.STDOUT,
-                                     start_new_session=True)
+                                     start_new_session=True, env=env)
         self._wait_ready()
 
     def _wait_ready(self) -> None:
@@ -169,11 +171,15 @@ class Server:
         return _peak_rss_mib(self._time.read_text())
 
 
+# (uvicorn processes, sync result cache entries): the cache answers the repeated design from memory.
+CONFIGS = ((1, 0), (2, 0), (2, 256))
+
+
 def bench_load(repeats: int, duration: float) -> list[dict[str, Any]]:
     rows = []
-    for http_workers in (1, 2):
+    for http_workers, cache in CONFIGS:
         with tempfile.TemporaryDirectory() as tmp:
-            server = Server(http_workers, Path(tmp) / "bench.sqlite3")
+            server = Server(http_workers, Path(tmp) / "bench.sqlite3", cache)
             try:
                 _load(server.url + "/v1/spectrum", "POST", PAPER, 16, 2)  # warm-up
                 for path, method, body in (("/healthz", "GET", None),
@@ -182,7 +188,8 @@ def bench_load(repeats: int, duration: float) -> list[dict[str, Any]]:
                         runs = [_load(server.url + path, method, body, connections, duration)
                                 for _ in range(repeats)]
                         rows.append({
-                            "processes": http_workers, "route": f"{method} {path}",
+                            "processes": http_workers, "cache": cache,
+                            "route": f"{method} {path}",
                             "connections": connections,
                             "rps": statistics.median(r.rps for r in runs),
                             "p50": statistics.median(r.p50_ms for r in runs),
@@ -193,7 +200,7 @@ def bench_load(repeats: int, duration: float) -> list[dict[str, Any]]:
             finally:
                 rss = server.stop()
             for row in rows:
-                if row["processes"] == http_workers:
+                if (row["processes"], row["cache"]) == (http_workers, cache):
                     row["rss"] = rss
     return rows
 
@@ -221,14 +228,15 @@ def run_batch(workers: int, designs: int) -> dict[str, Any]:
             # Warm-up: every worker imports the task code once before the clock starts.
             _finish(service, batch_designs(8 * workers, offset=10 * designs), tasks)
             started = time.perf_counter()
-            _finish(service, batch_designs(designs), tasks)
+            errors = _finish(service, batch_designs(designs), tasks)
             seconds = time.perf_counter() - started
         finally:
             service.stop()
-    return {"seconds": seconds, "tasks": tasks, "items": designs * len(tasks)}
+    return {"seconds": seconds, "tasks": tasks, "items": designs * len(tasks),
+            "failed": len(errors), "first_error": errors[0] if errors else None}
 
 
-def _finish(service: Any, designs: list[dict[str, Any]], tasks: list[str]) -> None:
+def _finish(service: Any, designs: list[dict[str, Any]], tasks: list[str]) -> list[str]:
     from service.schemas.jobs import JobRequest
 
     job = service.submit(JobRequest(designs=designs, tasks=tasks), owner=None)
@@ -239,9 +247,8 @@ def _finish(service: Any, designs: list[dict[str, Any]], tasks: list[str]) -> No
         time.sleep(0.02)
     if status.status != "succeeded" or status.progress.done != status.progress.total:
         raise RuntimeError(f"batch job ended {status.status}")
-    errors = [r for r in service.status(job.id, None).results if r.error]
-    if errors:
-        raise RuntimeError(f"{len(errors)} item(s) failed, e.g. {errors[0].error}")
+    # Failed items still count as work done (they ran); the report states how many failed.
+    return [r.error for r in service.status(job.id, None).results if r.error]
 
 
 def bench_scaling(repeats: int, designs: int) -> list[dict[str, Any]]:
@@ -260,6 +267,7 @@ def bench_scaling(repeats: int, designs: int) -> list[dict[str, Any]]:
             runs.append(doc)
             print({"workers": workers, **doc}, flush=True)
         rows.append({"workers": workers, "seconds": statistics.median(r["seconds"] for r in runs),
+                     "failed": runs[0]["failed"], "first_error": runs[0]["first_error"],
                      "all": [round(r["seconds"], 2) for r in runs],
                      "items": runs[0]["items"], "tasks": runs[0]["tasks"],
                      "rss": max(r["rss"] for r in runs)})
@@ -281,33 +289,38 @@ def report(load: list[dict[str, Any]], scaling: list[dict[str, Any]], args: Any)
         "",
         "## HTTP load (paper design, POST /v1/spectrum; baseline GET /healthz)",
         "",
-        "| uvicorn processes | route | connections | req/s | p50 ms | p99 ms | errors | "
-        "server peak RSS MiB |",
-        "|---|---|---|---|---|---|---|---|",
+        "| uvicorn processes | GTP_SYNC_CACHE | route | connections | req/s | p50 ms | p99 ms | "
+        "errors | server peak RSS MiB |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in load:
-        lines.append(f"| {r['processes']} | {r['route']} | {r['connections']} | {r['rps']:.0f} | "
-                     f"{r['p50']:.1f} | {r['p99']:.1f} | {r['errors']} | {r['rss']:.0f} |")
+        lines.append(f"| {r['processes']} | {r['cache']} | {r['route']} | {r['connections']} | "
+                     f"{r['rps']:.0f} | {r['p50']:.1f} | {r['p99']:.1f} | {r['errors']} | "
+                     f"{r['rss']:.0f} |")
     lines += ["", "Ratio spectrum / healthz throughput (same server, same connections):", ""]
     for r in load:
         if r["route"].startswith("POST"):
-            base = next(b for b in load if b["processes"] == r["processes"]
-                        and b["connections"] == r["connections"] and b["route"].startswith("GET"))
-            lines.append(f"- {r['processes']} process(es), {r['connections']} connections: "
-                         f"{r['rps'] / base['rps']:.2f}")
+            base = next(b for b in load if (b["processes"], b["cache"]) == (r["processes"],
+                        r["cache"]) and b["connections"] == r["connections"]
+                        and b["route"].startswith("GET"))
+            lines.append(f"- {r['processes']} process(es), cache {r['cache']}, "
+                         f"{r['connections']} connections: {r['rps'] / base['rps']:.2f}")
     one, two = scaling
     efficiency = one["seconds"] / (2 * two["seconds"])
     lines += [
         "",
         f"## Batch scaling ({args.designs} designs x {', '.join(one['tasks'])} = "
-        f"{one['items']} items)",
+        f"{one['items']} items, {args.scaling_repeats} run(s) each)",
         "",
-        "| workers | median s | runs s | items/s | peak RSS MiB (largest process) |",
-        "|---|---|---|---|---|",
+        "| workers | median s | runs s | items/s | failed items | peak RSS MiB (largest process) |",
+        "|---|---|---|---|---|---|",
     ]
     for r in scaling:
         lines.append(f"| {r['workers']} | {r['seconds']:.2f} | {r['all']} | "
-                     f"{r['items'] / r['seconds']:.0f} | {r['rss']:.0f} |")
+                     f"{r['items'] / r['seconds']:.1f} | {r['failed']} | {r['rss']:.0f} |")
+    failures = [r["first_error"] for r in scaling if r["first_error"]]
+    if failures:
+        lines += ["", f"First failed item: `{failures[0][:300]}`"]
     lines += ["", f"Speed-up {one['seconds'] / two['seconds']:.2f}x, scaling efficiency "
                   f"T1 / (2 T2) = {100 * efficiency:.0f} % (target >= 90 %).", ""]
     return "\n".join(lines)
@@ -318,6 +331,8 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--duration", type=float, default=8.0)
     parser.add_argument("--designs", type=int, default=1000)
+    parser.add_argument("--scaling-repeats", type=int, default=1,
+                        help="repeats of each batch run (1000 designs x margins take minutes)")
     parser.add_argument("--no-write", action="store_true")
     parser.add_argument("--skip-load", action="store_true")
     parser.add_argument("--batch", type=int, help=argparse.SUPPRESS)
@@ -333,7 +348,7 @@ def main() -> None:
                                                  float(duration)))))
         return
     load = [] if args.skip_load else bench_load(args.repeats, args.duration)
-    scaling = bench_scaling(args.repeats, args.designs)
+    scaling = bench_scaling(args.scaling_repeats, args.designs)
     text = report(load, scaling, args)
     print(text)
     if not args.no_write:

@@ -17,6 +17,7 @@ from service.errors import describe_errors
 from service.jobs import JobRefused, JobService
 from service.limits import install_limits
 from service.observability import install_observability
+from service.results_cache import SYNC_RESULTS
 from service.routes import analysis as analysis_routes
 from service.routes import health as health_routes
 from service.routes import jobs as jobs_routes
@@ -78,6 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings or Settings()
     app.state.jobs = JobService(app.state.settings)
+    SYNC_RESULTS.resize(app.state.settings.sync_cache)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)
     app.add_exception_handler(GtpError, _on_domain)

@@ -65,7 +65,9 @@ def run_item(task: str, design: str, timeout: float | None = None) -> dict[str, 
         return {"error": f"task {task!r} timed out after {timeout:g} s"}
     except GtpError as err:
         return {"error": str(err)}
-    except Exception as err:  # a bug in one item must not take the job down
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as err:  # a bug (or a Rust solver's panic) fails this item only
         return {"error": f"internal error ({err.__class__.__name__}: {err})"}
 
 
@@ -94,6 +96,9 @@ class TaskExecutor(ABC):
         """Stop now: queued work is dropped, running work abandoned (the store re-queues it)."""
 
 
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _ignore_interrupts() -> None:
     # Ctrl+C reaches the whole process group; the server drains and stops workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -105,6 +110,11 @@ class LocalPool(TaskExecutor):
     name = "local"
 
     def __init__(self, workers: int) -> None:
+        # One single-threaded process per core: a multithreaded BLAS in every worker would
+        # oversubscribe the cores (measured: 2 threads buy ~8 % on one item, and cost the
+        # second worker its core). Child processes inherit this; explicit user settings win.
+        for var in _THREAD_VARS:
+            os.environ.setdefault(var, "1")
         # forkserver: the server process has threads, so plain fork would copy held locks.
         context = multiprocessing.get_context("forkserver")
         # Its default preload is __main__, which re-runs an unguarded calling script.

@@ -30,6 +30,7 @@ from typing import Any, cast
 from analysis.errors import GtpError
 from service.executors import TaskExecutor, make_executor, run_item
 from service.loading import validate_design
+from service.schemas.design import DesignDocument
 from service.schemas.jobs import (
     ItemState,
     JobPage,
@@ -104,11 +105,15 @@ def code_version() -> str:
     return f"{package}+{digest.hexdigest()[:16]}"
 
 
-def canonical_design(content: Any, source: str) -> str:
-    """The validated design as sorted, compact JSON (defaults filled in): the cache identity."""
-    doc = validate_design(content, source)
+def canonical_json(doc: DesignDocument) -> str:
+    """A validated design as sorted, compact JSON (defaults filled in): the cache identity."""
     data = doc.model_dump(mode="json", by_alias=True, exclude_none=True)
     return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def canonical_design(content: Any, source: str) -> str:
+    """Validate raw content and return its :func:`canonical_json`."""
+    return canonical_json(validate_design(content, source))
 
 
 def content_key(design: str, task: str) -> str:

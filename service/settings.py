@@ -24,6 +24,7 @@ class Settings(BaseSettings):
     max_queued: int = Field(200_000, ge=1, description="pending items over all jobs (more -> 503)")
     drain_grace: float = Field(2.0, ge=0, description="on SIGTERM, wait this long for tasks")
     plots_dir: str | None = Field(None, description="job figures cache (default: <db>.plots)")
+    sync_cache: int = Field(0, ge=0, description="sync results kept in memory (0: off)")
     # Auth, request limits and logging (service/security.py, limits.py, observability.py).
     api_tokens: SecretStr | None = Field(
         None, description="comma-separated bearer tokens; when set every /v1 route needs one"

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query
 
+from service.results_cache import SYNC_RESULTS
 from service.schemas.design import DesignDocument
 from service.schemas.margins import MarginsResponse
 from service.schemas.simulation import AnalyzeResponse, SimulateResponse
@@ -19,7 +20,7 @@ router = APIRouter(prefix="/v1", tags=["analysis"])
 @router.post("/spectrum", response_model=SpectrumResponse)
 def post_spectrum(design: DesignDocument) -> SpectrumResponse:
     """Eigenvalues of -L, feasible (mu_a, mu_b) pairs with theta_f, g_f, omegas, rejected edges."""
-    result = run_task("spectrum", design)
+    result = SYNC_RESULTS.run(run_task, "spectrum", design)
     assert isinstance(result, SpectrumResponse)
     return result
 
@@ -28,7 +29,7 @@ def post_spectrum(design: DesignDocument) -> SpectrumResponse:
 def post_margins(design: DesignDocument) -> MarginsResponse:
     """Worst case alpha/beta with witness, certified alpha_upper and gap, margin eps* and the
     per-agent sensitivities, for ``uncertainty.bound`` and ``pair`` of the document."""
-    result = run_task("margins", design)
+    result = SYNC_RESULTS.run(run_task, "margins", design)
     assert isinstance(result, MarginsResponse)
     return result
 
@@ -40,7 +41,7 @@ def post_simulate(
                                description="also return positions at K+1 equally spaced times"),
 ) -> SimulateResponse:
     """DOB, ISC, MRAC and fixed gains against the reference trajectory: per-controller metrics."""
-    result = run_task("simulate", design, series=series)
+    result = SYNC_RESULTS.run(run_task, "simulate", design, series=series)
     assert isinstance(result, SimulateResponse)
     return result
 
@@ -48,6 +49,6 @@ def post_simulate(
 @router.post("/analyze", response_model=AnalyzeResponse, response_model_exclude_none=True)
 def post_analyze(design: DesignDocument) -> AnalyzeResponse:
     """Spectrum, margins (when available) and the simulated comparison in one document."""
-    result = run_task("analyze", design)
+    result = SYNC_RESULTS.run(run_task, "analyze", design)
     assert isinstance(result, AnalyzeResponse)
     return result

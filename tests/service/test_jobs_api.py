@@ -260,3 +260,31 @@ def test_analyze_items_serve_their_figures(client: TestClient,
     no_analyze = client.get(f"/v1/jobs/{job_id}/results/1/plots")
     assert no_analyze.status_code == 404 and "no finished 'analyze'" in no_analyze.json()["detail"]
     assert client.get("/v1/jobs/nope/results/0/plots/x.png").status_code == 404
+
+
+def test_sync_cache_answers_repeated_designs_from_memory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, paper_document: dict[str, Any]
+) -> None:
+    import service.routes.analysis
+    from service.results_cache import SYNC_RESULTS
+
+    calls: list[str] = []
+
+    def counting(kind: str, design: Any, **options: Any) -> Any:
+        calls.append(kind)
+        return run_task(kind, design, **options)
+
+    monkeypatch.setattr(service.routes.analysis, "run_task", counting)
+    try:
+        client = TestClient(_app(tmp_path, sync_cache=4))
+        first = client.post("/v1/spectrum", json=paper_document).json()
+        # Same design with a default written out: same content hash, no second computation.
+        again = client.post("/v1/spectrum", json={**paper_document, "dimension": 3}).json()
+        assert first == again and calls == ["spectrum"]
+        other = {**paper_document, "axis": [1, 2, 4]}
+        assert client.post("/v1/spectrum", json=other).json() != first
+        assert calls == ["spectrum", "spectrum"]
+    finally:
+        SYNC_RESULTS.resize(0)
+    TestClient(_app(tmp_path, name="off.sqlite3")).post("/v1/spectrum", json=paper_document)
+    assert calls == ["spectrum"] * 3  # off by default: every request computes
