@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Query, Request, Response
+from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
 from fastapi.responses import FileResponse
 
 from service.jobs import JobService
@@ -16,6 +16,9 @@ from service.schemas.jobs import (
 )
 
 router = APIRouter(prefix="/v1", tags=["jobs"])
+# SQLite integers are 64-bit; bounding indices keeps absurd values a 422, not an overflow.
+_MAX_INDEX = 2**31
+DesignIndex = Path(ge=0, le=_MAX_INDEX, description="index of the design in the job (from 0)")
 
 
 def principal(request: Request) -> str | None:
@@ -74,7 +77,7 @@ def cancel_job(job_id: str, request: Request) -> JobSummary:
 
 
 @router.get("/jobs/{job_id}/results/{k}/plots", response_model=JobPlots)
-def list_plots(job_id: str, k: int, request: Request) -> JobPlots:
+def list_plots(job_id: str, request: Request, k: int = DesignIndex) -> JobPlots:
     """The figures of design ``k`` (needs the analyze task); rendered on first request."""
     found = jobs(request).plots(job_id, k, principal(request))
     if found is None:
@@ -86,7 +89,7 @@ def list_plots(job_id: str, k: int, request: Request) -> JobPlots:
 
 @router.get("/jobs/{job_id}/results/{k}/plots/{name}.png", response_class=FileResponse,
             responses={200: {"content": {"image/png": {}}, "description": "the figure"}})
-def get_plot(job_id: str, k: int, name: str, request: Request) -> FileResponse:
+def get_plot(job_id: str, name: str, request: Request, k: int = DesignIndex) -> FileResponse:
     """One figure of design ``k`` as PNG (the paper's figures from its analyze result)."""
     path = jobs(request).plot_file(job_id, k, name, principal(request))
     if path is None:
