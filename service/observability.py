@@ -243,7 +243,10 @@ class ObservabilityMiddleware:
         job_id = created or scope.get("path_params", {}).get("job_id")
         if job_id:
             fields["job_id"] = job_id
-        log.info("request", extra=fields)
+        if log.isEnabledFor(logging.INFO):
+            # Built directly: Logger.info would walk the stack for its caller on every request.
+            log.handle(log.makeRecord(log.name, logging.INFO, __file__, 0, "request", (), None,
+                                      extra=fields))
 
 
 def _created_job(headers: Iterable[tuple[bytes, bytes]]) -> str | None:
