@@ -151,7 +151,7 @@ def test_image_install_steps_in_fresh_venv(tmp_path: Path) -> None:
 
 def _serve_like_the_image(runtime: list[tuple[str, str]], bin_: Path, tmp_path: Path) -> None:
     """CMD with the image's environment (the /data volume mapped to a temp dir), then the
-    HEALTHCHECK command against it, and /v1 refusing a request without the token."""
+    HEALTHCHECK command against it; /v1 with and without the token, and open /metrics."""
     data = tmp_path / "data"
     data.mkdir()
     env = {**os.environ, "PATH": f"{bin_}{os.pathsep}{os.environ['PATH']}"}
@@ -171,9 +171,16 @@ def _serve_like_the_image(runtime: list[tuple[str, str]], bin_: Path, tmp_path: 
             time.sleep(0.5)
         import httpx
 
-        response = httpx.post(f"http://127.0.0.1:{port}/v1/spectrum",
-                              content=PAPER_JSON.read_bytes(), timeout=10)
-        assert response.status_code == 401
+        url = f"http://127.0.0.1:{port}"
+        body, json_type = PAPER_JSON.read_bytes(), {"content-type": "application/json"}
+        assert httpx.post(f"{url}/v1/spectrum", content=body, headers=json_type,
+                          timeout=10).status_code == 401
+        ok = httpx.post(f"{url}/v1/spectrum", content=body, timeout=30,
+                        headers={**json_type, "Authorization": "Bearer image-token"})
+        assert ok.status_code == 200 and len(ok.json()["pairs"]) == 2
+        metrics = httpx.get(f"{url}/metrics", timeout=10).text
+        assert 'gtp_http_requests_total{method="POST",route="/v1/spectrum",status="401"}' \
+            in metrics
         assert (data / "gtp.sqlite3").exists(), "the job store lives on the /data volume"
     finally:
         server.send_signal(signal.SIGTERM)
