@@ -115,6 +115,41 @@ def test_api_conforms_to_its_schema(fuzz_schema: Any) -> None:
     assert {"POST /v1/spectrum", "POST /v1/jobs", "GET /v1/jobs/{job_id}"} <= set(counts)
 
 
+@st.composite
+def _valid_design(draw: st.DrawFn) -> dict[str, Any]:
+    """The paper design with its numeric inputs drawn, within the fuzzed server's step cap."""
+    doc: dict[str, Any] = json.loads(PAPER_JSON.read_text())
+    doc["pair"] = draw(st.sampled_from([0, 1]))
+    doc["uncertainty"] = {"bound": draw(st.floats(1e-4, 0.05)),
+                          "horizon": draw(st.floats(1.0, 500.0)),
+                          "tolerance": draw(st.floats(0.01, 1.0))}
+    dt = draw(st.sampled_from([1e-3, 2e-3]))
+    doc["simulation"] = {"t_sim": dt * draw(st.integers(10, 400)), "dt": dt,
+                         "controllers": draw(st.lists(st.sampled_from(["dob", "isc", "fixed"]),
+                                                      min_size=1, max_size=3, unique=True))}
+    return doc
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("label", ["POST /v1/margins", "POST /v1/simulate", "POST /v1/analyze"])
+def test_successful_analyses_match_their_schema(label: str, fuzz_schema: Any) -> None:
+    """Generated designs are rarely valid; these are, so the 200 bodies of the expensive
+    operations are checked against the documented response schema too."""
+    method, path = label.split(" ", 1)
+    operation = fuzz_schema[path][method]
+
+    @settings(max_examples=3, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(doc=_valid_design())
+    def run(doc: dict[str, Any]) -> None:
+        case = operation.Case(body=doc, media_type="application/json")
+        response = case.call_and_validate(headers={"Authorization": f"Bearer {TOKEN}"},
+                                          checks=CHECKS)
+        assert response.status_code == 200, response.text
+
+    run()
+
+
 # --- invalid designs through the CLI -----------------------------------------------------------
 
 BASE: dict[str, Any] = json.loads(PAPER_JSON.read_text())
