@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import subprocess
+import sys
 from collections.abc import Iterator, MutableMapping
 from pathlib import Path
 from typing import Any
@@ -144,14 +146,13 @@ def test_internal_error_body_has_no_traceback(
     assert "Traceback" not in r.text and "secret" not in r.text
 
 
-def test_unwritable_database_is_a_clear_startup_error(tmp_path: Path,
-                                                      capsys: pytest.CaptureFixture[str]) -> None:
-    from service.cli import main
-
+def test_unwritable_database_is_a_clear_startup_error(tmp_path: Path) -> None:
     blocker = tmp_path / "not-a-directory"
     blocker.write_text("")
-    code = main(["serve", "--db", str(blocker / "gtp.sqlite3"), "--port", "0"])
-    err = capsys.readouterr().err
-    assert code == 2
-    assert err.startswith("error: db: cannot open the job store"), err
-    assert "Traceback" not in err
+    # A subprocess with a timeout: if the check ever regressed, a server would start and block.
+    done = subprocess.run([sys.executable, "-m", "service.cli", "serve", "--port", "0", "--db",
+                           str(blocker / "gtp.sqlite3")], capture_output=True, text=True,
+                          timeout=60, cwd=tmp_path)
+    assert done.returncode == 2
+    assert done.stderr.startswith("error: db: cannot open the job store"), done.stderr
+    assert "Traceback" not in done.stderr
