@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import re
 import sys
 import time
@@ -35,6 +36,7 @@ from prometheus_client import (
     generate_latest,
 )
 from prometheus_client.gc_collector import GCCollector
+from prometheus_client.multiprocess import MultiProcessCollector
 from prometheus_client.platform_collector import PlatformCollector
 from prometheus_client.process_collector import ProcessCollector
 from starlette.routing import BaseRoute, Match
@@ -75,6 +77,7 @@ SOLVER_FAILURES = Counter(
 )
 JOB_QUEUE_DEPTH = Gauge(
     "gtp_job_queue_depth", "Batch job items waiting or running", registry=REGISTRY,
+    multiprocess_mode="mostrecent",  # every HTTP process reads the same store
 )
 
 _request_id: ContextVar[str | None] = ContextVar("gtp_request_id", default=None)
@@ -110,10 +113,19 @@ def observe_task(kind: str, seconds: float, error: BaseException | None) -> None
 
 
 def render_metrics(queue_depth: Callable[[], int | None]) -> tuple[bytes, str]:
-    """The exposition text and its content type; the queue depth is read now."""
+    """The exposition text and its content type; the queue depth is read now.
+
+    With ``PROMETHEUS_MULTIPROC_DIR`` set (an empty directory, before the server starts), every
+    HTTP process writes its samples there and a scrape of any one of them sums them all: the
+    setup for ``gtp serve --http-workers N``.
+    """
     depth = queue_depth()
     if depth is not None:
         JOB_QUEUE_DEPTH.set(depth)
+    if os.environ.get("PROMETHEUS_MULTIPROC_DIR"):
+        registry = CollectorRegistry()
+        MultiProcessCollector(registry)
+        return generate_latest(registry), CONTENT_TYPE_LATEST
     return generate_latest(REGISTRY), CONTENT_TYPE_LATEST
 
 

@@ -158,3 +158,38 @@ def test_json_formatter_job_id_extras_and_exceptions() -> None:
         record = logging.LogRecord("gtp", logging.ERROR, __file__, 1, "oops", (), sys.exc_info())
     entry = json.loads(fmt.format(record))
     assert "job_id" not in entry and "ValueError: boom" in entry["exception"]
+
+
+_CHILD = """
+import sys
+from fastapi.testclient import TestClient
+from service.app import create_app
+from service.settings import Settings
+app = create_app(Settings(db=sys.argv[1], workers=1))
+client = TestClient(app)  # no lifespan: the job runner is not needed here
+for _ in range(int(sys.argv[2])):
+    assert client.post("/v1/spectrum", json=%r).status_code == 200
+print(client.get("/metrics").text)
+"""
+
+
+def test_metrics_sum_over_http_processes(tmp_path: Path) -> None:
+    """PROMETHEUS_MULTIPROC_DIR: what `gtp serve --http-workers N` needs; a scrape of any
+    process reports the requests of all of them."""
+    import os
+    import subprocess
+    import sys
+
+    shared = tmp_path / "prom"
+    shared.mkdir()
+    env = {**os.environ, "PROMETHEUS_MULTIPROC_DIR": str(shared)}
+    texts = [subprocess.run([sys.executable, "-c", _CHILD % CYCLE4, str(tmp_path / "j.db"),
+                             str(count)], env=env, capture_output=True, text=True, timeout=120,
+                            check=True).stdout for count in (2, 3)]
+    total = 0.0
+    for family in text_string_to_metric_families(texts[-1]):
+        for s in family.samples:
+            if s.name == "gtp_http_requests_total" and s.labels == {
+                    "method": "POST", "route": "/v1/spectrum", "status": "200"}:
+                total += s.value
+    assert total == 5
