@@ -149,6 +149,14 @@ _STANDARD = set(logging.makeLogRecord({}).__dict__) | {"message", "asctime", "ta
                                                         "color_message"}
 
 
+def _fields(record: logging.LogRecord) -> dict[str, Any]:
+    """request_id and job_id (when known) and whatever the call passed as ``extra=``."""
+    found = {k: v for k, v in (("request_id", _request_id.get()), ("job_id", _job_id.get()))
+             if v is not None}
+    found.update({k: v for k, v in record.__dict__.items() if k not in _STANDARD})
+    return found
+
+
 class JsonFormatter(logging.Formatter):
     """One JSON object per line: time, level, logger, message, request_id, job_id, extras."""
 
@@ -158,14 +166,23 @@ class JsonFormatter(logging.Formatter):
             "level": record.levelname,
             "logger": record.name,
             "message": record.getMessage(),
+            **_fields(record),
         }
-        for key, value in (("request_id", _request_id.get()), ("job_id", _job_id.get())):
-            if value is not None:
-                entry[key] = value
-        entry.update({k: v for k, v in record.__dict__.items() if k not in _STANDARD})
         if record.exc_info:
             entry["exception"] = self.formatException(record.exc_info)
         return json.dumps(entry, default=str)
+
+
+class TextFormatter(logging.Formatter):
+    """``time level logger: message key=value ...`` for people reading a terminal."""
+
+    def __init__(self) -> None:
+        super().__init__("%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+    def format(self, record: logging.LogRecord) -> str:
+        line = super().format(record)
+        extras = " ".join(f"{k}={v}" for k, v in _fields(record).items())
+        return f"{line} {extras}" if extras else line
 
 
 _HANDLER_MARK = "_gtp_handler"
@@ -179,10 +196,7 @@ def configure_logging(fmt: str, level: str) -> None:
     with its id, route and duration.
     """
     handler = logging.StreamHandler(sys.stderr)
-    formatter: logging.Formatter = (
-        JsonFormatter() if fmt == "json"
-        else logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s")
-    )
+    formatter = JsonFormatter() if fmt == "json" else TextFormatter()
     handler.setFormatter(formatter)
     setattr(handler, _HANDLER_MARK, True)
     root = logging.getLogger()

@@ -193,3 +193,13 @@ def test_metrics_sum_over_http_processes(tmp_path: Path) -> None:
                     "method": "POST", "route": "/v1/spectrum", "status": "200"}:
                 total += s.value
     assert total == 5
+
+
+def test_text_log_format_keeps_the_fields() -> None:
+    from service.observability import TextFormatter
+
+    record = logging.LogRecord("gtp.http", logging.INFO, __file__, 1, "request", (), None)
+    record.status = 200
+    with job_context("job-7"):
+        line = TextFormatter().format(record)
+    assert "INFO gtp.http: request" in line and line.endswith("job_id=job-7 status=200")
