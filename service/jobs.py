@@ -177,10 +177,6 @@ class JobRunner:
     def alive(self) -> bool:
         return self._thread.is_alive()
 
-    def in_flight(self) -> int:
-        with self._mu:
-            return len(self._flights)
-
     def _loop(self) -> None:
         while not self._stop.is_set():
             self._wake.clear()
