@@ -122,6 +122,7 @@ def one(n: int) -> dict[str, Any]:
                                   CERT_REPS[n])
         out.update(cert_cold_s=cold, cert_s=warm, alpha_upper=cert.alpha_upper,
                    gap=cert.alpha_upper / wc.alpha, sdp_solves=cert.solves,
+                   cert_status=cert.status.value,
                    lmi_lower_gap=cert.lower / wc.alpha)
         if n == 5:
             cold, warm, marg = _timed(lambda: margin(lap, pair, AXIS, 3, 100.0, 0.1), 3)
@@ -166,15 +167,17 @@ def report(rows: list[dict[str, Any]], process: dict[str, tuple[float, int]]) ->
         "(`/usr/bin/time -v`). 2 shared cores, other jobs running: numbers are noisy.",
         "",
         "| n | worst case (s) | cold (s) | alpha | baseline (s) | baseline value | "
-        "baseline / alpha | certificate (s) | cold (s) | alpha_upper | gap | peak RSS (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "baseline / alpha | certificate (s) | cold (s) | SDPs | alpha_upper | gap | "
+        "peak RSS (MB) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['n']} | {_f(r['wc_s'])} | {_f(r['wc_cold_s'])} | {r['alpha']:.7g} | "
             f"{_f(r['baseline_s'])} | {r['baseline_value']:.7g} | "
             f"{r['baseline_value'] / r['alpha']:.6f} | {_f(r.get('cert_s'))} | "
-            f"{_f(r.get('cert_cold_s'))} | {_f(r.get('alpha_upper'), '.5g')} | "
+            f"{_f(r.get('cert_cold_s'))} | {r.get('sdp_solves', '-')} | "
+            f"{_f(r.get('alpha_upper'), '.5g')} | "
             f"{_f(r.get('gap'), '.3f')} | {r['rss_kb'] / 1024:.0f} |")
     lines += [
         "",

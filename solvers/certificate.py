@@ -238,7 +238,7 @@ def certified_bound(
     lmi = _lmi(n)
     lmi.centre.value = lft.centre
     lmi.channels.value = lft.channels
-    lo = max(lower, 0.0)
+    lo = floor = max(lower, 0.0)
     scale = max(lo, float(np.abs(lft.channels).max()) * 1e-3, 1e-12)
     # hi: best q-channel bound (drives the bisection); best: best whole-box bound (reported).
     hi, best, status = math.inf, math.inf, SolverStatus.FAILED
@@ -254,8 +254,10 @@ def certified_bound(
                 best, status = whole, st
                 found = Multiplier(np.array(lmi.q.value), np.array(lmi.d.value),
                                    np.array(lmi.g.value), gamma, eps)
-        if t <= 0.0 and gamma < hi:  # a solver's "infeasible" never overrides a certificate
+        if t <= 0.0 and gamma < hi:
             lo = max(lo, gamma)
+        if hi < lo:  # a certificate beat an earlier "infeasible" claim: distrust the claims
+            lo = floor
         gamma = 2.0 * gamma + scale if math.isinf(hi) else (lo + hi) / 2.0
     if found is None:
         raise SolverFailure("uncertainty.bound",
