@@ -223,15 +223,15 @@ class CriticalModes:
 def _null_vector(
     matrix: NDArray[np.complex128], mu: complex, scale: float
 ) -> NDArray[np.complex128]:
-    """Eigenvector of ``matrix`` for the simple eigenvalue ``mu`` by shifted inverse iteration."""
-    from scipy.linalg import lu_factor, lu_solve  # deferred: scipy.linalg is slow to import
-
+    """Eigenvector of ``matrix`` for the simple eigenvalue ``mu`` by shifted inverse iteration
+    (one inverse serves all iterations; the start vector is generic so that it is not orthogonal
+    to the eigenvector even for circulant graphs)."""
     n = matrix.shape[0]
     shift = mu + 1e-10 * scale * (1 + 1j)
-    lu = lu_factor(matrix - shift * np.eye(n))
-    v = np.ones(n, dtype=np.complex128) / math.sqrt(n)
+    inverse = np.linalg.inv(matrix - shift * np.eye(n))
+    v = np.exp(1j * np.sqrt(2.0) * np.arange(n)) * (1.0 + np.arange(n) / n)
     for _ in range(3):
-        v = lu_solve(lu, v)
+        v = inverse @ v
         v /= np.linalg.norm(v)
     return v
 
@@ -248,8 +248,8 @@ def critical_modes(
         u = _null_vector(neg, mu, scale)
         y = _null_vector(neg.T, mu.conjugate(), scale)  # y^H (-L) = mu y^H
         y = y / np.vdot(y, u).conjugate()  # y^H u = 1 (and r^H r = 1)
-        rights.append(np.kron(u, r))
-        lefts.append(np.kron(y, r))
+        rights.append(np.outer(u, r).ravel())
+        lefts.append(np.outer(y, r).ravel())
         agents.append(u)
     rot = cmath.exp(1j * pair.theta_f)
     eig = np.array([mu * rot - pair.g_f for mu in (pair.mu_a, pair.mu_b)])

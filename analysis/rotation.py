@@ -54,8 +54,8 @@ def rotation_eigenvector(axis: NDArray[np.float64], dimension: int) -> NDArray[n
     so r is also its left eigenvector."""
     if dimension == 2:
         return np.array([1.0, -1.0j]) / np.sqrt(2.0)
-    helper = np.eye(3)[int(np.argmin(np.abs(axis)))]
-    e1 = np.cross(axis, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
+    k = cross_matrix(axis)  # k @ v = axis x v (np.cross is slow on 3-vectors)
+    e1 = k[:, int(np.argmin(np.abs(axis)))]  # axis x (the basis vector least aligned with it)
+    e1 = e1 / np.linalg.norm(e1)
+    e2 = k @ e1
     return (e1 - 1.0j * e2) / np.sqrt(2.0)
