@@ -12,78 +12,17 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
-from contextvars import ContextVar
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from analysis.errors import InvalidDesign
+from service.design_limits import DesignLimits, design_limits
 
-if TYPE_CHECKING:  # the design schema imports this module: keep the CLI's start-up light
+if TYPE_CHECKING:
     from fastapi import FastAPI
 
     from service.settings import Settings
-
-
-@dataclass(frozen=True)
-class DesignLimits:
-    max_agents: int | None = None
-    max_sim_steps: int | None = None
-
-
-_ACTIVE: ContextVar[DesignLimits | None] = ContextVar("gtp_design_limits", default=None)
-_UNLIMITED = DesignLimits()
-
-
-def active_limits() -> DesignLimits:
-    return _ACTIVE.get() or _UNLIMITED
-
-
-@contextmanager
-def design_limits(limits: DesignLimits) -> Iterator[None]:
-    """Apply ``limits`` to every design validated inside the block."""
-    token = _ACTIVE.set(limits)
-    try:
-        yield
-    finally:
-        _ACTIVE.reset(token)
-
-
-def declared_agents(graph: Any) -> int | None:
-    """Number of agents a raw ``graph`` mapping declares (rows or ``n``), without building it."""
-    if not isinstance(graph, Mapping):
-        return None
-    for key in ("laplacian", "adjacency"):
-        if isinstance(graph.get(key), list):
-            return len(graph[key])
-    n = graph.get("n")
-    return n if isinstance(n, int) and not isinstance(n, bool) else None
-
-
-def check_agents(graph: Any) -> None:
-    """InvalidDesign naming ``graph`` when it declares more agents than the server accepts."""
-    cap = active_limits().max_agents
-    n = declared_agents(graph)
-    if cap is not None and n is not None and n > cap:
-        raise InvalidDesign(
-            "graph", f"{n} agents exceed this server's limit of {cap} (GTP_MAX_AGENTS)"
-        )
-
-
-def check_steps(t_sim: float, dt: float) -> None:
-    """InvalidDesign naming ``simulation`` when t_sim/dt exceeds the server's step cap."""
-    cap = active_limits().max_sim_steps
-    steps = t_sim / dt
-    if cap is not None and steps > cap:
-        raise InvalidDesign(
-            "simulation",
-            f"t_sim/dt = {steps:.4g} steps exceed this server's limit of {cap} "
-            "(GTP_MAX_SIM_STEPS): shorten t_sim or enlarge dt",
-        )
 
 
 class BodyTooLarge(HTTPException):

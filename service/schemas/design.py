@@ -19,7 +19,7 @@ from analysis.graph import (
 )
 from analysis.network import Network
 from analysis.rotation import unit_axis
-from service.limits import check_agents, check_steps
+from service.design_limits import check_agents, check_steps
 from service.schemas.common import StrictModel
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]

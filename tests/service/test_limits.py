@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 import service.routes.analysis
 import service.schemas.design
 from service.app import create_app
-from service.limits import active_limits
+from service.design_limits import active_limits
 from service.loading import validate_design
 from service.settings import Settings
 from tests.conftest import PAPER_JSON
