@@ -214,6 +214,13 @@ def _solve(lmi: _Lmi, gamma: float) -> tuple[float, SolverStatus]:
             lmi.problem.solve(solver=cp.CLARABEL, warm_start=False, **CLARABEL_SETTINGS)
     except cp.SolverError:
         return -math.inf, SolverStatus.FAILED
+    except BaseException as err:
+        # Clarabel's Rust core reports internal faults as pyo3's PanicException, which derives
+        # from BaseException. A failed solve only loses one bisection step: every bound reported
+        # comes from multipliers re-checked in numpy.
+        if type(err).__name__ != "PanicException":
+            raise
+        return -math.inf, SolverStatus.FAILED
     status = _CLARABEL_STATUS.get(lmi.problem.status, SolverStatus.FAILED)
     value = lmi.t.value
     return (float(value) if value is not None else -math.inf), status

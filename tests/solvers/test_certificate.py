@@ -126,3 +126,29 @@ def test_per_agent_bounds() -> None:
     alpha = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, eps).alpha
     cert = certified_bound(PAPER_L, PAPER_PAIR, 3, eps, lower=alpha)
     assert alpha <= cert.alpha_upper <= 1.5 * alpha
+
+
+def test_a_solver_panic_is_a_failed_step_not_a_crash(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Clarabel's Rust core raises pyo3's PanicException (a BaseException) on internal faults;
+    the bisection treats it as one failed solve, and the bound still comes from solves that
+    were re-checked in numpy."""
+    import solvers.certificate as certificate
+
+    class PanicException(BaseException):  # same name and base as pyo3's
+        pass
+
+    lmi = certificate._lmi(5)
+    real_solve = lmi.problem.solve
+    calls = {"n": 0}
+
+    def flaky_solve(*args: object, **kwargs: object) -> object:
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise PanicException("Eigval error: Eigen(1)")
+        return real_solve(*args, **kwargs)
+
+    monkeypatch.setattr(lmi.problem, "solve", flaky_solve)
+    pair = feasible_pairs(spectrum(PAPER_L)).pairs[0]
+    alpha = worst_case(PAPER_L, pair, AXIS, 3, 0.01).alpha
+    cert = certified_bound(PAPER_L, pair, 3, 0.01, lower=alpha)
+    assert calls["n"] >= 3 and cert.alpha_upper >= alpha
