@@ -62,12 +62,6 @@ def _free_port() -> int:
         return port
 
 
-def _cpu_seconds(stderr: str) -> float:
-    """User + system CPU of the process and its reaped children (the pool workers)."""
-    found = re.findall(r"(?:User|System) time \(seconds\): ([\d.]+)", stderr)
-    return sum(float(v) for v in found)
-
-
 def _peak_rss_mib(stderr: str) -> float:
     match = re.search(r"Maximum resident set size \(kbytes\): (\d+)", stderr)
     return int(match.group(1)) / 1024 if match else float("nan")
@@ -270,14 +264,12 @@ def bench_scaling(repeats: int, designs: int) -> list[dict[str, Any]]:
                 raise RuntimeError(proc.stderr[-3000:])
             doc = json.loads(proc.stdout.strip().splitlines()[-1])
             doc["rss"] = _peak_rss_mib(proc.stderr)
-            doc["cpu"] = _cpu_seconds(proc.stderr)
             runs.append(doc)
             print({"workers": workers, **doc}, flush=True)
         rows.append({"workers": workers, "seconds": statistics.median(r["seconds"] for r in runs),
                      "failed": runs[0]["failed"], "first_error": runs[0]["first_error"],
                      "all": [round(r["seconds"], 2) for r in runs],
                      "items": runs[0]["items"], "tasks": runs[0]["tasks"],
-                     "cpu": statistics.median(r["cpu"] for r in runs),
                      "rss": max(r["rss"] for r in runs)})
     return rows
 
@@ -320,21 +312,17 @@ def report(load: list[dict[str, Any]], scaling: list[dict[str, Any]], args: Any)
         f"## Batch scaling ({args.designs} designs x {', '.join(one['tasks'])} = "
         f"{one['items']} items, {args.scaling_repeats} run(s) each)",
         "",
-        "| workers | median s | runs s | items/s | CPU s (whole run) | failed items | "
-        "peak RSS MiB (largest process) |",
-        "|---|---|---|---|---|---|---|",
+        "| workers | median s | runs s | items/s | failed items | peak RSS MiB (largest process) |",
+        "|---|---|---|---|---|---|",
     ]
     for r in scaling:
         lines.append(f"| {r['workers']} | {r['seconds']:.2f} | {r['all']} | "
-                     f"{r['items'] / r['seconds']:.1f} | {r['cpu']:.0f} | {r['failed']} | "
-                     f"{r['rss']:.0f} |")
+                     f"{r['items'] / r['seconds']:.1f} | {r['failed']} | {r['rss']:.0f} |")
     failures = [r["first_error"] for r in scaling if r["first_error"]]
     if failures:
         lines += ["", f"First failed item: `{failures[0][:300]}`"]
     lines += ["", f"Speed-up {one['seconds'] / two['seconds']:.2f}x, scaling efficiency "
-                  f"T1 / (2 T2) = {100 * efficiency:.0f} % (target >= 90 %); CPU spent with 2 "
-                  f"workers / with 1: {two['cpu'] / one['cpu']:.2f} (1.00 = no parallel "
-                  "overhead).", ""]
+                  f"T1 / (2 T2) = {100 * efficiency:.0f} % (target >= 90 %).", ""]
     return "\n".join(lines)
 
 
