@@ -276,6 +276,10 @@ def bench_scaling(repeats: int, designs: int) -> list[dict[str, Any]]:
 
 # --- report ---------------------------------------------------------------------------------
 
+def report_load(load: list[dict[str, Any]], args: Any) -> str:
+    return report(load, [], args)
+
+
 def report(load: list[dict[str, Any]], scaling: list[dict[str, Any]], args: Any) -> str:
     generator = "wrk 4.1 (-t2)" if shutil.which("wrk") else "asyncio httpx (separate process)"
     lines = [
@@ -305,6 +309,8 @@ def report(load: list[dict[str, Any]], scaling: list[dict[str, Any]], args: Any)
                         and b["route"].startswith("GET"))
             lines.append(f"- {r['processes']} process(es), cache {r['cache']}, "
                          f"{r['connections']} connections: {r['rps'] / base['rps']:.2f}")
+    if not scaling:
+        return "\n".join(lines)
     one, two = scaling
     efficiency = one["seconds"] / (2 * two["seconds"])
     lines += [
@@ -335,6 +341,7 @@ def main() -> None:
                         help="repeats of each batch run (1000 designs x margins take minutes)")
     parser.add_argument("--no-write", action="store_true")
     parser.add_argument("--skip-load", action="store_true")
+    parser.add_argument("--skip-scaling", action="store_true")
     parser.add_argument("--batch", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--loadgen", nargs=5, help=argparse.SUPPRESS)
     args = parser.parse_args()
@@ -348,6 +355,9 @@ def main() -> None:
                                                  float(duration)))))
         return
     load = [] if args.skip_load else bench_load(args.repeats, args.duration)
+    if args.skip_scaling:
+        print(report_load(load, args))
+        return
     scaling = bench_scaling(args.scaling_repeats, args.designs)
     text = report(load, scaling, args)
     print(text)
