@@ -95,9 +95,9 @@ def wait_job(client: httpx.Client, job_id: str, timeout: float = 120,
 
 
 def ring_design(n: int, skew: float = 0.0) -> dict[str, Any]:
-    """A directed ring of n agents (agent i pursues i+1), optionally with one heavier edge."""
-    adjacency = [[0.0] * n for _ in range(n)]
-    for i in range(n):
-        adjacency[i][(i + 1) % n] = 1.0
-    adjacency[0][1] += skew
-    return {"graph": {"adjacency": adjacency}, "dimension": 3, "axis": [1, 2, 3]}
+    """A directed ring of n agents (agent i pursues i+1), optionally with one heavier edge.
+
+    As an edge list, so large rings stay small request bodies."""
+    edges = [{"from": (i + 1) % n, "to": i, "weight": 1.0 + (skew if i == 0 else 0.0)}
+             for i in range(n)]
+    return {"graph": {"edges": edges, "n": n}, "dimension": 3, "axis": [1, 2, 3]}

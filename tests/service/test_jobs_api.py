@@ -143,7 +143,7 @@ def test_repeated_designs_are_served_from_the_cache(client: TestClient, tmp_path
 
 
 def test_cancel_stops_queued_work(client: TestClient) -> None:
-    designs = [ring_design(100 + k, skew=0.1) for k in range(30)]
+    designs = [ring_design(250 + k, skew=0.1) for k in range(30)]
     job_id = _submit(client, designs)
     response = client.delete(f"/v1/jobs/{job_id}")
     assert response.status_code == 200 and response.json()["status"] == "cancelled"
@@ -156,13 +156,16 @@ def test_cancel_stops_queued_work(client: TestClient) -> None:
     assert client.delete(f"/v1/jobs/{job_id}").json()["status"] == "cancelled"
 
 
-def test_task_timeout_and_job_wall_time(tmp_path: Path) -> None:
-    app = _app(tmp_path, task_timeout=0.1, job_wall_time=1.0)
-    with TestClient(app) as client:
-        slow = _wait(client, _submit(client, [ring_design(250, skew=0.2)]))
+def test_task_timeout(tmp_path: Path) -> None:
+    with TestClient(_app(tmp_path, task_timeout=0.1)) as client:
+        slow = _wait(client, _submit(client, [ring_design(700, skew=0.2)]))  # ~2 s of work
         assert slow["status"] == "succeeded"  # the item failed, not the job
         assert slow["results"][0]["error"] == "task 'spectrum' timed out after 0.1 s"
-        many = [ring_design(60 + k, skew=0.3) for k in range(80)]
+
+
+def test_job_wall_time(tmp_path: Path) -> None:
+    with TestClient(_app(tmp_path, job_wall_time=1.0)) as client:
+        many = [ring_design(300 + k, skew=0.3) for k in range(40)]  # ~0.2 s each
         capped = _wait(client, _submit(client, many))
         assert capped["status"] == "failed"
         assert capped["error"] == "job exceeded its wall-time cap of 1 s"

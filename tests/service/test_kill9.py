@@ -21,7 +21,7 @@ DESIGNS = 120
 
 def _designs() -> list[dict[str, object]]:
     # Distinct sizes and weights: no two designs share a cache key, each takes ~0.1 s.
-    return [ring_design(80 + k % 40, skew=0.01 * k) for k in range(DESIGNS)]
+    return [ring_design(250 + k % 40, skew=0.01 * k) for k in range(DESIGNS)]
 
 
 def _wait_done(client: httpx.Client, job_id: str, at_least: int, timeout: float = 60) -> int:
@@ -70,7 +70,7 @@ def test_kill9_then_restart_completes_every_result_once(tmp_path: Path) -> None:
     assert sorted(r["design"] for r in results) == list(range(DESIGNS))  # none duplicated
     assert all(r["status"] == "done" and "result" in r for r in results)
     for r in results:  # each result belongs to its own design
-        assert r["result"]["n"] == 80 + r["design"] % 40
+        assert r["result"]["n"] == 250 + r["design"] % 40
     with sqlite3.connect(db) as con:
         rows = con.execute("SELECT count(*) FROM items WHERE job_id = ?", (job_id,)).fetchone()
         cached = con.execute("SELECT count(*) FROM cache").fetchone()

@@ -19,7 +19,7 @@ DESIGNS = 60
 
 def test_sigterm_requeues_running_items_and_restart_finishes(tmp_path: Path) -> None:
     db = tmp_path / "jobs.sqlite3"
-    designs = [ring_design(100 + k % 30, skew=0.01 * k) for k in range(DESIGNS)]
+    designs = [ring_design(250 + k % 30, skew=0.01 * k) for k in range(DESIGNS)]
     # No grace: every item running at SIGTERM must go back to pending rather than finish.
     with serve(db, env={"GTP_DRAIN_GRACE": "0"}) as server, server.client() as client:
         job_id = client.post("/v1/jobs", json={"designs": designs}).json()["id"]
