@@ -53,6 +53,10 @@ MAX_SOLVES = 24
 CLARABEL_SETTINGS = {"chordal_decomposition_enable": False, "tol_gap_abs": 1e-7,
                      "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
 STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
+# The LMI is a 4n x 4n real PSD cone whose KKT block Clarabel factors densely: time grows like
+# n^6 and memory like n^4 (n = 10: ~8 s, n = 20: ~7 min and 1.5 GB). Larger designs are not
+# certified by default rather than left running for hours.
+MAX_AGENTS = 12
 ARC_VERTICES_MAX_N = 10  # exact vertex check of the cos-term up to 2^10 vertices
 
 _CLARABEL_STATUS = {

@@ -33,16 +33,20 @@ class WorstCaseOut(BaseModel):
 
 
 class CertifiedOut(BaseModel):
-    alpha_upper: float = Field(
-        description="growth-rate bound valid for every time-varying dtheta(t) in the box (1/s)")
-    gap: float | None = Field(description="alpha_upper / alpha (null when alpha = 0)")
-    circular: float = Field(description="bound on the C^n (x) r part (common Lyapunov matrix)")
-    axis: float | None = Field(description="bound on the axis part -min g_i (3-D only)")
-    lmi_lower: float = Field(description="largest gamma Clarabel reported the LMI infeasible at "
-                                         "(a solver claim, not certified): the bisection's floor")
+    alpha_upper: float | None = Field(
+        description="growth-rate bound valid for every time-varying dtheta(t) in the box (1/s); "
+                    "null when the certificate was skipped (see `reason`)")
+    gap: float | None = Field(description="alpha_upper / alpha (null when alpha = 0 or skipped)")
+    circular: float | None = Field(
+        None, description="bound on the C^n (x) r part (common Lyapunov matrix)")
+    axis: float | None = Field(None, description="bound on the axis part -min g_i (3-D only)")
+    lmi_lower: float | None = Field(
+        None, description="largest gamma Clarabel reported the LMI infeasible at (a solver "
+                          "claim, not certified): the bisection's floor")
     status: str = Field(description="Clarabel status of the SDP behind the bound (the bound "
-                                    "itself is re-verified in numpy)")
-    solves: int = Field(description="SDPs solved in the bisection on gamma")
+                                    "itself is re-verified in numpy), or 'skipped'")
+    solves: int = Field(0, description="SDPs solved in the bisection on gamma")
+    reason: str | None = Field(None, description="why the certificate was skipped")
 
 
 class MarginOut(BaseModel):

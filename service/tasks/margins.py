@@ -14,7 +14,7 @@ from service.schemas.margins import (
     WorstCaseOut,
 )
 from service.tasks.context import DesignContext
-from solvers.certificate import certified_bound
+from solvers.certificate import MAX_AGENTS, Certificate, certified_bound
 from solvers.margin import margin
 from solvers.worst_case import WorstCase, box_bound, worst_case
 
@@ -32,6 +32,21 @@ def _worst_case_out(wc: WorstCase, omega: dict[str, float]) -> WorstCaseOut:
     )
 
 
+def _certified_out(cert: Certificate | None, alpha: float, n: int) -> CertifiedOut:
+    if cert is None:
+        return CertifiedOut(
+            alpha_upper=None, gap=None, status="skipped",
+            reason=f"n = {n} agents is above {MAX_AGENTS}: the SDP's cost grows like n^6 "
+                   "(n = 20 takes minutes and 1.5 GB), so only the attained worst case is given",
+        )
+    return CertifiedOut(
+        alpha_upper=cert.alpha_upper,
+        gap=cert.alpha_upper / alpha if alpha > 0 else None,
+        circular=cert.circular, axis=cert.axis, lmi_lower=cert.lower,
+        status=cert.status.value, solves=cert.solves,
+    )
+
+
 def run(ctx: DesignContext, bound: float | list[float] | None = None,
         pair: int | None = None) -> MarginsResponse:
     """``bound`` overrides ``uncertainty.bound`` and ``pair`` the document's ``pair``."""
@@ -41,19 +56,16 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
     eps = box_bound(given, net.n)
     lap = net.laplacian
     wc = worst_case(lap, chosen, net.axis, net.dimension, eps)
-    cert = certified_bound(lap, chosen, net.dimension, eps, lower=wc.alpha)
-    marg = margin(lap, chosen, net.axis, net.dimension, unc.horizon, unc.tolerance)
+    certify = net.n <= MAX_AGENTS
+    cert = certified_bound(lap, chosen, net.dimension, eps, lower=wc.alpha) if certify else None
+    marg = margin(lap, chosen, net.axis, net.dimension, unc.horizon, unc.tolerance,
+                  guaranteed=certify)
     rates = sensitivities(lap, chosen, net.axis, net.dimension).rate
     return MarginsResponse(
         pair=chosen.index,
         bound=given,
         worst_case=_worst_case_out(wc, {"a": chosen.omega_a, "b": chosen.omega_b}),
-        certified=CertifiedOut(
-            alpha_upper=cert.alpha_upper,
-            gap=cert.alpha_upper / wc.alpha if wc.alpha > 0 else None,
-            circular=cert.circular, axis=cert.axis, lmi_lower=cert.lower,
-            status=cert.status.value, solves=cert.solves,
-        ),
+        certified=_certified_out(cert, wc.alpha, net.n),
         margin=MarginOut(bound=marg.bound, horizon=marg.horizon, tolerance=marg.tolerance,
                          rate_limit=marg.rate_limit, guaranteed_bound=marg.guaranteed_bound),
         sensitivity=rates.tolist(),

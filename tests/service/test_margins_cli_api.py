@@ -127,3 +127,20 @@ def test_whole_process_and_light_imports() -> None:
             "sys.stderr.write(repr([m for m in ('casadi', 'cvxpy') if m in sys.modules]))")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert run.stderr.strip() == "[]"
+
+
+def test_large_design_skips_the_certificate_and_says_why(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from solvers.certificate import MAX_AGENTS
+    from tests.analysis.test_sensitivity import random_design
+
+    lap, _ = random_design(3, MAX_AGENTS + 2)
+    path = tmp_path / "big.json"
+    path.write_text(json.dumps({"graph": {"laplacian": lap.tolist()}, "axis": [1, 2, 3]}))
+    assert main(["margins", str(path)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["certified"]["status"] == "skipped" and doc["certified"]["alpha_upper"] is None
+    assert f"above {MAX_AGENTS}" in doc["certified"]["reason"]
+    assert doc["margin"]["guaranteed_bound"] is None
+    assert doc["worst_case"]["alpha"] > 0 and doc["margin"]["bound"] > 0
