@@ -31,12 +31,12 @@ from analysis.pattern import Pair, feasible_pairs  # noqa: E402
 from analysis.rotation import unit_axis  # noqa: E402
 from analysis.sensitivity import circular_block, sensitivities  # noqa: E402
 from analysis.spectrum import spectrum  # noqa: E402
+from tests.analysis.test_sensitivity import random_design  # noqa: E402
+from tests.conftest import PAPER_L  # noqa: E402
 
 SIZES = (5, 10, 20, 50)
 EPS = 0.01
 AXIS = unit_axis([1.0, 2.0, 3.0])
-PAPER_L = np.array([[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0], [0, 0, 1.5, -1.5, 0],
-                    [-1, -1, 0, 2, 0], [0, 0, 0, -2, 2]], dtype=np.float64)
 # Certificate sizes attempted, with repetitions (the SDP cost grows like (4n)^6, see the notes).
 CERT_REPS = {5: 5, 10: 3, 20: 0}
 WC_REPS = {5: 7, 10: 5, 20: 5, 50: 3}
@@ -45,19 +45,11 @@ MAX_VERTICES = 1024  # the baseline enumerates all 2^n vertices up to n = 10, sa
 
 
 def design(n: int) -> tuple[np.ndarray, Pair]:
-    """The paper's design for n = 5, otherwise a seeded random weighted digraph (Hamiltonian
-    cycle plus 30 % random edges) with a feasible pair."""
+    """The paper's design for n = 5, otherwise the tests' seeded random weighted digraph
+    (Hamiltonian cycle plus 30 % random edges) with a feasible pair."""
     if n == 5:
         return PAPER_L, feasible_pairs(spectrum(PAPER_L)).pair(0)
-    rng = np.random.default_rng(n)
-    while True:
-        adj = np.where(rng.random((n, n)) < 0.3, rng.uniform(0.2, 2.0, (n, n)), 0.0)
-        adj[np.arange(n), (np.arange(n) + 1) % n] = rng.uniform(0.5, 2.0, n)
-        np.fill_diagonal(adj, 0.0)
-        lap = np.diag(adj.sum(axis=1)) - adj
-        pairs = feasible_pairs(spectrum(lap)).pairs
-        if pairs:
-            return lap, pairs[0]
+    return random_design(n, n)
 
 
 def _timed(fn: Any, reps: int) -> tuple[float, float, Any]:
