@@ -9,8 +9,13 @@ from typing import Any
 import numpy as np
 import pytest
 
+from analysis.rotation import unit_axis
+
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_JSON = ROOT / "examples" / "paper.json"
+
+PAPER_AXIS = unit_axis([1.0, 2.0, 3.0])
+PAPER_X0 = np.array([[15, 4, 0], [5, 3, 0], [8, 5, 0], [13, 19, 0], [6, 3, 0]], dtype=float)
 
 PAPER_L = np.array(
     [

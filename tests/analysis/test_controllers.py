@@ -21,15 +21,13 @@ from analysis.controllers import (
 )
 from analysis.errors import InvalidDesign, NotApplicable
 from analysis.pattern import feasible_pairs
-from analysis.rotation import unit_axis
 from analysis.spectrum import spectrum
 from service.loading import validate_design
 from service.tasks.context import DesignContext
 from service.tasks.simulate import SimulationRun, run_simulation
-from tests.conftest import PAPER_JSON, PAPER_L
+from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, PAPER_X0
 
-AXIS = unit_axis([1, 2, 3])
-PAPER_X0 = np.array([[15, 4, 0], [5, 3, 0], [8, 5, 0], [13, 19, 0], [6, 3, 0]], dtype=float)
+AXIS = PAPER_AXIS
 GAMMA_P, GAMMA_V = np.array([5, 4, 9, 3, 1.0]), np.array([10, 7.5, 5, 7, 2.0])
 
 

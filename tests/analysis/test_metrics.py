@@ -16,12 +16,12 @@ from analysis.metrics import (
 )
 from analysis.network import system_matrix
 from analysis.pattern import critical_modes, feasible_pairs
-from analysis.rotation import rotation, unit_axis
+from analysis.rotation import rotation
 from analysis.simulation import layout
 from analysis.spectrum import spectrum
-from tests.conftest import PAPER_L
+from tests.conftest import PAPER_AXIS, PAPER_L
 
-AXIS = unit_axis([1, 2, 3])
+AXIS = PAPER_AXIS
 MU_A = complex(-2.138940045537579, -1.2918873647591618)
 
 

@@ -21,12 +21,11 @@ from analysis.pattern import (
     feasible_pairs,
     wrap_angle,
 )
-from analysis.rotation import unit_axis
 from analysis.spectrum import spectrum
 from tests.analysis.test_spectrum import cycle_laplacian
+from tests.conftest import PAPER_AXIS, PAPER_X0
 
-AXIS = unit_axis([1.0, 2.0, 3.0])
-PAPER_X0 = np.array([[15, 4, 0], [5, 3, 0], [8, 5, 0], [13, 19, 0], [6, 3, 0]], dtype=float)
+AXIS = PAPER_AXIS
 
 
 def test_paper_designs(paper_laplacian: np.ndarray) -> None:

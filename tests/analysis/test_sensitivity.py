@@ -7,12 +7,11 @@ import pytest
 
 from analysis.network import gain_for_angle, system_matrix
 from analysis.pattern import Pair, feasible_pairs
-from analysis.rotation import unit_axis
 from analysis.sensitivity import circular_block, circular_block_derivative, sensitivities
 from analysis.spectrum import spectrum
-from tests.conftest import PAPER_L
+from tests.conftest import PAPER_AXIS, PAPER_L
 
-AXIS = unit_axis([1.0, 2.0, 3.0])
+AXIS = PAPER_AXIS
 
 
 def random_design(seed: int, n: int) -> tuple[np.ndarray, Pair]:
