@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import ast
 import json
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -37,3 +40,13 @@ def paper_laplacian() -> np.ndarray:
 def paper_document() -> dict[str, Any]:
     doc: dict[str, Any] = json.loads(PAPER_JSON.read_text())
     return doc
+
+
+def modules_loaded_by(statements: str, modules: tuple[str, ...]) -> tuple[list[str], str]:
+    """Run ``statements`` in a fresh interpreter: which of ``modules`` it imported, and what it
+    printed on stdout (keeps the CLI's start-up light, import by import)."""
+    code = (f"import sys\n{statements}\n"
+            f"sys.stderr.write(repr([m for m in {modules!r} if m in sys.modules]))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded: list[str] = ast.literal_eval(run.stderr.strip().splitlines()[-1])
+    return loaded, run.stdout

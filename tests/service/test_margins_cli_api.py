@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.cli import main
-from tests.conftest import PAPER_JSON
+from tests.conftest import PAPER_JSON, modules_loaded_by
 
 RING = [[2, -1, 0, -1], [-1, 2, -1, 0], [0, -1, 2, -1], [-1, 0, -1, 2]]
 
@@ -123,10 +123,9 @@ def test_whole_process_and_light_imports() -> None:
     run = subprocess.run([sys.executable, "-m", "service.cli", "margins", str(PAPER_JSON)],
                          capture_output=True, text=True, check=True)
     _check_paper(json.loads(run.stdout))
-    code = ("import sys; import service.commands.margins, service.tasks.margins;"
-            "sys.stderr.write(repr([m for m in ('casadi', 'cvxpy') if m in sys.modules]))")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert run.stderr.strip() == "[]"
+    loaded, _ = modules_loaded_by("import service.commands.margins, service.tasks.margins",
+                                  ("casadi", "cvxpy"))
+    assert loaded == []
 
 
 def test_large_design_skips_the_certificate_and_says_why(

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +14,7 @@ from service.cli import main
 from service.loading import validate_design
 from service.tasks import TASKS, run_task
 from service.tasks.context import DesignContext
-from tests.conftest import PAPER_JSON
+from tests.conftest import PAPER_JSON, modules_loaded_by
 
 METRIC_KEYS = {"control_effort", "relative_effort", "gain_variation", "max_error", "rms_error",
                "theta_error_final", "radius_ratio", "mode_amplitude_ratio", "kept"}
@@ -161,14 +159,12 @@ def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> 
 
 def test_simulate_command_stays_light(tmp_path: Path) -> None:
     path = _write(tmp_path, _design(t_sim=0.05, controllers=["dob"]))
-    code = (
-        f"import sys; from service.cli import main; assert main(['simulate', {path!r}]) == 0;"
-        "heavy = [m for m in ('cvxpy', 'matplotlib', 'fastapi') if m in sys.modules];"
-        "sys.stderr.write(repr(heavy))"
+    loaded, out = modules_loaded_by(
+        f"from service.cli import main; assert main(['simulate', {path!r}]) == 0",
+        ("cvxpy", "matplotlib", "fastapi"),
     )
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert run.stderr.strip() == "[]"
-    assert json.loads(run.stdout)["controllers"]["dob"]["applicable"] is True
+    assert loaded == []
+    assert json.loads(out)["controllers"]["dob"]["applicable"] is True
 
 
 @pytest.mark.slow

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +11,7 @@ from fastapi.testclient import TestClient
 
 from service.app import create_app
 from service.cli import main
-from tests.conftest import PAPER_JSON
+from tests.conftest import PAPER_JSON, modules_loaded_by
 
 
 def _graph(**graph: Any) -> dict[str, Any]:
@@ -125,10 +123,8 @@ def test_undirected_graph_is_an_answer_not_an_error(capsys: pytest.CaptureFixtur
 
 
 def test_spectrum_command_does_not_import_heavy_solvers() -> None:
-    code = (
-        f"import sys; from service.cli import main; main(['spectrum', {str(PAPER_JSON)!r}]);"
-        "heavy = [m for m in ('casadi', 'cvxpy', 'matplotlib', 'fastapi') if m in sys.modules];"
-        "sys.stderr.write(repr(heavy))"
+    loaded, _ = modules_loaded_by(
+        f"from service.cli import main; main(['spectrum', {str(PAPER_JSON)!r}])",
+        ("casadi", "cvxpy", "matplotlib", "fastapi"),
     )
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert run.stderr.strip() == "[]"
+    assert loaded == []
