@@ -7,9 +7,7 @@ FROM python:3.11-slim AS build
 WORKDIR /src
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 COPY pyproject.toml README.md ./
-COPY analysis ./analysis
-COPY solvers ./solvers
-COPY service ./service
+COPY gtp ./gtp
 RUN pip wheel --wheel-dir /wheels .
 
 FROM python:3.11-slim

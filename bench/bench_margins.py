@@ -27,10 +27,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from analysis.pattern import Pair, feasible_pairs  # noqa: E402
-from analysis.rotation import unit_axis  # noqa: E402
-from analysis.sensitivity import circular_block, sensitivities  # noqa: E402
-from analysis.spectrum import spectrum  # noqa: E402
+from gtp.analysis.pattern import Pair, feasible_pairs  # noqa: E402
+from gtp.analysis.rotation import unit_axis  # noqa: E402
+from gtp.analysis.sensitivity import circular_block, sensitivities  # noqa: E402
+from gtp.analysis.spectrum import spectrum  # noqa: E402
 from tests.analysis.test_sensitivity import random_design  # noqa: E402
 from tests.conftest import PAPER_L  # noqa: E402
 
@@ -101,9 +101,9 @@ def baseline(lap: np.ndarray, pair: Pair) -> dict[str, float]:
 
 
 def one(n: int) -> dict[str, Any]:
-    from solvers.certificate import certified_bound
-    from solvers.margin import margin
-    from solvers.worst_case import worst_case
+    from gtp.solvers.certificate import certified_bound
+    from gtp.solvers.margin import margin
+    from gtp.solvers.worst_case import worst_case
 
     lap, pair = design(n)
     out: dict[str, Any] = {"n": n}

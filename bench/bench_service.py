@@ -138,7 +138,7 @@ class Server:
     def __init__(self, http_workers: int, db: Path, cache: int) -> None:
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        cmd = [sys.executable, "-m", "service.cli", "serve", "--port", str(self.port),
+        cmd = [sys.executable, "-m", "gtp", "serve", "--port", str(self.port),
                "--db", str(db), "--workers", "1", "--http-workers", str(http_workers)]
         # Access logs go to a file: a pipe nobody reads would fill and stall the server.
         self._time = db.with_suffix(".time")
@@ -216,9 +216,9 @@ def batch_designs(count: int, offset: int = 0) -> list[dict[str, Any]]:
 def run_batch(workers: int, designs: int) -> dict[str, Any]:
     """One measured batch in this process (called under /usr/bin/time -v)."""
     sys.path.insert(0, str(ROOT))
-    from service.jobs import JobService
-    from service.settings import Settings
-    from service.tasks import TASKS
+    from gtp.service.batch.jobs import JobService
+    from gtp.service.settings import Settings
+    from gtp.service.tasks import TASKS
 
     tasks = [t for t in ("spectrum", "margins") if t in TASKS]
     with tempfile.TemporaryDirectory() as tmp:
@@ -237,7 +237,7 @@ def run_batch(workers: int, designs: int) -> dict[str, Any]:
 
 
 def _finish(service: Any, designs: list[dict[str, Any]], tasks: list[str]) -> list[str]:
-    from service.schemas.jobs import JobRequest
+    from gtp.service.schemas.jobs import JobRequest
 
     job = service.submit(JobRequest(designs=designs, tasks=tasks), owner=None)
     while True:

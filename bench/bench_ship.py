@@ -47,12 +47,12 @@ def _app(variant: str, db: str) -> Any:
     (limits and observability middleware plus the auth dependency), which isolates its cost."""
     from fastapi import Depends, FastAPI
 
-    from service.app import create_app
-    from service.limits import install_limits
-    from service.observability import install_observability
-    from service.routes import analysis
-    from service.security import BearerAuth
-    from service.settings import Settings
+    from gtp.service.http.app import create_app
+    from gtp.service.http.limits import install_limits
+    from gtp.service.http.observability import install_observability
+    from gtp.service.http.routes import analysis
+    from gtp.service.http.security import BearerAuth
+    from gtp.service.settings import Settings
 
     tokens = TOKEN if variant.endswith("auth-on") else None
     settings = Settings(db=db, workers=1, api_tokens=tokens)

@@ -46,10 +46,10 @@ MARK_BEGIN, MARK_END = "<!-- bench:begin -->", "<!-- bench:end -->"
 BASELINE = """
 import json, sys, time
 import numpy as np
-from analysis.network import system_matrix
-from analysis.pattern import feasible_pairs
-from analysis.rotation import unit_axis
-from analysis.spectrum import spectrum
+from gtp.analysis.network import system_matrix
+from gtp.analysis.pattern import feasible_pairs
+from gtp.analysis.rotation import unit_axis
+from gtp.analysis.spectrum import spectrum
 doc = json.load(open(sys.argv[1]))
 lap = np.array(doc["graph"]["laplacian"], dtype=float)
 pair = feasible_pairs(spectrum(lap)).pairs[0]
@@ -70,11 +70,11 @@ print(time.perf_counter() - start)
 ENGINES = """
 import json, sys, time
 import numpy as np
-from service.loading import load_design
-from service.tasks.context import DesignContext
-from service.tasks.simulate import run_simulation
-from analysis.simulation import time_grid
-from solvers.integrator import simulate
+from gtp.service.loading import load_design
+from gtp.service.tasks.context import DesignContext
+from gtp.service.tasks.simulate import run_simulation
+from gtp.analysis.simulation import time_grid
+from gtp.solvers.integrator import simulate
 ctx = DesignContext(load_design(sys.argv[1]))
 run = run_simulation(ctx, 1)  # builds everything once (short: t_sim from the file)
 """.strip()
@@ -100,8 +100,8 @@ def _median_env(cmd: list[str], env: dict[str, str], repeats: int) -> Run:
 
 
 def _cycle_design(n: int, t_sim: float) -> dict[str, Any]:
-    from analysis.pattern import feasible_pairs
-    from analysis.spectrum import spectrum
+    from gtp.analysis.pattern import feasible_pairs
+    from gtp.analysis.spectrum import spectrum
 
     lap = np.eye(n)
     for i in range(n):

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from analysis.rotation import unit_axis
+from gtp.analysis.rotation import unit_axis
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_JSON = ROOT / "examples" / "paper.json"

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from analysis.controllers import (
+from gtp.analysis.controllers import (
     DobParams,
     MracParams,
     PdGains,
@@ -19,12 +19,12 @@ from analysis.controllers import (
     mrac_stable_dt,
     pd_law,
 )
-from analysis.errors import InvalidDesign, NotApplicable
-from analysis.pattern import feasible_pairs
-from analysis.spectrum import spectrum
-from service.loading import validate_design
-from service.tasks.context import DesignContext
-from service.tasks.simulate import SimulationRun, run_simulation
+from gtp.analysis.errors import InvalidDesign, NotApplicable
+from gtp.analysis.pattern import feasible_pairs
+from gtp.analysis.spectrum import spectrum
+from gtp.service.loading import validate_design
+from gtp.service.tasks.context import DesignContext
+from gtp.service.tasks.simulate import SimulationRun, run_simulation
 from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, PAPER_X0
 
 AXIS = PAPER_AXIS

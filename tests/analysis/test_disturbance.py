@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.disturbance import Disturbance
-from analysis.errors import InvalidDesign
+from gtp.analysis.disturbance import Disturbance
+from gtp.analysis.errors import InvalidDesign
 
 
 def _dist(seed: int = 0, noise_std: float = 0.01, t_sim: float = 10.0) -> Disturbance:

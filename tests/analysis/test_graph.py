@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.errors import InvalidDesign
-from analysis.graph import (
+from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.graph import (
     Edge,
     laplacian,
     laplacian_from_edges,

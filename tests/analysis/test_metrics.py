@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.disturbance import Disturbance
-from analysis.metrics import (
+from gtp.analysis.disturbance import Disturbance
+from gtp.analysis.metrics import (
     angle_jump_variation,
     controller_metrics,
     gain_matrices,
@@ -14,11 +14,11 @@ from analysis.metrics import (
     mode_ratios,
     relative_efforts,
 )
-from analysis.network import system_matrix
-from analysis.pattern import critical_modes, feasible_pairs
-from analysis.rotation import rotation
-from analysis.simulation import layout
-from analysis.spectrum import spectrum
+from gtp.analysis.network import system_matrix
+from gtp.analysis.pattern import critical_modes, feasible_pairs
+from gtp.analysis.rotation import rotation
+from gtp.analysis.simulation import layout
+from gtp.analysis.spectrum import spectrum
 from tests.conftest import PAPER_AXIS, PAPER_L
 
 AXIS = PAPER_AXIS

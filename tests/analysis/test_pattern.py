@@ -10,9 +10,9 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from analysis.errors import InfeasibleRequest
-from analysis.network import system_matrix
-from analysis.pattern import (
+from gtp.analysis.errors import InfeasibleRequest
+from gtp.analysis.network import system_matrix
+from gtp.analysis.pattern import (
     Pair,
     annulus_radii,
     critical_gains,
@@ -21,7 +21,7 @@ from analysis.pattern import (
     feasible_pairs,
     wrap_angle,
 )
-from analysis.spectrum import spectrum
+from gtp.analysis.spectrum import spectrum
 from tests.analysis.test_spectrum import cycle_laplacian
 from tests.conftest import PAPER_AXIS, PAPER_X0
 

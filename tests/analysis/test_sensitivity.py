@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.network import gain_for_angle, system_matrix
-from analysis.pattern import Pair, feasible_pairs
-from analysis.sensitivity import circular_block, circular_block_derivative, sensitivities
-from analysis.spectrum import spectrum
+from gtp.analysis.network import gain_for_angle, system_matrix
+from gtp.analysis.pattern import Pair, feasible_pairs
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sensitivities
+from gtp.analysis.spectrum import spectrum
 from tests.conftest import PAPER_AXIS, PAPER_L
 
 AXIS = PAPER_AXIS

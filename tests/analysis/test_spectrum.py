@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from analysis.spectrum import spectrum
+from gtp.analysis.spectrum import spectrum
 
 
 def cycle_laplacian(n: int) -> np.ndarray:

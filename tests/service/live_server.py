@@ -70,7 +70,7 @@ def serve(db: Path, workers: int = 2, env: dict[str, str] | None = None,
     full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
     with log.open("wb") as out:
         process = subprocess.Popen(
-            [sys.executable, "-m", "service.cli", "serve", "--port", str(port), "--db", str(db),
+            [sys.executable, "-m", "gtp", "serve", "--port", str(port), "--db", str(db),
              "--workers", str(workers)],
             cwd=ROOT, env=full_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
         )

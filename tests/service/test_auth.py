@@ -13,9 +13,9 @@ import pytest
 from fastapi.testclient import TestClient
 from pydantic import ValidationError
 
-from service.app import create_app
-from service.security import principal_of
-from service.settings import Settings
+from gtp.service.http.app import create_app
+from gtp.service.http.security import principal_of
+from gtp.service.settings import Settings
 
 TOKEN_A, TOKEN_B = "token-alpha-0123456789", "token-bravo-9876543210"
 CYCLE3 = {"graph": {"laplacian": [[1, -1, 0], [0, 1, -1], [-1, 0, 1]]}}

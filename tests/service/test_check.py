@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from service.cli import main
+from gtp.service.cli.main import main
 from tests.conftest import PAPER_JSON, PAPER_L, ROOT
 
 FRAGILE_JSON = ROOT / "examples" / "fragile.json"
@@ -195,7 +195,7 @@ def test_ci_examples_run_gtp_check_on_the_examples(name: str) -> None:
 
     import yaml
 
-    from service.cli import build_parser
+    from gtp.service.cli.main import build_parser
 
     doc = yaml.safe_load((ROOT / "examples" / "ci" / name).read_text())
     designs = doc.get("env", doc.get("variables"))["GTP_DESIGNS"]
@@ -212,7 +212,7 @@ def test_ci_examples_run_gtp_check_on_the_examples(name: str) -> None:
 
 
 def test_controller_not_applicable_fails_with_the_reason() -> None:
-    from service.checks import _kept
+    from gtp.service.checks import _kept
 
     check = _kept("mrac", {"applicable": False, "reason": "A_ref_2 is not Hurwitz"},
                   [1 / 1.1, 1.1], "within band", "t_sim = 100 s")

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from service.cli import main
+from gtp.service.cli.main import main
 from tests.service.live_server import PAPER_JSON_PATH, Server, free_port, serve, wait_job
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]

@@ -10,9 +10,9 @@ from typing import Any
 
 import pytest
 
-from service.jobs import JobService
-from service.schemas.jobs import JobRequest
-from service.settings import Settings
+from gtp.service.batch.jobs import JobService
+from gtp.service.schemas.jobs import JobRequest
+from gtp.service.settings import Settings
 from tests.service.live_server import ring_design
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]

@@ -140,7 +140,7 @@ def test_image_install_steps_in_fresh_venv(tmp_path: Path) -> None:
     _run(install)
 
     bin_ = venv / "bin"
-    where = _run([str(bin_ / "python"), "-c", "import service; print(service.__file__)"],
+    where = _run([str(bin_ / "python"), "-c", "import gtp; print(gtp.__file__)"],
                  cwd=tmp_path)
     assert where.stdout.strip().startswith(str(venv)), "gtp must come from the installed wheel"
     _run([str(bin_ / "gtp"), "--help"], cwd=tmp_path)

@@ -7,11 +7,11 @@ from typing import Any
 
 import pytest
 
-from analysis.errors import GtpError
-from service.executors import DaskExecutor, LocalPool, make_executor, run_item
-from service.jobs import canonical_design
-from service.loading import validate_design
-from service.tasks import run_task
+from gtp.analysis.errors import GtpError
+from gtp.service.batch.executors import DaskExecutor, LocalPool, make_executor, run_item
+from gtp.service.batch.jobs import canonical_design
+from gtp.service.loading import validate_design
+from gtp.service.tasks import run_task
 from tests.service.live_server import free_port
 
 
@@ -37,14 +37,14 @@ def test_run_item_contains_bugs(monkeypatch: pytest.MonkeyPatch,
     def broken(*_: Any, **__: Any) -> Any:
         raise RuntimeError("kaboom")
 
-    monkeypatch.setattr("service.tasks.run_task", broken)
+    monkeypatch.setattr("gtp.service.tasks.run_task", broken)
     out = run_item("spectrum", canonical_design(paper_document, "d"))
     assert out == {"error": "internal error (RuntimeError: kaboom)"}
 
 
 def test_run_item_timeout_interrupts_the_task(monkeypatch: pytest.MonkeyPatch,
                                               paper_document: dict[str, Any]) -> None:
-    monkeypatch.setattr("service.tasks.run_task", lambda *_a, **_k: time.sleep(10))
+    monkeypatch.setattr("gtp.service.tasks.run_task", lambda *_a, **_k: time.sleep(10))
     started = time.monotonic()
     out = run_item("spectrum", canonical_design(paper_document, "d"), timeout=0.2)
     assert time.monotonic() - started < 2

@@ -30,9 +30,9 @@ from schemathesis.specs.openapi.checks import (
     status_code_conformance,
 )
 
-from service.app import create_app
-from service.cli import main
-from service.settings import Settings
+from gtp.service.cli.main import main
+from gtp.service.http.app import create_app
+from gtp.service.settings import Settings
 from tests.conftest import PAPER_JSON
 
 TOKEN = "fuzz-token-0123456789abcdef"

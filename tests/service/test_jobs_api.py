@@ -14,10 +14,10 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.loading import validate_design
-from service.settings import Settings
-from service.tasks import run_task
+from gtp.service.http.app import create_app
+from gtp.service.loading import validate_design
+from gtp.service.settings import Settings
+from gtp.service.tasks import run_task
 from tests.service.live_server import ring_design, serve, wait_job
 
 TERMINAL = ("succeeded", "failed", "cancelled")
@@ -268,8 +268,8 @@ def test_analyze_items_serve_their_figures(client: TestClient,
 def test_sync_cache_answers_repeated_designs_from_memory(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, paper_document: dict[str, Any]
 ) -> None:
-    import service.routes.analysis
-    from service.results_cache import SYNC_RESULTS
+    import gtp.service.http.routes.analysis
+    from gtp.service.http.results_cache import SYNC_RESULTS
 
     calls: list[str] = []
 
@@ -277,7 +277,7 @@ def test_sync_cache_answers_repeated_designs_from_memory(
         calls.append(kind)
         return run_task(kind, design, **options)
 
-    monkeypatch.setattr(service.routes.analysis, "run_task", counting)
+    monkeypatch.setattr(gtp.service.http.routes.analysis, "run_task", counting)
     try:
         client = TestClient(_app(tmp_path, sync_cache=4))
         first = client.post("/v1/spectrum", json=paper_document).json()

@@ -14,12 +14,12 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-import service.routes.analysis
-import service.schemas.design
-from service.app import create_app
-from service.design_limits import active_limits
-from service.loading import validate_design
-from service.settings import Settings
+import gtp.service.http.routes.analysis
+import gtp.service.schemas.design
+from gtp.service.design_limits import active_limits
+from gtp.service.http.app import create_app
+from gtp.service.loading import validate_design
+from gtp.service.settings import Settings
 from tests.conftest import PAPER_JSON
 
 MIB = 1024 * 1024
@@ -96,7 +96,7 @@ def test_too_many_agents_is_422_naming_graph_before_any_work(
     client: TestClient, graph: dict[str, Any], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     for builder in ("laplacian", "laplacian_from_edges", "validate_laplacian"):
-        monkeypatch.setattr(service.schemas.design, builder, _never)
+        monkeypatch.setattr(gtp.service.schemas.design, builder, _never)
     r = client.post("/v1/spectrum", json={"graph": graph})
     assert r.status_code == 422
     assert r.json() == {"detail": "graph: 11 agents exceed this server's limit of 10 "
@@ -137,7 +137,7 @@ def test_internal_error_body_has_no_traceback(
     def broken(*_: Any, **__: Any) -> Any:
         raise RuntimeError("secret internal state")
 
-    monkeypatch.setattr(service.routes.analysis, "run_task", broken)
+    monkeypatch.setattr(gtp.service.http.routes.analysis, "run_task", broken)
     r = client.post("/v1/spectrum", content=PAPER_JSON.read_bytes(), headers=JSON)
     assert r.status_code == 500
     detail = r.json()["detail"]
@@ -150,7 +150,7 @@ def test_unwritable_database_is_a_clear_startup_error(tmp_path: Path) -> None:
     blocker = tmp_path / "not-a-directory"
     blocker.write_text("")
     # A subprocess with a timeout: if the check ever regressed, a server would start and block.
-    done = subprocess.run([sys.executable, "-m", "service.cli", "serve", "--port", "0", "--db",
+    done = subprocess.run([sys.executable, "-m", "gtp", "serve", "--port", "0", "--db",
                            str(blocker / "gtp.sqlite3")], capture_output=True, text=True,
                           timeout=60, cwd=tmp_path)
     assert done.returncode == 2

@@ -11,8 +11,8 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.cli import main
+from gtp.service.cli.main import main
+from gtp.service.http.app import create_app
 from tests.conftest import PAPER_JSON, modules_loaded_by
 
 RING = [[2, -1, 0, -1], [-1, 2, -1, 0], [0, -1, 2, -1], [-1, 0, -1, 2]]
@@ -120,10 +120,10 @@ def test_api_refusals(client: TestClient, paper: dict[str, Any], change: dict[st
 @pytest.mark.slow
 def test_whole_process_and_light_imports() -> None:
     """The installed entry point end to end; casadi/cvxpy stay out of `gtp spectrum`."""
-    run = subprocess.run([sys.executable, "-m", "service.cli", "margins", str(PAPER_JSON)],
+    run = subprocess.run([sys.executable, "-m", "gtp", "margins", str(PAPER_JSON)],
                          capture_output=True, text=True, check=True)
     _check_paper(json.loads(run.stdout))
-    loaded, _ = modules_loaded_by("import service.commands.margins, service.tasks.margins",
+    loaded, _ = modules_loaded_by("import gtp.service.cli.margins, gtp.service.tasks.margins",
                                   ("casadi", "cvxpy"))
     assert loaded == []
 
@@ -131,7 +131,7 @@ def test_whole_process_and_light_imports() -> None:
 def test_large_design_skips_the_certificate_and_says_why(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from solvers.certificate import MAX_AGENTS
+    from gtp.solvers.certificate import MAX_AGENTS
     from tests.analysis.test_sensitivity import random_design
 
     lap, _ = random_design(3, MAX_AGENTS + 2)

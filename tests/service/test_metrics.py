@@ -13,12 +13,12 @@ import pytest
 from fastapi.testclient import TestClient
 from prometheus_client.parser import text_string_to_metric_families
 
-import service.jobs
-from analysis.errors import SolverFailure
-from service import tasks
-from service.app import create_app
-from service.observability import JsonFormatter, job_context, observe_task
-from service.settings import Settings
+import gtp.service.batch.jobs
+from gtp.analysis.errors import SolverFailure
+from gtp.service import tasks
+from gtp.service.http.app import create_app
+from gtp.service.http.observability import JsonFormatter, job_context, observe_task
+from gtp.service.settings import Settings
 from tests.conftest import PAPER_JSON
 
 CYCLE4 = {"graph": {"laplacian": [[1, -1, 0, 0], [0, 1, -1, 0], [0, 0, 1, -1], [-1, 0, 0, 1]]}}
@@ -86,7 +86,7 @@ def test_task_durations_by_kind(client: TestClient) -> None:
 def test_run_task_reports_to_observers(monkeypatch: pytest.MonkeyPatch) -> None:
     seen: list[tuple[str, float, BaseException | None]] = []
     monkeypatch.setattr(tasks, "TASK_OBSERVERS", [lambda *a: seen.append(a)])
-    from service.loading import validate_design
+    from gtp.service.loading import validate_design
 
     tasks.run_task("spectrum", validate_design(CYCLE4))
     assert [(k, e) for k, _, e in seen] == [("spectrum", None)] and seen[0][1] > 0
@@ -102,7 +102,7 @@ def test_solver_failures_counted(client: TestClient) -> None:
 
 def test_job_queue_depth(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
     # Hold the scheduler so the items stay queued: depth = what was submitted.
-    monkeypatch.setattr(service.jobs.JobRunner, "_step", lambda self: None)
+    monkeypatch.setattr(gtp.service.batch.jobs.JobRunner, "_step", lambda self: None)
     base = _sample(client, "gtp_job_queue_depth")
     r = client.post("/v1/jobs", json={"designs": [CYCLE4] * 3, "tasks": ["spectrum"]})
     assert r.status_code == 202
@@ -163,8 +163,8 @@ def test_json_formatter_job_id_extras_and_exceptions() -> None:
 _CHILD = """
 import sys
 from fastapi.testclient import TestClient
-from service.app import create_app
-from service.settings import Settings
+from gtp.service.http.app import create_app
+from gtp.service.settings import Settings
 app = create_app(Settings(db=sys.argv[1], workers=1))
 client = TestClient(app)  # no lifespan: the job runner is not needed here
 for _ in range(int(sys.argv[2])):
@@ -196,7 +196,7 @@ def test_metrics_sum_over_http_processes(tmp_path: Path) -> None:
 
 
 def test_text_log_format_keeps_the_fields() -> None:
-    from service.observability import TextFormatter
+    from gtp.service.http.observability import TextFormatter
 
     record = logging.LogRecord("gtp.http", logging.INFO, __file__, 1, "request", (), None)
     record.status = 200

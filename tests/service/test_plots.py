@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.metrics import gain_matrices
-from service.cli import main
-from service.loading import validate_design
-from service.tasks.context import DesignContext
-from service.tasks.simulate import run_simulation
+from gtp.analysis.metrics import gain_matrices
+from gtp.service.cli.main import main
+from gtp.service.loading import validate_design
+from gtp.service.tasks.context import DesignContext
+from gtp.service.tasks.simulate import run_simulation
 from tests.conftest import PAPER_JSON
 
 FIGURES = ["fig02_05_spectrum.png", "fig05_reference_patterns.png", "fig07_agent0_pattern.png",
@@ -51,7 +51,7 @@ def test_plots_directory_that_cannot_be_created(tmp_path: Path,
 
 def test_agent0_gain_matrix_series() -> None:
     """Fig. 9's data: A_0(theta_0(t)) for DOB; for MRAC A_0(theta_u(t)) + dK_p (dK_p(0) = 0)."""
-    from service.plots import agent0_gain_matrix
+    from gtp.service.plots import agent0_gain_matrix
 
     doc = json.loads(PAPER_JSON.read_text())
     doc["simulation"] = {"t_sim": 0.5, "dt": 1e-3, "controllers": ["dob", "mrac"]}

@@ -9,11 +9,11 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.cli import main
-from service.loading import validate_design
-from service.tasks import TASKS, run_task
-from service.tasks.context import DesignContext
+from gtp.service.cli.main import main
+from gtp.service.http.app import create_app
+from gtp.service.loading import validate_design
+from gtp.service.tasks import TASKS, run_task
+from gtp.service.tasks.context import DesignContext
 from tests.conftest import PAPER_JSON, modules_loaded_by
 
 METRIC_KEYS = {"control_effort", "relative_effort", "gain_variation", "max_error", "rms_error",
@@ -142,7 +142,7 @@ def test_api_simulate_and_analyze() -> None:
 
 
 def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> None:
-    import service.tasks.context as context
+    import gtp.service.tasks.context as context
 
     calls: list[int] = []
     real = context.spectrum
@@ -160,7 +160,7 @@ def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> 
 def test_simulate_command_stays_light(tmp_path: Path) -> None:
     path = _write(tmp_path, _design(t_sim=0.05, controllers=["dob"]))
     loaded, out = modules_loaded_by(
-        f"from service.cli import main; assert main(['simulate', {path!r}]) == 0",
+        f"from gtp.service.cli.main import main; assert main(['simulate', {path!r}]) == 0",
         ("cvxpy", "matplotlib", "fastapi"),
     )
     assert loaded == []

@@ -9,8 +9,8 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from service.app import create_app
-from service.cli import main
+from gtp.service.cli.main import main
+from gtp.service.http.app import create_app
 from tests.conftest import PAPER_JSON, modules_loaded_by
 
 
@@ -124,7 +124,7 @@ def test_undirected_graph_is_an_answer_not_an_error(capsys: pytest.CaptureFixtur
 
 def test_spectrum_command_does_not_import_heavy_solvers() -> None:
     loaded, _ = modules_loaded_by(
-        f"from service.cli import main; main(['spectrum', {str(PAPER_JSON)!r}])",
+        f"from gtp.service.cli.main import main; main(['spectrum', {str(PAPER_JSON)!r}])",
         ("casadi", "cvxpy", "matplotlib", "fastapi"),
     )
     assert loaded == []

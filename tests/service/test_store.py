@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from service.store import JobStore, NewItem, Outcome, StoreUnavailable
+from gtp.service.batch.store import JobStore, NewItem, Outcome, StoreUnavailable
 
 
 @pytest.fixture

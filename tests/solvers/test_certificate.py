@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh, expm
 
-from analysis.network import gain_for_angle, system_matrix
-from analysis.pattern import Pair, feasible_pairs
-from analysis.sensitivity import circular_block
-from analysis.spectrum import spectrum
-from solvers.certificate import Certificate, certified_bound
-from solvers.worst_case import worst_case
+from gtp.analysis.network import gain_for_angle, system_matrix
+from gtp.analysis.pattern import Pair, feasible_pairs
+from gtp.analysis.sensitivity import circular_block
+from gtp.analysis.spectrum import spectrum
+from gtp.solvers.certificate import Certificate, certified_bound
+from gtp.solvers.worst_case import worst_case
 from tests.analysis.test_sensitivity import AXIS, random_design
 from tests.conftest import PAPER_L
 
@@ -132,7 +132,7 @@ def test_a_solver_panic_is_a_failed_step_not_a_crash(monkeypatch: pytest.MonkeyP
     """Clarabel's Rust core raises pyo3's PanicException (a BaseException) on internal faults;
     the bisection treats it as one failed solve, and the bound still comes from solves that
     were re-checked in numpy."""
-    import solvers.certificate as certificate
+    import gtp.solvers.certificate as certificate
 
     class PanicException(BaseException):  # same name and base as pyo3's
         pass

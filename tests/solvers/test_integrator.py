@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from analysis.simulation import initial_state, time_grid
-from service.loading import validate_design
-from service.tasks.context import DesignContext
-from service.tasks.simulate import SimulationRun, run_simulation
-from solvers.integrator import simulate
-from solvers.status import SolverStatus
+from gtp.analysis.simulation import initial_state, time_grid
+from gtp.service.loading import validate_design
+from gtp.service.tasks.context import DesignContext
+from gtp.service.tasks.simulate import SimulationRun, run_simulation
+from gtp.solvers.integrator import simulate
+from gtp.solvers.status import SolverStatus
 from tests.conftest import PAPER_JSON
 
 

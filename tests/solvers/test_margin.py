@@ -8,12 +8,12 @@ import re
 import numpy as np
 import pytest
 
-from analysis.errors import InvalidDesign
-from analysis.pattern import feasible_pairs
-from analysis.spectrum import spectrum
-from solvers.certificate import certified_bound
-from solvers.margin import margin
-from solvers.worst_case import worst_case
+from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.pattern import feasible_pairs
+from gtp.analysis.spectrum import spectrum
+from gtp.solvers.certificate import certified_bound
+from gtp.solvers.margin import margin
+from gtp.solvers.worst_case import worst_case
 from tests.analysis.test_sensitivity import AXIS
 from tests.conftest import PAPER_L
 

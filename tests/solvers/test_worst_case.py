@@ -8,12 +8,12 @@ import itertools
 import numpy as np
 import pytest
 
-from analysis.errors import InvalidDesign
-from analysis.network import gain_for_angle, system_matrix
-from analysis.pattern import Pair, feasible_pairs
-from analysis.spectrum import spectrum
-from solvers.status import SolverStatus
-from solvers.worst_case import _eigenpair_nlp, worst_case
+from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.network import gain_for_angle, system_matrix
+from gtp.analysis.pattern import Pair, feasible_pairs
+from gtp.analysis.spectrum import spectrum
+from gtp.solvers.status import SolverStatus
+from gtp.solvers.worst_case import _eigenpair_nlp, worst_case
 from tests.analysis.test_sensitivity import AXIS, random_design
 from tests.conftest import PAPER_L
 

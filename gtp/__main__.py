@@ -1,0 +1,5 @@
+"""`python -m gtp`: the same entry point as the installed `gtp` command."""
+
+from gtp.service.cli.main import main
+
+raise SystemExit(main())

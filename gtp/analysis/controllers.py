@@ -1,0 +1,205 @@
+"""Gain-maintenance laws (paper section 3, SPEC section 5).
+
+Each agent's gain angle is a state, ``theta_i'' = u_i + d_i(t)`` (eq. 16a), and the agent uses
+``g_i = Re(mu_a e^{i theta_i})`` (eq. 16b). The laws below are written with arithmetic and the
+``xp`` namespace only (``numpy`` or ``casadi``: both provide sin, cos, sign, fmin, fmax,
+sqrt), so the same formulas are evaluated in numpy tests and compiled into the CasADi
+integrator. Vectors are length-n arrays (one entry per agent); positions are lists of d such
+component arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import solve_continuous_lyapunov
+
+from gtp.analysis.errors import InvalidDesign, NotApplicable
+from gtp.analysis.rotation import rotation
+
+Vec = Any  # a length-n numpy array or a CasADi column
+HURWITZ_TOL = 1e-9  # relative: A_ref eigenvalues closer than this to the axis are not Hurwitz
+Comp = list[Any]  # d component vectors
+
+
+@dataclass(frozen=True)
+class PdGains:
+    """Nominal PD ``u0 = -k_p (theta - theta_f) - k_v theta'`` (eq. 21), per agent."""
+
+    k_p: NDArray[np.float64]
+    k_v: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class DobParams:
+    """Observer gain ``H = [h_p, h_v]`` per agent (eq. 23); ``H Pi = h_v`` must be > 0."""
+
+    h_p: NDArray[np.float64]
+    h_v: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class IscParams:
+    """Switching gain ``m_i`` and optional boundary layer ``phi_i`` (None: pure sign)."""
+
+    m: NDArray[np.float64]
+    phi: NDArray[np.float64] | None
+
+
+@dataclass(frozen=True)
+class MracParams:
+    """Adaptation rates, ``Q = q I`` and the normalisation switch (SPEC section 5)."""
+
+    gamma_p: NDArray[np.float64]
+    gamma_v: NDArray[np.float64]
+    q: float
+    normalized: bool
+
+
+def pd_law(theta: Vec, omega: Vec, theta_f: Any, gains: Any) -> Vec:
+    """``u0 = -k_p (theta - theta_f) - k_v theta'`` (eq. 21)."""
+    return -gains.k_p * (theta - theta_f) - gains.k_v * omega
+
+
+def dob_law(theta: Vec, omega: Vec, q: Vec, u0: Vec, dob: Any) -> tuple[Vec, Vec, Vec]:
+    """Disturbance observer (eqs. 22-24) with ``omega_i = [theta, theta']``,
+    ``Lam = [[0,1],[0,0]]``, ``Pi = [0,1]^T``: ``d_hat = q + H omega_i``, ``u = u0 - d_hat``,
+    ``q' = -H Pi (q + H omega_i) - H (Lam omega_i + Pi u)``. Returns (u, q', d_hat); then
+    ``d_hat' = h_v (d - d_hat)``."""
+    d_hat = q + dob.h_p * theta + dob.h_v * omega
+    u = u0 - d_hat
+    q_dot = -dob.h_v * d_hat - (dob.h_p * omega + dob.h_v * u)
+    return u, q_dot, d_hat
+
+
+def sliding_surface(omega: Vec, omega0: Vec, z: Vec) -> Vec:
+    """Integral sliding surface ``s = theta' - theta'(0) - int_0^t u0`` (``z' = u0``): s(0) = 0,
+    so there is no reaching phase."""
+    return omega - omega0 - z
+
+
+def isc_law(s: Vec, u0: Vec, isc: Any, xp: ModuleType) -> Vec:
+    """``u = u0 - m sign(s)`` (eq. 27), or ``u0 - m sat(s / phi)`` with a boundary layer."""
+    if isc.phi is None:
+        return u0 - isc.m * xp.sign(s)
+    return u0 - isc.m * xp.fmin(xp.fmax(s / isc.phi, -1.0), 1.0)
+
+
+def uncertain_angle(theta0: Vec, d: Vec, k_p: Vec) -> Vec:
+    """Gain angle without maintenance: ``theta_u = theta(0) + d(t) / k_p`` (SPEC section 5)."""
+    return theta0 + d / k_p
+
+
+def mrac_law(
+    p: Comp, pj: Comp, p_ref: Comp, k_p: list[Comp], k_v: list[Comp], lyap: list[Comp],
+    mrac: Any, xp: ModuleType,
+) -> tuple[Comp, list[Comp], list[Comp]]:
+    """MRAC correction (eqs. 37-43): ``u = dK_p p + dK_v pJ``, ``e = p - p_ref``,
+    ``dK_p' = -Gamma_p P e p^T / m2``, ``dK_v' = -Gamma_v P e pJ^T / m2`` with
+    ``m2 = 1 + |p|^2 + |pJ|^2`` (normalised) or 1 (the paper's raw law). ``k_p[r][c]`` is entry
+    (r, c) of every agent's matrix. Returns (u, dK_p', dK_v')."""
+    d = len(p)
+    u = [sum(k_p[r][c] * p[c] + k_v[r][c] * pj[c] for c in range(d)) for r in range(d)]
+    e = [p[c] - p_ref[c] for c in range(d)]
+    pe = [sum(lyap[r][c] * e[c] for c in range(d)) for r in range(d)]
+    scale_p, scale_v = -mrac.gamma_p, -mrac.gamma_v
+    if mrac.normalized:
+        m2 = 1.0 + sum(p[c] * p[c] + pj[c] * pj[c] for c in range(d))
+        scale_p, scale_v = scale_p / m2, scale_v / m2
+    kp_dot = [[scale_p * pe[r] * p[c] for c in range(d)] for r in range(d)]
+    kv_dot = [[scale_v * pe[r] * pj[c] for c in range(d)] for r in range(d)]
+    return u, kp_dot, kv_dot
+
+
+@dataclass(frozen=True)
+class MracReference:
+    """Per agent: ``A_ref_i = -g_f I - L_ii R(theta_f)``, ``B_ref = R(theta_f)`` and ``P_i`` with
+    ``A_ref_i^T P_i + P_i A_ref_i = -Q`` (eq. 43); shapes (n, d, d) and (d, d)."""
+
+    a_ref: NDArray[np.float64]
+    b_ref: NDArray[np.float64]
+    lyap: NDArray[np.float64]
+
+
+def mrac_reference(lap: NDArray[np.float64], theta_f: float, g_f: float,
+                   axis: NDArray[np.float64], dimension: int, q: float) -> MracReference:
+    """Reference models and Lyapunov matrices; :class:`NotApplicable` naming the first agent whose
+    ``A_ref_i`` is not Hurwitz (the Lyapunov equation then has no positive definite solution)."""
+    if not q > 0:
+        raise InvalidDesign("simulation.q", "Q = q I needs q > 0")
+    rot = rotation(theta_f, axis, dimension)
+    eye = np.eye(dimension)
+    a_ref = np.array([-g_f * eye - lap[i, i] * rot for i in range(lap.shape[0])])
+    for i, a in enumerate(a_ref):
+        worst = float(np.linalg.eigvals(a).real.max())
+        # An eigenvalue mu_a = -L_ii puts A_ref_i exactly on the axis: round-off decides its sign.
+        if worst >= -HURWITZ_TOL * max(1.0, abs(g_f) + abs(lap[i, i])):
+            raise NotApplicable(
+                "simulation.controllers",
+                f"MRAC is not applicable: the reference model A_ref of agent {i} is not Hurwitz "
+                f"(eigenvalue real part {worst:.6g} >= 0; needs g_f + L_ii cos(theta_f) > 0)",
+            )
+    lyap = np.array([solve_continuous_lyapunov(a.T, -q * eye) for a in a_ref])
+    return MracReference(a_ref, rot, 0.5 * (lyap + lyap.transpose(0, 2, 1)))
+
+
+def _rk4_amplification(z: NDArray[np.complex128]) -> NDArray[np.float64]:
+    """|R(z)| for classical RK4, ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24``."""
+    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def adaptation_jacobian(a_ref: NDArray[np.float64], lyap: NDArray[np.float64],
+                        p: NDArray[np.float64], pj: NDArray[np.float64],
+                        gamma_p: float, gamma_v: float, m2: float) -> NDArray[np.float64]:
+    """Jacobian of one agent's error/adaptation loop ``e' = A_ref e + dK_p p + dK_v pJ``,
+    ``dK' = -Gamma P e (.)^T / m2`` in the state ``(e, vec dK_p, vec dK_v)`` (row-major vec),
+    positions frozen: the fast part of the MRAC dynamics."""
+    d = p.size
+    size = d + 2 * d * d
+    jac = np.zeros((size, size))
+    jac[:d, :d] = a_ref
+    jac[:d, d:d + d * d] = np.kron(np.eye(d), p[None, :])  # (dK_p p)_r = sum_c K[r, c] p_c
+    jac[:d, d + d * d:] = np.kron(np.eye(d), pj[None, :])
+    jac[d:d + d * d, :d] = -gamma_p / m2 * np.kron(lyap, p[:, None])  # K[r,c]' = -g (P e)_r p_c
+    jac[d + d * d:, :d] = -gamma_v / m2 * np.kron(lyap, pj[:, None])
+    return jac
+
+
+def largest_stable_dt(jac: NDArray[np.float64]) -> float:
+    """Largest RK4 step with ``|R(lambda dt)| <= 1`` for every eigenvalue of ``jac`` (bisection on
+    the step; marginal eigenvalues at 0 are ignored)."""
+    lam = np.linalg.eigvals(jac)
+    lam = lam[np.abs(lam) > 1e-12 * max(1.0, float(np.abs(lam).max()))]
+    if lam.size == 0:
+        return float("inf")
+    lo, hi = 0.0, 4.0 / float(np.abs(lam).max())  # RK4's stability region lies within |z| < 3
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if np.all(_rk4_amplification(lam * mid) <= 1.0 + 1e-12):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def mrac_stable_dt(ref: MracReference, lap: NDArray[np.float64], positions: NDArray[np.float64],
+                   mrac: MracParams) -> tuple[float, int]:
+    """Largest stable RK4 step of the MRAC loop at the initial positions (n, d), and the agent
+    that limits it. The loop ``e'' ~ -Gamma |p|^2 P e / m2`` oscillates at about
+    ``sqrt(Gamma |p|^2 lambda_max(P) / m2)``."""
+    n = lap.shape[0]
+    pj_all = -(lap - np.diag(np.diag(lap))) @ positions  # pJ_i = sum_j a_ij p_j
+    best, agent = float("inf"), 0
+    for i in range(n):
+        p, pj = positions[i], pj_all[i]
+        m2 = 1.0 + float(p @ p + pj @ pj) if mrac.normalized else 1.0
+        jac = adaptation_jacobian(ref.a_ref[i], ref.lyap[i], p, pj,
+                                  float(mrac.gamma_p[i]), float(mrac.gamma_v[i]), m2)
+        dt = largest_stable_dt(jac)
+        if dt < best:
+            best, agent = dt, i
+    return best, agent

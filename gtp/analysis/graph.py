@@ -1,0 +1,202 @@
+"""Communication digraphs and their Laplacians (paper section 2, eqs. 1-3).
+
+Convention (SPEC section 2): ``a[i][j] >= 0`` means agent i receives agent j's position,
+``L = D_in - A`` with ``D_in[i][i] = sum_j a[i][j]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.errors import InvalidDesign
+
+MIN_AGENTS = 3
+ROW_SUM_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class Edge:
+    """Agent ``target`` pursues agent ``source`` with weight ``weight``."""
+
+    source: int
+    target: int
+    weight: float
+
+
+def _square_finite(matrix: NDArray[np.float64], field: str) -> NDArray[np.float64]:
+    m = np.asarray(matrix, dtype=np.float64)
+    if m.ndim != 2 or m.shape[0] != m.shape[1]:
+        raise InvalidDesign(field, f"must be a square matrix, got shape {list(m.shape)}")
+    if m.shape[0] < MIN_AGENTS:
+        raise InvalidDesign(field, f"needs at least {MIN_AGENTS} agents, got n = {m.shape[0]}")
+    bad = np.argwhere(~np.isfinite(m))
+    if bad.size:
+        i, j = bad[0]
+        raise InvalidDesign(field, f"entry [{i}][{j}] is not a finite number")
+    return m
+
+
+def laplacian(adjacency: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Graph Laplacian ``L = D_in - A`` (paper eq. 1-3) of a weighted adjacency matrix."""
+    a = _square_finite(adjacency, "graph.adjacency")
+    neg = np.argwhere(a < 0)
+    if neg.size:
+        i, j = neg[0]
+        raise InvalidDesign("graph.adjacency", f"weight [{i}][{j}] = {a[i, j]} is negative")
+    lap = -a  # a fresh array: the caller's matrix is left alone
+    np.fill_diagonal(lap, 0.0)  # self-loops do not change L = D_in - A
+    lap[np.diag_indices_from(lap)] = -lap.sum(axis=1)
+    return lap
+
+
+def laplacian_from_edges(edges: Sequence[Edge], n: int) -> NDArray[np.float64]:
+    """Laplacian of the digraph given as edges ``from -> to`` (agent ``to`` pursues ``from``)."""
+    if n < MIN_AGENTS:
+        raise InvalidDesign("graph.n", f"needs at least {MIN_AGENTS} agents, got n = {n}")
+    src = np.array([e.source for e in edges], dtype=np.int64)
+    dst = np.array([e.target for e in edges], dtype=np.int64)
+    weight = np.array([e.weight for e in edges], dtype=np.float64)
+    for name, idx in (("from", src), ("to", dst)):
+        bad = np.flatnonzero((idx < 0) | (idx >= n))
+        if bad.size:
+            k = int(bad[0])
+            raise InvalidDesign(
+                f"graph.edges[{k}].{name}", f"agent {idx[k]} is out of range 0..{n - 1}"
+            )
+    bad = np.flatnonzero(~np.isfinite(weight) | (weight < 0))
+    if bad.size:
+        k = int(bad[0])
+        raise InvalidDesign(
+            f"graph.edges[{k}].weight", f"must be a finite number >= 0, got {weight[k]}"
+        )
+    a = np.zeros((n, n))
+    np.add.at(a, (dst, src), weight)
+    return laplacian(a)
+
+
+def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Check that ``matrix`` is a digraph Laplacian: off-diagonals <= 0, rows summing to 0."""
+    m = _square_finite(matrix, "graph.laplacian")
+    pos = np.argwhere(m > 0)
+    pos = pos[pos[:, 0] != pos[:, 1]]
+    if pos.size:
+        i, j = pos[0]
+        raise InvalidDesign(
+            "graph.laplacian", f"off-diagonal entry [{i}][{j}] = {m[i, j]} is positive"
+        )
+    sums = m.sum(axis=1)
+    scale = max(1.0, float(np.abs(m).max()))
+    bad = np.flatnonzero(np.abs(sums) > ROW_SUM_TOL * scale * m.shape[0])
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidDesign("graph.laplacian", f"row {i} sums to {sums[i]:.6g}, not 0")
+    return m
+
+
+def _successors(lap: NDArray[np.float64]) -> list[list[int]]:
+    """Adjacency lists of edges ``from -> to``: agent i listens to j (L_ij < 0) gives j -> i."""
+    succ: list[list[int]] = [[] for _ in range(lap.shape[0])]
+    for i, j in zip(*np.nonzero(lap < 0), strict=True):
+        succ[int(j)].append(int(i))
+    return succ
+
+
+def _reach(succ: list[list[int]], root: int) -> list[bool]:
+    seen = [False] * len(succ)
+    seen[root] = True
+    stack = [root]
+    while stack:
+        for j in succ[stack.pop()]:
+            if not seen[j]:
+                seen[j] = True
+                stack.append(j)
+    return seen
+
+
+def _tarjan(succ: list[list[int]]) -> list[list[int]]:
+    """Strongly connected components (Tarjan, iterative), sinks of the condensation first."""
+    n = len(succ)
+    index = [-1] * n
+    low = [0] * n
+    on_stack = [False] * n
+    stack: list[int] = []
+    components: list[list[int]] = []
+    counter = 0
+    for start in range(n):
+        if index[start] >= 0:
+            continue
+        work = [(start, 0)]
+        while work:
+            node, k = work.pop()
+            if k == 0:
+                index[node] = low[node] = counter
+                counter += 1
+                stack.append(node)
+                on_stack[node] = True
+            children = succ[node]
+            while k < len(children) and index[children[k]] >= 0:
+                child = children[k]
+                if on_stack[child]:
+                    low[node] = min(low[node], index[child])
+                k += 1
+            if k < len(children):
+                work.append((node, k + 1))
+                work.append((children[k], 0))
+                continue
+            if low[node] == index[node]:
+                comp = []
+                while True:
+                    top = stack.pop()
+                    on_stack[top] = False
+                    comp.append(top)
+                    if top == node:
+                        break
+                components.append(comp)
+            if work:
+                parent = work[-1][0]
+                low[parent] = min(low[parent], low[node])
+    return components
+
+
+def strongly_connected_components(lap: NDArray[np.float64]) -> list[NDArray[np.int64]]:
+    """Vertex sets of the strongly connected components of the digraph of ``lap``. Permuting L
+    to follow them makes it block triangular, so its eigenvalues are those of the blocks
+    ``L[C, C]``."""
+    return [np.array(sorted(c), dtype=np.int64) for c in _tarjan(_successors(lap))]
+
+
+def unreachable_agents(lap: NDArray[np.float64]) -> tuple[int, list[int]]:
+    """Best root candidate and the agents it cannot reach along edges ``from -> to``.
+
+    A directed spanning tree exists exactly when the condensation has one source component;
+    otherwise the report comes from the source component that reaches most agents.
+    """
+    n = lap.shape[0]
+    succ = _successors(lap)
+    label = [0] * n
+    components = _tarjan(succ)
+    for k, comp in enumerate(components):
+        for v in comp:
+            label[v] = k
+    fed = {label[i] for j in range(n) for i in succ[j] if label[i] != label[j]}
+    roots = [min(comp) for k, comp in enumerate(components) if k not in fed][:50]
+    reach = {root: _reach(succ, root) for root in roots}
+    root = max(roots, key=lambda r: (sum(reach[r]), -r))
+    return root, [i for i in range(n) if not reach[root][i]]
+
+
+def require_spanning_tree(lap: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Raise :class:`InvalidDesign` unless the digraph of ``lap`` has a directed spanning tree."""
+    root, missing = unreachable_agents(lap)
+    if missing:
+        shown = ", ".join(str(i) for i in missing[:20]) + (" ..." if len(missing) > 20 else "")
+        raise InvalidDesign(
+            "graph",
+            "has no directed spanning tree: no agent reaches every other; "
+            f"from the best root candidate, agent {root}, agents [{shown}] are unreachable",
+        )
+    return lap

@@ -1,0 +1,52 @@
+"""The closed-loop network x' = A x (paper eqs. 5, 7, 8, 15)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.rotation import rotations
+
+
+def gain_for_angle(mu_a: complex, theta: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """Gain keeping mode a on the imaginary axis: ``g = Re(mu_a e^{i theta})`` (paper eq. 16b)."""
+    return np.real(mu_a * np.exp(1j * np.asarray(theta, dtype=np.float64)))
+
+
+def system_matrix(
+    lap: NDArray[np.float64],
+    thetas: NDArray[np.float64],
+    gains: NDArray[np.float64],
+    axis: NDArray[np.float64],
+    dimension: int,
+) -> NDArray[np.float64]:
+    """``A`` with per-agent gains: block (i, j) is ``-g_i delta_ij I - L_ij R(theta_i)``.
+
+    With equal gains this is ``A = -g_f I - L (x) R(theta_f)`` (paper eq. 8).
+    """
+    n, d = lap.shape[0], dimension
+    rot = rotations(np.asarray(thetas, dtype=np.float64), axis, d)  # (n, d, d)
+    blocks = -lap[:, :, None, None] * rot[:, None, :, :]  # (i, j, d, d)
+    a = blocks.transpose(0, 2, 1, 3).reshape(n * d, n * d)
+    a[np.diag_indices(n * d)] -= np.repeat(np.asarray(gains, dtype=np.float64), d)
+    return a
+
+
+@dataclass(frozen=True)
+class Network:
+    """A validated design's network: Laplacian L (n x n), unit rotation axis, dimension 2 or 3."""
+
+    laplacian: NDArray[np.float64]
+    axis: NDArray[np.float64]
+    dimension: int
+
+    @property
+    def n(self) -> int:
+        return int(self.laplacian.shape[0])
+
+    def system_matrix(self, thetas: NDArray[np.float64], gains: NDArray[np.float64]
+                      ) -> NDArray[np.float64]:
+        """A for per-agent angles and gains (see :func:`system_matrix`)."""
+        return system_matrix(self.laplacian, thetas, gains, self.axis, self.dimension)

@@ -1,0 +1,61 @@
+"""Rotations R(theta) about a fixed axis (paper eq. 6) and their eigenvectors."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.errors import InvalidDesign
+
+
+def unit_axis(axis: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
+    """Normalise the rotation axis; a zero or non-finite axis is rejected."""
+    a = np.asarray(axis, dtype=np.float64)
+    if a.shape != (3,):
+        raise InvalidDesign("axis", f"must have 3 components, got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise InvalidDesign("axis", "components must be finite numbers")
+    norm = float(np.linalg.norm(a))
+    if norm < 1e-12:
+        raise InvalidDesign("axis", "must not be the zero vector")
+    return a / norm
+
+
+def cross_matrix(axis: NDArray[np.float64]) -> NDArray[np.float64]:
+    """K with ``K v = axis x v``."""
+    x, y, z = axis
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def rotation(theta: float, axis: NDArray[np.float64], dimension: int) -> NDArray[np.float64]:
+    """Proper rotation by ``theta``: Rodrigues ``I + sin(t) K + (1 - cos(t)) K^2`` in 3-D
+    (paper eq. 6), the planar rotation in 2-D (axis ignored)."""
+    c, s = np.cos(theta), np.sin(theta)
+    if dimension == 2:
+        return np.array([[c, -s], [s, c]])
+    k = cross_matrix(axis)
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def rotations(thetas: NDArray[np.float64], axis: NDArray[np.float64], dimension: int
+              ) -> NDArray[np.float64]:
+    """Stack of ``rotation(theta_i)``, shape (n, d, d)."""
+    c, s = np.cos(thetas)[:, None, None], np.sin(thetas)[:, None, None]
+    if dimension == 2:
+        eye, k = np.eye(2), np.array([[0.0, -1.0], [1.0, 0.0]])
+        return c * eye + s * k
+    k = cross_matrix(axis)
+    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def rotation_eigenvector(axis: NDArray[np.float64], dimension: int) -> NDArray[np.complex128]:
+    """Unit eigenvector r of R(theta) for eigenvalue e^{+i theta} (any theta):
+    ``(e1 - i e2) / sqrt 2`` with (e1, e2, axis) a right-handed orthonormal frame. R is normal,
+    so r is also its left eigenvector."""
+    if dimension == 2:
+        return np.array([1.0, -1.0j]) / np.sqrt(2.0)
+    k = cross_matrix(axis)  # k @ v = axis x v (np.cross is slow on 3-vectors)
+    e1 = k[:, int(np.argmin(np.abs(axis)))]  # axis x (the basis vector least aligned with it)
+    e1 = e1 / np.linalg.norm(e1)
+    e2 = k @ e1
+    return (e1 - 1.0j * e2) / np.sqrt(2.0)

@@ -1,0 +1,469 @@
+"""Batch jobs: accept, schedule, cache, cancel, time out, resume and drain.
+
+The SQLite store is the single source of truth; the runner thread only moves items between
+``pending`` -> ``running`` -> finished and keeps a bounded window of futures in the executor, so
+cancelling a job really stops its queued work (it was never handed to the executor) and a restart
+after kill -9 recomputes only what was not stored.
+
+Results are keyed by a content hash of (canonical design, task, code version): an item whose key
+is cached finishes without running, and identical items in flight share one execution.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from functools import lru_cache
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any, cast
+
+from gtp.analysis.errors import GtpError
+from gtp.service.batch.executors import TaskExecutor, make_executor, run_item
+from gtp.service.batch.store import (
+    JobRow,
+    JobStore,
+    NewItem,
+    Outcome,
+    ResultRow,
+    StoreUnavailable,
+    WorkItem,
+)
+from gtp.service.loading import validate_design
+from gtp.service.schemas.design import DesignDocument
+from gtp.service.schemas.jobs import (
+    ItemState,
+    JobPage,
+    JobRequest,
+    JobResult,
+    JobState,
+    JobStatus,
+    JobSummary,
+    Progress,
+)
+from gtp.service.settings import Settings
+
+log = logging.getLogger("gtp.jobs")
+
+# gtp's own package root (never a same-named folder elsewhere on sys.path).
+_ROOT = Path(__file__).resolve().parents[2]
+# Source trees whose change can change a task's result; the routes and CLI cannot.
+_RESULT_CODE = ("analysis", "solvers", "service/tasks", "service/schemas")
+# A worker crash is retried this many times before the item is failed (a poison design).
+_MAX_CRASHES = 3
+_POLL = 0.25
+
+
+_RENDER_LOCK = threading.Lock()  # pyplot keeps global state: render one figure set at a time
+_MANIFEST = "plots.json"
+
+
+def render_plots(design: str, directory: Path) -> list[str]:
+    """Write an analyze item's figures (the simulation helper's ``write_figures``) atomically."""
+    from gtp.service import plots as figures  # matplotlib only when figures are asked for
+    from gtp.service.tasks.analyze import PLOT_SEGMENTS
+    from gtp.service.tasks.context import DesignContext
+    from gtp.service.tasks.simulate import run_simulation
+
+    ctx = DesignContext(validate_design(json.loads(design)))
+    scratch = directory.with_name(f"{directory.name}.tmp-{uuid.uuid4().hex}")
+    files = figures.write_figures(ctx, run_simulation(ctx, PLOT_SEGMENTS), scratch)
+    (scratch / _MANIFEST).write_text(json.dumps(files))
+    scratch.rename(directory)
+    return files
+
+
+class JobRefused(Exception):
+    """A job the service will not take now: ``status`` is the HTTP status to answer with."""
+
+    def __init__(self, status: int, message: str, retry_after: int | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.retry_after = retry_after
+
+
+@lru_cache(maxsize=1)
+def code_version() -> str:
+    """Package version plus a hash of every source file that can influence a result."""
+    digest = hashlib.sha256()
+    for tree in _RESULT_CODE:
+        for path in sorted((_ROOT / tree).rglob("*.py")):
+            digest.update(str(path.relative_to(_ROOT)).encode())
+            digest.update(path.read_bytes())
+    try:
+        package = version("gtp")
+    except PackageNotFoundError:
+        package = "unknown"
+    return f"{package}+{digest.hexdigest()[:16]}"
+
+
+def canonical_json(doc: DesignDocument) -> str:
+    """A validated design as sorted, compact JSON (defaults filled in): the cache identity."""
+    data = doc.model_dump(mode="json", by_alias=True, exclude_none=True)
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
+def canonical_design(content: Any, source: str) -> str:
+    """Validate raw content and return its :func:`canonical_json`."""
+    return canonical_json(validate_design(content, source))
+
+
+def content_key(design: str, task: str) -> str:
+    return hashlib.sha256(f"{code_version()}\0{task}\0{design}".encode()).hexdigest()
+
+
+def _at(epoch: float) -> datetime:
+    return datetime.fromtimestamp(epoch, UTC)
+
+
+def _summary(row: JobRow) -> JobSummary:
+    return JobSummary(
+        id=row.id, status=cast(JobState, row.status),
+        progress=Progress(done=row.done, total=row.total), tasks=row.tasks,
+        created=_at(row.created), started=_at(row.started) if row.started else None,
+        finished=_at(row.finished) if row.finished else None, error=row.error,
+    )
+
+
+def _result(row: ResultRow) -> JobResult:
+    return JobResult(design=row.k, task=row.task, status=cast(ItemState, row.status),
+                     result=row.result, error=row.error)
+
+
+@dataclass
+class _Flight:
+    """One execution in the executor and the items (same content key) waiting on it."""
+
+    future: Future[Any]
+    items: list[WorkItem]
+    submitted: float = field(default_factory=time.monotonic)
+
+
+class JobRunner:
+    """The scheduling thread: claim pending items, submit them, store outcomes as they arrive."""
+
+    def __init__(self, store: JobStore, executor_factory: Callable[[], TaskExecutor],
+                 task_timeout: float) -> None:
+        self.store = store
+        self._factory = executor_factory
+        self.executor = executor_factory()
+        self._timeout = task_timeout
+        self._flights: dict[str, _Flight] = {}
+        self._crashes: dict[str, int] = {}
+        self._mu = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="gtp-job-runner", daemon=True)
+
+    @property
+    def window(self) -> int:
+        # Twice the capacity keeps every worker busy while the runner stores results.
+        return 2 * self.executor.capacity
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            self._wake.clear()
+            try:
+                with self._mu:
+                    self._step()
+            except Exception:  # keep scheduling; the store still holds every item
+                log.exception("job runner step failed")
+            self._wake.wait(_POLL)
+
+    def _step(self) -> None:
+        self._collect()
+        for job_id in self.store.expire():
+            self._discard(job_id)
+        self._expire_tasks()
+        self.store.finish_cached()
+        free = self.window - len(self._flights)
+        if free > 0 and self.executor.healthy():
+            for item in self.store.claim(free):
+                self._launch(item)
+
+    def _launch(self, item: WorkItem) -> None:
+        flight = self._flights.get(item.key)
+        if flight is not None:
+            flight.items.append(item)
+            return
+        try:
+            future = self.executor.submit(run_item, item.task, item.design, self._timeout)
+        except (RuntimeError, BrokenProcessPool):
+            self._recover([item])
+            return
+        future.add_done_callback(lambda _: self._wake.set())
+        self._flights[item.key] = _Flight(future, [item])
+
+    def _collect(self) -> None:
+        outcomes: list[Outcome] = []
+        crashed: list[WorkItem] = []
+        for key, flight in list(self._flights.items()):
+            if not flight.future.done():
+                continue
+            del self._flights[key]
+            if flight.future.cancelled():
+                continue
+            try:
+                value = flight.future.result()
+            except BrokenProcessPool:
+                crashed += flight.items
+                continue
+            except Exception as err:  # e.g. Dask KilledWorker: this item fails, not the job
+                value = {"error": f"worker failed ({err.__class__.__name__}: {err})"}
+            outcomes += [_outcome(item, value) for item in flight.items]
+        self.store.finish(outcomes)
+        if crashed:
+            self._recover(crashed)
+
+    def _recover(self, items: list[WorkItem]) -> None:
+        """A worker died: fail items that keep killing workers, re-queue the rest, new pool."""
+        failed: list[WorkItem] = []
+        retry: list[WorkItem] = []
+        for item in items:
+            self._crashes[item.key] = self._crashes.get(item.key, 0) + 1
+            (failed if self._crashes[item.key] >= _MAX_CRASHES else retry).append(item)
+        self.store.finish([
+            _outcome(item, {"error": "a worker process died while running this item"})
+            for item in failed
+        ])
+        self.store.requeue(retry)
+        if self._stop.is_set():  # draining: the items are back in the store, no new pool
+            return
+        log.warning("executor broken; re-queued %d item(s), restarting it", len(retry))
+        for flight in self._flights.values():
+            self.store.requeue(flight.items)
+        self._flights.clear()
+        self.executor.shutdown()
+        self.executor = self._factory()
+
+    def _expire_tasks(self) -> None:
+        """Backstop for tasks the worker could not interrupt (Dask threads, long C calls)."""
+        # Submission time, not start time: a task may first wait behind window/capacity others.
+        limit = self._timeout * self.window / self.executor.capacity + 5.0
+        now = time.monotonic()
+        outcomes = []
+        for key, flight in list(self._flights.items()):
+            if now - flight.submitted > limit:
+                del self._flights[key]
+                flight.future.cancel()
+                error = {"error": f"timed out after {self._timeout:g} s"}
+                outcomes += [_outcome(item, error) for item in flight.items]
+        self.store.finish(outcomes)
+
+    def _discard(self, job_id: str) -> None:
+        for key, flight in list(self._flights.items()):
+            flight.items = [it for it in flight.items if it.job_id != job_id]
+            if not flight.items:
+                del self._flights[key]
+                flight.future.cancel()
+
+    def discard(self, job_id: str) -> None:
+        """Drop a cancelled job's in-flight items (queued executions are cancelled)."""
+        with self._mu:
+            self._discard(job_id)
+
+    def stop(self, grace: float) -> None:
+        """Drain: stop claiming, keep results finishing within ``grace``, re-queue the rest."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        with self._mu:
+            deadline = time.monotonic() + grace
+            while self._flights and (left := deadline - time.monotonic()) > 0:
+                wait([f.future for f in self._flights.values()], timeout=left,
+                     return_when=FIRST_COMPLETED)
+                self._collect()
+            self._collect()
+            leftover = [item for flight in self._flights.values() for item in flight.items]
+            self.store.requeue(leftover)
+            self._flights.clear()
+            self.executor.shutdown()
+        log.info("drained: %d running item(s) re-queued", len(leftover))
+
+
+def _outcome(item: WorkItem, value: dict[str, Any]) -> Outcome:
+    if "result" in value:
+        text = json.dumps(value["result"], separators=(",", ":"))
+        return Outcome(item.job_id, item.k, item.task, item.key, result=text)
+    return Outcome(item.job_id, item.k, item.task, item.key, error=str(value.get("error")))
+
+
+class JobService:
+    """What the routes call. Starts lazily, so an app used without its lifespan still works."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self._lock = threading.Lock()
+        self._store: JobStore | None = None
+        self._runner: JobRunner | None = None
+        self.draining = False
+
+    def start(self) -> None:
+        """Open the store, re-queue items a crash left running, start executor and runner."""
+        with self._lock:
+            if self._runner is not None:
+                return
+            store = JobStore(self.settings.db)
+            resumed = store.requeue_running()
+            s = self.settings
+            runner = JobRunner(store, lambda: make_executor(s.workers, s.dask), s.task_timeout)
+            runner.start()
+            self._store, self._runner = store, runner
+            log.info("job runner started (%s executor, capacity %d); %d item(s) resumed",
+                     runner.executor.name, runner.executor.capacity, resumed)
+
+    def stop(self) -> None:
+        """Drain (SIGTERM): refuse new jobs, re-queue running items in the store, close."""
+        self.draining = True
+        with self._lock:
+            if self._runner is not None and self._store is not None:
+                self._runner.stop(self.settings.drain_grace)
+                self._store.close()
+            self._store, self._runner = None, None
+
+    @property
+    def store(self) -> JobStore:
+        if self._store is None:
+            if self.draining:
+                raise JobRefused(503, "the server is shutting down", retry_after=5)
+            try:
+                self.start()
+            except StoreUnavailable as err:
+                raise JobRefused(503, str(err), retry_after=30) from None
+        assert self._store is not None
+        return self._store
+
+    def submit(self, request: JobRequest, owner: str | None) -> JobSummary:
+        """Validate each design on its own, store the job (before answering), wake the runner."""
+        s = self.settings
+        if self.draining:
+            raise JobRefused(503, "the server is shutting down; retry shortly", retry_after=5)
+        if len(request.designs) > s.max_designs:
+            raise JobRefused(413, f"designs: {len(request.designs)} designs exceed the limit of "
+                                  f"{s.max_designs} per job (GTP_MAX_DESIGNS)")
+        store = self.store
+        count = len(request.designs) * len(request.tasks)
+        if store.pending_count() + count > s.max_queued:
+            raise JobRefused(503, f"the job queue is full ({s.max_queued} items); retry later",
+                             retry_after=30)
+        canonical, items = self._items(request)
+        job_id = uuid.uuid4().hex
+        store.create_job(job_id, owner, request.tasks, canonical, items, s.job_wall_time)
+        assert self._runner is not None
+        self._runner.wake()
+        row = store.get_job(job_id, owner)
+        assert row is not None
+        return _summary(row)
+
+    @staticmethod
+    def _items(request: JobRequest) -> tuple[list[str | None], list[NewItem]]:
+        canonical: list[str | None] = []
+        items: list[NewItem] = []
+        for k, content in enumerate(request.designs):
+            try:
+                design: str | None = canonical_design(content, f"designs[{k}]")
+                error = None
+            except GtpError as err:
+                design, error = None, str(err)
+            canonical.append(design)
+            items += [NewItem(k, task, content_key(design, task) if design else None, error)
+                      for task in request.tasks]
+        return canonical, items
+
+    def status(self, job_id: str, owner: str | None, results: bool = True) -> JobStatus | None:
+        row = self.store.get_job(job_id, owner)
+        if row is None:
+            return None
+        found = self.store.results(job_id) if results else []
+        return JobStatus(**_summary(row).model_dump(), results=[_result(r) for r in found])
+
+    def page(self, owner: str | None, limit: int, offset: int) -> JobPage:
+        rows, total = self.store.list_jobs(owner, limit, offset)
+        more = offset + len(rows) < total
+        return JobPage(jobs=[_summary(r) for r in rows], total=total, limit=limit, offset=offset,
+                       next_offset=offset + len(rows) if more else None)
+
+    def cancel(self, job_id: str, owner: str | None) -> JobSummary | None:
+        row = self.store.cancel(job_id, owner)
+        if row is None:
+            return None
+        assert self._runner is not None
+        self._runner.discard(job_id)
+        return _summary(row)
+
+    def item(self, job_id: str, k: int, task: str, owner: str | None) -> ResultRow | None:
+        """One stored item of the caller's job (None when the job or item does not exist)."""
+        if self.store.get_job(job_id, owner) is None:
+            return None
+        return self.store.result(job_id, k, task)
+
+    @property
+    def plots_root(self) -> Path:
+        return Path(self.settings.plots_dir or f"{self.settings.db}.plots")
+
+    def plots(self, job_id: str, k: int, owner: str | None) -> tuple[Path, list[str]] | None:
+        """Directory and file names of design ``k``'s figures, rendered on first request from
+        its stored analyze item (re-simulated once, then served from disk)."""
+        if self.store.get_job(job_id, owner) is None:
+            return None
+        found = self.store.done_item(job_id, k, "analyze")
+        if found is None:
+            raise JobRefused(404, f"design {k} of job {job_id!r} has no finished 'analyze' "
+                                  "result; figures come from the analyze task")
+        key, design = found
+        directory = self.plots_root / key
+        with _RENDER_LOCK:
+            if not (directory / _MANIFEST).exists():
+                directory.parent.mkdir(parents=True, exist_ok=True)
+                render_plots(design, directory)
+        files: list[str] = json.loads((directory / _MANIFEST).read_text())
+        return directory, files
+
+    def plot_file(self, job_id: str, k: int, name: str, owner: str | None) -> Path | None:
+        found = self.plots(job_id, k, owner)
+        if found is None:
+            return None
+        directory, files = found
+        if f"{name}.png" not in files:
+            available = ", ".join(f.removesuffix(".png") for f in files)
+            raise JobRefused(404, f"no figure {name!r} for design {k}; available: {available}")
+        return directory / f"{name}.png"
+
+    def readiness(self) -> dict[str, Any]:
+        """Store answering a write transaction, runner alive, executor accepting work."""
+        try:
+            store = self.store
+        except JobRefused as err:
+            return {"ready": False, "store": False, "executor": False, "detail": str(err)}
+        runner = self._runner
+        executor_ok = runner is not None and runner.alive() and runner.executor.healthy()
+        store_ok = store.ping()
+        return {
+            "ready": store_ok and executor_ok and not self.draining,
+            "store": store_ok,
+            "executor": executor_ok,
+            "executor_kind": runner.executor.name if runner else None,
+            "capacity": runner.executor.capacity if runner else 0,
+            "queued": store.pending_count() if store_ok else None,
+            "draining": self.draining,
+        }
+

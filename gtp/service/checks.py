@@ -1,0 +1,272 @@
+"""Evaluating a design's ``requirements`` (SPEC section 6) for ``gtp check``, plus the JUnit XML
+and markdown reports CI systems show.
+
+Each requirement becomes one :class:`Check` (``controllers_keep_formation`` one per controller):
+- ``min_feasible_pairs``: number of feasible (mu_a, mu_b) pairs >= the minimum.
+- ``min_margin``: the attained margin eps* (``margins`` task, ``margin.bound``: the largest uniform
+  bound with max(alpha, beta) T <= ln(1 + tau) for the design's horizon T and tolerance tau)
+  >= the minimum.
+- ``controllers_keep_formation``: the controller keeps both critical modes (``simulate`` task,
+  ``controllers.<name>.kept``: mode amplitude ratios within [1/(1+tau), 1+tau]).
+
+A requirement that cannot be evaluated because the design has no answer for it (no feasible pair
+at the chosen index, MRAC not applicable, a solver failure) fails: CI must not pass a design whose
+property could not be shown. Invalid input is not a failure but an error (``InvalidDesign``).
+"""
+
+from __future__ import annotations
+
+import time
+import xml.etree.ElementTree as ET
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from gtp.analysis.errors import GtpError, InvalidDesign
+from gtp.service.schemas.design import ControllerName, DesignDocument
+from gtp.service.tasks import run_task
+from gtp.service.tasks.context import DesignContext
+
+Measured = int | float | list[float] | None
+
+
+@dataclass(frozen=True)
+class Check:
+    """One requirement of one design: what was measured against what was required."""
+
+    requirement: str
+    passed: bool
+    measured: Measured
+    required: int | float | list[float]
+    measured_text: str
+    required_text: str
+    context: str = ""
+    seconds: float = 0.0
+
+    @property
+    def detail(self) -> str:
+        verdict = "holds" if self.passed else "FAILS"
+        where = f" ({self.context})" if self.context else ""
+        return (f"{self.requirement} {verdict}: measured {self.measured_text}, "
+                f"required {self.required_text}{where}")
+
+    def as_json(self) -> dict[str, Any]:
+        return {"requirement": self.requirement, "passed": self.passed,
+                "measured": self.measured, "required": self.required, "detail": self.detail}
+
+
+@dataclass(frozen=True)
+class DesignReport:
+    """All checks of one design file, or the reason it could not be checked (``error``)."""
+
+    source: str
+    checks: tuple[Check, ...] = ()
+    error: str | None = None
+    seconds: float = 0.0
+
+    @property
+    def passed(self) -> bool:
+        return self.error is None and all(c.passed for c in self.checks)
+
+    def as_json(self) -> dict[str, Any]:
+        return {"file": self.source, "passed": self.passed, "error": self.error,
+                "checks": [c.as_json() for c in self.checks]}
+
+
+@dataclass(frozen=True)
+class CheckRun:
+    reports: tuple[DesignReport, ...]
+
+    @property
+    def counts(self) -> dict[str, int]:
+        checks = [c for r in self.reports for c in r.checks]
+        return {
+            "designs": len(self.reports),
+            "checks": len(checks),
+            "failed": sum(not c.passed for c in checks),
+            "errors": sum(r.error is not None for r in self.reports),
+        }
+
+    @property
+    def passed(self) -> bool:
+        return all(r.passed for r in self.reports)
+
+    def as_json(self) -> dict[str, Any]:
+        return {"passed": self.passed, "summary": self.counts,
+                "designs": [r.as_json() for r in self.reports]}
+
+
+# --- evaluation ------------------------------------------------------------------------------
+
+
+def check_design(design: DesignDocument, source: str) -> DesignReport:
+    """Evaluate every requirement of ``design``; InvalidDesign from any task makes it an error."""
+    start = time.perf_counter()
+    ctx = DesignContext(design)
+    req = design.requirements
+    checks: list[Check] = []
+    try:
+        if req.min_feasible_pairs is not None:
+            checks.append(_timed(lambda: _feasible_pairs(ctx, req.min_feasible_pairs or 0)))
+        if req.min_margin is not None:
+            checks.append(_timed(lambda: _margin(ctx, float(req.min_margin or 0.0))))
+        if req.controllers_keep_formation:
+            checks += _keeps_formation(design, list(dict.fromkeys(req.controllers_keep_formation)))
+    except InvalidDesign as err:
+        return DesignReport(source, error=f"{source}: {err}", seconds=time.perf_counter() - start)
+    return DesignReport(source, tuple(checks), seconds=time.perf_counter() - start)
+
+
+def _timed(evaluate: Callable[[], Check]) -> Check:
+    start = time.perf_counter()
+    check = evaluate()
+    return _with_time(check, time.perf_counter() - start)
+
+
+def _with_time(check: Check, seconds: float) -> Check:
+    return Check(check.requirement, check.passed, check.measured, check.required,
+                 check.measured_text, check.required_text, check.context, seconds)
+
+
+def _unavailable(requirement: str, required: Any, required_text: str, err: GtpError,
+                 context: str = "") -> Check:
+    """The failed check for a requirement the design has no answer for."""
+    if isinstance(err, InvalidDesign):  # bad input is the caller's error, not a failed check
+        raise err
+    return Check(requirement, False, None, required, f"nothing (not available: {err})",
+                 required_text, context)
+
+
+def _feasible_pairs(ctx: DesignContext, minimum: int) -> Check:
+    count = len(ctx.pairs.pairs)
+    return Check("min_feasible_pairs", count >= minimum, count, minimum,
+                 f"{count} feasible pair(s)", f">= {minimum}")
+
+
+def _margin(ctx: DesignContext, minimum: float) -> Check:
+    unc = ctx.design.uncertainty
+    context = f"pair {ctx.design.pair}, horizon T = {unc.horizon:g} s, tolerance {unc.tolerance:g}"
+    required_text = f">= {minimum:.4g} rad"
+    try:
+        doc = run_task("margins", ctx).model_dump(mode="json")
+    except GtpError as err:
+        return _unavailable("min_margin", minimum, required_text, err, context)
+    attained = float(doc["margin"]["bound"])
+    return Check("min_margin", attained >= minimum, attained, minimum,
+                 f"attained margin eps* = {attained:.4g} rad", required_text, context)
+
+
+def _keeps_formation(design: DesignDocument, names: list[ControllerName]) -> list[Check]:
+    """One simulation of just the controllers the requirement names, one check per controller."""
+    tol = design.uncertainty.tolerance
+    band = [1.0 / (1.0 + tol), 1.0 + tol]
+    required_text = f"both mode amplitude ratios within [{band[0]:.4g}, {band[1]:.4g}]"
+    context = f"t_sim = {design.simulation.t_sim:g} s, tolerance {tol:g}"
+    # Frozen models: copy with just the named controllers (the others would only cost time).
+    simulation = design.simulation.model_copy(update={"controllers": names})
+    start = time.perf_counter()
+    try:
+        doc = run_task("simulate", design.model_copy(update={"simulation": simulation}))
+    except GtpError as err:
+        seconds = time.perf_counter() - start
+        return [_with_time(_unavailable(_keep_name(n), band, required_text, err, context),
+                           seconds / len(names)) for n in names]
+    seconds = (time.perf_counter() - start) / len(names)
+    controllers = doc.model_dump(mode="json")["controllers"]
+    return [_with_time(_kept(n, controllers[n], band, required_text, context), seconds)
+            for n in names]
+
+
+def _keep_name(controller: str) -> str:
+    return f"controllers_keep_formation[{controller}]"
+
+
+def _kept(name: str, metrics: dict[str, Any], band: list[float], required_text: str,
+          context: str) -> Check:
+    if metrics.get("applicable") is False:  # e.g. MRAC with a non-Hurwitz reference model
+        return Check(_keep_name(name), False, None, band,
+                     f"nothing (not applicable: {metrics.get('reason')})", required_text, context)
+    ratios = [float(r) for r in metrics["mode_amplitude_ratio"]]
+    shown = f"mode amplitude ratios r_a = {ratios[0]:.4g}, r_b = {ratios[1]:.4g}"
+    return Check(_keep_name(name), bool(metrics["kept"]), ratios, band, shown, required_text,
+                 context)
+
+
+# --- reports ---------------------------------------------------------------------------------
+
+
+def junit_xml(run: CheckRun) -> bytes:
+    """JUnit XML: a testsuite per design file, a testcase per requirement; failures carry the
+    measured and the required value, invalid designs are errors."""
+    root = ET.Element("testsuites", _suite_attrs("gtp check", run.reports))
+    for report in run.reports:
+        suite = ET.SubElement(root, "testsuite", _suite_attrs(report.source, [report]))
+        if report.error is not None:
+            case = ET.SubElement(suite, "testcase", classname=report.source, name="design",
+                                 time=f"{report.seconds:.3f}")
+            error = ET.SubElement(case, "error", message=report.error, type="InvalidDesign")
+            error.text = report.error
+            continue
+        if not report.checks:
+            case = ET.SubElement(suite, "testcase", classname=report.source, name="requirements",
+                                 time="0.000")
+            ET.SubElement(case, "skipped", message="the design states no requirements")
+        for check in report.checks:
+            case = ET.SubElement(suite, "testcase", classname=report.source,
+                                 name=check.requirement, time=f"{check.seconds:.3f}")
+            if not check.passed:
+                failure = ET.SubElement(case, "failure", type="RequirementNotMet",
+                                        message=check.detail)
+                failure.text = (f"measured: {check.measured_text}\n"
+                                f"required: {check.required_text}\n"
+                                + (f"context: {check.context}\n" if check.context else ""))
+    ET.indent(root)
+    body: bytes = ET.tostring(root, encoding="utf-8", xml_declaration=True)
+    return body
+
+
+def _suite_attrs(name: str, reports: Sequence[DesignReport]) -> dict[str, str]:
+    checks = [c for r in reports for c in r.checks]
+    skipped = sum(r.error is None and not r.checks for r in reports)
+    errors = sum(r.error is not None for r in reports)
+    return {
+        "name": name,
+        "tests": str(len(checks) + errors + skipped),
+        "failures": str(sum(not c.passed for c in checks)),
+        "errors": str(errors),
+        "skipped": str(skipped),
+        "time": f"{sum(r.seconds for r in reports):.3f}",
+    }
+
+
+def markdown(run: CheckRun) -> str:
+    """A pull-request comment: verdict line, one table row per requirement, then the failures."""
+    c = run.counts
+    if run.passed:
+        title = (f"### ✅ gtp check: all {c['checks']} requirement(s) "
+                 f"of {c['designs']} design(s) hold")
+    else:
+        parts = [f"{c['failed']} of {c['checks']} requirement(s) failed"]
+        if c["errors"]:
+            parts.append(f"{c['errors']} design(s) invalid")
+        title = "### ❌ gtp check: " + ", ".join(parts)
+    lines = [title, "", "| Design | Requirement | Measured | Required | Result |",
+             "|---|---|---|---|---|"]
+    for r in run.reports:
+        if r.error is not None:
+            lines.append(f"| `{_cell(r.source)}` | (design) | invalid input | | ⚠️ error |")
+        lines += [
+            f"| `{_cell(r.source)}` | {_cell(k.requirement)} | {_cell(k.measured_text)} | "
+            f"{_cell(k.required_text)} | {'✅ pass' if k.passed else '❌ **fail**'} |"
+            for k in r.checks
+        ]
+    problems = [f"- `{_cell(r.source)}`: {r.error}" for r in run.reports if r.error]
+    problems += [f"- `{_cell(r.source)}`: {k.detail}"
+                 for r in run.reports for k in r.checks if not k.passed]
+    if problems:
+        lines += ["", "**Details**", "", *problems]
+    return "\n".join(lines) + "\n"
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")

@@ -1,0 +1,95 @@
+"""FastAPI application: routes validate, call one function, return; errors map to HTTP here."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import Depends, FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, Response
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from gtp.analysis.errors import GtpError
+from gtp.service.batch.jobs import JobRefused, JobService
+from gtp.service.errors import describe_errors
+from gtp.service.http.limits import install_limits
+from gtp.service.http.observability import install_observability
+from gtp.service.http.results_cache import SYNC_RESULTS
+from gtp.service.http.routes import analysis as analysis_routes
+from gtp.service.http.routes import health as health_routes
+from gtp.service.http.routes import jobs as jobs_routes
+from gtp.service.http.security import BearerAuth
+from gtp.service.schemas.errors import JOB_ERRORS, V1_ERRORS
+from gtp.service.settings import Settings
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return JSONResponse(status_code=status, content={"detail": message})
+
+
+async def _on_validation(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
+    return _error(422, describe_errors(exc.errors()))
+
+
+async def _on_http(request: Request, exc: Exception) -> Response:
+    """FastAPI answers a body it cannot decode (not UTF-8, ...) with a bare 400: that is invalid
+    input, so a 422 naming the body; every other HTTP error as usual (headers kept)."""
+    assert isinstance(exc, StarletteHTTPException)
+    cause = exc.__cause__
+    if exc.status_code == 400 and cause is not None and request.method in ("POST", "PUT"):
+        reason = "not UTF-8 text" if isinstance(cause, UnicodeDecodeError) else \
+            cause.__class__.__name__
+        return _error(422, f"body: cannot be read as JSON ({reason})")
+    return await http_exception_handler(request, exc)
+
+
+async def _on_domain(_: Request, exc: Exception) -> JSONResponse:
+    return _error(422, str(exc))
+
+
+async def _on_refused(_: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, JobRefused)
+    response = _error(exc.status, str(exc))
+    if exc.retry_after is not None:
+        response.headers["Retry-After"] = str(exc.retry_after)
+    return response
+
+
+@asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Open the job store, resume interrupted jobs, start the executor; drain on shutdown."""
+    jobs: JobService = app.state.jobs
+    await run_in_threadpool(jobs.start)
+    try:
+        yield
+    finally:
+        await run_in_threadpool(jobs.stop)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    app = FastAPI(
+        title="gtp",
+        summary="Design and robustness analysis for generalized-topology-pursuit formations",
+        version="0.1.0",
+        lifespan=_lifespan,
+    )
+    app.state.settings = settings or Settings()
+    app.state.jobs = JobService(app.state.settings)
+    SYNC_RESULTS.resize(app.state.settings.sync_cache)
+    app.add_exception_handler(RequestValidationError, _on_validation)
+    app.add_exception_handler(StarletteHTTPException, _on_http)
+    app.add_exception_handler(GtpError, _on_domain)
+    app.add_exception_handler(JobRefused, _on_refused)
+
+    app.include_router(health_routes.router)
+    # Every /v1 router: bearer auth (when tokens are set) and the documented error bodies.
+    auth = [Depends(BearerAuth(app.state.settings))]
+    for router, errors in ((analysis_routes.router, V1_ERRORS), (jobs_routes.router, JOB_ERRORS)):
+        app.include_router(router, dependencies=auth, responses=errors)
+    install_limits(app, app.state.settings)
+    install_observability(app, app.state.settings)  # last: outermost middleware
+    return app

@@ -1,0 +1,97 @@
+"""Batch jobs: submit, follow, list, cancel. Every route sees only the caller's own jobs."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
+from fastapi.responses import FileResponse
+
+from gtp.service.batch.jobs import JobService
+from gtp.service.schemas.jobs import (
+    JobPage,
+    JobPlots,
+    JobRequest,
+    JobStatus,
+    JobSummary,
+    PlotLink,
+)
+
+router = APIRouter(prefix="/v1", tags=["jobs"])
+# SQLite integers are 64-bit; bounding indices keeps absurd values a 422, not an overflow.
+_MAX_INDEX = 2**31
+DesignIndex = Path(ge=0, le=_MAX_INDEX, description="index of the design in the job (from 0)")
+
+
+def principal(request: Request) -> str | None:
+    """The caller's identity set by the auth dependency (None when auth is off)."""
+    return getattr(request.state, "principal", None)
+
+
+def jobs(request: Request) -> JobService:
+    service: JobService = request.app.state.jobs
+    return service
+
+
+def _not_found(job_id: str) -> HTTPException:
+    return HTTPException(status_code=404, detail=f"job {job_id!r} not found")
+
+
+@router.post("/jobs", status_code=202, response_model=JobSummary,
+             responses={413: {"description": "too many designs"},
+                        503: {"description": "queue full or shutting down"}})
+def submit_job(body: JobRequest, request: Request, response: Response) -> JobSummary:
+    """Store the job (durably, before answering) and queue one item per (design, task)."""
+    job = jobs(request).submit(body, principal(request))
+    response.headers["Location"] = f"/v1/jobs/{job.id}"
+    return job
+
+
+@router.get("/jobs", response_model=JobPage)
+def list_jobs(
+    request: Request,
+    limit: int = Query(50, ge=1, le=500, description="jobs per page"),
+    # le: SQLite's INTEGER range (a larger offset was a 500, found by the schemathesis run).
+    offset: int = Query(0, ge=0, le=2**63 - 1, description="jobs to skip (newest first)"),
+) -> JobPage:
+    return jobs(request).page(principal(request), limit, offset)
+
+
+@router.get("/jobs/{job_id}", response_model=JobStatus, response_model_exclude_none=True)
+def get_job(
+    job_id: str,
+    request: Request,
+    results: bool = Query(True, description="include per-design results (false: progress only)"),
+) -> JobStatus:
+    status = jobs(request).status(job_id, principal(request), results)
+    if status is None:
+        raise _not_found(job_id)
+    return status
+
+
+@router.delete("/jobs/{job_id}", response_model=JobSummary, response_model_exclude_none=True)
+def cancel_job(job_id: str, request: Request) -> JobSummary:
+    """Cancel: queued items never run, running ones are dropped. A finished job is unchanged."""
+    summary = jobs(request).cancel(job_id, principal(request))
+    if summary is None:
+        raise _not_found(job_id)
+    return summary
+
+
+@router.get("/jobs/{job_id}/results/{k}/plots", response_model=JobPlots)
+def list_plots(job_id: str, request: Request, k: int = DesignIndex) -> JobPlots:
+    """The figures of design ``k`` (needs the analyze task); rendered on first request."""
+    found = jobs(request).plots(job_id, k, principal(request))
+    if found is None:
+        raise _not_found(job_id)
+    base = f"/v1/jobs/{job_id}/results/{k}/plots"
+    names = [f.removesuffix(".png") for f in found[1]]
+    return JobPlots(design=k, plots=[PlotLink(name=n, url=f"{base}/{n}.png") for n in names])
+
+
+@router.get("/jobs/{job_id}/results/{k}/plots/{name}.png", response_class=FileResponse,
+            responses={200: {"content": {"image/png": {}}, "description": "the figure"}})
+def get_plot(job_id: str, name: str, request: Request, k: int = DesignIndex) -> FileResponse:
+    """One figure of design ``k`` as PNG (the paper's figures from its analyze result)."""
+    path = jobs(request).plot_file(job_id, k, name, principal(request))
+    if path is None:
+        raise _not_found(job_id)
+    return FileResponse(path, media_type="image/png")

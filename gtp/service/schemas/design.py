@@ -1,0 +1,265 @@
+"""The design document (SPEC section 6), shared by the CLI, the REST API and batch jobs."""
+
+from __future__ import annotations
+
+from functools import cached_property
+from typing import Annotated, Any, Literal, Self
+
+import numpy as np
+from pydantic import Field, PositiveFloat, model_validator
+from pydantic_core import PydanticCustomError
+
+from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.graph import (
+    Edge,
+    laplacian,
+    laplacian_from_edges,
+    require_spanning_tree,
+    validate_laplacian,
+)
+from gtp.analysis.network import Network
+from gtp.analysis.rotation import unit_axis
+from gtp.service.design_limits import check_agents, check_steps
+from gtp.service.schemas.common import StrictModel
+
+ControllerName = Literal["dob", "isc", "mrac", "fixed"]
+ALL_CONTROLLERS: tuple[ControllerName, ...] = ("dob", "isc", "mrac", "fixed")
+
+
+def _invalid(err: InvalidDesign) -> PydanticCustomError:
+    return PydanticCustomError("invalid_design", "{message}", {"message": str(err)})
+
+
+class EdgeSpec(StrictModel):
+    source: int = Field(alias="from", description="agent whose position is sent")
+    target: int = Field(alias="to", description="agent that receives it (pursues `from`)")
+    weight: float = Field(1.0, ge=0)
+
+
+class GraphSpec(StrictModel):
+    """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`)."""
+
+    laplacian: list[list[float]] | None = None
+    adjacency: list[list[float]] | None = None
+    edges: list[EdgeSpec] | None = None
+    n: int | None = Field(None, description="number of agents (with `edges`)")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _within_server_limit(cls, data: Any) -> Any:
+        # Before any field is parsed: an oversized graph is refused without building it.
+        try:
+            check_agents(data)
+        except InvalidDesign as err:
+            raise _invalid(err) from None
+        return data
+
+    @model_validator(mode="after")
+    def _one_form(self) -> Self:
+        given = [k for k in ("laplacian", "adjacency", "edges") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise PydanticCustomError(
+                "graph_form",
+                "give exactly one of 'laplacian', 'adjacency' or 'edges', got {given}",
+                {"given": given or "none"},
+            )
+        if self.edges is not None and self.n is None:
+            raise PydanticCustomError("graph_n", "'n' is required with 'edges'")
+        try:
+            require_spanning_tree(self.matrix)
+        except InvalidDesign as err:
+            raise _invalid(err) from None
+        return self
+
+    @cached_property
+    def matrix(self) -> np.ndarray:
+        """The Laplacian L = D_in - A, validated."""
+        if self.laplacian is not None:
+            return validate_laplacian(_as_matrix(self.laplacian, "graph.laplacian"))
+        if self.adjacency is not None:
+            return laplacian(_as_matrix(self.adjacency, "graph.adjacency"))
+        edges = [Edge(e.source, e.target, e.weight) for e in self.edges or []]
+        return laplacian_from_edges(edges, int(self.n or 0))
+
+
+def _as_matrix(rows: list[list[float]], field: str) -> np.ndarray:
+    widths = {len(r) for r in rows}
+    if len(widths) > 1:
+        raise InvalidDesign(field, f"rows have different lengths {sorted(widths)}")
+    return np.array(rows, dtype=np.float64).reshape(len(rows), -1)
+
+
+class UncertaintySpec(StrictModel):
+    bound: PositiveFloat | list[PositiveFloat] = Field(
+        0.01, description="|dtheta_i| <= bound (rad): one value or one per agent"
+    )
+    horizon: PositiveFloat = Field(100.0, description="mission horizon T (s)")
+    tolerance: PositiveFloat = Field(
+        0.1, description="radius may change by a factor within [1/(1+tol), 1+tol]"
+    )
+
+
+class RequirementsSpec(StrictModel):
+    min_feasible_pairs: Annotated[int, Field(ge=0)] | None = None
+    min_margin: PositiveFloat | None = Field(None, description="attained margin eps* (rad)")
+    controllers_keep_formation: list[ControllerName] | None = None
+
+
+# The paper's 5-agent values (section 4, SPEC section 5); for other n agent i takes paper agent
+# i mod 5.
+PAPER_DEFAULTS: dict[str, tuple[float, ...]] = {
+    "delta": (-0.08, 0.115, 0.0275, 0.11, 0.0063),
+    "omega": (14.8, 25.0, 17.8, 26.8, 17.4),
+    "step_times": (42.92, 26.32, 14.77, 9.60, 18.93),
+    "gamma_p": (5.0, 4.0, 9.0, 3.0, 1.0),
+    "gamma_v": (10.0, 7.5, 5.0, 7.0, 2.0),
+}
+PAPER_THETA0 = (3.0293, 3.1808, 3.0488, 3.069, 3.0128)
+PAPER_THETA_F = 3.0772951  # the paper's theta_f; theta(0) defaults keep its offsets from it
+PAPER_POSITIONS = ((15.0, 4.0, 0.0), (5.0, 3.0, 0.0), (8.0, 5.0, 0.0), (13.0, 19.0, 0.0),
+                   (6.0, 3.0, 0.0))
+PER_AGENT = ("delta", "omega", "step_times", "step_sizes", "theta0", "k_p", "k_v", "h_p", "h_v",
+             "m", "phi", "gamma_p", "gamma_v")
+PerAgent = float | list[float]
+
+
+class SimulationSpec(StrictModel):
+    """Controller comparison inputs (SPEC section 5). Per-agent entries take one number (all
+    agents) or one per agent; left out, they take the paper's values (cycled for n != 5)."""
+
+    t_sim: PositiveFloat = Field(100.0, description="simulated time (s)")
+    dt: PositiveFloat = Field(1e-3, description="RK4 step (s)")
+    controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
+    max_steps: Annotated[int, Field(ge=1)] = Field(
+        2_000_000, description="refuse runs with t_sim/dt above this many steps")
+    series: Annotated[int, Field(ge=1, le=100_000)] | None = Field(
+        None, description="downsample the trajectories to this many intervals (K + 1 samples)")
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the held white noise")
+    theta0: list[float] | None = Field(
+        None, description="theta_i(0) (rad); default theta_f + the paper's offsets, cycled")
+    delta: PerAgent | None = Field(None, description="sine amplitude delta_i (rad/s^2)")
+    omega: PerAgent | None = Field(None, description="sine frequency omega_i (rad/s)")
+    step_times: PerAgent | None = Field(None, description="step time t_i in % of t_sim")
+    step_sizes: PerAgent = Field(0.1, description="step size s_i (rad/s^2)")
+    noise_std: float = Field(0.01, ge=0, description="white noise standard deviation")
+    noise_rate: PositiveFloat = Field(100.0, description="noise hold rate (Hz)")
+    k_p: PerAgent = Field(10.0, description="PD gain kappa_p (> 0)")
+    k_v: PerAgent = Field(10.0, description="PD gain kappa_v (> 0)")
+    h_p: PerAgent = Field(0.0, description="observer gain h_p")
+    h_v: PerAgent = Field(50.0, description="observer gain h_v (> 0): d_hat converges at rate h_v")
+    m: PerAgent = Field(0.5, description="ISC switching gain m_i (> 0)")
+    phi: PerAgent | None = Field(None, description="ISC boundary layer (> 0); none: pure sign")
+    q: PositiveFloat = Field(5.0, description="MRAC Lyapunov weight, Q = q I")
+    gamma_p: PerAgent | None = Field(None, description="MRAC adaptation rate Gamma_p (> 0)")
+    gamma_v: PerAgent | None = Field(None, description="MRAC adaptation rate Gamma_v (> 0)")
+    normalized: bool = Field(True, description="MRAC normalised by m2 = 1 + |p|^2 + |pJ|^2")
+
+    @model_validator(mode="after")
+    def _within_step_limit(self) -> Self:
+        try:
+            check_steps(self.t_sim, self.dt)
+            self._check_grid()
+        except InvalidDesign as err:
+            raise _invalid(err) from None
+        return self
+
+    def _check_grid(self) -> None:
+        if self.dt > self.t_sim:
+            raise InvalidDesign("simulation.dt", f"{self.dt} is longer than t_sim = {self.t_sim}")
+        steps = self.t_sim / self.dt
+        if steps > self.max_steps:
+            raise InvalidDesign(
+                "simulation.dt",
+                f"t_sim/dt = {steps:.4g} steps exceed max_steps = {self.max_steps}: "
+                "enlarge dt, shorten t_sim or raise simulation.max_steps",
+            )
+
+    def per_agent(self, name: str, n: int) -> np.ndarray:
+        """Field ``name`` as n values (scalar broadcast, None -> paper default), or InvalidDesign
+        naming the field when a list has the wrong length or a gain has the wrong sign."""
+        value = getattr(self, name)
+        if value is None:
+            paper = PAPER_DEFAULTS[name]
+            out = np.array([paper[i % len(paper)] for i in range(n)], dtype=np.float64)
+        elif isinstance(value, list):
+            if len(value) != n:
+                raise InvalidDesign(f"simulation.{name}",
+                                    f"needs one value per agent ({n}), got {len(value)}")
+            out = np.array(value, dtype=np.float64)
+        else:
+            out = np.full(n, float(value))
+        positive = {"k_p", "k_v", "h_v", "m", "phi", "gamma_p", "gamma_v", "omega"}
+        if name in positive and np.any(out <= 0):
+            raise InvalidDesign(f"simulation.{name}", "every value must be > 0")
+        if name == "step_times" and np.any((out < 0) | (out > 100)):
+            raise InvalidDesign(f"simulation.{name}", "is a percentage of t_sim, in [0, 100]")
+        return out
+
+    def theta0_for(self, theta_f: float, n: int) -> np.ndarray:
+        """theta_i(0): given, or theta_f plus the paper's offsets theta_i(0) - 3.0772951 (cycled;
+        exactly the paper's values for its design)."""
+        if self.theta0 is None:
+            offsets = [PAPER_THETA0[i % 5] - PAPER_THETA_F for i in range(n)]
+            return theta_f + np.array(offsets)
+        if len(self.theta0) != n:
+            raise InvalidDesign("simulation.theta0",
+                                f"needs one value per agent ({n}), got {len(self.theta0)}")
+        return np.array(self.theta0, dtype=np.float64)
+
+    def check_agents(self, n: int) -> None:
+        """Every per-agent entry resolves for n agents (raises InvalidDesign otherwise)."""
+        for name in PER_AGENT:
+            if name == "theta0":
+                self.theta0_for(0.0, n)
+            elif name != "phi" or self.phi is not None:
+                self.per_agent(name, n)
+
+
+class DesignDocument(StrictModel):
+    graph: GraphSpec
+    dimension: Literal[2, 3] = 3
+    axis: list[float] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
+                              max_length=3, description="rotation axis (normalised); 3-D only")
+    pair: Annotated[int, Field(ge=0)] = Field(0, description="index of the feasible pair to use")
+    initial_positions: list[list[float]] | None = Field(
+        None, description="one row of `dimension` coordinates per agent"
+    )
+    uncertainty: UncertaintySpec = Field(default_factory=UncertaintySpec)
+    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
+    requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Self:
+        try:
+            unit_axis(self.axis)
+        except InvalidDesign as err:
+            raise _invalid(err) from None
+        n = self.graph.matrix.shape[0]
+        if self.initial_positions is not None:
+            shape = (len(self.initial_positions), {len(r) for r in self.initial_positions})
+            if shape[0] != n or shape[1] != {self.dimension}:
+                raise _invalid(InvalidDesign(
+                    "initial_positions",
+                    f"must be {n} rows (one per agent) of {self.dimension} coordinates, got "
+                    f"{shape[0]} rows of lengths {sorted(shape[1])}",
+                ))
+        if isinstance(self.uncertainty.bound, list) and len(self.uncertainty.bound) != n:
+            got = len(self.uncertainty.bound)
+            raise _invalid(InvalidDesign(
+                "uncertainty.bound", f"needs one value per agent ({n}), got {got}"
+            ))
+        try:
+            self.simulation.check_agents(n)
+        except InvalidDesign as err:
+            raise _invalid(err) from None
+        return self
+
+    @cached_property
+    def network(self) -> Network:
+        return Network(self.graph.matrix, unit_axis(self.axis), self.dimension)
+
+    def positions(self) -> np.ndarray | None:
+        """Initial positions as an (n, dimension) array, when given."""
+        if self.initial_positions is None:
+            return None
+        return np.array(self.initial_positions, dtype=np.float64)

@@ -1,0 +1,84 @@
+"""Batch job documents: the request, the status with per-design results, and the job list."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, field_validator
+
+from gtp.service.schemas.common import StrictModel
+from gtp.service.tasks import TASKS
+
+JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+ItemState = Literal["pending", "running", "done", "error", "cancelled"]
+
+
+class JobRequest(StrictModel):
+    designs: list[Any] = Field(
+        min_length=1,
+        description="design documents (the same as POST /v1/spectrum takes); each is validated "
+        "on its own, so an invalid design fails only its own results",
+    )
+    tasks: list[str] = Field(
+        default_factory=lambda: ["spectrum"], min_length=1,
+        description="analyses to run on every design: " + ", ".join(sorted(TASKS)),
+    )
+
+    @field_validator("tasks")
+    @classmethod
+    def _known_tasks(cls, tasks: list[str]) -> list[str]:
+        unknown = [t for t in tasks if t not in TASKS]
+        if unknown:
+            raise ValueError(f"unknown task {unknown[0]!r}; available: {', '.join(sorted(TASKS))}")
+        if len(set(tasks)) != len(tasks):
+            raise ValueError("each task may be given once")
+        return tasks
+
+
+class Progress(BaseModel):
+    done: int = Field(description="finished (design, task) items, including failed ones")
+    total: int
+
+
+class JobResult(BaseModel):
+    design: int = Field(description="index of the design in the request (from 0)")
+    task: str
+    status: ItemState
+    result: dict[str, Any] | None = Field(None, description="the task's document, when done")
+    error: str | None = Field(None, description="why this item failed, when it did")
+
+
+class JobSummary(BaseModel):
+    id: str
+    status: JobState
+    progress: Progress
+    tasks: list[str]
+    created: datetime
+    started: datetime | None = None
+    finished: datetime | None = None
+    error: str | None = Field(None, description="why the job as a whole failed, when it did")
+
+
+class JobStatus(JobSummary):
+    results: list[JobResult] = Field(
+        description="one entry per (design, task) in request order; empty with ?results=false"
+    )
+
+
+class JobPage(BaseModel):
+    jobs: list[JobSummary]
+    total: int = Field(description="the caller's jobs in all")
+    limit: int
+    offset: int
+    next_offset: int | None = Field(None, description="offset of the next page, if any")
+
+
+class PlotLink(BaseModel):
+    name: str = Field(description="figure name (the file name without .png)")
+    url: str
+
+
+class JobPlots(BaseModel):
+    design: int
+    plots: list[PlotLink]

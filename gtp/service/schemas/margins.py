@@ -1,0 +1,71 @@
+"""Response of `gtp margins` / `POST /v1/margins` (SPEC sections 4 and 6)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+from gtp.service.schemas.common import Complex
+
+ModeName = Literal["a", "b"]
+
+
+class ExtremeOut(BaseModel):
+    mode: ModeName
+    direction: Literal["max", "min"]
+    rate: float = Field(description="Re(lambda_k) at delta_theta (numpy eigenvalue of A)")
+    delta_theta: list[float]
+    status: str = Field(description="IPOPT status of the run that found it")
+
+
+class WorstCaseOut(BaseModel):
+    alpha: float = Field(description="largest growth rate max_k max Re(lambda_k) on the box (1/s)")
+    beta: float = Field(description="largest decay rate max_k -min Re(lambda_k) on the box (1/s)")
+    delta_theta: list[float] = Field(description="witness of alpha (rad), inside the box")
+    mode: ModeName = Field(description="critical mode reaching alpha")
+    omega: float = Field(description="nominal frequency of that mode (rad/s)")
+    eigenvalue: Complex = Field(description="eigenvalue of A at the witness (Re = alpha)")
+    beta_mode: ModeName
+    beta_delta_theta: list[float] = Field(description="witness of beta (rad)")
+    status: str = Field(description="IPOPT status of the run that produced alpha")
+    extremes: list[ExtremeOut] = Field(description="max and min of Re(lambda_k) for each mode")
+
+
+class CertifiedOut(BaseModel):
+    alpha_upper: float | None = Field(
+        description="growth-rate bound valid for every time-varying dtheta(t) in the box (1/s); "
+                    "null when the certificate was skipped (see `reason`)")
+    gap: float | None = Field(description="alpha_upper / alpha (null when alpha = 0 or skipped)")
+    circular: float | None = Field(
+        None, description="bound on the C^n (x) r part (common Lyapunov matrix)")
+    axis: float | None = Field(None, description="bound on the axis part -min g_i (3-D only)")
+    lmi_lower: float | None = Field(
+        None, description="largest gamma Clarabel reported the LMI infeasible at (a solver "
+                          "claim, not certified): the bisection's floor")
+    status: str = Field(description="Clarabel status of the SDP behind the bound (the bound "
+                                    "itself is re-verified in numpy), or 'skipped'")
+    solves: int = Field(0, description="SDPs solved in the bisection on gamma")
+    reason: str | None = Field(None, description="why the certificate was skipped")
+
+
+class MarginOut(BaseModel):
+    bound: float = Field(description="attained margin eps*: largest uniform bound with "
+                                     "max(alpha, beta) * horizon <= ln(1 + tolerance) (rad)")
+    horizon: float
+    tolerance: float
+    rate_limit: float = Field(description="ln(1 + tolerance) / horizon (1/s)")
+    guaranteed_bound: float | None = Field(
+        description="same with alpha_upper in place of alpha (growth certified for "
+                    "time-varying errors; the decay side uses the attained beta)")
+
+
+class MarginsResponse(BaseModel):
+    pair: int
+    bound: float | list[float] = Field(description="the eps analysed, as given (rad)")
+    worst_case: WorstCaseOut
+    certified: CertifiedOut
+    margin: MarginOut
+    sensitivity: list[list[float]] = Field(
+        description="agent-major: [dRe(lambda_a)/dtheta_i, dRe(lambda_b)/dtheta_i] per agent")
+    most_sensitive_agent: int = Field(description="agent with the largest |sensitivity|")

@@ -1,0 +1,47 @@
+"""Response of `gtp spectrum` / `POST /v1/spectrum` (SPEC section 6)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, Field
+
+from gtp.service.schemas.common import Complex
+
+
+class PatternOut(BaseModel):
+    ratio: float = Field(description="omega_a / omega_b")
+    closed: bool = Field(description="ratio rational within tolerance: the curve closes")
+    fraction: list[int] | None = Field(None, description="[p, q] with ratio = p/q when closed")
+    period: float | None = Field(None, description="period of the closed curve (s)")
+
+
+class AnnulusOut(BaseModel):
+    radius_a: list[float] = Field(description="per agent: radius of the omega_a circle")
+    radius_b: list[float] = Field(description="per agent: radius of the omega_b circle")
+    inner: list[float] = Field(description="per agent: inner annulus radius |r_a - r_b|")
+    outer: list[float] = Field(description="per agent: outer annulus radius r_a + r_b")
+
+
+class PairOut(BaseModel):
+    index: int
+    mu_a: Complex
+    mu_b: Complex
+    theta_f: float = Field(description="critical angle (rad), pi/2 - arg(mu_a - mu_b)")
+    g_f: float = Field(description="critical gain Re(mu_a e^{i theta_f})")
+    omega: list[float] = Field(description="[omega_a, omega_b] = Im(mu_k e^{i theta_f}) (rad/s)")
+    mirror_of: int | None = Field(description="index of the conjugate (mirror) design")
+    pattern: PatternOut
+    annulus: AnnulusOut | None = Field(None, description="with initial_positions only")
+
+
+class RejectedOut(BaseModel):
+    mu_a: Complex
+    mu_b: Complex
+    reason: str
+
+
+class SpectrumResponse(BaseModel):
+    n: int
+    dimension: int
+    eigenvalues: list[Complex] = Field(description="eigenvalues of -L")
+    pairs: list[PairOut]
+    rejected: list[RejectedOut]

@@ -1,0 +1,300 @@
+"""Certified upper bound on the growth rate for time-varying gain errors (cvxpy + Clarabel).
+
+A is block diagonal for every dtheta in the unitary basis ``I (x) [r, conj r, axis]`` (see
+:mod:`gtp.analysis.sensitivity`): ``x' = A(dtheta(t)) x`` splits into ``z' = M(dtheta(t)) z`` on
+``C^n (x) r``, its complex conjugate, and (3-D only) the axis part ``-diag(g) - L``.
+
+Circular part. ``M(dtheta) = diag(cos dtheta) M0 + diag(sin dtheta) N0`` exactly, i.e.
+``M = Mc + sum_i e_i (pt_i M0_i + q_i N0_i)`` with Mc = diag(1 + p_c) M0 and two real parameters
+per agent, ``pt_i = cos dtheta_i - 1 - p_c`` in ``[-r_p, r_p]`` and ``q_i = sin dtheta_i`` in
+``[-r_q, r_q]`` (``p_c = -r_p = (cos eps - 1)/2``, ``r_q = sin eps``): a structured LFT
+``M = Mc + B Delta C`` with ``B = [I, I]``, ``C = [diag(r_p) M0; diag(r_q) N0]``, Delta real
+diagonal with entries in [-1, 1]. Quadratic stability of ``M - gamma I`` with a common Lyapunov
+matrix ``P = Q^{-1}`` follows from the S-procedure (dual form, which is linear in the data):
+
+    ``[[Mc Q + Q Mc^H - 2 gamma Q + B D B^H,  Q C^H + i B G],
+       [C Q - i G B^H,                        -D         ]] < 0``
+
+with ``D = diag(d) > 0`` and ``G = diag(g)`` real. The G-scaling is the one real parameters allow
+in a complex system (``Im(conj(z_k) delta_k z_k) = 0``): it roughly halves the bound here. Then
+``d/dt z^H P z <= 2 gamma z^H P z`` for every measurable ``dtheta(t)`` in the box.
+
+Axis part (3-D). ``-diag(g) - L`` is Metzler with row sums ``-g_i``, so its infinity-norm
+logarithmic norm is ``-min_i g_i``: growth ``<= -min over the box of g_i``, also time-varying.
+
+Bisection on gamma, the LMI compiled once per n (cvxpy Parameters). Each solution is checked
+a posteriori in numpy: the smallest gamma that the returned (Q, D, G) itself certifies
+(a generalized eigenvalue via the Schur complement) is the bound reported, so it does not rest on
+the solver's tolerances.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.errors import SolverFailure
+from gtp.analysis.pattern import Pair
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.solvers.status import SolverStatus
+from gtp.solvers.worst_case import box_bound
+
+REL_TOL = 1e-2  # bisection stops when (upper - lower) <= REL_TOL * upper
+FIRST_STEP = 0.25  # first gamma tried: (1 + FIRST_STEP) * lower, typical of the gaps seen
+MAX_SOLVES = 24
+# The LMI's sparsity pattern is nearly dense; chordal decomposition only adds iterations here.
+CLARABEL_SETTINGS = {"chordal_decomposition_enable": False, "tol_gap_abs": 1e-7,
+                     "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
+STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
+# The LMI is a 4n x 4n real PSD cone whose KKT block Clarabel factors densely: time grows like
+# n^6 and memory like n^4 (n = 10: ~8 s, n = 20: ~7 min and 1.5 GB). Larger designs are not
+# certified by default rather than left running for hours.
+MAX_AGENTS = 12
+ARC_VERTICES_MAX_N = 10  # exact vertex check of the cos-term up to 2^10 vertices
+
+_CLARABEL_STATUS = {
+    "optimal": SolverStatus.OPTIMAL,
+    "optimal_inaccurate": SolverStatus.INACCURATE,
+    "infeasible": SolverStatus.INFEASIBLE,
+    "unbounded": SolverStatus.FAILED,
+}
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """``alpha_upper`` bounds the growth rate of ``x' = A(dtheta(t)) x`` for every dtheta(t) in the
+    box: ``max(circular, axis)``. ``lyapunov`` is P on ``C^n (x) r`` with
+    ``P M(dtheta) + M(dtheta)^H P <= 2 circular P`` for every dtheta in the box."""
+
+    alpha_upper: float
+    circular: float
+    axis: float | None  # 3-D only
+    lower: float  # largest gamma Clarabel found the LMI infeasible at (or the given lower bound)
+    lyapunov: NDArray[np.complex128]
+    status: SolverStatus
+    solves: int
+    multiplier: Multiplier
+
+
+@dataclass(frozen=True)
+class Multiplier:
+    """The S-procedure solution behind a certificate: Q = P^{-1}, D, G at gamma for box eps."""
+
+    q: NDArray[np.complex128]
+    d: NDArray[np.float64]
+    g: NDArray[np.float64]
+    gamma: float
+    eps: NDArray[np.float64]
+
+
+@dataclass
+class _Lmi:
+    problem: Any
+    centre: Any
+    channels: Any
+    gamma: Any
+    q: Any
+    d: Any
+    g: Any
+    t: Any
+
+
+@lru_cache(maxsize=8)
+def _lmi(n: int) -> _Lmi:
+    """max t s.t. F(Q, d, g; gamma) <= -t I, Q >= t I, tr Q = 1: always feasible, t > 0 iff
+    gamma is certified; ``Q >= t I`` keeps P = Q^{-1} well conditioned, which keeps the cos-term
+    added a posteriori small. Built once per n; the design enters through Parameters (DPP)."""
+    import cvxpy as cp
+
+    centre = cp.Parameter((n, n), complex=True)
+    channels = cp.Parameter((n, n), complex=True)
+    gamma = cp.Parameter(nonneg=True)
+    q = cp.Variable((n, n), hermitian=True)
+    d = cp.Variable(n, nonneg=True)
+    g = cp.Variable(n)
+    t = cp.Variable()
+    x = centre @ q + q @ centre.H - 2 * gamma * q + cp.diag(d)
+    y = q @ channels.H + 1j * cp.diag(g)
+    f = cp.bmat([[x, y], [y.H, -cp.diag(d)]])
+    problem = cp.Problem(cp.Maximize(t), [f << -t * np.eye(2 * n), q >> t * np.eye(n),
+                                          cp.real(cp.trace(q)) == 1])
+    return _Lmi(problem, centre, channels, gamma, q, d, g, t)
+
+
+@dataclass(frozen=True)
+class _Lft:
+    """``M = centre + diag(q) N0 + diag(pt) M0``; ``channels = diag(r_q) N0`` (q_i / r_q_i in
+    [-1, 1] is the LMI's uncertainty), ``m0`` and ``r_p`` for the a-posteriori pt term."""
+
+    centre: NDArray[np.complex128]
+    channels: NDArray[np.complex128]
+    m0: NDArray[np.complex128]
+    r_p: NDArray[np.float64]
+
+
+def _lft(lap: NDArray[np.float64], pair: Pair, eps: NDArray[np.float64]) -> _Lft:
+    th = np.full(lap.shape[0], pair.theta_f)
+    m0 = circular_block(lap, pair.mu_a, th)
+    n0 = circular_block_derivative(lap, pair.mu_a, th)
+    r_p = (1.0 - np.cos(eps)) / 2.0
+    return _Lft((1.0 - r_p)[:, None] * m0, np.sin(eps)[:, None] * n0, m0, r_p)
+
+
+def certified_gamma(
+    lft: _Lft, gamma: float,
+    q: NDArray[np.complex128], d: NDArray[np.float64], g: NDArray[np.float64],
+) -> tuple[float, float]:
+    """Smallest gamma' that (Q, D, G) certifies for the q-channels alone and for the whole box
+    (``inf`` unless Q > 0).
+
+    q-channels: F < 0 iff D > 0 and ``S = X + Y D^{-1} Y^H < 0``; with
+    ``X(gamma') = X(gamma) - 2 (gamma' - gamma) Q`` this is
+    ``gamma' > gamma + lambda_max(Q^{-1/2} S Q^{-1/2}) / 2``. The pt term ``E = diag(pt) M0``
+    (|pt_i| <= r_p_i ~ eps^2 / 4) is part of the nominal for the S-procedure, so the whole box
+    needs ``S + E Q + Q E^H`` in place of S; that is convex in pt, hence checked exactly on the
+    2^n vertices of the pt box (n <= ARC_VERTICES_MAX_N), otherwise bounded by
+    ``||P^{1/2} E P^{-1/2}|| <= sum_i r_p_i sqrt(P_ii) sqrt(M0_i Q M0_i^H)`` (rank-one terms)."""
+    q = (q + q.conj().T) / 2.0
+    d = np.maximum(d, 1e-12 * max(float(d.max()), 1e-300))  # D must be strictly positive
+    x = lft.centre @ q + q @ lft.centre.conj().T - 2.0 * gamma * q + np.diag(d)
+    y = q @ lft.channels.conj().T + 1j * np.diag(g)
+    s = x + (y / d) @ y.conj().T
+    try:
+        chol_inv = np.linalg.inv(np.linalg.cholesky(q)).astype(np.complex128)  # Q = C C^H
+    except np.linalg.LinAlgError:
+        return math.inf, math.inf
+    shifted = gamma + _largest_generalized(s, chol_inv) / 2.0
+    n = q.shape[0]
+    if n <= ARC_VERTICES_MAX_N:
+        signs = np.array(list(itertools.product([-1.0, 1.0], repeat=n)))
+        e_q = (signs * lft.r_p)[:, :, None] * (lft.m0 @ q)[None, :, :]  # diag(pt) M0 Q
+        whole = gamma + _largest_generalized(s + e_q + e_q.conj().transpose(0, 2, 1),
+                                             chol_inv) / 2.0
+    else:
+        p_diag = np.sum(np.abs(chol_inv) ** 2, axis=0)
+        row_norms = np.real(np.einsum("ij,jk,ik->i", lft.m0, q, lft.m0.conj()))
+        whole = shifted + float(lft.r_p @ np.sqrt(np.maximum(p_diag, 0.0)
+                                                  * np.maximum(row_norms, 0.0)))
+    return shifted, whole + STRICT * max(abs(whole), 1e-12)
+
+
+def _largest_generalized(s: NDArray[np.complex128], chol_inv: NDArray[np.complex128]) -> float:
+    """Largest eigenvalue of ``C^{-1} S C^{-H}`` (``Q = C C^H``), over a stack of S too."""
+    half = chol_inv @ s @ chol_inv.conj().T
+    half = (half + np.swapaxes(half, -1, -2).conj()) / 2.0
+    return float(np.linalg.eigvalsh(half)[..., -1].max())
+
+
+def axis_bound(pair: Pair, eps: NDArray[np.float64]) -> float:
+    """``-min_i min_{|dtheta| <= eps_i} g_f cos dtheta - omega_a sin dtheta`` (the axis part).
+    ``g = |mu_a| cos(dtheta + phi)`` has its only minimum at ``dtheta + phi = pi (mod 2 pi)``."""
+    amp = abs(pair.mu_a)
+    phi = math.atan2(pair.omega_a, pair.g_f)
+    worst = -math.inf
+    for e in np.unique(eps):
+        low = min(amp * math.cos(phi - e), amp * math.cos(phi + e))
+        if abs(math.remainder(math.pi - phi, 2 * math.pi)) <= e:
+            low = -amp
+        worst = max(worst, -low)
+    return worst
+
+
+def _solve(lmi: _Lmi, gamma: float) -> tuple[float, SolverStatus]:
+    import cvxpy as cp
+
+    lmi.gamma.value = gamma
+    try:
+        # warm_start=False: a Clarabel solver re-used through update() keeps state from the
+        # previous design, which made results depend on what was solved before.
+        with warnings.catch_warnings():  # "inaccurate" is handled: the result is re-checked
+            warnings.simplefilter("ignore", UserWarning)
+            lmi.problem.solve(solver=cp.CLARABEL, warm_start=False, **CLARABEL_SETTINGS)
+    except cp.SolverError:
+        return -math.inf, SolverStatus.FAILED
+    except BaseException as err:
+        # Clarabel's Rust core reports internal faults as pyo3's PanicException, which derives
+        # from BaseException. A failed solve only loses one bisection step: every bound reported
+        # comes from multipliers re-checked in numpy.
+        if type(err).__name__ != "PanicException":
+            raise
+        return -math.inf, SolverStatus.FAILED
+    status = _CLARABEL_STATUS.get(lmi.problem.status, SolverStatus.FAILED)
+    value = lmi.t.value
+    return (float(value) if value is not None else -math.inf), status
+
+
+def certified_bound(
+    lap: NDArray[np.float64],
+    pair: Pair,
+    dimension: int,
+    bound: float | list[float] | NDArray[np.float64],
+    *,
+    lower: float = 0.0,
+    rel_tol: float = REL_TOL,
+) -> Certificate:
+    """Upper bound ``alpha_upper`` on the growth rate for every time-varying ``dtheta(t)`` with
+    ``|dtheta_i| <= eps_i`` (SPEC section 4). ``lower`` (e.g. the attained worst case alpha, which
+    no common Lyapunov matrix can beat) starts the bisection."""
+    lap = np.asarray(lap, dtype=np.float64)
+    n = lap.shape[0]
+    eps = box_bound(bound, n)
+    lft = _lft(lap, pair, eps)
+    lmi = _lmi(n)
+    lmi.centre.value = lft.centre
+    lmi.channels.value = lft.channels
+    lo = floor = max(lower, 0.0)
+    scale = max(lo, float(np.abs(lft.channels).max()) * 1e-3, 1e-12)
+    # hi: best q-channel bound (drives the bisection); best: best whole-box bound (reported).
+    hi, best, status = math.inf, math.inf, SolverStatus.FAILED
+    found: Multiplier | None = None
+    gamma, solves = lo + FIRST_STEP * scale, 0
+    while solves < MAX_SOLVES and (math.isinf(hi) or hi - lo > rel_tol * hi):
+        t, st = _solve(lmi, gamma)
+        solves += 1
+        if lmi.q.value is not None and lmi.d.value is not None:
+            part, whole = certified_gamma(lft, gamma, lmi.q.value, lmi.d.value, lmi.g.value)
+            hi = min(hi, part)
+            if whole < best:
+                best, status = whole, st
+                found = Multiplier(np.array(lmi.q.value), np.array(lmi.d.value),
+                                   np.array(lmi.g.value), gamma, eps)
+        if t <= 0.0 and gamma < hi:
+            lo = max(lo, gamma)
+        if hi < lo:  # a certificate beat an earlier "infeasible" claim: distrust the claims
+            lo = floor
+        gamma = 2.0 * gamma + scale if math.isinf(hi) else (lo + hi) / 2.0
+    if found is None:
+        raise SolverFailure("uncertainty.bound",
+                            f"no common Lyapunov matrix certifies this box (tried up to gamma = "
+                            f"{gamma:.3g}); the bound is too large for a quadratic certificate")
+    axis = axis_bound(pair, eps) if dimension == 3 else None
+    return Certificate(
+        alpha_upper=max(best, axis) if axis is not None else best,
+        circular=best, axis=axis, lower=lo, lyapunov=np.linalg.inv(found.q).astype(np.complex128),
+        status=status, solves=solves, multiplier=found,
+    )
+
+
+def recertified_bound(
+    lap: NDArray[np.float64],
+    pair: Pair,
+    dimension: int,
+    bound: float | list[float] | NDArray[np.float64],
+    certificate: Certificate,
+) -> float:
+    """The growth bound an existing certificate's multipliers prove for another box (numpy, no
+    SDP): the channels scale by ``s_i = sin eps'_i / sin eps_i`` and so, to first order, do D
+    and G, which keeps ``Y D^{-1} Y^H`` consistent. Valid for any box; tight near the original."""
+    lap = np.asarray(lap, dtype=np.float64)
+    eps = box_bound(bound, lap.shape[0])
+    mult = certificate.multiplier
+    s = np.sin(eps) / np.sin(mult.eps)
+    _, whole = certified_gamma(_lft(lap, pair, eps), mult.gamma, mult.q, s * mult.d, s * mult.g)
+    return max(whole, axis_bound(pair, eps)) if dimension == 3 else whole

@@ -1,0 +1,293 @@
+"""Worst-case drift of the critical modes over a box of gain-angle errors (CasADi + IPOPT).
+
+For each critical mode k and each direction (max / min) we solve the eigenpair NLP
+
+    max  +-Re(lambda)   over dtheta, v in C^n, lambda in C
+    s.t. M(theta_f + dtheta) v = lambda v,   u_k^H v = 1,   |dtheta_i| <= eps_i,
+
+with ``M(theta_f + dtheta) = diag(cos dtheta) M0 + diag(sin dtheta) N0`` the n x n complex block of
+A on ``C^n (x) r`` (see :mod:`gtp.analysis.sensitivity`): the same eigenvalues as the dn x dn real
+A, so the NLP is 3n + 2 real unknowns in 2-D and 3-D alike. The normalisation ``u_k^H v = 1`` (u_k
+the nominal eigenvector) follows the mode by continuation. The NLP depends on n only (the design
+enters as parameters), so it is built once per n and reused. Starts: the box vertex the first-order
+sensitivities point to, then seeded random points. Every candidate is polished (clipped to the box,
+near-bound coordinates tried on the bound) and ranked by numpy eigenvalues of the n x n block; the
+winner is re-evaluated with numpy on the full A, the number reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import lu_factor, lu_solve
+
+from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.network import gain_for_angle, system_matrix
+from gtp.analysis.pattern import Pair, critical_modes
+from gtp.analysis.sensitivity import (
+    Sensitivity,
+    circular_block,
+    circular_block_derivative,
+    sensitivities,
+)
+from gtp.solvers.status import SolverStatus
+
+MODES = ("a", "b")
+DEFAULT_STARTS = 2  # random starts per (mode, direction), after the sensitivity vertex
+SNAP_TOL = 1e-6  # relative: an IPOPT coordinate this close to a bound is tried on the bound
+
+_IPOPT_STATUS = {
+    "Solve_Succeeded": SolverStatus.OPTIMAL,
+    "Solved_To_Acceptable_Level": SolverStatus.INACCURATE,
+    "Maximum_Iterations_Exceeded": SolverStatus.MAX_ITERATIONS,
+    "Infeasible_Problem_Detected": SolverStatus.INFEASIBLE,
+}
+
+
+@dataclass(frozen=True)
+class Extreme:
+    """One (mode, direction) result: the real part reached at ``delta_theta`` (numpy-evaluated)."""
+
+    mode: str
+    direction: str  # "max" or "min"
+    rate: float
+    eigenvalue: complex
+    delta_theta: NDArray[np.float64]
+    status: SolverStatus
+
+
+@dataclass(frozen=True)
+class WorstCase:
+    """``alpha`` = largest growth rate over modes, reached at ``delta_theta`` by mode ``mode``;
+    ``beta`` = largest decay rate ``-min Re(lambda_k)``, reached at ``beta_delta_theta``."""
+
+    alpha: float
+    beta: float
+    mode: str
+    delta_theta: NDArray[np.float64]
+    beta_mode: str
+    beta_delta_theta: NDArray[np.float64]
+    status: SolverStatus
+    extremes: tuple[Extreme, ...]
+    bound: NDArray[np.float64]
+
+
+def box_bound(bound: float | list[float] | NDArray[np.float64], n: int) -> NDArray[np.float64]:
+    """Per-agent bounds eps_i > 0 from a scalar or a list of n values."""
+    eps = np.broadcast_to(np.asarray(bound, dtype=np.float64), (n,)) if np.ndim(bound) == 0 \
+        else np.asarray(bound, dtype=np.float64)
+    if eps.shape != (n,):
+        raise InvalidDesign("uncertainty.bound", f"needs one value per agent ({n}), got {eps.size}")
+    if not np.all(np.isfinite(eps)) or np.any(eps <= 0):
+        raise InvalidDesign("uncertainty.bound", "every bound must be a finite number > 0 (rad)")
+    if np.any(eps >= np.pi):
+        raise InvalidDesign("uncertainty.bound", "bounds must be below pi (rad)")
+    return np.array(eps)
+
+
+@lru_cache(maxsize=16)
+def _eigenpair_nlp(n: int) -> Any:
+    """IPOPT solver for the eigenpair NLP of size n, built once and reused for every design.
+
+    x = [dtheta (n), Re v (n), Im v (n), Re lambda, Im lambda];
+    p = [Re M0, Im M0, Re N0, Im N0 (column-major n x n each), Re u, Im u, sign]."""
+    import casadi as ca
+
+    x = ca.SX.sym("x", 3 * n + 2)
+    p = ca.SX.sym("p", 4 * n * n + 2 * n + 1)
+    d, vr, vi, lr, li = x[:n], x[n:2 * n], x[2 * n:3 * n], x[3 * n], x[3 * n + 1]
+    mats = [ca.reshape(p[k * n * n:(k + 1) * n * n], n, n) for k in range(4)]
+    ur, ui = p[4 * n * n:4 * n * n + n], p[4 * n * n + n:4 * n * n + 2 * n]
+    sign = p[-1]
+    mvr, mvi = mats[0] @ vr - mats[1] @ vi, mats[0] @ vi + mats[1] @ vr
+    nvr, nvi = mats[2] @ vr - mats[3] @ vi, mats[2] @ vi + mats[3] @ vr
+    c, s = ca.cos(d), ca.sin(d)
+    g = ca.vertcat(
+        c * mvr + s * nvr - (lr * vr - li * vi),
+        c * mvi + s * nvi - (lr * vi + li * vr),
+        ca.dot(ur, vr) + ca.dot(ui, vi) - 1.0,  # Re(u^H v) = 1
+        ca.dot(ur, vi) - ca.dot(ui, vr),  # Im(u^H v) = 0
+    )
+    opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+            "ipopt.tol": 1e-12, "ipopt.max_iter": 100}
+    return ca.nlpsol("eigenpair", "ipopt", {"x": x, "p": p, "f": -sign * lr, "g": g}, opts)
+
+
+@dataclass(frozen=True)
+class _Problem:
+    lap: NDArray[np.float64]
+    pair: Pair
+    axis: NDArray[np.float64]
+    dimension: int
+    eps: NDArray[np.float64]
+    m0: NDArray[np.complex128]
+    n0: NDArray[np.complex128]
+    lam0: NDArray[np.complex128]  # nominal i omega_a, i omega_b
+    u: NDArray[np.complex128]  # (2, n) nominal right vectors of M
+    sens: Sensitivity
+
+    @property
+    def n(self) -> int:
+        return int(self.lap.shape[0])
+
+    def block(self, delta: NDArray[np.float64]) -> NDArray[np.complex128]:
+        return np.cos(delta)[:, None] * self.m0 + np.sin(delta)[:, None] * self.n0
+
+    def full_eigenvalues(self, delta: NDArray[np.float64]) -> NDArray[np.complex128]:
+        """Eigenvalues of the dn x dn real A(theta_f + delta), plain numpy."""
+        th = self.pair.theta_f + delta
+        a = system_matrix(self.lap, th, gain_for_angle(self.pair.mu_a, th), self.axis,
+                          self.dimension)
+        return np.linalg.eigvals(a).astype(np.complex128)
+
+
+def _problem(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64], dimension: int,
+             eps: NDArray[np.float64]) -> _Problem:
+    n = lap.shape[0]
+    th = np.full(n, pair.theta_f)
+    modes = critical_modes(lap, pair, axis, dimension)
+    return _Problem(
+        lap=lap, pair=pair, axis=axis, dimension=dimension, eps=eps,
+        m0=circular_block(lap, pair.mu_a, th), n0=circular_block_derivative(lap, pair.mu_a, th),
+        lam0=modes.eigenvalues, u=modes.agent_right,
+        sens=sensitivities(lap, pair, axis, dimension),
+    )
+
+
+def _nearest(values: NDArray[np.complexfloating[Any, Any]], target: complex) -> complex:
+    return complex(values[int(np.argmin(np.abs(values - target)))])
+
+
+def _starts(prob: _Problem, k: int, sign: float, count: int, rng: np.random.Generator
+            ) -> list[NDArray[np.float64]]:
+    """The vertex the first-order rates point to (agents with zero rate at 0), then random."""
+    vertex = sign * np.sign(prob.sens.rate[:, k]) * prob.eps
+    return [vertex] + [rng.uniform(-prob.eps, prob.eps) for _ in range(count)]
+
+
+def _evaluate(prob: _Problem, k: int, delta: NDArray[np.float64], guess: complex
+              ) -> tuple[float, complex]:
+    """Rate of mode k at ``delta`` from the n x n block (same eigenvalues as A, a fraction of the
+    cost: candidates are ranked with it), following the eigenvalue closest to ``guess``."""
+    lam = _nearest(np.linalg.eigvals(prob.block(delta)), guess)
+    return lam.real, lam
+
+
+def _reported(prob: _Problem, best: Extreme) -> Extreme:
+    """The winner re-evaluated with numpy on the full dn x dn A: the number reported."""
+    lam = _nearest(prob.full_eigenvalues(best.delta_theta), best.eigenvalue)
+    return Extreme(best.mode, best.direction, lam.real, lam, best.delta_theta, best.status)
+
+
+def _eigenpair_guess(prob: _Problem, k: int, start: NDArray[np.float64]
+                     ) -> tuple[NDArray[np.complex128], complex]:
+    """(v, lambda) of mode k at ``start`` by two inverse iterations from the nominal vector,
+    shifted at the first-order prediction, normalised ``u_k^H v = 1``."""
+    m, u = prob.block(start), prob.u[k]
+    lam = _predicted(prob, k, start)
+    try:
+        lu = lu_factor(m - lam * np.eye(prob.n))
+        v = u.copy()
+        for _ in range(2):
+            v = lu_solve(lu, v)
+            v = v / np.vdot(u, v)
+    except (np.linalg.LinAlgError, ValueError):
+        return u, lam
+    if not np.all(np.isfinite(v)):
+        return u, lam
+    return v, complex(np.vdot(u, m @ v))
+
+
+def _predicted(prob: _Problem, k: int, delta: NDArray[np.float64]) -> complex:
+    return complex(prob.lam0[k] + prob.sens.eigenvalue[:, k] @ delta)
+
+
+def _solve_from(prob: _Problem, k: int, sign: float, start: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], complex, SolverStatus]:
+    """One IPOPT run from ``start``, seeded with mode k's eigenpair there."""
+    n = prob.n
+    u = prob.u[k]
+    v, lam = _eigenpair_guess(prob, k, start)
+    x0 = np.concatenate([start, v.real, v.imag, [lam.real, lam.imag]])
+    params = np.concatenate([
+        prob.m0.real.ravel(order="F"), prob.m0.imag.ravel(order="F"),
+        prob.n0.real.ravel(order="F"), prob.n0.imag.ravel(order="F"),
+        u.real, u.imag, [sign],
+    ])
+    inf = np.full(2 * n + 2, np.inf)
+    solver = _eigenpair_nlp(n)
+    sol = solver(x0=x0, p=params, lbx=np.concatenate([-prob.eps, -inf]),
+                 ubx=np.concatenate([prob.eps, inf]), lbg=0.0, ubg=0.0)
+    status = _IPOPT_STATUS.get(solver.stats()["return_status"], SolverStatus.FAILED)
+    x = np.asarray(sol["x"], dtype=np.float64).ravel()
+    return x[:n], complex(x[3 * n], x[3 * n + 1]), status
+
+
+def _polished(prob: _Problem, k: int, sign: float, delta: NDArray[np.float64], lam: complex
+              ) -> tuple[float, complex, NDArray[np.float64]]:
+    """Clip to the box, also try coordinates near a bound on the bound; keep the better one."""
+    clipped = np.clip(delta, -prob.eps, prob.eps)
+    snapped = np.where(np.abs(clipped) >= prob.eps * (1 - SNAP_TOL),
+                       np.sign(clipped) * prob.eps, clipped)
+    best: tuple[float, complex, NDArray[np.float64]] | None = None
+    for cand in (clipped, snapped):
+        rate, value = _evaluate(prob, k, cand, lam)
+        if best is None or sign * rate > sign * best[0]:
+            best = (rate, value, cand)
+    assert best is not None
+    return best
+
+
+def _extreme(prob: _Problem, k: int, direction: str, starts: int, rng: np.random.Generator
+             ) -> Extreme:
+    sign = 1.0 if direction == "max" else -1.0
+    best: Extreme | None = None
+    for start in _starts(prob, k, sign, starts, rng):
+        candidates = []
+        status = SolverStatus.FAILED
+        try:
+            delta, lam, status = _solve_from(prob, k, sign, start)
+        except RuntimeError:  # CasADi raises on an evaluation error (NaN in the NLP)
+            pass
+        else:
+            if np.all(np.isfinite(delta)) and np.isfinite(lam):
+                candidates.append(_polished(prob, k, sign, delta, lam))
+        # The start itself is a candidate too: the answer is never worse than the vertex.
+        candidates.append((*_evaluate(prob, k, start, _predicted(prob, k, start)), start))
+        for rate, lam_c, delta_c in candidates:
+            if best is None or sign * rate > sign * best.rate:
+                best = Extreme(MODES[k], direction, rate, lam_c, delta_c, status)
+    assert best is not None
+    return _reported(prob, best)
+
+
+def worst_case(
+    lap: NDArray[np.float64],
+    pair: Pair,
+    axis: NDArray[np.float64],
+    dimension: int,
+    bound: float | list[float] | NDArray[np.float64],
+    *,
+    starts: int = DEFAULT_STARTS,
+    seed: int = 0,
+) -> WorstCase:
+    """Largest and smallest real part of each critical mode over ``|dtheta_i| <= eps_i``
+    (SPEC section 4): ``alpha = max_k max Re(lambda_k)``, ``beta = max_k -min Re(lambda_k)``.
+    Reported rates are numpy eigenvalues of A at the returned (in-box) witnesses; ``status`` is
+    the IPOPT status of the run that produced the alpha witness."""
+    eps = box_bound(bound, lap.shape[0])
+    prob = _problem(np.asarray(lap, dtype=np.float64), pair, axis, dimension, eps)
+    rng = np.random.default_rng(seed)
+    extremes = tuple(_extreme(prob, k, direction, starts, rng)
+                     for k in range(2) for direction in ("max", "min"))
+    top = max((e for e in extremes if e.direction == "max"), key=lambda e: e.rate)
+    low = min((e for e in extremes if e.direction == "min"), key=lambda e: e.rate)
+    return WorstCase(
+        alpha=top.rate, beta=-low.rate, mode=top.mode, delta_theta=top.delta_theta,
+        beta_mode=low.mode, beta_delta_theta=low.delta_theta, status=top.status,
+        extremes=extremes, bound=eps,
+    )
