@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "margins": "worst-case drift, certified bound, robustness margin and sensitivities",
     "simulate": "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
     "analyze": "spectrum + margins + simulation in one document (--plots DIR for figures)",
+    "design": "edge weights that make the pattern most robust at the same time scale",
     "check": "evaluate each design's requirements (CI): exit 1 when one fails; JUnit/markdown",
     "serve": "run the HTTP service",
     "submit": "submit designs as a batch job to a running service (prints the job id)",

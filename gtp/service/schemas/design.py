@@ -21,6 +21,7 @@ from gtp.analysis.network import Network
 from gtp.analysis.rotation import unit_axis
 from gtp.service.design_limits import check_agents, check_steps
 from gtp.service.schemas.common import StrictModel
+from gtp.service.schemas.synthesis import SynthesisSpec
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
 ALL_CONTROLLERS: tuple[ControllerName, ...] = ("dob", "isc", "mrac", "fixed")
@@ -227,6 +228,7 @@ class DesignDocument(StrictModel):
     uncertainty: UncertaintySpec = Field(default_factory=UncertaintySpec)
     simulation: SimulationSpec = Field(default_factory=SimulationSpec)
     requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)
+    synthesis: SynthesisSpec = Field(default_factory=SynthesisSpec)
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:

@@ -21,6 +21,7 @@ TASKS: dict[str, str] = {
     "margins": "gtp.service.tasks.margins",
     "simulate": "gtp.service.tasks.simulate",
     "analyze": "gtp.service.tasks.analyze",
+    "design": "gtp.service.tasks.design",
 }
 
 

@@ -1,0 +1,151 @@
+"""The time scale of a pattern and the first-order fragility of its gains (SPEC section 7).
+
+Multiplying every weight by c multiplies every eigenvalue of A(theta_f) by c and divides the margin
+eps* by c, so robustness is compared at a fixed time scale:
+
+- the **slow frequency** ``min(|omega_a|, |omega_b|)`` of the pattern (paper eq. 13);
+- the **settling rate** ``s = -max Re(lambda)`` over the eigenvalues of A(theta_f) other than
+  the four critical ``+-i omega_a, +-i omega_b``. The eigenvalues of A are
+  ``mu_j e^{+-i theta_f} - g_f`` (paper eq. 11) and, in 3-D, ``mu_j - g_f``; the spectrum of -L is
+  closed under conjugation, so ``s = g_f - max_{j != a, b} Re(mu_j e^{i theta_f})`` (``mu = 0``
+  gives ``g_f`` itself, and the axis part ``Re(mu_j) - g_f <= -g_f`` is never slower), the same
+  in 2-D and 3-D;
+- the **frequency ratio** ``omega_fast / omega_slow`` (signed: negative when the two rotations turn
+  in opposite senses); p/q makes the curve closed.
+
+The first-order fragility is ``max_k sum_i |d Re(lambda_k) / d theta_i|`` (the analytic
+sensitivities of :mod:`gtp.analysis.sensitivity`): the attained margin is about
+``ln(1 + tau) / (T * slope)``.
+"""
+
+from __future__ import annotations
+
+import cmath
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.pattern import Pair
+from gtp.analysis.spectrum import Spectrum
+
+FREQUENCY_RTOL = 1e-6  # a pinned frequency or ratio holds within this relative error
+SETTLING_RTOL = 1e-6  # a settling rate this close below the required one still holds
+
+
+@dataclass(frozen=True)
+class TimeScale:
+    """``slow_mode`` is 0 when mode a is the slow one, 1 for mode b."""
+
+    omega_a: float
+    omega_b: float
+    slow_frequency: float
+    ratio: float
+    settling: float
+    slow_mode: int
+
+
+def critical_indices(spec: Spectrum, pair: Pair) -> tuple[int, int]:
+    """Positions of mu_a and mu_b in ``spec.eigenvalues`` (nearest; a feasible pair's endpoints
+    are simple, so they are distinct)."""
+    mu = spec.eigenvalues
+    a = int(np.argmin(np.abs(mu - pair.mu_a)))
+    dist_b = np.abs(mu - pair.mu_b)
+    dist_b[a] = np.inf
+    return a, int(np.argmin(dist_b))
+
+
+def support(mu: NDArray[np.complex128] | complex, theta_f: float) -> NDArray[np.float64]:
+    """``Re(mu e^{i theta_f})``: the real part of ``mu e^{i theta_f} - g_f`` plus ``g_f``."""
+    return np.real(np.asarray(mu) * cmath.exp(1j * theta_f))
+
+
+def settling_rate(spec: Spectrum, pair: Pair) -> float:
+    """``g_f - max_{j != a, b} Re(mu_j e^{i theta_f})``: decay rate of the slowest non-critical
+    mode of A(theta_f) (module docstring)."""
+    keep = np.ones(spec.n, dtype=bool)
+    keep[list(critical_indices(spec, pair))] = False
+    return float(pair.g_f - support(spec.eigenvalues[keep], pair.theta_f).max())
+
+
+def time_scale(spec: Spectrum, pair: Pair) -> TimeScale:
+    slow = 0 if abs(pair.omega_a) < abs(pair.omega_b) else 1
+    omegas = (pair.omega_a, pair.omega_b)
+    return TimeScale(
+        omega_a=pair.omega_a, omega_b=pair.omega_b, slow_frequency=abs(omegas[slow]),
+        ratio=omegas[1 - slow] / omegas[slow], settling=settling_rate(spec, pair), slow_mode=slow,
+    )
+
+
+def first_order_slope(rate: NDArray[np.float64]) -> float:
+    """``max_k sum_i |d Re(lambda_k) / d theta_i|`` from the (n, 2) sensitivity rates."""
+    return float(np.abs(rate).sum(axis=0).max())
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """One requirement of a synthesis, measured on a design."""
+
+    name: str
+    value: float | list[float]
+    required: float | list[float]
+    holds: bool
+
+
+@dataclass(frozen=True)
+class Targets:
+    """What the synthesis must keep: the slow frequency, a settling rate at least ``settling``,
+    the ratio when given, weights within [lower, upper] per edge (equal bounds fix an edge)."""
+
+    omega_slow: float
+    settling: float
+    ratio: float | None
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+
+
+def _relative_error(value: float, target: float) -> float:
+    return abs(value - target) / max(abs(target), 1e-300)
+
+
+def constraints(scale: TimeScale | None, weights: NDArray[np.float64], targets: Targets
+                ) -> list[Constraint]:
+    """Every requirement of ``targets`` checked on a design; ``scale`` is None when the design
+    has lost its feasible pair (then only the weights can be measured)."""
+    w = np.asarray(weights, dtype=np.float64)
+    fixed = targets.lower == targets.upper
+    span = [float(w.min()), float(w.max())]
+    out = [Constraint("feasible_pair", 1.0 if scale else 0.0, 1.0, scale is not None)]
+    if scale is not None:
+        out.append(Constraint("omega_slow", scale.slow_frequency, targets.omega_slow,
+                              _relative_error(scale.slow_frequency, targets.omega_slow)
+                              <= FREQUENCY_RTOL))
+        out.append(Constraint("settling", scale.settling, targets.settling,
+                              scale.settling >= targets.settling * (1.0 - SETTLING_RTOL)))
+        if targets.ratio is not None:
+            out.append(Constraint("ratio", scale.ratio, targets.ratio,
+                                  _relative_error(scale.ratio, targets.ratio) <= FREQUENCY_RTOL))
+    in_bounds = bool(np.all(w >= targets.lower * (1 - 1e-12))
+                     and np.all(w <= targets.upper * (1 + 1e-12)))
+    out.append(Constraint("weights", span,
+                          [float(targets.lower[~fixed].min(initial=np.inf)),
+                           float(targets.upper[~fixed].max(initial=-np.inf))]
+                          if np.any(~fixed) else span, in_bounds))
+    if np.any(fixed):
+        moved = float(np.abs(w[fixed] - targets.lower[fixed]).max())
+        out.append(Constraint("fixed", moved, 0.0, moved <= 1e-12 * max(1.0, float(w.max()))))
+    return out
+
+
+def violation(scale: TimeScale | None, weights: NDArray[np.float64], targets: Targets) -> float:
+    """Sum of relative constraint violations (0 when all hold; inf without a feasible pair)."""
+    if scale is None:
+        return float("inf")
+    w = np.asarray(weights, dtype=np.float64)
+    total = _relative_error(scale.slow_frequency, targets.omega_slow)
+    total += max(0.0, targets.settling - scale.settling) / targets.settling
+    if targets.ratio is not None:
+        total += _relative_error(scale.ratio, targets.ratio)
+    total += float(np.sum(np.maximum(targets.lower - w, 0.0) + np.maximum(w - targets.upper, 0.0))
+                   / max(float(targets.upper.max()), 1e-300))
+    return total

@@ -1,0 +1,105 @@
+"""The `synthesis` block of a design document and the response of `gtp design` (SPEC section 7)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, Self
+
+from pydantic import BaseModel, Field, PositiveFloat, model_serializer, model_validator
+from pydantic_core import PydanticCustomError
+
+from gtp.service.schemas.common import StrictModel
+from gtp.service.schemas.margins import MarginOut
+
+MAX_STARTS = 64
+
+
+class WeightBoundsSpec(StrictModel):
+    min: PositiveFloat = Field(description="smallest weight an edge may get")
+    max: PositiveFloat = Field(description="largest weight an edge may get")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if self.min > self.max:
+            raise PydanticCustomError("weight_bounds", "min = {lo} is above max = {hi}",
+                                      {"lo": self.min, "hi": self.max})
+        return self
+
+
+class SynthesisSpec(StrictModel):
+    """What `gtp design` must keep while it makes the pattern robust. Left out, the time scale
+    is the input design's: its slow frequency and its settling rate."""
+
+    omega_slow: PositiveFloat | None = Field(
+        None, description="slower pattern frequency |omega| (rad/s); default: the input's")
+    settling: PositiveFloat | None = Field(
+        None, description="every non-critical mode decays at least this fast (1/s); default: "
+                          "the input's slowest non-critical decay rate")
+    ratio: tuple[int, int] | None = Field(
+        None, description="[p, q]: omega_fast / omega_slow = p / q (a closed curve; negative "
+                          "when the rotations turn in opposite senses), |p| > q > 0")
+    weights: WeightBoundsSpec | None = Field(
+        None, description="weight bounds for every edge; default [0.1, 10] x the input's "
+                          "largest weight")
+    fixed: list[tuple[int, int]] = Field(
+        default_factory=list, description="edges [from, to] that keep their input weight")
+    starts: Annotated[int, Field(ge=0, le=MAX_STARTS)] = Field(
+        4, description="IPOPT starts from screened random weights, besides the input's")
+    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the random starts")
+
+    @model_validator(mode="after")
+    def _closed_ratio(self) -> Self:
+        if self.ratio is not None:
+            p, q = self.ratio
+            if not 0 < q < abs(p):
+                raise PydanticCustomError(
+                    "ratio", "[p, q] = {ratio} needs |p| > q > 0: p / q = omega_fast / "
+                    "omega_slow", {"ratio": list(self.ratio)})
+        return self
+
+
+class EdgeWeight(BaseModel):
+    """An edge ``from -> to`` (agent `to` pursues `from`) with its weight, keyed as in the
+    design document."""
+
+    source: int
+    target: int
+    weight: float
+
+    @model_serializer
+    def _as_in_documents(self) -> dict[str, int | float]:
+        return {"from": self.source, "to": self.target, "weight": self.weight}
+
+
+class DesignPoint(BaseModel):
+    """One design, analysed like `gtp spectrum` and `gtp margins` do."""
+
+    pair: int = Field(description="index of the feasible pair designed around")
+    omega: list[float] = Field(description="[omega_a, omega_b] (signed, rad/s)")
+    ratio: float = Field(description="omega_fast / omega_slow (signed)")
+    settling: float = Field(description="decay rate of the slowest non-critical mode (1/s)")
+    sensitivity: float = Field(
+        description="first-order fragility max_k sum_i |d Re(lambda_k) / d theta_i| (1/s/rad)")
+    margin: MarginOut = Field(description="as `gtp margins` reports it")
+    weights: list[EdgeWeight] = Field(description="the weight of every allowed edge")
+
+
+class ConstraintOut(BaseModel):
+    name: str
+    value: float | list[float]
+    required: float | list[float]
+    holds: bool
+
+
+class DesignResponse(BaseModel):
+    design: dict[str, Any] = Field(description="the input document with the new weights")
+    before: DesignPoint
+    after: DesignPoint
+    improvement: float | None = Field(
+        description="eps*_after / eps*_before (guaranteed margins when both exist, else "
+                    "attained; null when the input's is 0)")
+    improvement_basis: Literal["guaranteed_bound", "bound"]
+    status: str = Field(description="optimal, inaccurate, max_iterations, infeasible or failed")
+    reason: str
+    constraints: list[ConstraintOut] = Field(description="each requirement, measured on the "
+                                                         "output by the spectrum analysis")
+    solves: int = Field(description="IPOPT runs")

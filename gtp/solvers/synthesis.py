@@ -1,0 +1,411 @@
+"""Edge weights that make a pattern as robust as possible at a fixed time scale (SPEC section 7),
+by CasADi + IPOPT.
+
+With the eigenpairs ``(-L) u_k = mu_k u_k`` and ``(-L)^T z_k = mu_k z_k`` (``z_k^T u_k = 1``) of the
+two critical eigenvalues, the sensitivities of :mod:`gtp.analysis.sensitivity` reduce to
+participation factors (``R'(theta) r = i e^{i theta} r`` and ``L u_k = -mu_k u_k``):
+
+    ``d lambda_k / d theta_i = z_{k,i} u_{k,i} (omega_a - omega_k + i g_f)``,
+
+and with ``d = mu_a - mu_b``, ``e^{i theta_f} = i conj(d) / |d|`` (paper eq. 12), so g_f and the
+omegas are smooth in the eigenvalues. The NLP over the weights w of the allowed edges is
+
+    min  t   s.t.  t >= sum_i |Re(d lambda_k / d theta_i)|  (k = a, b; epigraph variables s)
+                   eigenpair equations of mu_a, mu_b (right and left) and of K competitors nu_j,
+                   |omega_slow| = target, |omega_fast| >= (1 + gap) target,
+                   [omega_fast / omega_slow = r],
+                   g_f >= settling, Re(nu_j e^{i theta_f}) <= g_f - settling,
+                   lower <= w <= upper,
+
+all in the n x n complex spectrum of -L (2-D and 3-D alike: see :mod:`gtp.analysis.timescale`).
+The competitors are the K non-critical eigenvalues nearest the pair's hull edge; when the numpy
+check finds another one too close, the NLP is solved again with the competitors picked afresh
+(an active set). The NLP depends on the edge structure and K only (the targets and the
+normalisation vectors are parameters), so it is built once per shape and reused.
+
+Starts (seeded): the input weights, then the best of a screened random sample (log-uniform in the
+bounds, rescaled to the slow frequency: multiplying every weight by c scales every eigenvalue by c).
+Every candidate is judged by the numpy analysis (spectrum, feasible pairs, sensitivities,
+:func:`gtp.analysis.timescale.constraints`), never by the NLP's own variables.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import eig
+
+from gtp.analysis.network import Network
+from gtp.analysis.pattern import Pair, feasible_pairs, wrap_angle
+from gtp.analysis.sensitivity import sensitivities
+from gtp.analysis.spectrum import spectrum
+from gtp.analysis.timescale import (
+    Targets,
+    TimeScale,
+    constraints,
+    first_order_slope,
+    support,
+    time_scale,
+    violation,
+)
+from gtp.analysis.weights import EdgeSet
+from gtp.solvers.status import IPOPT_STATUS, SolverStatus
+
+DEFAULT_STARTS = 4  # IPOPT starts besides the input weights
+SAMPLES = 200  # random weight vectors screened for the starts
+COMPETITORS = 6  # non-critical eigenvalues tracked in the NLP
+ROUNDS = 3  # active-set rounds per start
+FREQUENCY_GAP = 0.01  # |omega_fast| >= (1 + gap) |omega_slow|: the frequencies stay distinct
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """Weights judged by the numpy analysis. ``pair`` is the feasible pair designed around (in
+    the candidate's own spectrum), ``slope`` its first-order fragility, ``holds`` whether every
+    constraint holds, ``origin`` "input" or "start k"."""
+
+    weights: NDArray[np.float64]
+    pair: Pair | None
+    scale: TimeScale | None
+    slope: float
+    holds: bool
+    violation: float
+    status: SolverStatus
+    origin: str
+
+
+@dataclass(frozen=True)
+class Synthesis:
+    """Candidates best first: those meeting every constraint by slope, then the others by
+    violation. ``status`` is INFEASIBLE when none meets them all (the first is then the
+    closest), else the IPOPT status of the solve that produced the first."""
+
+    candidates: tuple[Candidate, ...]
+    status: SolverStatus
+    reason: str
+    solves: int
+
+    @property
+    def best(self) -> Candidate:
+        return self.candidates[0]
+
+
+# --- the NLP ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Blocks of x: w (m), mu_a, mu_b, xi_a, xi_b (2 each), u_a, u_b, z_a, z_b (2n each),
+    K times (nu_j (2), v_j (2n)), s (2n: mode a then b), t."""
+
+    n: int
+    m: int
+    k: int
+
+    @property
+    def vectors(self) -> int:
+        return self.m + 8
+
+    @property
+    def rivals(self) -> int:
+        return self.vectors + 8 * self.n
+
+    @property
+    def slack(self) -> int:
+        return self.rivals + self.k * (2 * self.n + 2)
+
+    @property
+    def size(self) -> int:
+        return self.slack + 2 * self.n + 1
+
+
+@dataclass(frozen=True)
+class _Nlp:
+    solver: Any
+    layout: _Layout
+    equalities: int
+    inequalities: int
+
+
+def _times(ar: Any, ai: Any, br: Any, bi: Any) -> tuple[Any, Any]:
+    """Real and imaginary parts of a complex product (elementwise)."""
+    return ar * br - ai * bi, ar * bi + ai * br
+
+
+@lru_cache(maxsize=8)
+def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: int) -> _Nlp:
+    """IPOPT solver for one edge structure and K rivals (x as in :class:`_Layout`);
+    p = [c_a, c_b, q_a, q_b, c_1..c_K (2n each), omega target, settling, ratio, slow selector
+    (1: mode a is the slow one), sign of omega_slow, sign of omega_fast].
+
+    Right eigenpairs: ``(-L - mu) v = 0, c^H v = 1`` (square, regular for a simple eigenvalue).
+    Left vectors: the bordered system ``(-L^T - mu_k) z_k + xi_k q_k = 0, z_k^T u_k = 1``; the
+    plain left equations would repeat one equation already implied by mu_k being an eigenvalue
+    (IPOPT's multipliers then drift without bound), and ``xi_k = 0`` at every solution since
+    ``u_k^T q_k != 0``."""
+    import casadi as ca
+
+    lay = _Layout(n, len(source), k)
+    x = ca.SX.sym("x", lay.size)
+    p = ca.SX.sym("p", 2 * n * (4 + k) + 6)
+    w = x[:lay.m]
+
+    def neg_lap(vr: Any, vi: Any, transpose: bool) -> list[Any]:
+        """(-L) v or (-L)^T v edge by edge: (L v)_t += w (v_t - v_s), (L^T v)_s -= w v_t."""
+        out = [[ca.SX(0) for _ in range(n)] for _ in range(2)]
+        for e, (s, t) in enumerate(zip(source, target, strict=True)):
+            for part, v in enumerate((vr, vi)):
+                if transpose:
+                    out[part][t] -= w[e] * v[t]
+                    out[part][s] += w[e] * v[t]
+                else:
+                    out[part][t] -= w[e] * (v[t] - v[s])
+        return [ca.vertcat(*o) for o in out]
+
+    def vector(offset: int) -> tuple[Any, Any]:
+        return x[offset:offset + n], x[offset + n:offset + 2 * n]
+
+    def eigen_residual(lr: Any, li: Any, v: tuple[Any, Any], transpose: bool) -> list[Any]:
+        ar, ai = neg_lap(*v, transpose)
+        mr, mi = _times(lr, li, *v)
+        return [ar - mr, ai - mi]
+
+    def bordered(j: int) -> list[Any]:  # (-L^T - mu) z + xi q
+        res = eigen_residual(mus[j][0], mus[j][1], zs[j], transpose=True)
+        xr, xi = x[lay.m + 4 + 2 * j], x[lay.m + 5 + 2 * j]
+        qr, qi = _times(xr, xi, *qs[j])
+        return [res[0] + qr, res[1] + qi]
+
+    def normalised(c: tuple[Any, Any], v: tuple[Any, Any]) -> list[Any]:  # c^H v = 1
+        return [ca.dot(c[0], v[0]) + ca.dot(c[1], v[1]) - 1.0,
+                ca.dot(c[0], v[1]) - ca.dot(c[1], v[0])]
+
+    mus = [(x[lay.m + 2 * j], x[lay.m + 2 * j + 1]) for j in range(2)]
+    us = [vector(lay.vectors + 2 * n * j) for j in range(2)]
+    zs = [vector(lay.vectors + 2 * n * (2 + j)) for j in range(2)]
+    given = [(p[2 * n * j:2 * n * j + n], p[2 * n * j + n:2 * n * (j + 1)]) for j in range(4 + k)]
+    cs, qs = given[:2] + given[4:], given[2:4]
+    omega_target, settling, ratio, slow_a, sign_slow, sign_fast = (p[j - 6] for j in range(6))
+
+    dr, di = mus[0][0] - mus[1][0], mus[0][1] - mus[1][1]
+    size = ca.sqrt(dr * dr + di * di)
+    cos_t, sin_t = di / size, dr / size  # e^{i theta_f} = i conj(d) / |d|
+    g_f = mus[0][0] * cos_t - mus[0][1] * sin_t
+    omegas = [mr * sin_t + mi * cos_t for mr, mi in mus]
+    omega_slow = slow_a * omegas[0] + (1 - slow_a) * omegas[1]
+    omega_fast = slow_a * omegas[1] + (1 - slow_a) * omegas[0]
+
+    eq: list[Any] = [sign_slow * omega_slow - omega_target]
+    ineq: list[Any] = [g_f - settling,
+                       sign_fast * omega_fast - (1 + FREQUENCY_GAP) * omega_target]
+    for j in range(2):
+        eq += eigen_residual(*mus[j], us[j], transpose=False)
+        eq += bordered(j)
+        eq += normalised(cs[j], us[j])
+        zu_r, zu_i = _times(*zs[j], *us[j])  # z^T u = 1
+        eq += [ca.sum1(zu_r) - 1.0, ca.sum1(zu_i)]
+    for j in range(k):
+        base = lay.rivals + j * (2 * n + 2)
+        nu_r, nu_i = x[base], x[base + 1]
+        v = vector(base + 2)
+        eq += eigen_residual(nu_r, nu_i, v, transpose=False)
+        eq += normalised(cs[2 + j], v)
+        ineq.append(g_f - settling - (nu_r * cos_t - nu_i * sin_t))
+    slack, t = x[lay.slack:lay.slack + 2 * n], x[lay.size - 1]
+    factors = [(ca.SX(0), g_f), (omegas[0] - omegas[1], g_f)]  # omega_a - omega_k + i g_f
+    for j, (fr, fi) in enumerate(factors):
+        pr, pi = _times(*zs[j], *us[j])
+        rate = pr * fr - pi * fi
+        s_j = slack[j * n:(j + 1) * n]
+        ineq += [s_j - rate, s_j + rate, t - ca.sum1(s_j)]
+    free = omega_fast - ratio * omega_slow  # held at 0 only when a ratio is asked for
+    equalities, inequalities = ca.vertcat(*eq), ca.vertcat(*ineq)
+    opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+                            "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7,
+                            "ipopt.max_iter": 300}
+    solver = ca.nlpsol("weights", "ipopt",
+                       {"x": x, "p": p, "f": t, "g": ca.vertcat(equalities, inequalities, free)},
+                       opts)
+    return _Nlp(solver, lay, int(equalities.numel()), int(inequalities.numel()))
+
+
+# --- evaluation ------------------------------------------------------------------------------
+
+
+PairChoice = Callable[[tuple[Pair, ...]], Pair]
+
+
+def _near_angle(theta_f: float) -> PairChoice:
+    """The pair whose hull edge faces the same way (closest theta_f): a random start keeps the
+    orientation (not the mirror image) of the pair it is designed around."""
+    return lambda pairs: min(pairs, key=lambda p: abs(wrap_angle(p.theta_f - theta_f)))
+
+
+def _near_eigenvalues(mu_a: complex, mu_b: complex) -> PairChoice:
+    return lambda pairs: min(pairs, key=lambda p: abs(p.mu_a - mu_a) + abs(p.mu_b - mu_b))
+
+
+def _assess(network: Network, edges: EdgeSet, weights: NDArray[np.float64], choose: PairChoice,
+            targets: Targets, status: SolverStatus, origin: str) -> Candidate:
+    lap = edges.laplacian(weights)
+    spec = spectrum(lap)
+    pairs = feasible_pairs(spec).pairs
+    if not pairs:
+        return Candidate(weights, None, None, np.inf, False, np.inf, status, origin)
+    pair = choose(pairs)
+    scale = time_scale(spec, pair)
+    slope = first_order_slope(sensitivities(lap, pair, network.axis, network.dimension).rate)
+    holds = all(c.holds for c in constraints(scale, weights, targets))
+    return Candidate(weights, pair, scale, slope, holds, violation(scale, weights, targets),
+                     status, origin)
+
+
+def _rank(c: Candidate) -> tuple[bool, float]:
+    return (not c.holds, c.slope if c.holds else c.violation)
+
+
+def _samples(network: Network, edges: EdgeSet, weights: NDArray[np.float64], theta_f: float,
+             targets: Targets, count: int, rng: np.random.Generator) -> list[Candidate]:
+    """Seeded log-uniform weights within the bounds, each scaled so that its slow frequency is
+    the target (then clipped to the bounds; not scaled when some edge is fixed), best first."""
+    fixed = targets.lower == targets.upper
+    lo, hi = np.log(targets.lower[~fixed]), np.log(targets.upper[~fixed])
+    choose = _near_angle(theta_f)
+    out = []
+    for _ in range(count):
+        w = weights.copy()
+        w[~fixed] = np.exp(rng.uniform(lo, hi))
+        cand = _assess(network, edges, w, choose, targets, SolverStatus.OPTIMAL, "sample")
+        if cand.scale is not None and not np.any(fixed):
+            w = np.clip(w * targets.omega_slow / cand.scale.slow_frequency,
+                        targets.lower, targets.upper)
+            cand = _assess(network, edges, w, choose, targets, SolverStatus.OPTIMAL, "sample")
+        if cand.scale is not None:
+            out.append(cand)
+    return sorted(out, key=_rank)
+
+
+# --- one start -------------------------------------------------------------------------------
+
+
+def _unit(v: NDArray[np.complex128]) -> NDArray[np.complex128]:
+    return np.asarray(v / np.linalg.norm(v), dtype=np.complex128)
+
+
+def _parts(v: NDArray[np.complex128] | complex) -> NDArray[np.float64]:
+    z = np.atleast_1d(np.asarray(v, dtype=np.complex128))
+    return np.concatenate([z.real, z.imag])
+
+
+def _initial(edges: EdgeSet, cand: Candidate, k: int
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """x0 at the candidate's weights (numpy eigenpairs of -L; the rivals are the k non-critical
+    nonzero eigenvalues nearest the pair's hull edge) and the vectors c and q (parameters)."""
+    pair = cand.pair
+    assert pair is not None
+    lap = edges.laplacian(cand.weights)
+    vals, left, right = eig(-lap, left=True, right=True)
+    pick = [int(np.argmin(np.abs(vals - mu))) for mu in (pair.mu_a, pair.mu_b)]
+    zero = int(np.argmin(np.abs(vals)))
+    others = [j for j in range(vals.size) if j not in (*pick, zero)]
+    rivals = sorted(others, key=lambda j: -float(support(vals[j], pair.theta_f)))[:k]
+    us = [_unit(right[:, j]) for j in pick]
+    zs = [left[:, j].conj() / (left[:, j].conj() @ us[i]) for i, j in enumerate(pick)]
+    factors = (1j * pair.g_f, pair.omega_a - pair.omega_b + 1j * pair.g_f)
+    rates = [np.real(zs[i] * us[i] * factors[i]) for i in range(2)]
+    vs = [_unit(right[:, j]) for j in rivals]
+    x0 = np.concatenate([
+        cand.weights, *(_parts(vals[j]) for j in pick), np.zeros(4),
+        *(_parts(v) for v in us + zs),
+        *(np.concatenate([_parts(vals[j]), _parts(v)]) for j, v in zip(rivals, vs, strict=True)),
+        np.abs(np.concatenate(rates)), [max(float(np.abs(r).sum()) for r in rates)],
+    ])
+    return x0, np.concatenate([_parts(v) for v in us + [_unit(z) for z in zs] + vs])
+
+
+def _solve(nlp: _Nlp, edges: EdgeSet, cand: Candidate, targets: Targets
+           ) -> tuple[NDArray[np.float64], complex, complex, SolverStatus]:
+    """One IPOPT run from the candidate; its weights and critical eigenvalues."""
+    assert cand.scale is not None
+    lay = nlp.layout
+    x0, normals = _initial(edges, cand, lay.k)
+    omegas = (cand.scale.omega_a, cand.scale.omega_b)
+    slow = cand.scale.slow_mode
+    sign_slow = float(np.sign(omegas[slow]))
+    sign_fast = (sign_slow * float(np.sign(targets.ratio)) if targets.ratio is not None
+                 else float(np.sign(omegas[1 - slow])))
+    params = np.concatenate([normals, [targets.omega_slow, targets.settling,
+                                       targets.ratio or 0.0, 1.0 - slow, sign_slow, sign_fast]])
+    inf = np.full(lay.size - lay.m, np.inf)
+    lower = np.concatenate([targets.lower, -inf])
+    upper = np.concatenate([targets.upper, inf])
+    lower[lay.slack:] = 0.0  # slacks and t are nonnegative
+    ratio_bound = 0.0 if targets.ratio is not None else np.inf
+    lbg = np.concatenate([np.zeros(nlp.equalities + nlp.inequalities), [-ratio_bound]])
+    ubg = np.concatenate([np.zeros(nlp.equalities), np.full(nlp.inequalities, np.inf),
+                          [ratio_bound]])
+    sol = nlp.solver(x0=x0, p=params, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
+    status = IPOPT_STATUS.get(nlp.solver.stats()["return_status"], SolverStatus.FAILED)
+    x = np.asarray(sol["x"], dtype=np.float64).ravel()
+    mu = x[lay.m:lay.m + 4]
+    w = np.clip(x[:lay.m], targets.lower, targets.upper)
+    return w, complex(mu[0], mu[1]), complex(mu[2], mu[3]), status
+
+
+def _descend(network: Network, edges: EdgeSet, start: Candidate, targets: Targets, label: str
+             ) -> tuple[Candidate, int]:
+    """Active-set rounds from one start: solve, check in numpy, and while a constraint fails
+    solve again from there with the rivals picked afresh. The best candidate seen, and the
+    number of IPOPT runs."""
+    k = min(COMPETITORS, edges.n - 3)
+    nlp = _weights_nlp(edges.n, tuple(edges.source.tolist()), tuple(edges.target.tolist()), k)
+    best, current, solves = start, start, 0
+    for _ in range(ROUNDS):
+        if current.pair is None:
+            break
+        try:
+            w, mu_a, mu_b, status = _solve(nlp, edges, current, targets)
+        except RuntimeError:  # CasADi raises on an evaluation error (NaN in the NLP)
+            break
+        finally:
+            solves += 1
+        if not np.all(np.isfinite(w)):
+            break
+        current = _assess(network, edges, w, _near_eigenvalues(mu_a, mu_b), targets, status,
+                          label)
+        best = min(best, current, key=_rank)
+        if current.holds:
+            break
+    return best, solves
+
+
+def synthesize(network: Network, pair: Pair, edges: EdgeSet, targets: Targets, *,
+               starts: int = DEFAULT_STARTS, seed: int = 0) -> Synthesis:
+    """Weights of ``edges`` that minimise the first-order fragility of ``pair`` subject to
+    ``targets`` (module docstring). The network's Laplacian gives the input weights (its entries
+    on the allowed edges); the input weights always compete as a candidate."""
+    lap = network.laplacian
+    weights = -lap[edges.target, edges.source]
+    given = _assess(network, edges, weights, _near_eigenvalues(pair.mu_a, pair.mu_b), targets,
+                    SolverStatus.OPTIMAL, "input")
+    rng = np.random.default_rng(seed)
+    sampled = _samples(network, edges, weights, pair.theta_f, targets, SAMPLES, rng)
+    found, solves = [given], 0
+    for j, start in enumerate(([given] if given.pair else []) + sampled[:starts]):
+        result, runs = _descend(network, edges, start, targets, "input" if j == 0 and
+                                start is given else f"start {j}")
+        found += [start, result]
+        solves += runs
+    ranked = tuple(sorted({id(c): c for c in found}.values(), key=_rank))
+    best = ranked[0]
+    if not best.holds:
+        return Synthesis(ranked, SolverStatus.INFEASIBLE,
+                         "no weights found meet every constraint; the closest are given", solves)
+    reason = ("no start improved on the input weights" if best is given
+              else f"best of {solves} IPOPT runs from {len(found) // 2} starts ({best.origin})")
+    return Synthesis(ranked, best.status, reason, solves)
