@@ -25,6 +25,15 @@ class Settings(BaseSettings):
     drain_grace: float = Field(2.0, ge=0, description="on SIGTERM, wait this long for tasks")
     plots_dir: str | None = Field(None, description="job figures cache (default: <db>.plots)")
     sync_cache: int = Field(0, ge=0, description="sync results kept in memory (0: off)")
+    # Synchronous analyses (service/http/sync.py).
+    sync_timeout: float = Field(
+        30.0, gt=0, description="deadline of a synchronous analysis (s); past it -> 503"
+    )
+    sync_workers: int = Field(
+        default_factory=lambda: os.cpu_count() or 1, ge=1,
+        description="worker processes for synchronous analyses, per HTTP process",
+    )
+    max_series: int = Field(10_000, ge=1, description="series samples K per request (more -> 422)")
     # Auth, request limits and logging (service/http/security.py, limits.py, observability.py).
     api_tokens: SecretStr | None = Field(
         None, description="comma-separated bearer tokens; when set every /v1 route needs one"

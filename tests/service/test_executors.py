@@ -12,7 +12,7 @@ from gtp.service.batch.executors import DaskExecutor, LocalPool, make_executor, 
 from gtp.service.batch.jobs import canonical_design
 from gtp.service.loading import validate_design
 from gtp.service.tasks import run_task
-from tests.service.live_server import free_port
+from tests.service.live_server import free_port, ring_design
 
 
 def _expected(doc: dict[str, Any]) -> dict[str, Any]:
@@ -32,23 +32,20 @@ def test_run_item_reports_domain_errors() -> None:
     assert "graph" in run_item("spectrum", '{"graph": {}}')["error"]
 
 
-def test_run_item_contains_bugs(monkeypatch: pytest.MonkeyPatch,
-                                paper_document: dict[str, Any]) -> None:
+def test_run_item_contains_bugs_without_showing_internals(
+    monkeypatch: pytest.MonkeyPatch, paper_document: dict[str, Any],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
     def broken(*_: Any, **__: Any) -> Any:
         raise RuntimeError("kaboom")
 
     monkeypatch.setattr("gtp.service.tasks.run_task", broken)
     out = run_item("spectrum", canonical_design(paper_document, "d"))
-    assert out == {"error": "internal error (RuntimeError: kaboom)"}
-
-
-def test_run_item_timeout_interrupts_the_task(monkeypatch: pytest.MonkeyPatch,
-                                              paper_document: dict[str, Any]) -> None:
-    monkeypatch.setattr("gtp.service.tasks.run_task", lambda *_a, **_k: time.sleep(10))
-    started = time.monotonic()
-    out = run_item("spectrum", canonical_design(paper_document, "d"), timeout=0.2)
-    assert time.monotonic() - started < 2
-    assert out == {"error": "task 'spectrum' timed out after 0.2 s"}
+    error = out["error"]
+    assert error.startswith("internal error while running task 'spectrum' (reference ")
+    assert "kaboom" not in error and "RuntimeError" not in error
+    reference = error.split("reference ")[1].split(";")[0]
+    assert any(reference in r.getMessage() and "kaboom" in r.getMessage() for r in caplog.records)
 
 
 def test_local_pool_runs_items_in_worker_processes(paper_document: dict[str, Any]) -> None:
@@ -56,11 +53,28 @@ def test_local_pool_runs_items_in_worker_processes(paper_document: dict[str, Any
     assert isinstance(pool, LocalPool) and pool.capacity == 2 and pool.healthy()
     try:
         design = canonical_design(paper_document, "d")
-        futures = [pool.submit(run_item, "spectrum", design, 30.0) for _ in range(4)]
+        futures = [pool.run("spectrum", design, 30.0) for _ in range(4)]
         assert all(f.result(timeout=60) == {"result": _expected(paper_document)} for f in futures)
     finally:
         pool.shutdown()
     assert not pool.healthy()
+
+
+def test_local_pool_timeout_kills_the_item_whatever_it_is_doing() -> None:
+    """The worker is killed at the timeout (no signal raised inside it), so the outcome is the
+    same whether the item is importing, validating or inside a solver: deterministic."""
+    pool = LocalPool(1)
+    try:
+        slow = canonical_design(ring_design(700, skew=0.2), "d")  # seconds of work
+        out = pool.run("spectrum", slow, 0.05).result(timeout=60)
+        assert out == {"error": "task 'spectrum' timed out after 0.05 s"}
+        cancelled = pool.run("spectrum", slow, 60.0)
+        time.sleep(0.2)
+        cancelled.cancel()  # a cancelled job's running item: its worker is killed
+        assert pool.run("spectrum", canonical_design(ring_design(5), "d"), 60.0).result(
+            timeout=60)["result"]["n"] == 5
+    finally:
+        pool.shutdown()
 
 
 def test_unreachable_dask_scheduler_is_a_clear_error() -> None:

@@ -268,7 +268,7 @@ def test_analyze_items_serve_their_figures(client: TestClient,
 def test_sync_cache_answers_repeated_designs_from_memory(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, paper_document: dict[str, Any]
 ) -> None:
-    import gtp.service.http.routes.analysis
+    import gtp.service.http.sync
     from gtp.service.http.results_cache import SYNC_RESULTS
 
     calls: list[str] = []
@@ -277,7 +277,7 @@ def test_sync_cache_answers_repeated_designs_from_memory(
         calls.append(kind)
         return run_task(kind, design, **options)
 
-    monkeypatch.setattr(gtp.service.http.routes.analysis, "run_task", counting)
+    monkeypatch.setattr(gtp.service.http.sync, "run_task", counting)
     try:
         client = TestClient(_app(tmp_path, sync_cache=4))
         first = client.post("/v1/spectrum", json=paper_document).json()

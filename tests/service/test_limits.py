@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-import gtp.service.http.routes.analysis
+import gtp.service.http.sync
 import gtp.service.schemas.design
 from gtp.service.design_limits import active_limits
 from gtp.service.http.app import create_app
@@ -137,7 +137,7 @@ def test_internal_error_body_has_no_traceback(
     def broken(*_: Any, **__: Any) -> Any:
         raise RuntimeError("secret internal state")
 
-    monkeypatch.setattr(gtp.service.http.routes.analysis, "run_task", broken)
+    monkeypatch.setattr(gtp.service.http.sync, "run_task", broken)
     r = client.post("/v1/spectrum", content=PAPER_JSON.read_bytes(), headers=JSON)
     assert r.status_code == 500
     detail = r.json()["detail"]

@@ -1,74 +1,78 @@
-"""Where job items run: a local process pool or a Dask cluster, behind one futures interface.
+"""Where job items run: a local pool of stoppable worker processes or a Dask cluster.
 
 Both executors hand out ``concurrent.futures.Future`` objects (Dask through
 ``Client.get_executor()``), so the job runner has one code path. Each item runs :func:`run_item`,
-which imports the task code lazily inside the worker and returns a plain JSON-able dict.
+which returns a plain JSON-able dict. The local pool (:class:`gtp.service.workers.WorkerPool`)
+enforces the per-task timeout by killing the worker, so a timed-out or cancelled item stops
+using CPU at once, even inside a long C call; the synchronous HTTP analyses run
+:func:`run_document` in their own pool of the same kind.
 """
 
 from __future__ import annotations
 
 import json
-import multiprocessing
+import logging
 import os
-import signal
-import threading
+import traceback
+import uuid
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, Future, ProcessPoolExecutor
-from contextlib import contextmanager
-from types import FrameType
+from concurrent.futures import Executor, Future, InvalidStateError
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from gtp.analysis.errors import GtpError
+from gtp.service.workers import WorkerDied, WorkerPool, WorkerTimeout
+
+log = logging.getLogger("gtp.jobs")
 
 
-class TaskTimeout(Exception):
-    """Raised inside a worker when an item exceeds the per-task timeout."""
+def internal_error(task: str) -> str:
+    """The user's text for a bug (or a Rust solver's panic): no internals, a reference to the
+    log line that has them (written by the caller's ``log.error`` with the traceback)."""
+    ref = uuid.uuid4().hex[:12]
+    log.error("internal error %s in task %r:\n%s", ref, task, traceback.format_exc())
+    return (f"internal error while running task {task!r} (reference {ref}; the server log has "
+            "the details)")
 
 
-@contextmanager
-def _deadline(seconds: float | None) -> Iterator[None]:
-    """SIGALRM-based timeout; only possible in a worker's main thread (process-pool workers).
-
-    Dask runs tasks in worker threads, where the runner's own deadline applies instead.
-    """
-    if not seconds or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def _expire(_signum: int, _frame: FrameType | None) -> None:
-        raise TaskTimeout
-
-    previous = signal.signal(signal.SIGALRM, _expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
-
-
-def run_item(task: str, design: str, timeout: float | None = None) -> dict[str, Any]:
+def run_item(task: str, design: str) -> dict[str, Any]:
     """Run one (design, task): ``{"result": <task document>}`` or ``{"error": <message>}``.
 
     ``design`` is the canonical JSON text of a design document. Errors never escape: a bad design
     or a failing solver fails this item only.
     """
-    try:
-        with _deadline(timeout):
-            from gtp.service.loading import validate_design
-            from gtp.service.tasks import run_task
+    from gtp.service.loading import validate_design
+    from gtp.service.tasks import run_task
 
-            doc = run_task(task, validate_design(json.loads(design)))
-            return {"result": doc.model_dump(mode="json")}
-    except TaskTimeout:
-        return {"error": f"task {task!r} timed out after {timeout:g} s"}
+    try:
+        doc = run_task(task, validate_design(json.loads(design)))
+        return {"result": doc.model_dump(mode="json")}
     except GtpError as err:
         return {"error": str(err)}
     except (KeyboardInterrupt, SystemExit):
         raise
-    except BaseException as err:  # a bug (or a Rust solver's panic) fails this item only
-        return {"error": f"internal error ({err.__class__.__name__}: {err})"}
+    except BaseException:  # a bug (or a Rust solver's panic) fails this item only
+        return {"error": internal_error(task)}
+
+def run_document(task: str, design: str, options: dict[str, Any],
+                 exclude_none: bool) -> tuple[str, ...]:
+    """A synchronous HTTP analysis in a worker: ``("ok", json_text)``, ``("domain", class name,
+    field, message)`` for a ``GtpError`` (re-raised by the server) or ``("internal", message)``.
+
+    Domain errors travel as fields because ``GtpError``'s two-argument constructor does not
+    survive pickling."""
+    from gtp.service.loading import validate_design
+    from gtp.service.tasks import run_task
+
+    try:
+        doc = run_task(task, validate_design(json.loads(design)), **options)
+        return "ok", doc.model_dump_json(exclude_none=exclude_none)
+    except GtpError as err:
+        return "domain", err.__class__.__name__, err.field, err.message
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException:
+        return "internal", internal_error(task)
 
 
 class TaskExecutor(ABC):
@@ -76,16 +80,14 @@ class TaskExecutor(ABC):
 
     name = "executor"
 
-    def __init__(self, pool: Executor) -> None:
-        self._pool = pool
-
     @property
     @abstractmethod
     def capacity(self) -> int:
         """How many items can run at the same time."""
 
-    def submit(self, fn: Callable[..., Any], /, *args: Any) -> Future[Any]:
-        return self._pool.submit(fn, *args)
+    @abstractmethod
+    def run(self, task: str, design: str, timeout: float) -> Future[dict[str, Any]]:
+        """:func:`run_item` ``(task, design)``; cancelling the future stops the item."""
 
     @abstractmethod
     def healthy(self) -> bool:
@@ -96,60 +98,54 @@ class TaskExecutor(ABC):
         """Stop now: queued work is dropped, running work abandoned (the store re-queues it)."""
 
 
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
-
-def _ignore_interrupts() -> None:
-    # Ctrl+C reaches the whole process group; the server drains and stops workers itself.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 class LocalPool(TaskExecutor):
-    """A process pool on this machine (``--workers N``, default one per core)."""
+    """Stoppable worker processes on this machine (``--workers N``, default one per core)."""
 
     name = "local"
 
     def __init__(self, workers: int) -> None:
-        # One single-threaded process per core: a multithreaded BLAS in every worker would
-        # oversubscribe the cores (measured: 2 threads buy ~8 % on one item, and cost the
-        # second worker its core). Child processes inherit this; explicit user settings win.
-        for var in _THREAD_VARS:
-            os.environ.setdefault(var, "1")
-        # forkserver: the server process has threads, so plain fork would copy held locks.
-        context = multiprocessing.get_context("forkserver")
-        # Its default preload is __main__, which re-runs an unguarded calling script.
-        context.set_forkserver_preload(["gtp.service.batch.executors"])
-        super().__init__(ProcessPoolExecutor(
-            max_workers=workers, mp_context=context, initializer=_ignore_interrupts
-        ))
+        self._pool = WorkerPool(workers, name="gtp-batch")
         self.workers = workers
 
     @property
     def capacity(self) -> int:
         return self.workers
 
+    def run(self, task: str, design: str, timeout: float) -> Future[dict[str, Any]]:
+        inner = self._pool.submit(run_item, task, design, timeout=timeout)
+        outer: Future[dict[str, Any]] = Future()
+
+        def settle(done: Future[dict[str, Any]]) -> None:
+            try:
+                if done.cancelled():
+                    outer.cancel()
+                elif isinstance(error := done.exception(), WorkerTimeout):
+                    outer.set_result({"error": f"task {task!r} timed out after {timeout:g} s"})
+                elif isinstance(error, WorkerDied):
+                    outer.set_exception(BrokenProcessPool("a worker process died"))
+                elif error is not None:
+                    outer.set_exception(error)
+                else:
+                    outer.set_result(done.result())
+            except InvalidStateError:  # the runner cancelled the item first
+                pass
+
+        # The runner cancels items of cancelled or expired jobs: that kills the worker.
+        outer.add_done_callback(lambda f: self._pool.abort(inner) if f.cancelled() else None)
+        inner.add_done_callback(settle)
+        return outer
+
     def healthy(self) -> bool:
-        pool = self._pool
-        assert isinstance(pool, ProcessPoolExecutor)
-        # A worker killed from outside marks the pool broken; every later submit would fail.
-        return not getattr(pool, "_broken", False) and not getattr(pool, "_shutdown_thread", False)
+        return self._pool.healthy()
 
     def shutdown(self) -> None:
-        pool = self._pool
-        assert isinstance(pool, ProcessPoolExecutor)
-        processes = list(getattr(pool, "_processes", {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        # The stdlib cannot stop a running call (terminate_workers() arrives in 3.14); the items
-        # are re-queued in the store, so ending the processes loses nothing.
-        for process in processes:
-            if process.is_alive():
-                process.terminate()
-        for process in processes:
-            process.join(timeout=5)
+        self._pool.shutdown()
 
 
 class DaskExecutor(TaskExecutor):
-    """A Dask distributed cluster (``--dask tcp://scheduler:8786``) via its futures executor."""
+    """A Dask distributed cluster (``--dask tcp://scheduler:8786``) via its futures executor.
+
+    Dask threads cannot be stopped: the runner's own deadline applies to its items."""
 
     name = "dask"
 
@@ -161,11 +157,14 @@ class DaskExecutor(TaskExecutor):
         except OSError as err:
             raise GtpError("dask", f"cannot reach the Dask scheduler at {address}: {err}") from None
         # pure=False: identical items are separate tasks, so cancelling one leaves the other.
-        super().__init__(self._client.get_executor(pure=False))
+        self._pool: Executor = self._client.get_executor(pure=False)
 
     @property
     def capacity(self) -> int:
         return max(1, sum(self._client.nthreads().values()))
+
+    def run(self, task: str, design: str, timeout: float) -> Future[dict[str, Any]]:
+        return self._pool.submit(run_item, task, design)
 
     def healthy(self) -> bool:
         try:
@@ -179,7 +178,7 @@ class DaskExecutor(TaskExecutor):
 
 
 def make_executor(workers: int, dask: str | None) -> TaskExecutor:
-    """The Dask executor when an address is given, the local process pool otherwise."""
+    """The Dask executor when an address is given, the local worker pool otherwise."""
     if dask:
         return DaskExecutor(dask)
     return LocalPool(workers or os.cpu_count() or 1)

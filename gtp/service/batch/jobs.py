@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from gtp.analysis.errors import GtpError
-from gtp.service.batch.executors import TaskExecutor, make_executor, run_item
+from gtp.service.batch.executors import TaskExecutor, make_executor
 from gtp.service.batch.store import (
     JobRow,
     JobStore,
@@ -205,7 +205,7 @@ class JobRunner:
             flight.items.append(item)
             return
         try:
-            future = self.executor.submit(run_item, item.task, item.design, self._timeout)
+            future = self.executor.run(item.task, item.design, self._timeout)
         except (RuntimeError, BrokenProcessPool):
             self._recover([item])
             return
@@ -255,7 +255,7 @@ class JobRunner:
         self.executor = self._factory()
 
     def _expire_tasks(self) -> None:
-        """Backstop for tasks the worker could not interrupt (Dask threads, long C calls)."""
+        """Backstop for tasks the executor cannot stop (Dask threads)."""
         # Submission time, not start time: a task may first wait behind window/capacity others.
         limit = self._timeout * self.window / self.executor.capacity + 5.0
         now = time.monotonic()
@@ -330,6 +330,10 @@ class JobService:
             self._store, self._runner = store, runner
             log.info("job runner started (%s executor, capacity %d); %d item(s) resumed",
                      runner.executor.name, runner.executor.capacity, resumed)
+
+    def refuse_new(self) -> None:
+        """From SIGTERM on, new jobs get 503 (the drain itself runs at shutdown)."""
+        self.draining = True
 
     def stop(self) -> None:
         """Drain (SIGTERM): refuse new jobs, re-queue running items in the store, close."""

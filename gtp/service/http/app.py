@@ -22,6 +22,7 @@ from gtp.service.http.routes import analysis as analysis_routes
 from gtp.service.http.routes import health as health_routes
 from gtp.service.http.routes import jobs as jobs_routes
 from gtp.service.http.security import BearerAuth
+from gtp.service.http.sync import SyncRunner
 from gtp.service.schemas.errors import JOB_ERRORS, V1_ERRORS
 from gtp.service.settings import Settings
 
@@ -61,12 +62,16 @@ async def _on_refused(_: Request, exc: Exception) -> JSONResponse:
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Open the job store, resume interrupted jobs, start the executor; drain on shutdown."""
+    """Open the job store, resume interrupted jobs, start the executors; drain on shutdown
+    (SIGTERM: synchronous requests first, within the drain grace, then the batch items)."""
     jobs: JobService = app.state.jobs
+    sync: SyncRunner = app.state.sync
     await run_in_threadpool(jobs.start)
+    sync.start(on_drain=jobs.refuse_new)
     try:
         yield
     finally:
+        sync.stop()
         await run_in_threadpool(jobs.stop)
 
 
@@ -79,6 +84,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings or Settings()
     app.state.jobs = JobService(app.state.settings)
+    app.state.sync = SyncRunner(app.state.settings)
     SYNC_RESULTS.resize(app.state.settings.sync_cache)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)

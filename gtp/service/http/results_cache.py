@@ -3,28 +3,24 @@
 Keyed like batch results, by the content hash of (canonical design, task, code version), so a
 design spelt differently but meaning the same hits the same entry. Per process, bounded (least
 recently used entries are dropped); calls with options (e.g. ``series``) are not cached. Opt-in
-(``GTP_SYNC_CACHE=N``): the default server recomputes every request.
+(``GTP_SYNC_CACHE=N``): the default server recomputes every request. Entries are the response's
+JSON text, serialised once.
 """
 
 from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from collections.abc import Callable
 from typing import Any
-
-from pydantic import BaseModel
 
 from gtp.service.batch.jobs import canonical_json, content_key
 from gtp.service.schemas.design import DesignDocument
-
-Runner = Callable[..., BaseModel]
 
 
 class ResultCache:
     def __init__(self, size: int) -> None:
         self.size = size
-        self._entries: OrderedDict[str, BaseModel] = OrderedDict()
+        self._entries: OrderedDict[str, str] = OrderedDict()
         self._lock = threading.Lock()
 
     def resize(self, size: int) -> None:
@@ -33,23 +29,28 @@ class ResultCache:
             while len(self._entries) > size:
                 self._entries.popitem(last=False)
 
-    def run(self, run_task: Runner, kind: str, design: DesignDocument,
-            **options: Any) -> BaseModel:
-        """``run_task(kind, design, **options)``, from memory when already computed."""
+    def key(self, kind: str, design: DesignDocument, options: dict[str, Any]) -> str | None:
+        """The entry's key, or None when this call is not cached (cache off, options given)."""
         if self.size == 0 or any(v is not None for v in options.values()):
-            return run_task(kind, design, **options)
-        key = content_key(canonical_json(design), kind)
+            return None
+        return content_key(canonical_json(design), kind)
+
+    def get(self, key: str | None) -> str | None:
+        if key is None:
+            return None
         with self._lock:
             hit = self._entries.get(key)
             if hit is not None:
                 self._entries.move_to_end(key)
-                return hit
-        result = run_task(kind, design)
+            return hit
+
+    def put(self, key: str | None, text: str) -> None:
+        if key is None:
+            return
         with self._lock:
-            self._entries[key] = result
+            self._entries[key] = text
             while len(self._entries) > self.size:
                 self._entries.popitem(last=False)
-        return result
 
 
 # Off unless Settings.sync_cache (GTP_SYNC_CACHE) asks for it; create_app sizes it.

@@ -1,0 +1,245 @@
+"""Synchronous analyses under a deadline: the one place every ``POST /v1/<task>`` goes through.
+
+- **Cheap work inline.** A design small enough for the task's inline size (a small spectrum:
+  well under a millisecond, less than any hand-off) is answered on the event loop.
+- **Everything else in a stoppable worker** (:class:`gtp.service.workers.WorkerPool`, pre-started
+  processes reused between requests). Past the deadline (``GTP_SYNC_TIMEOUT``, counted from the
+  request's arrival, queueing included), when the client disconnects, or when a SIGTERM's drain
+  grace is over, the worker is killed, which frees its CPU and memory at once, and replaced.
+  The client gets 503 naming the deadline and pointing to ``POST /v1/jobs``.
+- **Hopeless requests are refused before they start** (422 naming the field that makes them
+  expensive): :func:`estimate` is an *optimistic* cost from n, the simulation steps and the
+  series size (the fastest rates measured on this code), so only a request that cannot finish
+  within the deadline even on a fast, idle machine is refused; the rest are tried.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable
+from types import FrameType
+from typing import Any
+
+from fastapi import Request, Response
+from fastapi.responses import JSONResponse
+from starlette.types import Receive
+
+from gtp.analysis import errors
+from gtp.analysis.errors import GtpError, InvalidDesign
+from gtp.service.batch.executors import run_document
+from gtp.service.batch.jobs import canonical_json
+from gtp.service.http.results_cache import SYNC_RESULTS
+from gtp.service.schemas.design import DesignDocument
+from gtp.service.settings import Settings
+from gtp.service.tasks import TASK_OBSERVERS, run_task
+from gtp.service.workers import WorkerAborted, WorkerPool
+
+# Optimistic unit costs (seconds), from the fastest measurements in bench/ on this code:
+# a dense eigen-decomposition ~5e-10 n^3 (n = 1200: 0.94 s), the worst case's 12 IPOPT solves
+# ~3.3e-5 n^3 (n = 50: 4.1 s), the SDP certificate ~8 s at n = 10 growing like n^6, one RK4 step
+# ~900 n operations per simulated system at 0.5 ns each (compiled), ~50 ns per series value.
+_EIG = 2.5e-10
+_WORST_CASE = 8e-6
+_CERTIFICATE = 2.0
+_STEP_OP = 0.5e-9
+_SERIES_VALUE = 5e-8
+_INLINE_SPECTRUM_AGENTS = 32  # spectra this small are cheaper than a hand-off (~0.5 ms)
+
+JSON = "application/json"
+
+
+def estimate(kind: str, design: DesignDocument, series: int | None) -> tuple[float, str]:
+    """An optimistic run time in seconds, and the field that drives it."""
+    n = design.network.n
+    if kind == "spectrum":
+        return _EIG * n**3, "graph"
+    if kind == "margins":
+        certificate = _CERTIFICATE * (n / 10) ** 6 if n <= 12 else 0.0
+        return _EIG * n**3 + _WORST_CASE * n**3 + certificate, "graph"
+    if kind in ("simulate", "analyze"):
+        sim = design.simulation
+        systems = len(sim.controllers) + 1  # and the reference
+        steps = sim.t_sim / sim.dt
+        k = series if series is not None else sim.series
+        values = (k + 1) * n * design.dimension * systems if k else 0
+        seconds = steps * 900 * n * systems * _STEP_OP + values * _SERIES_VALUE
+        if kind == "analyze":
+            seconds += estimate("margins", design, None)[0]
+        return seconds, "simulation"
+    return 0.0, "graph"  # a task without a cost model: only the deadline applies
+
+
+def _check(settings: Settings, kind: str, design: DesignDocument, series: int | None) -> None:
+    """422 for a series above the cap or a request that cannot finish within the deadline."""
+    for where, value in (("series", series), ("simulation.series", design.simulation.series)):
+        if value is not None and value > settings.max_series:
+            raise InvalidDesign(where, f"{value} samples exceed this server's limit of "
+                                       f"{settings.max_series} (GTP_MAX_SERIES)")
+    seconds, where = estimate(kind, design, series)
+    if seconds > settings.sync_timeout:
+        raise InvalidDesign(
+            where,
+            f"this {kind} of {design.network.n} agents needs about {_round(seconds)} s or more, "
+            f"over this server's synchronous deadline of {settings.sync_timeout:g} s "
+            "(GTP_SYNC_TIMEOUT); submit it as a batch job: POST /v1/jobs",
+        )
+
+
+def _round(seconds: float) -> str:
+    return f"{seconds:.2g}" if seconds < 100 else f"{10 ** int(math.log10(seconds)):g}"
+
+
+async def _disconnected(receive: Receive) -> None:
+    """Returns when the client goes away (the body has been read: only that message is left)."""
+    while (await receive())["type"] != "http.disconnect":
+        pass
+
+
+def _observe(kind: str, seconds: float, error: BaseException | None) -> None:
+    # Tasks in a worker are timed here, where the metrics live.
+    for observe in TASK_OBSERVERS:
+        observe(kind, seconds, error)
+
+
+class SyncRunner:
+    """The synchronous analyses of one HTTP process: its worker pool, deadline and drain."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self._pool: WorkerPool | None = None
+        self._lock = threading.Lock()
+        self._draining = False
+        self._stop: asyncio.Event | None = None
+        self._restore: Callable[[], None] | None = None
+
+    @property
+    def pool(self) -> WorkerPool:
+        with self._lock:
+            if self._pool is None:
+                self._pool = WorkerPool(self.settings.sync_workers, name="gtp-sync")
+            return self._pool
+
+    def start(self, on_drain: Callable[[], None]) -> None:
+        """Pre-start the workers and hook SIGTERM (wrapping uvicorn's own handler) to begin the
+        drain: new requests get 503 at once, running ones get ``drain_grace`` to finish."""
+        _ = self.pool
+        self._stop = asyncio.Event()
+        if threading.current_thread() is not threading.main_thread():
+            return  # signals are the main thread's (TestClient runs the app elsewhere)
+        loop = asyncio.get_running_loop()
+        previous = signal.getsignal(signal.SIGTERM)
+
+        def on_sigterm(signum: int, frame: FrameType | None) -> None:
+            loop.call_soon_threadsafe(self._begin_drain, loop)
+            on_drain()
+            if callable(previous):
+                previous(signum, frame)
+
+        def restore() -> None:
+            signal.signal(signal.SIGTERM, previous)
+
+        signal.signal(signal.SIGTERM, on_sigterm)
+        self._restore = restore
+
+    def _begin_drain(self, loop: asyncio.AbstractEventLoop) -> None:
+        self._draining = True
+        stop = self._stop
+        if stop is not None:
+            loop.call_later(self.settings.drain_grace, stop.set)
+
+    def stop(self) -> None:
+        self._draining = True
+        if self._stop is not None:
+            self._stop.set()
+        if self._restore is not None:
+            self._restore()
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown()
+
+    async def run(self, request: Request, kind: str, design: DesignDocument,
+                  options: dict[str, Any], exclude_none: bool = False) -> Response:
+        """The task's JSON (from the cache, inline or from a worker) or the refusal."""
+        started = time.monotonic()
+        if self._draining:
+            return _error(503, "the server is shutting down; retry shortly", retry_after=5)
+        _check(self.settings, kind, design, options.get("series"))
+        key = SYNC_RESULTS.key(kind, design, options)
+        cached = SYNC_RESULTS.get(key)
+        if cached is not None:
+            return Response(cached, media_type=JSON)
+        if kind == "spectrum" and design.network.n <= _INLINE_SPECTRUM_AGENTS:
+            text = run_task(kind, design, **options).model_dump_json(exclude_none=exclude_none)
+        else:
+            reply = await self._in_worker(request, kind, design, options, exclude_none, started)
+            if isinstance(reply, Response):
+                return reply
+            text = reply
+        SYNC_RESULTS.put(key, text)
+        return Response(text, media_type=JSON)
+
+    async def _in_worker(self, request: Request, kind: str, design: DesignDocument,
+                         options: dict[str, Any], exclude_none: bool,
+                         started: float) -> str | Response:
+        deadline = self.settings.sync_timeout
+        future = self.pool.submit(run_document, kind, canonical_json(design), options,
+                                  exclude_none)
+        result = asyncio.wrap_future(future)
+        gone = asyncio.ensure_future(_disconnected(request.receive))
+        stop = asyncio.ensure_future(self._stop.wait()) if self._stop else None
+        watched = {result, gone} | ({stop} if stop else set())
+        try:
+            done, _ = await asyncio.wait(watched, return_when=asyncio.FIRST_COMPLETED,
+                                         timeout=max(0.0, deadline - (time.monotonic() - started)))
+        except asyncio.CancelledError:  # uvicorn's own shutdown timeout: stop the work too
+            self.pool.abort(future)
+            raise
+        finally:
+            for waiter in (gone, stop):
+                if waiter is not None:
+                    waiter.cancel()
+        seconds = time.monotonic() - started
+        if result not in done:
+            self.pool.abort(future)
+            _observe(kind, seconds, TimeoutError())
+            if gone in done:
+                return Response(status_code=499)  # nobody is listening; logged as such
+            if stop is not None and stop in done:
+                return _error(503, "the server is shutting down and stopped this analysis; "
+                                   "retry shortly or submit it as a batch job: POST /v1/jobs",
+                              retry_after=5)
+            return _error(503, f"the {kind} analysis did not finish within this server's "
+                               f"synchronous deadline of {deadline:g} s (GTP_SYNC_TIMEOUT) and was "
+                               "stopped; submit it as a batch job: POST /v1/jobs")
+        try:
+            reply = result.result()
+        except WorkerAborted:
+            return _error(503, "the server is shutting down; retry shortly", retry_after=5)
+        except Exception:
+            _observe(kind, seconds, RuntimeError())
+            return _error(500, f"internal error while running task {kind!r}; the worker process "
+                               "ended unexpectedly (the server log has the details)")
+        if reply[0] == "ok":
+            _observe(kind, seconds, None)
+            return str(reply[1])
+        if reply[0] == "domain":
+            _, name, field, message = reply
+            error_class = getattr(errors, name, GtpError)
+            error = error_class(field, message)
+            _observe(kind, seconds, error)
+            raise error
+        _observe(kind, seconds, RuntimeError())
+        return _error(500, str(reply[1]))
+
+
+def _error(status: int, message: str, retry_after: int | None = None) -> JSONResponse:
+    response = JSONResponse(status_code=status, content={"detail": message})
+    if retry_after is not None:
+        response.headers["Retry-After"] = str(retry_after)
+    return response
+

@@ -1,0 +1,21 @@
+"""Imported once, by the workers' forkserver (``set_forkserver_preload``), never elsewhere.
+
+- The forkserver is a direct child of ``gtp serve``, started from whichever thread first needs a
+  worker, so a parent-death signal (bound to that thread) could fire while the server lives: it
+  watches its parent's pid instead and exits when re-parented, and its workers, each with a
+  parent-death signal bound to the forkserver, die with it.
+- Every task module is imported here, before any call: workers are forked warm and never import
+  while running a call (see :mod:`gtp.service.workers` for why that matters).
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+from gtp.service.tasks import TASKS
+from gtp.service.workers import watch_parent
+
+watch_parent()
+for _module in TASKS.values():
+    import_module(_module)
+import_module("gtp.service.loading")
