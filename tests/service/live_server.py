@@ -34,7 +34,7 @@ class Server:
     log: Path
 
     def client(self, **kwargs: Any) -> httpx.Client:
-        return httpx.Client(base_url=self.url, timeout=30, **kwargs)
+        return httpx.Client(base_url=self.url, **{"timeout": 30, **kwargs})
 
     def output(self) -> str:
         return self.log.read_text(errors="replace")
@@ -63,7 +63,7 @@ def kill_group(process: subprocess.Popen[bytes]) -> None:
 
 @contextmanager
 def serve(db: Path, workers: int = 2, env: dict[str, str] | None = None,
-          timeout: float = 60) -> Iterator[Server]:
+          timeout: float = 60, http_workers: int = 1) -> Iterator[Server]:
     """A running server on ``db``; always killed (with its workers) on exit."""
     port = free_port()
     log = db.with_name(f"{db.name}.{port}.log")
@@ -71,7 +71,7 @@ def serve(db: Path, workers: int = 2, env: dict[str, str] | None = None,
     with log.open("wb") as out:
         process = subprocess.Popen(
             [sys.executable, "-m", "gtp", "serve", "--port", str(port), "--db", str(db),
-             "--workers", str(workers)],
+             "--workers", str(workers), "--http-workers", str(http_workers)],
             cwd=ROOT, env=full_env, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
         )
     server = Server(process, f"http://127.0.0.1:{port}", log)
@@ -80,6 +80,34 @@ def serve(db: Path, workers: int = 2, env: dict[str, str] | None = None,
         yield server
     finally:
         kill_group(process)
+
+
+def session_processes(session: int) -> list[int]:
+    """Live (not zombie) processes of a session: the server started with its own session and
+    everything it started, however deep."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        state, _ppid, _group, sid = stat[stat.rindex(")") + 2:].split()[:4]
+        if int(sid) == session and state != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+def session_cpu_seconds(session: int) -> float:
+    """User + system CPU time of the session's live processes so far."""
+    ticks = 0
+    for pid in session_processes(session):
+        with suppress(OSError):
+            stat = Path(f"/proc/{pid}/stat").read_text()
+            fields = stat[stat.rindex(")") + 2:].split()
+            ticks += int(fields[11]) + int(fields[12])
+    return ticks / os.sysconf("SC_CLK_TCK")
 
 
 def wait_job(client: httpx.Client, job_id: str, timeout: float = 120,

@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from fastapi import FastAPI
 
 _FIELDS = ("host", "port", "db", "workers", "dask")
+_BACKSTOP = 3  # s after the drain grace
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -40,12 +46,25 @@ def main(args: argparse.Namespace) -> int:
         raise InvalidDesign("--http-workers", "must be at least 1")
     # Fail here with a clear message rather than in the middle of the server's start-up.
     JobStore(settings.db).close()
+    # The app drains synchronous requests within the grace itself (503 to each); uvicorn's own
+    # timeout is only the backstop for a request stuck elsewhere.
+    grace = math.ceil(settings.drain_grace + _BACKSTOP)
     if args.http_workers == 1:
         uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
-                    log_level="info")
+                    log_level="info", timeout_graceful_shutdown=grace)
         return 0
     # Several processes need an import string; they read the same settings from the environment.
     os.environ.update({f"GTP_{k.upper()}": str(v) for k, v in given.items()})
-    uvicorn.run("gtp.service.http.app:create_app", factory=True, workers=args.http_workers,
-                host=settings.host, port=settings.port, log_level="info")
+    uvicorn.run("gtp.service.cli.serve:worker_app", factory=True, workers=args.http_workers,
+                host=settings.host, port=settings.port, log_level="info",
+                timeout_graceful_shutdown=grace)
     return 0
+
+
+def worker_app() -> FastAPI:
+    """One of ``--http-workers N`` uvicorn processes: it ends when the supervisor is killed."""
+    from gtp.service.http.app import create_app
+    from gtp.service.workers import watch_parent
+
+    watch_parent()
+    return create_app()

@@ -83,8 +83,8 @@ def _check(settings: Settings, kind: str, design: DesignDocument, series: int | 
     if seconds > settings.sync_timeout:
         raise InvalidDesign(
             where,
-            f"this {kind} of {design.network.n} agents needs about {_round(seconds)} s or more, "
-            f"over this server's synchronous deadline of {settings.sync_timeout:g} s "
+            f"the {kind} analysis of {design.network.n} agents needs about {_round(seconds)} s "
+            f"or more, over this server's synchronous deadline of {settings.sync_timeout:g} s "
             "(GTP_SYNC_TIMEOUT); submit it as a batch job: POST /v1/jobs",
         )
 
