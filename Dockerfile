@@ -1,14 +1,16 @@
 # gtp service image: `docker build -t gtp .` then
 #   docker run -p 8000:8000 -v gtp-data:/data -e GTP_API_TOKENS=secret gtp
-# Stage 1 builds wheels for gtp and every dependency; stage 2 installs them offline, so the
-# runtime image carries no compiler, no pip cache and no source tree.
+# Stage 1 builds wheels for gtp and its `server` extra at the versions pinned in constraints.txt;
+# stage 2 installs them offline, so the runtime image carries no compiler, no pip cache and no
+# source tree.
 
 FROM python:3.11-slim AS build
 WORKDIR /src
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md constraints.txt ./
 COPY gtp ./gtp
-RUN pip wheel --wheel-dir /wheels .
+RUN pip wheel --wheel-dir /wheels --constraint constraints.txt '.[server]' \
+    && cp constraints.txt /wheels/
 
 FROM python:3.11-slim
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
@@ -17,8 +19,9 @@ ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
 RUN useradd --system --uid 10001 --create-home --home-dir /home/gtp gtp \
     && mkdir /data && chown gtp:gtp /data
 COPY --from=build /wheels /tmp/wheels
-# The gtp wheel by path (its version comes from pyproject.toml); dependencies from the wheelhouse.
-RUN pip install --no-index --find-links=/tmp/wheels /tmp/wheels/gtp-*.whl \
+# Only the wheelhouse is visible (--no-index), so `gtp` is the wheel built above; the same pins.
+RUN pip install --no-index --find-links=/tmp/wheels --constraint /tmp/wheels/constraints.txt \
+        'gtp[server]' \
     && rm -rf /tmp/wheels
 USER 10001:10001
 WORKDIR /home/gtp

@@ -60,7 +60,9 @@ def test_hadolint_clean() -> None:
 def test_image_layout() -> None:
     build, runtime = _stages()
     assert all(re.fullmatch(r"python:3\.1[1-9]-slim( AS \w+)?", s[0][1]) for s in (build, runtime))
-    assert any("pip wheel" in r for r in _args(build, "RUN")), "wheels are built in stage 1"
+    [wheel] = [r for r in _args(build, "RUN") if "pip wheel" in r]
+    assert "--constraint constraints.txt" in wheel and "'.[server]'" in wheel, \
+        "stage 1 builds the server extra at the locked versions"
     assert any("--from=build" in c for c in _args(runtime, "COPY"))
     assert any("--no-index" in r for r in _args(runtime, "RUN")), "stage 2 installs offline"
     user = _args(runtime, "USER")[-1]
@@ -124,8 +126,8 @@ def test_image_install_steps_in_fresh_venv(tmp_path: Path) -> None:
             else:
                 shutil.copy(ROOT / source, into)
     [wheel_cmd] = [r for r in _args(build, "RUN") if "pip wheel" in r]
-    argv = shlex.split(wheel_cmd.replace("/wheels", str(wheels)))
-    _run([sys.executable, "-m", "pip", *argv[1:2], "--no-deps", *argv[2:]], cwd=context)
+    _run(wheel_cmd.replace("/wheels", str(wheels))
+         .replace("pip wheel", f"{sys.executable} -m pip wheel --no-deps"), cwd=context)
     assert len(list(wheels.glob("gtp-*.whl"))) == 1
 
     # Stage 2: a fresh virtualenv, dependencies present, then the Dockerfile's install command.

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from importlib import import_module
 from typing import NoReturn
 
+from gtp import __version__
 from gtp.analysis.errors import GtpError
 
 COMMANDS: dict[str, str] = {
@@ -29,6 +30,14 @@ COMMANDS: dict[str, str] = {
 EXIT_INVALID = 2
 EXIT_INTERNAL = 3
 
+# Optional dependencies (pyproject extras) by import name: a missing one is a setup problem to
+# name, not an internal error.
+EXTRA_OF: dict[str, str] = {
+    "fastapi": "server", "starlette": "server", "uvicorn": "server",
+    "prometheus_client": "server", "pydantic_settings": "server",
+    "dask": "dask", "distributed": "dask", "matplotlib": "plots",
+}
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
@@ -38,6 +47,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gtp", description="Generalized topology pursuit formation analysis.")
+    parser.add_argument("--version", action="version", version=f"gtp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, summary in COMMANDS.items():
         module = import_module(f"gtp.service.cli.{name}")
@@ -59,6 +69,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stderr.write("error: interrupted\n")
         return 130
     except Exception as err:  # a bug, not bad input: say so without a traceback
+        extra = _missing_extra(err)
+        if extra is not None:
+            sys.stderr.write(f"error: `gtp {args.command}` needs the '{extra}' extra: "
+                             f"pip install 'gtp[{extra}]' ({err})\n")
+            return EXIT_INVALID
         if os.environ.get("GTP_DEBUG"):
             raise
         sys.stderr.write(
@@ -66,6 +81,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             "rerun with GTP_DEBUG=1 for details\n"
         )
         return EXIT_INTERNAL
+
+
+def _missing_extra(err: Exception) -> str | None:
+    """The extra that provides the module whose import failed, if it is an optional one."""
+    if not isinstance(err, ModuleNotFoundError) or err.name is None:
+        return None
+    return EXTRA_OF.get(err.name.partition(".")[0])
 
 
 if __name__ == "__main__":
