@@ -91,9 +91,8 @@ def test_api_invalid(name: str, sim: dict[str, Any], needle: str) -> None:
 
 
 def test_series_option_range(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", _write(tmp_path, _design()), "--series", "0"])
-    assert exc.value.code == 2 and "--series" in capsys.readouterr().err
+    assert main(["simulate", _write(tmp_path, _design()), "--series", "0"]) == 2
+    assert "--series" in capsys.readouterr().err
     response = TestClient(create_app()).post("/v1/simulate?series=0", json=_design())
     assert response.status_code == 422 and "series" in response.json()["detail"]
 

@@ -11,7 +11,6 @@ is cached finishes without running, and identical items in flight share one exec
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import threading
@@ -22,10 +21,8 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from functools import lru_cache
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Literal, cast
 
 from gtp.analysis.errors import GtpError
 from gtp.service.batch.executors import TaskExecutor, make_executor, run_item
@@ -38,8 +35,8 @@ from gtp.service.batch.store import (
     StoreUnavailable,
     WorkItem,
 )
+from gtp.service.content import canonical_json, content_key
 from gtp.service.loading import validate_design
-from gtp.service.schemas.design import DesignDocument
 from gtp.service.schemas.jobs import (
     ItemState,
     JobPage,
@@ -54,10 +51,6 @@ from gtp.service.settings import Settings
 
 log = logging.getLogger("gtp.jobs")
 
-# gtp's own package root (never a same-named folder elsewhere on sys.path).
-_ROOT = Path(__file__).resolve().parents[2]
-# Source trees whose change can change a task's result; the routes and CLI cannot.
-_RESULT_CODE = ("analysis", "solvers", "service/tasks", "service/schemas")
 # A worker crash is retried this many times before the item is failed (a poison design).
 _MAX_CRASHES = 3
 _POLL = 0.25
@@ -82,43 +75,23 @@ def render_plots(design: str, directory: Path) -> list[str]:
     return files
 
 
+# Why the job service refused: the HTTP layer maps each kind to a status code.
+RefusalKind = Literal["too_large", "unavailable", "not_found"]
+
+
 class JobRefused(Exception):
-    """A job the service will not take now: ``status`` is the HTTP status to answer with."""
+    """A request the job service will not serve: ``kind`` says why (too large for this server,
+    unavailable for now: retry after ``retry_after`` seconds, or nothing to serve)."""
 
-    def __init__(self, status: int, message: str, retry_after: int | None = None) -> None:
+    def __init__(self, kind: RefusalKind, message: str, retry_after: int | None = None) -> None:
         super().__init__(message)
-        self.status = status
+        self.kind = kind
         self.retry_after = retry_after
-
-
-@lru_cache(maxsize=1)
-def code_version() -> str:
-    """Package version plus a hash of every source file that can influence a result."""
-    digest = hashlib.sha256()
-    for tree in _RESULT_CODE:
-        for path in sorted((_ROOT / tree).rglob("*.py")):
-            digest.update(str(path.relative_to(_ROOT)).encode())
-            digest.update(path.read_bytes())
-    try:
-        package = version("gtp")
-    except PackageNotFoundError:
-        package = "unknown"
-    return f"{package}+{digest.hexdigest()[:16]}"
-
-
-def canonical_json(doc: DesignDocument) -> str:
-    """A validated design as sorted, compact JSON (defaults filled in): the cache identity."""
-    data = doc.model_dump(mode="json", by_alias=True, exclude_none=True)
-    return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
 def canonical_design(content: Any, source: str) -> str:
     """Validate raw content and return its :func:`canonical_json`."""
     return canonical_json(validate_design(content, source))
-
-
-def content_key(design: str, task: str) -> str:
-    return hashlib.sha256(f"{code_version()}\0{task}\0{design}".encode()).hexdigest()
 
 
 def _at(epoch: float) -> datetime:
@@ -344,11 +317,11 @@ class JobService:
     def store(self) -> JobStore:
         if self._store is None:
             if self.draining:
-                raise JobRefused(503, "the server is shutting down", retry_after=5)
+                raise JobRefused("unavailable", "the server is shutting down", retry_after=5)
             try:
                 self.start()
             except StoreUnavailable as err:
-                raise JobRefused(503, str(err), retry_after=30) from None
+                raise JobRefused("unavailable", str(err), retry_after=30) from None
         assert self._store is not None
         return self._store
 
@@ -356,14 +329,16 @@ class JobService:
         """Validate each design on its own, store the job (before answering), wake the runner."""
         s = self.settings
         if self.draining:
-            raise JobRefused(503, "the server is shutting down; retry shortly", retry_after=5)
+            raise JobRefused("unavailable", "the server is shutting down; retry shortly",
+                             retry_after=5)
         if len(request.designs) > s.max_designs:
-            raise JobRefused(413, f"designs: {len(request.designs)} designs exceed the limit of "
-                                  f"{s.max_designs} per job (GTP_MAX_DESIGNS)")
+            raise JobRefused("too_large", f"designs: {len(request.designs)} designs exceed the "
+                                          f"limit of {s.max_designs} per job (GTP_MAX_DESIGNS)")
         store = self.store
         count = len(request.designs) * len(request.tasks)
         if store.pending_count() + count > s.max_queued:
-            raise JobRefused(503, f"the job queue is full ({s.max_queued} items); retry later",
+            raise JobRefused("unavailable",
+                             f"the job queue is full ({s.max_queued} items); retry later",
                              retry_after=30)
         canonical, items = self._items(request)
         job_id = uuid.uuid4().hex
@@ -427,8 +402,8 @@ class JobService:
             return None
         found = self.store.done_item(job_id, k, "analyze")
         if found is None:
-            raise JobRefused(404, f"design {k} of job {job_id!r} has no finished 'analyze' "
-                                  "result; figures come from the analyze task")
+            raise JobRefused("not_found", f"design {k} of job {job_id!r} has no finished "
+                                          "'analyze' result; figures come from the analyze task")
         key, design = found
         directory = self.plots_root / key
         with _RENDER_LOCK:
@@ -445,7 +420,8 @@ class JobService:
         directory, files = found
         if f"{name}.png" not in files:
             available = ", ".join(f.removesuffix(".png") for f in files)
-            raise JobRefused(404, f"no figure {name!r} for design {k}; available: {available}")
+            raise JobRefused("not_found",
+                             f"no figure {name!r} for design {k}; available: {available}")
         return directory / f"{name}.png"
 
     def readiness(self) -> dict[str, Any]:

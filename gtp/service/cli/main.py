@@ -1,7 +1,10 @@
 """`gtp` command line: JSON on stdout, `error: <message>` on stderr.
 
-Exit codes: 0 success, 2 invalid input, 1 a `gtp check` requirement failed, 3 internal error.
-Each subcommand lives in ``gtp.service.cli.<name>`` and imports its heavy dependencies lazily.
+Exit codes: 0 success, 2 invalid input, 1 a `gtp check` requirement failed, 3 no answer for a
+valid input (a solver failed: ``SolverFailure``; or an internal error).
+Every analysis task of the registry (``gtp.service.tasks.TASKS``) is a subcommand built by
+``gtp.service.cli.tasks``; the other commands live in ``gtp.service.cli.<name>``. Each imports its
+heavy dependencies lazily.
 """
 
 from __future__ import annotations
@@ -13,13 +16,13 @@ from collections.abc import Sequence
 from importlib import import_module
 from typing import NoReturn
 
-from gtp.analysis.errors import GtpError
+from gtp import __version__
+from gtp.analysis.errors import GtpError, SolverFailure
+from gtp.service.cli import tasks as task_commands
+from gtp.service.tasks import TASKS
 
+# Commands that are not analysis tasks (those come from TASKS).
 COMMANDS: dict[str, str] = {
-    "spectrum": "eigenvalues of -L, feasible pairs, critical gains and patterns",
-    "margins": "worst-case drift, certified bound, robustness margin and sensitivities",
-    "simulate": "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
-    "analyze": "spectrum + margins + simulation in one document (--plots DIR for figures)",
     "check": "evaluate each design's requirements (CI): exit 1 when one fails; JUnit/markdown",
     "serve": "run the HTTP service",
     "submit": "submit designs as a batch job to a running service (prints the job id)",
@@ -38,7 +41,11 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gtp", description="Generalized topology pursuit formation analysis.")
+    parser.add_argument("--version", action="version", version=f"gtp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, task in TASKS.items():
+        task_commands.configure(sub.add_parser(name, help=task.summary,
+                                               description=task.summary), task)
     for name, summary in COMMANDS.items():
         module = import_module(f"gtp.service.cli.{name}")
         cmd = sub.add_parser(name, help=summary, description=summary)
@@ -52,6 +59,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         code: int = args.handler(args)
         return code
+    except SolverFailure as err:  # not the input's fault: not exit 2
+        sys.stderr.write(f"error: {err}\n")
+        return EXIT_INTERNAL
     except GtpError as err:
         sys.stderr.write(f"error: {err}\n")
         return EXIT_INVALID

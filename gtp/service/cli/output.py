@@ -1,9 +1,10 @@
-"""Printing results as JSON on stdout."""
+"""Printing results as JSON on stdout, and a progress bar on stderr."""
 
 from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Callable
 from typing import Any
 
 from pydantic import BaseModel
@@ -13,3 +14,20 @@ def emit_json(result: BaseModel | dict[str, Any]) -> None:
     data = result.model_dump(mode="json") if isinstance(result, BaseModel) else result
     # Indented for people; compact (and several times faster to encode) when piped.
     sys.stdout.write(json.dumps(data, indent=2 if sys.stdout.isatty() else None) + "\n")
+
+
+def progress_bar(label: str) -> Callable[[int, int], None] | None:
+    """A one-line bar on stderr, only when stderr is a terminal (never in pipes or logs)."""
+    if not sys.stderr.isatty():
+        return None
+
+    def show(done: int, total: int) -> None:
+        width = 30
+        filled = width * done // max(total, 1)
+        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] "
+                         f"{100 * done // max(total, 1):3d}%")
+        if done >= total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    return show

@@ -12,8 +12,8 @@ from fastapi.responses import JSONResponse, Response
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from gtp.analysis.errors import GtpError
-from gtp.service.batch.jobs import JobRefused, JobService
+from gtp.analysis.errors import GtpError, SolverFailure
+from gtp.service.batch.jobs import JobRefused, JobService, RefusalKind
 from gtp.service.errors import describe_errors
 from gtp.service.http.limits import install_limits
 from gtp.service.http.observability import install_observability
@@ -51,9 +51,20 @@ async def _on_domain(_: Request, exc: Exception) -> JSONResponse:
     return _error(422, str(exc))
 
 
+async def _on_solver(_: Request, exc: Exception) -> JSONResponse:
+    """A solver could not produce a trustworthy answer for a valid design: the server failed
+    the request, not the client (a 422 would tell the caller to fix input that is fine). 500,
+    not 503: the same request fails the same way, so retrying does not help."""
+    return _error(500, str(exc))
+
+
+# How each refusal of the job service reads in HTTP.
+_REFUSAL_STATUS: dict[RefusalKind, int] = {"too_large": 413, "unavailable": 503, "not_found": 404}
+
+
 async def _on_refused(_: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, JobRefused)
-    response = _error(exc.status, str(exc))
+    response = _error(_REFUSAL_STATUS[exc.kind], str(exc))
     if exc.retry_after is not None:
         response.headers["Retry-After"] = str(exc.retry_after)
     return response
@@ -83,12 +94,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)
     app.add_exception_handler(GtpError, _on_domain)
+    app.add_exception_handler(SolverFailure, _on_solver)  # the more specific class wins
     app.add_exception_handler(JobRefused, _on_refused)
 
     app.include_router(health_routes.router)
     # Every /v1 router: bearer auth (when tokens are set) and the documented error bodies.
     auth = [Depends(BearerAuth(app.state.settings))]
-    for router, errors in ((analysis_routes.router, V1_ERRORS), (jobs_routes.router, JOB_ERRORS)):
+    routers = ((analysis_routes.build_router(), V1_ERRORS), (jobs_routes.router, JOB_ERRORS))
+    for router, errors in routers:
         app.include_router(router, dependencies=auth, responses=errors)
     install_limits(app, app.state.settings)
     install_observability(app, app.state.settings)  # last: outermost middleware

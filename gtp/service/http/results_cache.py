@@ -15,7 +15,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from gtp.service.batch.jobs import canonical_json, content_key
+from gtp.service.content import canonical_json, content_key
 from gtp.service.schemas.design import DesignDocument
 
 Runner = Callable[..., BaseModel]

@@ -56,6 +56,6 @@ class SimulateResponse(BaseModel):
 
 class AnalyzeResponse(BaseModel):
     spectrum: dict[str, Any]
-    margins: dict[str, Any] | None = Field(None, description="when the margins task exists")
+    margins: dict[str, Any]
     simulate: SimulateResponse
     plots: list[str] | None = Field(None, description="PNG files written (with --plots)")

@@ -1,4 +1,5 @@
-"""The `analyze` task: spectrum + margins (when that task exists) + simulation (+ figures)."""
+"""The `analyze` task: every task marked ``in_analyze`` (spectrum, margins) + the simulation
+(+ figures), on one DesignContext so the spectrum and pairs are computed once."""
 
 from __future__ import annotations
 
@@ -14,9 +15,8 @@ PLOT_SEGMENTS = 2000  # samples of the figures' time axes when no --series is gi
 
 def run(ctx: DesignContext, plots: str | None = None, series: int | None = None,
         progress: Progress | None = None) -> AnalyzeResponse:
-    """One DesignContext for every part, so the spectrum and pairs are computed once."""
-    spectrum = run_task("spectrum", ctx).model_dump(mode="json")
-    margins = run_task("margins", ctx).model_dump(mode="json") if "margins" in TASKS else None
+    parts = {name: run_task(name, ctx).model_dump(mode="json")
+             for name, task in TASKS.items() if task.in_analyze}
     k = series if series is not None else ctx.design.simulation.series
     segments = k or (PLOT_SEGMENTS if plots else DEFAULT_SEGMENTS)
     if plots is not None:
@@ -25,6 +25,5 @@ def run(ctx: DesignContext, plots: str | None = None, series: int | None = None,
         figures.prepare_directory(Path(plots))
     sim_run = run_simulation(ctx, segments, progress)
     files = None if plots is None else figures.write_figures(ctx, sim_run, Path(plots))
-    return AnalyzeResponse(spectrum=spectrum, margins=margins,
-                           simulate=response(ctx, sim_run, with_series=k is not None),
+    return AnalyzeResponse(**parts, simulate=response(ctx, sim_run, with_series=k is not None),
                            plots=files)

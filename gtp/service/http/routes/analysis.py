@@ -1,14 +1,18 @@
 """Synchronous analyses: POST a design document, get the same JSON the CLI prints.
 
-Each route returns the model's own JSON (``model_dump_json``): letting FastAPI re-validate and
-re-encode the result against ``response_model`` cost more than the paper design's whole analysis
-(1.4 ms of 3.6 ms per request, measured). ``response_model`` still documents the body in OpenAPI.
-Numerical work runs in the thread pool, off the event loop; only a small design's spectrum (well
-under a millisecond, less than the thread hand-off itself) is answered on the loop.
+One route per task of the registry (``gtp.service.tasks.TASKS``): ``POST /v1/<task>`` with the
+task's REST options as query parameters. Each route returns the model's own JSON
+(``model_dump_json``): letting FastAPI re-validate and re-encode the result against
+``response_model`` cost more than the paper design's whole analysis (1.4 ms of 3.6 ms per request,
+measured). ``response_model`` still documents the body in OpenAPI. Numerical work runs in the
+thread pool, off the event loop; only a design small enough for the task's ``inline_agents`` (a
+spectrum: well under a millisecond, less than the thread hand-off itself) is answered on the loop.
 """
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import APIRouter, Query, Response
@@ -17,15 +21,7 @@ from pydantic import BaseModel
 
 from gtp.service.http.results_cache import SYNC_RESULTS
 from gtp.service.schemas.design import DesignDocument
-from gtp.service.schemas.margins import MarginsResponse
-from gtp.service.schemas.simulation import AnalyzeResponse, SimulateResponse
-from gtp.service.schemas.spectrum import SpectrumResponse
-from gtp.service.tasks import run_task
-
-router = APIRouter(prefix="/v1", tags=["analysis"])
-
-# Spectra of designs up to this many agents are cheaper than a thread-pool hand-off (~0.5 ms).
-INLINE_SPECTRUM_AGENTS = 32
+from gtp.service.tasks import TASKS, Task, resolve, run_task
 
 
 def _json(result: BaseModel, exclude_none: bool = False) -> Response:
@@ -34,35 +30,38 @@ def _json(result: BaseModel, exclude_none: bool = False) -> Response:
 
 
 def _run(kind: str, design: DesignDocument, **options: Any) -> BaseModel:
+    # run_task looked up at call time: tests replace it on this module.
     return SYNC_RESULTS.run(run_task, kind, design, **options)
 
 
-@router.post("/spectrum", response_model=SpectrumResponse)
-async def post_spectrum(design: DesignDocument) -> Response:
-    """Eigenvalues of -L, feasible (mu_a, mu_b) pairs with theta_f, g_f, omegas, rejected edges."""
-    if design.network.n <= INLINE_SPECTRUM_AGENTS:
-        return _json(_run("spectrum", design))
-    return _json(await run_in_threadpool(_run, "spectrum", design))
+def _endpoint(task: Task) -> Callable[..., Awaitable[Response]]:
+    """``POST /v1/<task>``: the design as body, the task's REST options as query parameters."""
+
+    async def endpoint(design: DesignDocument, **options: Any) -> Response:
+        if design.network.n <= task.inline_agents:
+            return _json(_run(task.name, design, **options), task.exclude_none)
+        result = await run_in_threadpool(_run, task.name, design, **options)
+        return _json(result, task.exclude_none)
+
+    # FastAPI reads the parameters from the signature: declare each option as a query parameter.
+    body = inspect.Parameter("design", inspect.Parameter.KEYWORD_ONLY, annotation=DesignDocument)
+    queries = [
+        inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY,
+                          default=Query(None, description=o.help), annotation=o.annotation | None)
+        for o in task.http_options
+    ]
+    endpoint.__signature__ = inspect.Signature([body, *queries])  # type: ignore[attr-defined]
+    endpoint.__name__ = f"post_{task.name}"  # keeps the operationIds
+    endpoint.__doc__ = task.summary
+    return endpoint
 
 
-@router.post("/margins", response_model=MarginsResponse)
-def post_margins(design: DesignDocument) -> Response:
-    """Worst case alpha/beta with witness, certified alpha_upper and gap, margin eps* and the
-    per-agent sensitivities, for ``uncertainty.bound`` and ``pair`` of the document."""
-    return _json(_run("margins", design))
-
-
-@router.post("/simulate", response_model=SimulateResponse, response_model_exclude_none=True)
-def post_simulate(
-    design: DesignDocument,
-    series: int | None = Query(None, ge=1, le=100_000,
-                               description="also return positions at K+1 equally spaced times"),
-) -> Response:
-    """DOB, ISC, MRAC and fixed gains against the reference trajectory: per-controller metrics."""
-    return _json(_run("simulate", design, series=series), exclude_none=True)
-
-
-@router.post("/analyze", response_model=AnalyzeResponse, response_model_exclude_none=True)
-def post_analyze(design: DesignDocument) -> Response:
-    """Spectrum, margins (when available) and the simulated comparison in one document."""
-    return _json(_run("analyze", design), exclude_none=True)
+def build_router() -> APIRouter:
+    """One POST route per task of the registry, as it stands when the app is created."""
+    router = APIRouter(prefix="/v1", tags=["analysis"])
+    for task in TASKS.values():
+        router.add_api_route(
+            f"/{task.name}", _endpoint(task), methods=["POST"],
+            response_model=resolve(task.response), response_model_exclude_none=task.exclude_none,
+        )
+    return router

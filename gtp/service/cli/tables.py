@@ -1,27 +1,16 @@
-"""`gtp spectrum FILE [--format json|table]`."""
+"""Text renderings of task results (``--format table``), one function per task."""
 
 from __future__ import annotations
 
-import argparse
-import sys
-
-from gtp.service.cli.output import emit_json
-from gtp.service.loading import load_design
 from gtp.service.schemas.common import Complex
 from gtp.service.schemas.spectrum import SpectrumResponse
-from gtp.service.tasks import run_task
-
-
-def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("file", help="design document (JSON or YAML, '-' for stdin)")
-    parser.add_argument("--format", choices=["json", "table"], default="json")
 
 
 def _c(z: Complex) -> str:
     return f"{z.re:.6f}{z.im:+.6f}i"
 
 
-def format_table(doc: SpectrumResponse) -> str:
+def spectrum(doc: SpectrumResponse) -> str:
     lines = [f"n = {doc.n}, dimension = {doc.dimension}", "eigenvalues of -L:"]
     lines += [f"  {_c(z)}" for z in doc.eigenvalues]
     lines.append(f"feasible pairs: {len(doc.pairs)}")
@@ -39,13 +28,3 @@ def format_table(doc: SpectrumResponse) -> str:
     lines.append(f"rejected hull edges: {len(doc.rejected)}")
     lines += [f"  {_c(r.mu_a)} -> {_c(r.mu_b)}: {r.reason}" for r in doc.rejected]
     return "\n".join(lines)
-
-
-def main(args: argparse.Namespace) -> int:
-    doc = run_task("spectrum", load_design(args.file))
-    assert isinstance(doc, SpectrumResponse)
-    if args.format == "table":
-        sys.stdout.write(format_table(doc) + "\n")
-    else:
-        emit_json(doc)
-    return 0
