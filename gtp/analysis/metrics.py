@@ -51,7 +51,8 @@ def gain_matrices(thetas: NDArray[np.float64], mu_a: complex, lii: NDArray[np.fl
     rot = rotations(th.reshape(-1), axis, dimension).reshape(*th.shape, dimension, dimension)
     g = np.real(mu_a * np.exp(1j * th))
     eye = np.eye(dimension)
-    return -g[..., None, None] * eye - lii[..., None, None] * rot
+    gains: NDArray[np.float64] = -g[..., None, None] * eye - lii[..., None, None] * rot
+    return gains
 
 
 def angle_jump_variation(dist: Disturbance, theta0: NDArray[np.float64],

@@ -229,7 +229,7 @@ def _null_vector(
     n = matrix.shape[0]
     shift = mu + 1e-10 * scale * (1 + 1j)
     inverse = np.linalg.inv(matrix - shift * np.eye(n))
-    v = np.exp(1j * np.sqrt(2.0) * np.arange(n)) * (1.0 + np.arange(n) / n)
+    v: NDArray[np.complex128] = np.exp(1j * np.sqrt(2.0) * np.arange(n)) * (1.0 + np.arange(n) / n)
     for _ in range(3):
         v = inverse @ v
         v /= np.linalg.norm(v)

@@ -34,7 +34,8 @@ def rotation(theta: float, axis: NDArray[np.float64], dimension: int) -> NDArray
     if dimension == 2:
         return np.array([[c, -s], [s, c]])
     k = cross_matrix(axis)
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    rot: NDArray[np.float64] = np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    return rot
 
 
 def rotations(thetas: NDArray[np.float64], axis: NDArray[np.float64], dimension: int
@@ -43,19 +44,24 @@ def rotations(thetas: NDArray[np.float64], axis: NDArray[np.float64], dimension:
     c, s = np.cos(thetas)[:, None, None], np.sin(thetas)[:, None, None]
     if dimension == 2:
         eye, k = np.eye(2), np.array([[0.0, -1.0], [1.0, 0.0]])
-        return c * eye + s * k
+        planar: NDArray[np.float64] = c * eye + s * k
+        return planar
     k = cross_matrix(axis)
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    rots: NDArray[np.float64] = np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    return rots
 
 
 def rotation_eigenvector(axis: NDArray[np.float64], dimension: int) -> NDArray[np.complex128]:
     """Unit eigenvector r of R(theta) for eigenvalue e^{+i theta} (any theta):
     ``(e1 - i e2) / sqrt 2`` with (e1, e2, axis) a right-handed orthonormal frame. R is normal,
     so r is also its left eigenvector."""
+    r: NDArray[np.complex128]  # np.sqrt of a float is typed Any
     if dimension == 2:
-        return np.array([1.0, -1.0j]) / np.sqrt(2.0)
+        r = np.array([1.0, -1.0j]) / np.sqrt(2.0)
+        return r
     k = cross_matrix(axis)  # k @ v = axis x v (np.cross is slow on 3-vectors)
     e1 = k[:, int(np.argmin(np.abs(axis)))]  # axis x (the basis vector least aligned with it)
     e1 = e1 / np.linalg.norm(e1)
     e2 = k @ e1
-    return (e1 - 1.0j * e2) / np.sqrt(2.0)
+    r = (e1 - 1.0j * e2) / np.sqrt(2.0)
+    return r

@@ -33,7 +33,9 @@ ROUNDING_TOL = 1e-13  # relative to the largest sensitivity
 
 def gain_derivative(mu_a: complex, theta: NDArray[np.float64] | float) -> NDArray[np.float64]:
     """``g'(theta) = d/dtheta Re(mu_a e^{i theta}) = -Im(mu_a e^{i theta})`` (from eq. 16b)."""
-    return -np.imag(mu_a * np.exp(1j * np.asarray(theta, dtype=np.float64)))
+    angle = np.asarray(theta, dtype=np.float64)
+    derivative: NDArray[np.float64] = -np.imag(mu_a * np.exp(1j * angle))
+    return derivative
 
 
 def circular_block(
@@ -41,7 +43,7 @@ def circular_block(
 ) -> NDArray[np.complex128]:
     """``M(theta) = -diag(g(theta_i)) - diag(e^{i theta_i}) L``: A on ``C^n (x) r``."""
     th = np.asarray(thetas, dtype=np.float64)
-    m = -np.exp(1j * th)[:, None] * lap.astype(np.complex128)
+    m: NDArray[np.complex128] = -np.exp(1j * th)[:, None] * lap.astype(np.complex128)
     m[np.diag_indices_from(m)] -= gain_for_angle(mu_a, th)
     return m
 
@@ -52,7 +54,7 @@ def circular_block_derivative(
     """``N(theta)``: row i is ``-g'(theta_i) e_i^T - i e^{i theta_i} L_i``, the derivative of row i
     of M with respect to theta_i (only row i depends on theta_i)."""
     th = np.asarray(thetas, dtype=np.float64)
-    n = -1j * np.exp(1j * th)[:, None] * lap.astype(np.complex128)
+    n: NDArray[np.complex128] = -1j * np.exp(1j * th)[:, None] * lap.astype(np.complex128)
     n[np.diag_indices_from(n)] -= gain_derivative(mu_a, th)
     return n
 
@@ -64,7 +66,8 @@ def rotation_derivative(theta: float, axis: NDArray[np.float64], dimension: int
     if dimension == 2:
         return np.array([[-s, -c], [c, -s]])
     k = cross_matrix(axis)
-    return c * k + s * (k @ k)
+    derivative: NDArray[np.float64] = c * k + s * (k @ k)
+    return derivative
 
 
 @dataclass(frozen=True)

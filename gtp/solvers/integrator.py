@@ -145,7 +145,8 @@ def _step(shape: Shape) -> tuple[ca.Function, int]:
 
     def f(state: ca.SX, t: ca.SX) -> ca.SX:
         full = ca.vertcat(state, ca.SX.zeros(lay.size - lay.ode_size))
-        return ca.vertcat(*flatten(rhs(full, t, d_pc, win, prm, lay, ca), lay))
+        rate: ca.SX = ca.vertcat(*flatten(rhs(full, t, d_pc, win, prm, lay, ca), lay))
+        return rate
 
     xo = x[:lay.ode_size]
     k1 = f(xo, t0)

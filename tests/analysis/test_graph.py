@@ -18,7 +18,7 @@ from gtp.analysis.graph import (
 def test_laplacian_is_in_degree_minus_adjacency() -> None:
     a = np.array([[0, 1, 0.5], [0, 0, 2], [3, 0, 0]], dtype=float)
     lap = laplacian(a)
-    np.testing.assert_allclose(lap, [[1.5, -1, -0.5], [0, 2, -2], [-3, 0, 3]])
+    np.testing.assert_allclose(lap, [[1.5, -1.0, -0.5], [0.0, 2.0, -2.0], [-3.0, 0.0, 3.0]])
     np.testing.assert_allclose(lap.sum(axis=1), 0)
 
 

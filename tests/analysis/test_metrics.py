@@ -39,7 +39,9 @@ def test_angle_jump_variation_of_one_step() -> None:
                        5.0)
     theta0, k_p, lii = np.array([3.0]), np.array([10.0]), np.array([1.5])
     jumps = angle_jump_variation(dist, theta0, k_p, MU_A, lii, AXIS, 3)
-    g = lambda t: np.real(MU_A * np.exp(1j * t))  # noqa: E731
+    def g(t: float) -> float:
+        return float(np.real(MU_A * np.exp(1j * t)))
+
     expected = np.linalg.norm((-g(3.04) * np.eye(3) - 1.5 * rotation(3.04, AXIS, 3))
                               - (-g(3.0) * np.eye(3) - 1.5 * rotation(3.0, AXIS, 3)))
     assert jumps[0] == pytest.approx(expected, rel=1e-9)

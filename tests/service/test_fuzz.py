@@ -162,7 +162,7 @@ _DROP = object()
 
 def _with(**changes: Any) -> dict[str, Any]:
     """The paper design with top-level keys replaced (or dropped, with _DROP)."""
-    doc = json.loads(json.dumps(BASE))
+    doc: dict[str, Any] = json.loads(json.dumps(BASE))
     for key, value in changes.items():
         if value is _DROP:
             doc.pop(key, None)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from collections.abc import Iterator
 from dataclasses import replace
@@ -68,7 +69,8 @@ def test_options_are_validated_alike_on_every_front_end(
 
 
 def test_every_task_has_its_command_and_route() -> None:
-    commands = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    [commands] = [action.choices for action in build_parser()._actions
+                  if isinstance(action, argparse._SubParsersAction)]
     paths = TestClient(create_app()).get("/openapi.json").json()["paths"]
     for name in TASKS:
         assert name in commands and f"/v1/{name}" in paths

@@ -144,7 +144,7 @@ def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> 
     import gtp.service.tasks.context as context
 
     calls: list[int] = []
-    real = context.spectrum
+    real = context.spectrum  # type: ignore[attr-defined]  # the name the module looks up
 
     def counting(lap: Any) -> Any:
         calls.append(1)

@@ -165,7 +165,8 @@ class DaskExecutor(TaskExecutor):
 
     @property
     def capacity(self) -> int:
-        return max(1, sum(self._client.nthreads().values()))
+        threads: dict[str, int] = self._client.nthreads()
+        return max(1, sum(threads.values()))
 
     def healthy(self) -> bool:
         try:

@@ -47,8 +47,9 @@ class BearerAuth:
         request: Request,
         credentials: Annotated[HTTPAuthorizationCredentials | None, Security(_SCHEME)],
     ) -> str | None:
-        request.state.principal = self._authenticate(credentials)
-        return request.state.principal
+        principal = self._authenticate(credentials)
+        request.state.principal = principal
+        return principal
 
     def _authenticate(self, credentials: HTTPAuthorizationCredentials | None) -> str | None:
         if not self.enabled:
