@@ -1,0 +1,334 @@
+"""The Python API (SPEC section 8): load a design, then spectrum, margins, simulate, analyze.
+
+Every function runs the same task of the registry (:data:`gtp.service.tasks.TASKS`) as the
+``gtp`` command and the ``POST /v1/<task>`` route, so a notebook gets the answers the CLI
+prints: ``result.to_dict()`` is the command's JSON. A design is a :class:`Design` (from
+:func:`load_design`), a design document as a dict, a path, or a numpy Laplacian (with ``axis`` and
+``dimension``). A :class:`Design` keeps its spectrum and pairs once computed, so asking it for
+margins after the spectrum does not recompute them.
+
+To add a task's function (e.g. ``gtp.design``): ``return DesignResult(_run("design", design,
+axis, dimension, out=None, ...))`` with its result class in :mod:`gtp.results`, and export it in
+``gtp/__init__.py``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from functools import cached_property
+from html import escape
+from typing import Any, Literal, TypeAlias
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel
+
+from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.network import Network
+from gtp.results import AnalysisResult, MarginsResult, SimulationResult, SpectrumResult
+from gtp.service.loading import load_design as _load_path
+from gtp.service.loading import validate_design
+from gtp.service.schemas.design import DesignDocument
+from gtp.service.tasks import TASKS, run_task
+from gtp.service.tasks.context import DesignContext
+
+
+class Design:
+    """A validated design document (SPEC section 6) and its network.
+
+    Attributes
+    ----------
+    document : DesignDocument
+        The validated document (pydantic), defaults filled in.
+    source : str or None
+        The file it was read from, if any.
+    """
+
+    def __init__(self, document: DesignDocument, source: str | None = None) -> None:
+        self.document = document
+        self.source = source
+
+    @cached_property
+    def context(self) -> DesignContext:
+        """The shared intermediate results (spectrum, pairs), computed once."""
+        return DesignContext(self.document)
+
+    @property
+    def network(self) -> Network:
+        return self.document.network
+
+    @property
+    def n(self) -> int:
+        """Number of agents."""
+        return self.network.n
+
+    @property
+    def dimension(self) -> int:
+        return self.network.dimension
+
+    @property
+    def laplacian(self) -> NDArray[np.float64]:
+        """L = D_in - A (a copy)."""
+        return self.network.laplacian.copy()
+
+    @property
+    def axis(self) -> NDArray[np.float64]:
+        """The unit rotation axis."""
+        return self.network.axis.copy()
+
+    @property
+    def pair(self) -> int:
+        """Index of the feasible pair the document selects."""
+        return self.document.pair
+
+    def to_dict(self) -> dict[str, Any]:
+        """The document as JSON (defaults filled in): what ``POST /v1/<task>`` accepts."""
+        data: dict[str, Any] = self.document.model_dump(mode="json", by_alias=True,
+                                                        exclude_none=True)
+        return data
+
+    def __repr__(self) -> str:
+        edges = int(np.count_nonzero(self.network.laplacian - np.diag(np.diag(
+            self.network.laplacian))))
+        where = f", source={self.source!r}" if self.source else ""
+        return (f"Design(n={self.n}, dimension={self.dimension}, {edges} edges, "
+                f"axis={np.round(self.axis, 4).tolist()}, pair={self.pair}{where})")
+
+    def _repr_html_(self) -> str:
+        return f"<code>{escape(repr(self))}</code>"
+
+
+DesignLike: TypeAlias = (Design | DesignDocument | Mapping[str, Any] | str | os.PathLike[str]
+                         | NDArray[np.float64] | Sequence[Sequence[float]])
+
+
+def load_design(source: str | os.PathLike[str] | Mapping[str, Any]) -> Design:
+    """Read and validate a design document.
+
+    Parameters
+    ----------
+    source : str, path-like or dict
+        A JSON or YAML file (``"-"``: standard input), or the document itself.
+
+    Returns
+    -------
+    Design
+        The validated design.
+
+    Raises
+    ------
+    gtp.InvalidDesign
+        With the CLI's message, naming the field and the problem.
+
+    Examples
+    --------
+    >>> import gtp
+    >>> d = gtp.load_design({"graph": {"edges": [{"from": 0, "to": 1}, {"from": 1, "to": 2},
+    ...                                          {"from": 2, "to": 0}], "n": 3}})
+    >>> d
+    Design(n=3, dimension=3, 3 edges, axis=[0.0, 0.0, 1.0], pair=0)
+    >>> gtp.load_design({"graph": {"adjacency": [[0, 1, 0], [0, 0, 1], [1, 0, 0]]},
+    ...                  "dimension": 4})
+    Traceback (most recent call last):
+    ...
+    gtp.analysis.errors.InvalidDesign: dimension: Input should be 2 or 3
+    """
+    if isinstance(source, Mapping):
+        return Design(validate_design(dict(source)))
+    path = os.fspath(source)
+    return Design(_load_path(path), source=path)
+
+
+def as_design(design: DesignLike, axis: Sequence[float] | None = None,
+              dimension: Literal[2, 3] = 3) -> Design:
+    """Any accepted form of a design as a :class:`Design`; ``axis`` and ``dimension`` describe
+    a bare Laplacian (a document carries its own)."""
+    if isinstance(design, Design | DesignDocument | Mapping | str | os.PathLike):
+        if axis is not None or dimension != 3:
+            raise TypeError("axis and dimension describe a bare Laplacian; "
+                            "a design document carries its own")
+        if isinstance(design, Design):
+            return design
+        if isinstance(design, DesignDocument):
+            return Design(design)
+        return load_design(design)
+    lap = np.asarray(design, dtype=np.float64)
+    if lap.ndim != 2:
+        raise InvalidDesign("laplacian", f"must be a square matrix, got shape {lap.shape}")
+    doc: dict[str, Any] = {"graph": {"laplacian": lap.tolist()}, "dimension": dimension}
+    if axis is not None:
+        doc["axis"] = [float(a) for a in axis]
+    return Design(validate_design(doc))
+
+
+def _run(task: str, design: DesignLike, axis: Sequence[float] | None,
+         dimension: Literal[2, 3], **options: Any) -> BaseModel:
+    """Run a registry task with its options validated as every front end validates them."""
+    checked = {o.name: o.validate(options[o.name], o.name)
+               for o in TASKS[task].options if o.name in options}
+    return run_task(task, as_design(design, axis, dimension).context, **checked)
+
+
+def spectrum(design: DesignLike, *, axis: Sequence[float] | None = None,
+             dimension: Literal[2, 3] = 3) -> SpectrumResult:
+    """Eigenvalues of -L, the feasible pairs with their critical gains, the rejected edges.
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design (see :func:`load_design`) or a Laplacian L (n x n).
+    axis : sequence of 3 floats, optional
+        Rotation axis for a Laplacian (default [0, 0, 1]).
+    dimension : {2, 3}
+        Dimension for a Laplacian.
+
+    Returns
+    -------
+    SpectrumResult
+        ``eigenvalues`` (complex array), ``pairs`` (``mu_a``, ``mu_b``, ``theta_f``, ``g_f``,
+        ``omega``, ``pattern``, ...), ``rejected``; ``to_dict()`` is ``gtp spectrum``'s JSON.
+
+    Examples
+    --------
+    The paper's design (section 4):
+
+    >>> import numpy as np, gtp
+    >>> L = np.array([[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0], [0, 0, 1.5, -1.5, 0],
+    ...               [-1, -1, 0, 2, 0], [0, 0, 0, -2, 2]])
+    >>> s = gtp.spectrum(L, axis=[1, 2, 3])
+    >>> s
+    SpectrumResult(n=5, dimension=3, 2 feasible pair(s), 2 rejected edge(s))
+    >>> p = s.pairs[0]
+    >>> round(p.theta_f, 7), round(p.g_f, 7)
+    (3.0772951, 2.2175282)
+    >>> p.omega.round(7).tolist()
+    [1.151784, -0.1427785]
+    >>> s.to_dict()["pairs"][0]["mirror_of"]
+    1
+    """
+    return SpectrumResult(_run("spectrum", design, axis, dimension))
+
+
+def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
+            pair: int | None = None, axis: Sequence[float] | None = None,
+            dimension: Literal[2, 3] = 3) -> MarginsResult:
+    """Worst-case drift, certified bound, robustness margin and sensitivities (SPEC section 4).
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design (see :func:`load_design`) or a Laplacian L (n x n).
+    bound : float or sequence of floats, optional
+        ``|dtheta_i| <= bound`` (rad), one value or one per agent; default
+        ``uncertainty.bound`` of the document (0.01).
+    pair : int, optional
+        Index of the feasible pair; default the document's ``pair``.
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum`.
+
+    Returns
+    -------
+    MarginsResult
+        ``worst_case`` (``alpha``, ``beta``, ``delta_theta``, ...), ``certified``
+        (``alpha_upper``, ``gap``), ``margin`` (``bound``: eps*), ``sensitivity`` (n x 2 array);
+        ``to_dict()`` is ``gtp margins``'s JSON.
+
+    Examples
+    --------
+    >>> import numpy as np, gtp
+    >>> L = np.array([[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0], [0, 0, 1.5, -1.5, 0],
+    ...               [-1, -1, 0, 2, 0], [0, 0, 0, -2, 2]])
+    >>> m = gtp.margins(L, axis=[1, 2, 3], bound=0.01)
+    >>> round(m.worst_case.alpha, 6)
+    0.012945
+    >>> m.certified.alpha_upper >= m.worst_case.alpha
+    True
+    >>> m.sensitivity.shape
+    (5, 2)
+    """
+    return MarginsResult(_run("margins", design, axis, dimension,
+                              bound=_plain(bound), pair=pair))
+
+
+def simulate(design: DesignLike, *, series: int | None = None,
+             axis: Sequence[float] | None = None,
+             dimension: Literal[2, 3] = 3) -> SimulationResult:
+    """Simulate DOB, ISC, MRAC and fixed gains against the reference (SPEC section 5).
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design (see :func:`load_design`; its ``simulation`` section sets the run) or a
+        Laplacian L (n x n), simulated with the paper's defaults.
+    series : int, optional
+        Also return every agent's position at ``series + 1`` equally spaced times.
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum`.
+
+    Returns
+    -------
+    SimulationResult
+        ``controllers`` (name -> metrics: ``kept``, ``relative_effort``, ``max_error``, ...),
+        ``series`` (name -> array of shape (series + 1, n, dimension), and ``"t"``), ``info``;
+        ``to_dict()`` is ``gtp simulate``'s JSON.
+
+    Examples
+    --------
+    >>> import gtp
+    >>> doc = {"graph": {"laplacian": [[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0],
+    ...                                [0, 0, 1.5, -1.5, 0], [-1, -1, 0, 2, 0],
+    ...                                [0, 0, 0, -2, 2]]},
+    ...        "axis": [1, 2, 3], "simulation": {"t_sim": 1.0, "controllers": ["dob", "fixed"]}}
+    >>> sim = gtp.simulate(doc, series=10)
+    >>> sorted(sim.controllers)
+    ['dob', 'fixed']
+    >>> sim.controllers["dob"].kept
+    True
+    >>> sim.series["dob"].shape
+    (11, 5, 3)
+    """
+    return SimulationResult(_run("simulate", design, axis, dimension, series=series))
+
+
+def analyze(design: DesignLike, *, series: int | None = None, plots: str | None = None,
+            axis: Sequence[float] | None = None,
+            dimension: Literal[2, 3] = 3) -> AnalysisResult:
+    """Spectrum, margins and the simulated comparison in one result (``gtp analyze``).
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design (see :func:`load_design`) or a Laplacian L (n x n).
+    series : int, optional
+        As in :func:`simulate`.
+    plots : str, optional
+        Also write the paper's figures as PNG files into this directory (needs matplotlib).
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum`.
+
+    Returns
+    -------
+    AnalysisResult
+        ``spectrum``, ``margins`` and ``simulate`` (the results of those functions) and
+        ``plots``; ``to_dict()`` is ``gtp analyze``'s JSON.
+
+    Examples
+    --------
+    >>> import gtp
+    >>> doc = {"graph": {"laplacian": [[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0],
+    ...                                [0, 0, 1.5, -1.5, 0], [-1, -1, 0, 2, 0],
+    ...                                [0, 0, 0, -2, 2]]},
+    ...        "axis": [1, 2, 3], "simulation": {"t_sim": 1.0, "controllers": ["dob"]}}
+    >>> a = gtp.analyze(doc)
+    >>> len(a.spectrum.pairs), a.margins.pair, list(a.simulate.controllers)
+    (2, 0, ['dob'])
+    """
+    return AnalysisResult(_run("analyze", design, axis, dimension, series=series, plots=plots))
+
+
+def _plain(bound: float | Sequence[float] | None) -> float | list[float] | None:
+    """A bound as the document spells it (numpy arrays and tuples become lists)."""
+    if bound is None or isinstance(bound, int | float):
+        return bound
+    return [float(b) for b in bound]

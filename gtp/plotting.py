@@ -1,0 +1,120 @@
+"""``plot()`` of the Python API's results: matplotlib Figures built from the result alone.
+
+Figures are made with ``matplotlib.figure.Figure`` (no pyplot state, no display needed), so they
+work in scripts, servers and notebooks alike (Jupyter shows a returned Figure). matplotlib is
+the ``plots`` extra, imported only here and only when a plot is asked for.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from gtp.results import AnalysisResult, MarginsResult, SimulationResult, SpectrumResult
+
+COLORS = {"reference": "black", "dob": "tab:blue", "isc": "tab:orange", "mrac": "tab:green",
+          "fixed": "tab:red"}
+
+
+def new_figure(columns: int = 1, width: float = 5.5) -> tuple[Figure, list[Axes]]:
+    """A Figure with ``columns`` side-by-side axes; a one-line ImportError without matplotlib."""
+    try:
+        from matplotlib.figure import Figure
+    except ImportError:
+        raise ImportError("plot() needs matplotlib: pip install 'gtp[plots]'") from None
+    fig = Figure(figsize=(width * columns, 4.2), layout="constrained")
+    axes = fig.subplots(1, columns, squeeze=False)[0]
+    return fig, list(axes)
+
+
+def _spectrum(ax: Axes, s: SpectrumResult) -> None:
+    mu = s.eigenvalues
+    for r in s.rejected:
+        ax.plot([r.mu_a.real, r.mu_b.real], [r.mu_a.imag, r.mu_b.imag], color="grey",
+                linestyle=":", linewidth=1)
+    for p in s.pairs:
+        ax.plot([p.mu_a.real, p.mu_b.real], [p.mu_a.imag, p.mu_b.imag], linewidth=2,
+                label=f"pair {p.index}: theta_f = {p.theta_f:.4f}, g_f = {p.g_f:.4f}")
+    ax.scatter(mu.real, mu.imag, color="tab:blue", zorder=3, label="eigenvalues of -L")
+    ax.axhline(0, color="grey", linewidth=0.5)
+    ax.axvline(0, color="grey", linewidth=0.5)
+    ax.set(xlabel="Re mu (1/s)", ylabel="Im mu (1/s)",
+           title=f"Spectrum of -L ({len(s.pairs)} feasible pair(s); dotted: rejected)")
+    ax.legend(loc="best", fontsize=7)
+
+
+def _sensitivity(ax: Axes, m: MarginsResult) -> None:
+    rates = m.sensitivity  # (n, 2)
+    agents = np.arange(rates.shape[0])
+    ax.bar(agents - 0.2, rates[:, 0], width=0.4, label="mode a")
+    ax.bar(agents + 0.2, rates[:, 1], width=0.4, label="mode b")
+    ax.axhline(0, color="grey", linewidth=0.5)
+    ax.set(xlabel="agent", ylabel="d Re(lambda_k) / d theta_i (1/s/rad)", xticks=agents,
+           title=f"Sensitivities (pair {m.pair}); alpha = {m.worst_case.alpha:.4g}, "
+                 f"eps* = {m.margin.bound:.3g}")
+    ax.legend(loc="best", fontsize=8)
+
+
+def _metrics(ax: Axes, sim: SimulationResult) -> None:
+    names = [n for n, c in sim.controllers.items() if c.applicable]
+    x = np.arange(len(names))
+    effort = [sim.controllers[n].relative_effort for n in names]
+    error = [sim.controllers[n].max_error for n in names]
+    ax.bar(x - 0.2, effort, width=0.4, label="relative effort")
+    twin = ax.twinx()
+    twin.bar(x + 0.2, error, width=0.4, color="tab:red", label="max error")
+    ax.set(xticks=x, xticklabels=[f"{n} ({'kept' if sim.controllers[n].kept else 'lost'})"
+                                  for n in names],
+           ylabel="relative control effort", title="Controllers against the reference")
+    twin.set_ylabel("max position error")
+    ax.legend(loc="upper left", fontsize=8)
+    twin.legend(loc="upper right", fontsize=8)
+
+
+def _paths(ax: Axes, series: dict[str, Any]) -> None:
+    for name, xs in series.items():
+        if name == "t":
+            continue
+        dashed = name == "reference"
+        for i in range(xs.shape[1]):
+            ax.plot(xs[:, i, 0], xs[:, i, 1], label=name if i == 0 else None,
+                    color=COLORS.get(name), linestyle="--" if dashed else "-",
+                    linewidth=1.2 if dashed else 0.8)
+    ax.set(xlabel="x", ylabel="y", title="Agents' paths (x-y plane)", aspect="equal")
+    ax.legend(loc="best", fontsize=8)
+
+
+def spectrum_figure(s: SpectrumResult) -> Figure:
+    fig, (ax,) = new_figure()
+    _spectrum(ax, s)
+    return fig
+
+
+def margins_figure(m: MarginsResult) -> Figure:
+    fig, (ax,) = new_figure()
+    _sensitivity(ax, m)
+    return fig
+
+
+def simulation_figure(sim: SimulationResult) -> Figure:
+    if sim.series is None:
+        fig, (ax,) = new_figure()
+        _metrics(ax, sim)
+        return fig
+    fig, (left, right) = new_figure(2)
+    _paths(left, sim.series)
+    _metrics(right, sim)
+    return fig
+
+
+def analysis_figure(a: AnalysisResult) -> Figure:
+    fig, (ax1, ax2, ax3) = new_figure(3, width=5.0)
+    _spectrum(ax1, a.spectrum)
+    _sensitivity(ax2, a.margins)
+    _metrics(ax3, a.simulate)
+    return fig

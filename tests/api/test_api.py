@@ -1,0 +1,145 @@
+"""The Python API (SPEC section 8): the same answers as the CLI, numpy in, typed results out."""
+
+from __future__ import annotations
+
+import doctest
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import gtp
+import gtp.api
+from gtp.service.cli.main import main
+from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by
+
+EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
+
+
+def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, Any, str]:
+    capsys.readouterr()
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, json.loads(out) if out else None, err
+
+
+def test_doctests() -> None:
+    result = doctest.testmod(gtp.api, optionflags=doctest.ELLIPSIS)
+    assert result.attempted >= 10 and result.failed == 0
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_spectrum_equals_the_cli_for_every_example(
+    path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, doc, _ = _cli(capsys, "spectrum", str(path))
+    assert code == 0 and EXAMPLES
+    assert gtp.spectrum(gtp.load_design(path)).to_dict() == doc
+    assert gtp.spectrum(str(path)).to_dict() == doc
+
+
+def test_margins_equal_the_cli_on_the_paper_design(capsys: pytest.CaptureFixture[str]) -> None:
+    code, doc, _ = _cli(capsys, "margins", str(PAPER_JSON), "--bound", "0.02", "--pair", "1")
+    assert code == 0
+    m = gtp.margins(PAPER_JSON, bound=0.02, pair=1)
+    assert m.to_dict() == doc
+    assert m.worst_case.alpha == doc["worst_case"]["alpha"] and m.pair == 1
+
+
+def test_simulate_equals_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    design = json.loads(PAPER_JSON.read_text())
+    design["simulation"] = {"t_sim": 0.5, "controllers": ["dob", "mrac"]}
+    path = tmp_path / "short.json"
+    path.write_text(json.dumps(design))
+    code, doc, _ = _cli(capsys, "simulate", str(path), "--series", "5")
+    assert code == 0
+    sim = gtp.simulate(design, series=5)
+    assert sim.to_dict() == doc
+    assert sim.series is not None and sim.series["reference"].shape == (6, 5, 3)
+    np.testing.assert_array_equal(sim.series["t"], doc["series"]["t"])
+
+
+def test_a_numpy_laplacian_is_a_design() -> None:
+    by_matrix = gtp.spectrum(PAPER_L, axis=PAPER_AXIS)
+    by_document = gtp.spectrum({"graph": {"laplacian": PAPER_L.tolist()},
+                                "axis": PAPER_AXIS.tolist()})
+    assert by_matrix.to_dict() == by_document.to_dict()
+    planar = gtp.spectrum(PAPER_L.tolist(), dimension=2)
+    assert planar.dimension == 2 and len(planar.pairs) == 2
+    with pytest.raises(TypeError, match="bare Laplacian"):
+        gtp.spectrum(gtp.load_design(PAPER_JSON), dimension=2)
+
+
+def test_typed_results() -> None:
+    s = gtp.spectrum(PAPER_L, axis=PAPER_AXIS)
+    p = s.pairs[0]
+    assert isinstance(p.mu_a, complex) and isinstance(p.theta_f, float)
+    assert s.eigenvalues.dtype == np.complex128 and s.eigenvalues.shape == (5,)
+    assert p.mu_a == pytest.approx(complex(-2.138940, -1.291887), abs=1e-6)
+    assert isinstance(p.omega, np.ndarray) and p.pattern.closed is False
+    assert "theta_f=3.0773" in repr(p) and "2 feasible pair(s)" in repr(s)
+    assert "<table>" in s._repr_html_() and "3.077295" in s._repr_html_()
+    with pytest.raises(AttributeError, match="theta_f"):
+        _ = p.theta
+
+
+def test_load_design_errors_are_the_cli_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = {"graph": {"laplacian": [[1, -1, 0], [0, 1, -1], [0, 0, 0]]}, "axis": [0, 0, 0],
+           "simulation": {"k_p": [1, 2]}}
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(bad))
+    code, _, err = _cli(capsys, "spectrum", str(path))
+    assert code == 2
+    with pytest.raises(gtp.InvalidDesign) as exc:
+        gtp.load_design(path)
+    assert err == f"error: {exc.value}\n"
+    missing = tmp_path / "missing.json"
+    code, _, err = _cli(capsys, "spectrum", str(missing))
+    with pytest.raises(gtp.InvalidDesign) as exc:
+        gtp.load_design(missing)
+    assert code == 2 and err == f"error: {exc.value}\n"
+
+
+def test_options_are_checked_like_the_cli() -> None:
+    with pytest.raises(gtp.InvalidDesign, match=r"^bound: "):
+        gtp.margins(PAPER_JSON, bound=-0.01)
+    with pytest.raises(gtp.InvalidDesign, match=r"^series: "):
+        gtp.simulate(PAPER_JSON, series=0)
+
+
+def test_import_gtp_stays_light() -> None:
+    loaded, _ = modules_loaded_by("import gtp", ("numpy", "pydantic", "casadi", "fastapi"))
+    assert loaded == []
+    loaded, out = modules_loaded_by(
+        f"import gtp; print(len(gtp.spectrum({str(PAPER_JSON)!r}).pairs))",
+        ("casadi", "cvxpy", "fastapi", "matplotlib"),
+    )
+    assert loaded == [] and out.strip() == "2"
+
+
+def test_analysis_parts_reprs_and_plots() -> None:
+    from matplotlib.figure import Figure
+
+    design = json.loads(PAPER_JSON.read_text())
+    design["simulation"] = {"t_sim": 0.5, "controllers": ["dob", "fixed"]}
+    a = gtp.analyze(design, series=4)
+    assert a.to_dict()["margins"] == a.margins.to_dict() and a.margins.pair == 0
+    assert a.simulate.series is not None and a.simulate.series["dob"].shape == (5, 5, 3)
+    assert "alpha=0.012945" in repr(a) and "dob: kept" in repr(a)
+    assert "MarginsResult" in a._repr_html_() and "relative_effort" in a._repr_html_()
+    fig = a.spectrum.plot()
+    assert isinstance(fig, Figure) and len(fig.axes) == 1
+    assert len(fig.axes[0].collections[0].get_offsets()) == 5  # every eigenvalue
+    assert [len(f.axes) for f in (a.margins.plot(), a.simulate.plot(), a.plot())] == [1, 3, 4]
+
+
+def test_plot_without_matplotlib_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "matplotlib.figure", None)
+    message = r"^plot\(\) needs matplotlib: pip install 'gtp\[plots\]'$"
+    with pytest.raises(ImportError, match=message):
+        gtp.spectrum(PAPER_L, axis=PAPER_AXIS).plot()
