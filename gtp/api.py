@@ -315,12 +315,13 @@ def analyze(design: DesignLike, *, series: int | None = None, plots: str | None 
 
     Examples
     --------
+    The paper's graph by its adjacency (agent i listens to agent j with weight a[i][j]):
+
     >>> import gtp
-    >>> doc = {"graph": {"laplacian": [[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0],
-    ...                                [0, 0, 1.5, -1.5, 0], [-1, -1, 0, 2, 0],
-    ...                                [0, 0, 0, -2, 2]]},
-    ...        "axis": [1, 2, 3], "simulation": {"t_sim": 1.0, "controllers": ["dob"]}}
-    >>> a = gtp.analyze(doc)
+    >>> a = [[0, 1, 0.5, 0, 0], [0, 0, 1.5, 0, 0], [0, 0, 0, 1.5, 0], [1, 1, 0, 0, 0],
+    ...      [0, 0, 0, 2, 0]]
+    >>> a = gtp.analyze({"graph": {"adjacency": a}, "axis": [1, 2, 3],
+    ...                  "simulation": {"t_sim": 1.0, "controllers": ["dob"]}})
     >>> len(a.spectrum.pairs), a.margins.pair, list(a.simulate.controllers)
     (2, 0, ['dob'])
     """

@@ -101,6 +101,7 @@ class Result:
 
     model: ClassVar[type[BaseModel] | None] = None
     exclude_none: ClassVar[bool] = False  # the command drops null keys (simulate, analyze)
+    figure: ClassVar[str | None] = None  # the function of gtp.plotting drawing it
 
     def __init__(self, document: BaseModel) -> None:
         self._document = document
@@ -139,6 +140,15 @@ class Result:
         data: dict[str, Any] = self._document.model_dump(mode="json",
                                                          exclude_none=self.exclude_none)
         return data
+
+    def plot(self) -> Figure:
+        """A matplotlib Figure of the result (needs matplotlib: the ``plots`` extra)."""
+        if self.figure is None:
+            raise TypeError(f"{type(self).__name__} has no figure; plot the whole result")
+        from gtp import plotting
+
+        fig: Figure = getattr(plotting, self.figure)(self)
+        return fig
 
     def _fields(self) -> dict[str, Any]:
         """What the repr shows: the scalar fields and short arrays."""
@@ -204,6 +214,7 @@ class SpectrumResult(Result):
     """Eigenvalues of -L, the feasible pairs with their critical gains, the rejected edges."""
 
     model = SpectrumResponse
+    figure = "spectrum_figure"  # eigenvalues of -L, feasible pairs, rejected hull edges
     n: int
     dimension: int
     eigenvalues: NDArray[np.complex128]
@@ -224,12 +235,6 @@ class SpectrumResult(Result):
         return (f"<p>Spectrum of -L: n = {self.n}, dimension {self.dimension}, "
                 f"{len(self.pairs)} feasible pair(s), {len(self.rejected)} rejected edge(s)</p>"
                 f"<table><tr>{head}</tr>{rows}</table>")
-
-    def plot(self) -> Figure:
-        """The eigenvalues of -L, the feasible pairs and the rejected hull edges."""
-        from gtp.plotting import spectrum_figure
-
-        return spectrum_figure(self)
 
 
 # --- margins ---------------------------------------------------------------------------------
@@ -279,6 +284,7 @@ class MarginsResult(Result):
     """Worst case, certified bound, margin eps* and sensitivities for one bound and pair."""
 
     model = MarginsResponse
+    figure = "margins_figure"  # per-agent sensitivities of both critical modes
     pair: int
     bound: float | NDArray[np.float64]
     worst_case: WorstCaseResult
@@ -304,12 +310,6 @@ class MarginsResult(Result):
         body = "".join(f"<tr><th style='text-align:left'>{k}</th><td>{escape(str(v))}</td></tr>"
                        for k, v in rows)
         return f"<table><caption>MarginsResult</caption>{body}</table>"
-
-    def plot(self) -> Figure:
-        """Per-agent sensitivities of both critical modes and the worst-case witness."""
-        from gtp.plotting import margins_figure
-
-        return margins_figure(self)
 
 
 # --- simulation ------------------------------------------------------------------------------
@@ -349,6 +349,7 @@ class SimulationResult(Result):
 
     model = SimulateResponse
     exclude_none = True
+    figure = "simulation_figure"  # paths against the reference (with series), metrics
     controllers: dict[str, ControllerResult | NotApplicableResult]
     series: dict[str, NDArray[np.float64]] | None
     info: RunInfoResult
@@ -376,19 +377,13 @@ class SimulationResult(Result):
             rows += f"<tr><td>{escape(name)}</td>{cells}</tr>"
         return f"<table><caption>SimulationResult</caption><tr>{head}</tr>{rows}</table>"
 
-    def plot(self) -> Figure:
-        """Agents' paths against the reference (with ``series``), else the metrics per
-        controller."""
-        from gtp.plotting import simulation_figure
-
-        return simulation_figure(self)
-
 
 class AnalysisResult(Result):
     """Spectrum, margins and the simulated comparison of one design."""
 
     model = AnalyzeResponse
     exclude_none = True
+    figure = "analysis_figure"  # spectrum, sensitivities, controllers side by side
     simulate: SimulationResult
     plots: list[str] | None
 
@@ -411,9 +406,3 @@ class AnalysisResult(Result):
     def _repr_html_(self) -> str:
         return "".join(part._repr_html_() for part in (self.spectrum, self.margins,
                                                        self.simulate))
-
-    def plot(self) -> Figure:
-        """Spectrum, sensitivities and the controller comparison side by side."""
-        from gtp.plotting import analysis_figure
-
-        return analysis_figure(self)
