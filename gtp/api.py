@@ -99,6 +99,7 @@ class Design:
         return f"<code>{escape(repr(self))}</code>"
 
 
+AxisLike: TypeAlias = Sequence[float] | NDArray[np.float64]
 DesignLike: TypeAlias = (Design | DesignDocument | Mapping[str, Any] | str | os.PathLike[str]
                          | NDArray[np.float64] | Sequence[Sequence[float]])
 
@@ -140,7 +141,7 @@ def load_design(source: str | os.PathLike[str] | Mapping[str, Any]) -> Design:
     return Design(_load_path(path), source=path)
 
 
-def as_design(design: DesignLike, axis: Sequence[float] | None = None,
+def as_design(design: DesignLike, axis: AxisLike | None = None,
               dimension: Literal[2, 3] = 3) -> Design:
     """Any accepted form of a design as a :class:`Design`; ``axis`` and ``dimension`` describe
     a bare Laplacian (a document carries its own)."""
@@ -162,7 +163,7 @@ def as_design(design: DesignLike, axis: Sequence[float] | None = None,
     return Design(validate_design(doc))
 
 
-def _run(task: str, design: DesignLike, axis: Sequence[float] | None,
+def _run(task: str, design: DesignLike, axis: AxisLike | None,
          dimension: Literal[2, 3], **options: Any) -> BaseModel:
     """Run a registry task with its options validated as every front end validates them."""
     checked = {o.name: o.validate(options[o.name], o.name)
@@ -170,7 +171,7 @@ def _run(task: str, design: DesignLike, axis: Sequence[float] | None,
     return run_task(task, as_design(design, axis, dimension).context, **checked)
 
 
-def spectrum(design: DesignLike, *, axis: Sequence[float] | None = None,
+def spectrum(design: DesignLike, *, axis: AxisLike | None = None,
              dimension: Literal[2, 3] = 3) -> SpectrumResult:
     """Eigenvalues of -L, the feasible pairs with their critical gains, the rejected edges.
 
@@ -211,7 +212,7 @@ def spectrum(design: DesignLike, *, axis: Sequence[float] | None = None,
 
 
 def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
-            pair: int | None = None, axis: Sequence[float] | None = None,
+            pair: int | None = None, axis: AxisLike | None = None,
             dimension: Literal[2, 3] = 3) -> MarginsResult:
     """Worst-case drift, certified bound, robustness margin and sensitivities (SPEC section 4).
 
@@ -252,7 +253,7 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
 
 
 def simulate(design: DesignLike, *, series: int | None = None,
-             axis: Sequence[float] | None = None,
+             axis: AxisLike | None = None,
              dimension: Literal[2, 3] = 3) -> SimulationResult:
     """Simulate DOB, ISC, MRAC and fixed gains against the reference (SPEC section 5).
 
@@ -292,7 +293,7 @@ def simulate(design: DesignLike, *, series: int | None = None,
 
 
 def analyze(design: DesignLike, *, series: int | None = None, plots: str | None = None,
-            axis: Sequence[float] | None = None,
+            axis: AxisLike | None = None,
             dimension: Literal[2, 3] = 3) -> AnalysisResult:
     """Spectrum, margins and the simulated comparison in one result (``gtp analyze``).
 

@@ -134,7 +134,7 @@ def test_analysis_parts_reprs_and_plots() -> None:
     assert "MarginsResult" in a._repr_html_() and "relative_effort" in a._repr_html_()
     fig = a.spectrum.plot()
     assert isinstance(fig, Figure) and len(fig.axes) == 1
-    assert len(fig.axes[0].collections[0].get_offsets()) == 5  # every eigenvalue
+    assert np.shape(fig.axes[0].collections[0].get_offsets()) == (5, 2)  # every eigenvalue
     assert [len(f.axes) for f in (a.margins.plot(), a.simulate.plot(), a.plot())] == [1, 3, 4]
 
 
