@@ -59,3 +59,4 @@ class AnalyzeResponse(BaseModel):
     margins: dict[str, Any] | None = Field(None, description="when the margins task exists")
     simulate: SimulateResponse
     plots: list[str] | None = Field(None, description="PNG files written (with --plots)")
+    report: str | None = Field(None, description="HTML report written (with --html)")

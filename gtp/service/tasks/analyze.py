@@ -1,9 +1,12 @@
-"""The `analyze` task: spectrum + margins (when that task exists) + simulation (+ figures)."""
+"""The `analyze` task: spectrum + margins (when that task exists) + simulation (+ figures, + the
+HTML report)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from gtp.service import report  # light: plotly is imported only when a report is drawn
+from gtp.service.report import REPORT_SEGMENTS
 from gtp.service.schemas.simulation import AnalyzeResponse
 from gtp.service.tasks import TASKS, run_task
 from gtp.service.tasks.context import DesignContext
@@ -13,18 +16,24 @@ PLOT_SEGMENTS = 2000  # samples of the figures' time axes when no --series is gi
 
 
 def run(ctx: DesignContext, plots: str | None = None, series: int | None = None,
-        progress: Progress | None = None) -> AnalyzeResponse:
-    """One DesignContext for every part, so the spectrum and pairs are computed once."""
+        progress: Progress | None = None, html: str | None = None,
+        label: str = "design") -> AnalyzeResponse:
+    """One DesignContext for every part, so the spectrum and pairs are computed once; ``html``
+    writes the report there (titled ``label``)."""
     spectrum = run_task("spectrum", ctx).model_dump(mode="json")
     margins = run_task("margins", ctx).model_dump(mode="json") if "margins" in TASKS else None
     k = series if series is not None else ctx.design.simulation.series
-    segments = k or (PLOT_SEGMENTS if plots else DEFAULT_SEGMENTS)
+    segments = k or max(PLOT_SEGMENTS if plots else DEFAULT_SEGMENTS,
+                        REPORT_SEGMENTS if html else DEFAULT_SEGMENTS)
     if plots is not None:
         from gtp.service import plots as figures  # matplotlib only when figures are asked for
 
         figures.prepare_directory(Path(plots))
     sim_run = run_simulation(ctx, segments, progress)
     files = None if plots is None else figures.write_figures(ctx, sim_run, Path(plots))
+    if html is not None and margins is not None:
+        report.write_report(Path(html), report.build_report(ctx, sim_run, spectrum, margins,
+                                                            label))
     return AnalyzeResponse(spectrum=spectrum, margins=margins,
                            simulate=response(ctx, sim_run, with_series=k is not None),
-                           plots=files)
+                           plots=files, report=html)

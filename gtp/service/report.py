@@ -1,0 +1,409 @@
+"""The self-contained HTML report of one design (SPEC section 9), drawn with Plotly.
+
+Everything the page needs is inlined (plotly.js ships inside the ``plotly`` package), so it opens
+offline and makes no network request. Sections: design summary; spectrum of -L with the convex
+hull, every rejected edge (reason on hover), the chosen pair and its mirror; per agent the
+annulus and the trajectories in the pattern plane, then the distance to the reference over time;
+the margin curve (alpha, beta, alpha_upper against eps, eps* marked); the sensitivities; the
+controller table. Plotly is imported only here (it is slow to import and an optional extra).
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.errors import GtpError, InvalidDesign
+from gtp.analysis.metrics import positions
+from gtp.analysis.pattern import annulus_radii, critical_modes
+from gtp.analysis.rotation import rotation_eigenvector
+from gtp.service.tasks.context import DesignContext
+from gtp.service.tasks.simulate import SimulationRun
+
+REPORT_SEGMENTS = 1000  # trajectory samples in the report (positions move at |omega| ~ 1 rad/s)
+REPORT_AGENTS = 8  # per-agent panels drawn; larger designs show the first ones and say so
+CURVE_POINTS = 9  # bounds of the margin curve
+SYSTEMS = ("reference", "dob", "isc", "mrac", "fixed")
+LABEL = {"reference": "reference", "dob": "DOB", "isc": "ISC", "mrac": "MRAC",
+         "fixed": "fixed gains"}
+# Distinct in colour and in dash, so overlapping lines and greyscale prints stay apart.
+COLOR = {"reference": "#000000", "dob": "#1f77b4", "isc": "#ff7f0e", "mrac": "#2ca02c",
+         "fixed": "#d62728"}
+DASH = {"reference": "dash", "dob": "solid", "isc": "dot", "mrac": "dashdot", "fixed": "longdash"}
+# DOB and ISC often keep the same distance: ISC is drawn wide beneath DOB so both stay visible.
+ERROR_WIDTH = {"dob": 1.5, "isc": 4.5, "mrac": 1.5, "fixed": 1.5}
+PLOT_CONFIG = {"displaylogo": False, "responsive": True,
+               "toImageButtonOptions": {"format": "png", "scale": 2}}
+
+
+@dataclass(frozen=True)
+class MarginCurve:
+    """alpha, beta and alpha_upper (None where not certified) at log-spaced bounds eps."""
+
+    eps: list[float]
+    alpha: list[float]
+    beta: list[float]
+    alpha_upper: list[float | None]
+
+
+def margin_curve(ctx: DesignContext, eps_star: float, points: int = CURVE_POINTS) -> MarginCurve:
+    """The curve a designer reads eps* from: bounds from eps*/30 to 30 eps* (within 1e-6..1)."""
+    from gtp.solvers.certificate import MAX_AGENTS, certified_bound
+    from gtp.solvers.worst_case import box_bound, worst_case
+
+    net, pair = ctx.network, ctx.pair()
+    low, high = max(eps_star / 10.0, 1e-6), min(eps_star * 10.0, 1.0)
+    bounds = np.geomspace(low, max(high, 10.0 * low), points).tolist()
+    alpha, beta, upper = [], [], list[float | None]()
+    for eps in bounds:
+        box = box_bound(eps, net.n)
+        wc = worst_case(net.laplacian, pair, net.axis, net.dimension, box)
+        alpha.append(wc.alpha)
+        beta.append(wc.beta)
+        if net.n > MAX_AGENTS:
+            upper.append(None)
+            continue
+        try:
+            cert = certified_bound(net.laplacian, pair, net.dimension, box, lower=wc.alpha)
+            upper.append(cert.alpha_upper)
+        except GtpError:  # one failed certificate leaves a gap in the curve, not a failed report
+            upper.append(None)
+    return MarginCurve(bounds, alpha, beta, upper)
+
+
+def pattern_plane(axis: NDArray[np.float64], dimension: int) -> NDArray[np.float64]:
+    """Orthonormal basis (2, d) of the plane the steady pattern turns in (orthogonal to the
+    axis): the real and imaginary parts of the rotation eigenvector r = (e1 - i e2) / sqrt 2."""
+    r = rotation_eigenvector(axis, dimension)
+    return np.sqrt(2.0) * np.array([r.real, -r.imag])
+
+
+# --- figures ---------------------------------------------------------------------------------
+
+
+def _c(z: dict[str, float]) -> complex:
+    return complex(z["re"], z["im"])
+
+
+def _fmt(z: complex) -> str:
+    return f"{z.real:.5g} {'+' if z.imag >= 0 else '−'} {abs(z.imag):.5g}i"
+
+
+def _edge(go: Any, a: complex, b: complex, name: str, hover: str, style: dict[str, Any],
+          legend: bool) -> Any:
+    mid = (a + b) / 2
+    return go.Scatter(x=[a.real, mid.real, b.real], y=[a.imag, mid.imag, b.imag],
+                      mode="lines+markers", marker={"size": [0, 9, 0], "symbol": "diamond"},
+                      line=style, name=name, legendgroup=name, showlegend=legend,
+                      hovertemplate=html.escape(hover) + "<extra></extra>")
+
+
+def spectrum_figure(spectrum: dict[str, Any], chosen: int) -> Any:
+    """Eigenvalues of -L, every hull edge: feasible pairs (chosen thick, mirror dashed), rejected
+    edges dotted with the reason on hover."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    pairs = spectrum["pairs"]
+    mirror = pairs[chosen]["mirror_of"] if chosen < len(pairs) else None
+    for k, rej in enumerate(spectrum["rejected"]):
+        a, b = _c(rej["mu_a"]), _c(rej["mu_b"])
+        fig.add_trace(_edge(go, a, b, "rejected hull edge",
+                            f"rejected: {_fmt(a)} → {_fmt(b)}<br>{rej['reason']}",
+                            {"color": "#7f7f7f", "dash": "dot", "width": 2}, k == 0))
+    for p in pairs:
+        a, b = _c(p["mu_a"]), _c(p["mu_b"])
+        if p["index"] == chosen:
+            name, style = f"chosen pair {chosen}", {"color": "#d62728", "width": 4}
+        elif p["index"] == mirror:
+            name, style = f"mirror (pair {mirror})", {"color": "#9467bd", "width": 3,
+                                                      "dash": "dash"}
+        else:
+            name, style = f"feasible pair {p['index']}", {"color": "#2ca02c", "width": 2}
+        hover = (f"pair {p['index']}: μ_a = {_fmt(a)}, μ_b = {_fmt(b)}<br>"
+                 f"θ_f = {p['theta_f']:.7g} rad, g_f = {p['g_f']:.7g} 1/s<br>"
+                 f"ω = {p['omega'][0]:.7g}, {p['omega'][1]:.7g} rad/s")
+        fig.add_trace(_edge(go, a, b, name, hover, style, True))
+    mu = np.array([_c(z) for z in spectrum["eigenvalues"]])
+    fig.add_trace(go.Scatter(x=mu.real, y=mu.imag, mode="markers", name="μ_i (eigenvalues of −L)",
+                             marker={"size": 10, "color": "#1f77b4", "line": {"width": 1}},
+                             hovertemplate="μ = %{x:.6g} %{y:+.6g}i<extra></extra>"))
+    fig.update_layout(title="Spectrum of −L and its convex hull (hover an edge for its verdict)",
+                      xaxis_title="Re μ (1/s)", yaxis_title="Im μ (1/s)", height=460,
+                      yaxis={"scaleanchor": "x", "zeroline": True},
+                      legend={"orientation": "h", "y": -0.2}, margin={"t": 50})
+    return fig
+
+
+def _grid(count: int) -> tuple[int, int]:
+    cols = min(count, 3)
+    return math.ceil(count / cols), cols
+
+
+def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any, int]:
+    """Per agent: the annulus and every trajectory in the pattern plane; and the distance to the
+    reference over time (log scale: the controllers differ by orders of magnitude)."""
+    import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
+
+    traj, lay, net = run.trajectory, run.trajectory.layout, ctx.network
+    shown = min(lay.n, REPORT_AGENTS)
+    basis = pattern_plane(net.axis, net.dimension)
+    x0 = positions(traj.states[:, 0], lay, "reference")
+    radii = annulus_radii(critical_modes(net.laplacian, run.pair, net.axis, net.dimension), x0)
+    rows, cols = _grid(shown)
+    titles = [f"agent {i}" for i in range(shown)]
+    plane = make_subplots(rows=rows, cols=cols, subplot_titles=titles,
+                          horizontal_spacing=0.06, vertical_spacing=0.12)
+    error = make_subplots(rows=rows, cols=cols, subplot_titles=titles, shared_yaxes="all",
+                          shared_xaxes="all", horizontal_spacing=0.04, vertical_spacing=0.12)
+    ref = positions(traj.states, lay, "reference")
+    circle = np.exp(1j * np.linspace(0.0, 2.0 * math.pi, 121))
+    # Drawn from the worst (fixed gains) to the reference, so the closest lines end on top.
+    systems = [s for s in reversed(SYSTEMS) if s in lay.systems]
+    for i in range(shown):
+        row, col = i // cols + 1, i % cols + 1
+        for radius, edge in ((radii.outer[i], "outer"), (radii.inner[i], "inner")):
+            plane.add_trace(go.Scatter(
+                x=radius * circle.real, y=radius * circle.imag, mode="lines",
+                line={"color": "#bbbbbb", "width": 6}, opacity=0.6, name="annulus (predicted)",
+                legendgroup="annulus", showlegend=i == 0 and edge == "outer",
+                hovertemplate=f"{edge} radius {radius:.4g} m<extra>agent {i}</extra>"),
+                row=row, col=col)
+        for system in systems:
+            path = positions(traj.states, lay, system)[:, i, :] @ basis.T
+            plane.add_trace(go.Scatter(
+                x=path[:, 0], y=path[:, 1], mode="lines", name=LABEL[system],
+                legendgroup=system, showlegend=i == 0,
+                line={"color": COLOR[system], "width": 1.0 if system == "reference" else 1.3,
+                      "dash": "dot" if system == "reference" else "solid"},
+                hovertemplate="ξ = %{x:.4g} m, η = %{y:.4g} m<extra>" + LABEL[system]
+                              + f", agent {i}</extra>"), row=row, col=col)
+            if system == "reference":
+                continue
+            distance = np.linalg.norm(positions(traj.states, lay, system)[:, i, :] - ref[:, i, :],
+                                      axis=1)
+            distance[distance <= 0.0] = np.nan  # x(0) is shared: no point on a log axis
+            error.add_trace(go.Scatter(
+                x=traj.times, y=distance, mode="lines", name=LABEL[system],
+                legendgroup=system, showlegend=i == 0,
+                line={"color": COLOR[system], "dash": DASH[system], "width": ERROR_WIDTH[system]},
+                hovertemplate="t = %{x:.4g} s, |p − p_ref| = %{y:.3g} m<extra>" + LABEL[system]
+                              + f", agent {i}</extra>"), row=row, col=col)
+        plane.update_xaxes(title_text="ξ (m)", row=row, col=col)
+        plane.update_yaxes(title_text="η (m)", scaleanchor=f"x{i + 1 if i else ''}", row=row,
+                           col=col)
+        error.update_xaxes(title_text="t (s)", row=row, col=col)
+    error.update_yaxes(type="log", exponentformat="power")
+    error.update_yaxes(title_text="|p_i − p_ref,i| (m)", title_standoff=4, col=1)
+    height = 330 * rows + 90
+    plane.update_layout(title="Trajectories in the pattern plane (ξ, η ⟂ axis) with the "
+                              "predicted annulus", height=height,
+                        legend={"orientation": "h", "y": -0.08}, margin={"t": 70})
+    error.update_layout(title="Distance to the reference trajectory over time (log scale)",
+                        height=height, legend={"orientation": "h", "y": -0.08},
+                        margin={"t": 70})
+    return plane, error, shown
+
+
+def margin_figure(curve: MarginCurve, margin: dict[str, Any]) -> Any:
+    """alpha, beta, alpha_upper against eps (log-log), the rate limit ln(1 + tau)/T and eps*."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    # beta often equals alpha: drawn first and wider, so both stay visible.
+    series = (("β (worst-case decay)", curve.beta, "#8fbbe0", "solid", 6, "square"),
+              ("α (worst-case growth)", curve.alpha, "#d62728", "solid", 2, "circle"),
+              ("α_upper (certified growth bound)", curve.alpha_upper, "#9467bd", "dash", 2,
+               "diamond"))
+    for name, values, color, dash, width, symbol in series:
+        fig.add_trace(go.Scatter(x=curve.eps, y=values, mode="lines+markers", name=name,
+                                 line={"color": color, "dash": dash, "width": width},
+                                 marker={"symbol": symbol, "size": 7},
+                                 hovertemplate="ε = %{x:.3g} rad<br>" + name.split(" ")[0]
+                                               + " = %{y:.4g} 1/s<extra></extra>"))
+    limit = margin["rate_limit"]
+    fig.add_trace(go.Scatter(x=[curve.eps[0], curve.eps[-1]], y=[limit, limit], mode="lines",
+                             name=f"ln(1+τ)/T = {limit:.3g} 1/s",
+                             line={"color": "#555555", "width": 1}))
+    marks = [("ε* (attained)", margin["bound"], "#d62728", "top left"),
+             ("ε* guaranteed (from α_upper)", margin.get("guaranteed_bound"), "#9467bd",
+              "bottom right")]
+    for name, eps, color, where in marks:
+        if eps is None:
+            continue
+        fig.add_vline(x=eps, line={"color": color, "dash": "dot", "width": 1})
+        fig.add_trace(go.Scatter(x=[eps], y=[limit], mode="markers+text", name=name,
+                                 text=[f"{name.split(' (')[0]} = {eps:.3g} rad"],
+                                 textposition=where, marker={"size": 13, "color": color,
+                                                             "symbol": "x"},
+                                 hovertemplate=f"{name}: {eps:.4g} rad<extra></extra>"))
+    fig.update_layout(title=f"Margin curve (T = {margin['horizon']:g} s, τ = "
+                            f"{margin['tolerance']:g})",
+                      xaxis={"title": "uniform bound ε on |Δθ_i| (rad)", "type": "log",
+                             "exponentformat": "power"},
+                      yaxis={"title": "rate (1/s)", "type": "log", "exponentformat": "power"},
+                      height=460, legend={"orientation": "h", "y": -0.22})
+    return fig
+
+
+def sensitivity_figure(sensitivity: list[list[float]], omega: list[float]) -> Any:
+    import plotly.graph_objects as go
+
+    rates = np.asarray(sensitivity)
+    agents = [f"agent {i}" for i in range(rates.shape[0])]
+    fig = go.Figure([
+        go.Bar(x=agents, y=rates[:, k], name=f"mode {m} (ω = {omega[k]:.4g} rad/s)",
+               marker={"color": c, "pattern": {"shape": p}},
+               hovertemplate="%{x}: ∂Re λ/∂θ_i = %{y:.4g} 1/(s·rad)<extra></extra>")
+        for k, (m, c, p) in enumerate((("a", "#1f77b4", ""), ("b", "#ff7f0e", "/")))
+    ])
+    fig.update_layout(title="Sensitivity of the critical modes to each agent's gain angle",
+                      barmode="group", yaxis_title="∂Re λ_k / ∂θ_i (1/(s·rad))", height=380,
+                      legend={"orientation": "h", "y": -0.2})
+    return fig
+
+
+# --- page ------------------------------------------------------------------------------------
+
+
+def _table(header: list[str] | None, rows: list[list[str]]) -> str:
+    head = "" if header is None else \
+        "<thead><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr></thead>"
+    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>" for row in rows)
+    return f"<table>{head}<tbody>{body}</tbody></table>"
+
+
+def controller_table(controllers: dict[str, Any]) -> str:
+    header = ["controller", "relative effort", "control effort", "max error (m)",
+              "RMS error (m)", "radius ratio", "mode ratios r_a, r_b", "θ error at end (rad)",
+              "gain variation", "keeps the formation"]
+    rows = []
+    for name, m in controllers.items():
+        label = html.escape(LABEL.get(name, name))
+        if not m.get("applicable", True):
+            rows.append([label, f"not applicable: {html.escape(m['reason'])}"] + [""] * 8)
+            continue
+        ratios = ", ".join("—" if r is None else f"{r:.4f}" for r in m["mode_amplitude_ratio"])
+        rows.append([label, f"{m['relative_effort']:.3f}", f"{m['control_effort']:.4g}",
+                     f"{m['max_error']:.4g}", f"{m['rms_error']:.4g}",
+                     f"{m['radius_ratio']:.4f}", ratios, f"{m['theta_error_final']:.3g}",
+                     f"{m['gain_variation']:.4g}",
+                     '<b class="ok">yes</b>' if m["kept"] else '<b class="bad">no</b>'])
+    return _table(header, rows)
+
+
+def _summary(spectrum: dict[str, Any], margins: dict[str, Any], pair: int) -> str:
+    p = spectrum["pairs"][pair]
+    pattern = p["pattern"]
+    shape = (f"closed curve, ratio {pattern['fraction'][0]}/{pattern['fraction'][1]}, period "
+             f"{pattern['period']:.4g} s" if pattern["closed"] else
+             f"ratio {pattern['ratio']:.5g} (irrational: the pattern fills an annulus)")
+    m, wc, cert = margins["margin"], margins["worst_case"], margins["certified"]
+    upper = "not computed" if cert["alpha_upper"] is None else \
+        f"{cert['alpha_upper']:.4g} 1/s (gap {cert['gap']:.3g})"
+    rows = [
+        ["agents, dimension", f"{spectrum['n']}, {spectrum['dimension']}-D"],
+        ["feasible pairs", f"{len(spectrum['pairs'])} (rejected hull edges: "
+                           f"{len(spectrum['rejected'])})"],
+        ["chosen pair", f"{pair}: μ_a = {_fmt(_c(p['mu_a']))}, μ_b = {_fmt(_c(p['mu_b']))}"],
+        ["critical gains", f"θ_f = {p['theta_f']:.7g} rad, g_f = {p['g_f']:.7g} 1/s"],
+        ["frequencies", f"ω_a = {p['omega'][0]:.7g} rad/s, ω_b = {p['omega'][1]:.7g} rad/s; "
+                        f"{shape}"],
+        [f"worst case at ε = {html.escape(str(margins['bound']))} rad",
+         f"α = {wc['alpha']:.4g} 1/s, β = {wc['beta']:.4g} 1/s, α_upper = {upper}"],
+        ["margin ε*", f"{m['bound']:.4g} rad attained"
+         + ("" if m.get("guaranteed_bound") is None else
+            f", {m['guaranteed_bound']:.4g} rad guaranteed")
+         + f" (T = {m['horizon']:g} s, τ = {m['tolerance']:g})"],
+        ["most sensitive agent", str(margins["most_sensitive_agent"])],
+    ]
+    return _table(None, [[f"<b>{html.escape(a)}</b>", html.escape(b)] for a, b in rows])
+
+
+STYLE = """
+body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;margin:0 auto;
+max-width:1200px;padding:1em 2em;color:#222;line-height:1.4}
+h1{font-size:1.6em;margin-bottom:0.2em}h2{border-bottom:2px solid #ddd;padding-bottom:0.2em;
+margin-top:1.6em}
+table{border-collapse:collapse;margin:0.6em 0;font-size:0.92em}
+td,th{border:1px solid #ccc;padding:0.25em 0.6em;text-align:left;vertical-align:top}
+th{background:#f2f2f2}.ok{color:#1a7f37}.bad{color:#b42318}.note{color:#555;font-size:0.9em}
+.plot{page-break-inside:avoid;break-inside:avoid}
+@media print{body{max-width:none;padding:0}.modebar-container{display:none!important}
+h2{page-break-after:avoid}section{page-break-inside:auto}}
+"""
+
+
+def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str, Any],
+                curve: MarginCurve, run: SimulationRun, title: str = "design") -> str:
+    """The whole page as one string (plotly.js inlined once)."""
+    import plotly.io as pio
+    from plotly.offline import get_plotlyjs
+
+    def plot(fig: Any, div: str) -> str:
+        body = pio.to_html(fig, full_html=False, include_plotlyjs=False, config=PLOT_CONFIG,
+                           div_id=div)
+        return f'<div class="plot">{body}</div>'
+
+    pair = run.pair.index
+    plane, error, shown = trajectory_figures(ctx, run)
+    more = (f'<p class="note">Agents 0–{shown - 1} of {run.trajectory.layout.n} are drawn.</p>'
+            if shown < run.trajectory.layout.n else "")
+    info = run.trajectory
+    sim_note = (f"t_sim = {info.times[-1]:g} s, {info.steps} RK4 steps, positions sampled at "
+                f"{info.times.size} times; initial positions: {html.escape(run.positions_source)}")
+    from gtp.service.tasks.simulate import response  # the same metrics `gtp simulate` prints
+
+    controllers = response(ctx, run, with_series=False).model_dump(mode="json")["controllers"]
+    sections = [
+        f"<h1>gtp report: {html.escape(title)}</h1>", _summary(spectrum, margins, pair),
+        "<section><h2>Spectrum and feasible pairs</h2>",
+        plot(spectrum_figure(spectrum, pair), "spectrum"), "</section>",
+        "<section><h2>Annuli and trajectories</h2>", f'<p class="note">{sim_note}</p>', more,
+        plot(plane, "trajectories"), plot(error, "errors"), "</section>",
+        "<section><h2>Robustness margin</h2>", plot(margin_figure(curve, margins["margin"]),
+                                                     "margin-curve"),
+        "</section><section><h2>Sensitivities</h2>",
+        plot(sensitivity_figure(margins["sensitivity"], spectrum["pairs"][pair]["omega"]),
+             "sensitivity"),
+        "</section><section><h2>Controller comparison</h2>", controller_table(controllers),
+        '<p class="note">Errors are distances to the reference trajectory (θ_i = θ_f, no '
+        "disturbance); relative effort is divided by the largest among the controllers; "
+        "a formation is kept when both critical mode amplitudes stay within "
+        f"[1/(1+τ), 1+τ], τ = {ctx.design.uncertainty.tolerance:g}.</p></section>",
+    ]
+    return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>gtp report: {html.escape(title)}</title><style>{STYLE}</style>"
+            f"<script>{get_plotlyjs()}</script></head><body>" + "".join(sections)
+            + "</body></html>")
+
+
+def build_report(ctx: DesignContext, run: SimulationRun, spectrum: dict[str, Any],
+                 margins: dict[str, Any], title: str = "design") -> str:
+    curve = margin_curve(ctx, float(margins["margin"]["bound"]))
+    return render_html(ctx, spectrum, margins, curve, run, title)
+
+
+def report_html(ctx: DesignContext, title: str = "design") -> str:
+    """The report of one design, computing everything it shows (for the Python API and jobs)."""
+    from gtp.service.tasks import run_task
+    from gtp.service.tasks.simulate import run_simulation
+
+    spectrum = run_task("spectrum", ctx).model_dump(mode="json")
+    margins = run_task("margins", ctx).model_dump(mode="json")
+    return build_report(ctx, run_simulation(ctx, REPORT_SEGMENTS), spectrum, margins, title)
+
+
+def write_report(path: Path, text: str) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+    except OSError as err:
+        raise InvalidDesign("--html", f"cannot write {path} ({err.strerror or err})") from None
