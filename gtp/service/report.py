@@ -11,6 +11,7 @@ controller table. Plotly is imported only here (it is slow to import and an opti
 from __future__ import annotations
 
 import html
+import importlib.util
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +24,7 @@ from gtp.analysis.errors import GtpError, InvalidDesign
 from gtp.analysis.metrics import positions
 from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.rotation import rotation_eigenvector
+from gtp.service.schemas.design import DesignDocument
 from gtp.service.tasks.context import DesignContext
 from gtp.service.tasks.simulate import SimulationRun
 
@@ -342,8 +344,8 @@ h2{page-break-after:avoid}section{page-break-inside:auto}}
 
 
 def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str, Any],
-                curve: MarginCurve, run: SimulationRun, title: str = "design") -> str:
-    """The whole page as one string (plotly.js inlined once)."""
+                curve: MarginCurve, run: SimulationRun) -> str:
+    """The whole page as one string (plotly.js inlined once), titled with the design's name."""
     import plotly.io as pio
     from plotly.offline import get_plotlyjs
 
@@ -352,6 +354,7 @@ def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str,
                            div_id=div)
         return f'<div class="plot">{body}</div>'
 
+    title = ctx.design.name or "design"
     pair = run.pair.index
     plane, error, shown = trajectory_figures(ctx, run)
     more = (f'<p class="note">Agents 0–{shown - 1} of {run.trajectory.layout.n} are drawn.</p>'
@@ -386,24 +389,38 @@ def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str,
 
 
 def build_report(ctx: DesignContext, run: SimulationRun, spectrum: dict[str, Any],
-                 margins: dict[str, Any], title: str = "design") -> str:
+                 margins: dict[str, Any]) -> str:
     curve = margin_curve(ctx, float(margins["margin"]["bound"]))
-    return render_html(ctx, spectrum, margins, curve, run, title)
+    return render_html(ctx, spectrum, margins, curve, run)
 
 
-def report_html(ctx: DesignContext, title: str = "design") -> str:
-    """The report of one design, computing everything it shows (for the Python API and jobs)."""
+def report_html(design: DesignDocument | DesignContext) -> str:
+    """The report of one design as HTML text, computing everything it shows (the Python API's
+    entry point)."""
     from gtp.service.tasks import run_task
     from gtp.service.tasks.simulate import run_simulation
 
+    ctx = design if isinstance(design, DesignContext) else DesignContext(design)
     spectrum = run_task("spectrum", ctx).model_dump(mode="json")
     margins = run_task("margins", ctx).model_dump(mode="json")
-    return build_report(ctx, run_simulation(ctx, REPORT_SEGMENTS), spectrum, margins, title)
+    return build_report(ctx, run_simulation(ctx, REPORT_SEGMENTS), spectrum, margins)
+
+
+def prepare_path(path: Path) -> None:
+    """Create the report's folder up front, so a bad path (or a missing plotly) fails before the
+    simulation."""
+    if importlib.util.find_spec("plotly") is None:
+        raise InvalidDesign("--html", "the report needs plotly: pip install 'gtp[report]'")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InvalidDesign("--html", f"cannot create {path.parent} ({err.strerror or err})"
+                            ) from None
 
 
 def write_report(path: Path, text: str) -> None:
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        prepare_path(path)
         path.write_text(text, encoding="utf-8")
     except OSError as err:
         raise InvalidDesign("--html", f"cannot write {path} ({err.strerror or err})") from None

@@ -1,5 +1,5 @@
-"""The `analyze` task: spectrum + margins (when that task exists) + simulation (+ figures, + the
-HTML report)."""
+"""The `analyze` task: every task marked ``in_analyze`` (spectrum, margins) + the simulation
+(+ figures, + the HTML report), on one DesignContext so the spectrum and pairs are computed once."""
 
 from __future__ import annotations
 
@@ -16,12 +16,10 @@ PLOT_SEGMENTS = 2000  # samples of the figures' time axes when no --series is gi
 
 
 def run(ctx: DesignContext, plots: str | None = None, series: int | None = None,
-        progress: Progress | None = None, html: str | None = None,
-        label: str = "design") -> AnalyzeResponse:
-    """One DesignContext for every part, so the spectrum and pairs are computed once; ``html``
-    writes the report there (titled ``label``)."""
-    spectrum = run_task("spectrum", ctx).model_dump(mode="json")
-    margins = run_task("margins", ctx).model_dump(mode="json") if "margins" in TASKS else None
+        progress: Progress | None = None, html: str | None = None) -> AnalyzeResponse:
+    """``html``: also write the report (:mod:`gtp.service.report`) to that path."""
+    parts = {name: run_task(name, ctx).model_dump(mode="json")
+             for name, task in TASKS.items() if task.in_analyze}
     k = series if series is not None else ctx.design.simulation.series
     segments = k or max(PLOT_SEGMENTS if plots else DEFAULT_SEGMENTS,
                         REPORT_SEGMENTS if html else DEFAULT_SEGMENTS)
@@ -29,11 +27,12 @@ def run(ctx: DesignContext, plots: str | None = None, series: int | None = None,
         from gtp.service import plots as figures  # matplotlib only when figures are asked for
 
         figures.prepare_directory(Path(plots))
+    if html is not None:
+        report.prepare_path(Path(html))
     sim_run = run_simulation(ctx, segments, progress)
     files = None if plots is None else figures.write_figures(ctx, sim_run, Path(plots))
-    if html is not None and margins is not None:
-        report.write_report(Path(html), report.build_report(ctx, sim_run, spectrum, margins,
-                                                            label))
-    return AnalyzeResponse(spectrum=spectrum, margins=margins,
-                           simulate=response(ctx, sim_run, with_series=k is not None),
+    if html is not None:
+        report.write_report(Path(html), report.build_report(ctx, sim_run, parts["spectrum"],
+                                                            parts["margins"]))
+    return AnalyzeResponse(**parts, simulate=response(ctx, sim_run, with_series=k is not None),
                            plots=files, report=html)

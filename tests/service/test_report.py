@@ -1,0 +1,148 @@
+"""The HTML report (SPEC section 9): self-contained, and opened in a real headless Chromium
+(Debian's package, driven by Playwright): no console error, no network request, the hull, the
+rejected edges, the margin curve and every controller drawn; a screenshot is kept as a test
+artifact."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from gtp.service.cli.main import main
+from gtp.service.http.app import create_app
+from gtp.service.settings import Settings
+from tests.conftest import PAPER_JSON, ROOT
+
+CHROMIUM = "/usr/bin/chromium"
+ARTIFACTS = Path(os.environ.get("GTP_TEST_ARTIFACTS", ROOT / "test-artifacts"))
+# Chromium's own background traffic is off, so every request left is the page's.
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def short_paper(tmp_path: Path, name: str = "paper-short.json") -> Path:
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 4.0, "dt": 1e-3}
+    path = tmp_path / name
+    path.write_text(json.dumps(doc))
+    return path
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """`gtp analyze --html` on a 4 s run of the paper's design."""
+    tmp = tmp_path_factory.mktemp("report")
+    out = tmp / "nested" / "report.html"
+    assert main(["analyze", str(short_paper(tmp)), "--html", str(out)]) == 0
+    return out
+
+
+def ensure_chromium() -> str:
+    """Debian's chromium, installed from the OS packages when missing (CI runs as root)."""
+    if not Path(CHROMIUM).exists():
+        if os.geteuid() != 0 or shutil.which("apt-get") is None:
+            pytest.skip("chromium is not installed and cannot be installed here")
+        subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], check=True,
+                       capture_output=True, timeout=600)
+    return CHROMIUM
+
+
+@pytest.mark.slow
+def test_report_is_one_self_contained_file(report: Path) -> None:
+    text = report.read_text(encoding="utf-8")
+    # No external script, style sheet, image or font: everything is inline.
+    assert not re.search(r"""<(script|link|img|iframe)[^>]+(src|href)\s*=\s*["']?(https?:)?//""",
+                         text)
+    assert text.count("<script") >= 6 and "Plotly.newPlot" in text
+    for section in ("Spectrum and feasible pairs", "Annuli and trajectories", "Robustness margin",
+                    "Sensitivities", "Controller comparison"):
+        assert f"<h2>{section}</h2>" in text
+    assert "paper-short.json" in text  # the design's label titles the report
+
+
+def test_analyze_html_path_that_cannot_be_written(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    code = main(["analyze", str(short_paper(tmp_path)), "--html", str(blocker / "r.html")])
+    assert code == 2 and "--html" in capsys.readouterr().err
+
+
+def _traces(page: Any, div: str) -> list[dict[str, Any]]:
+    traces: list[dict[str, Any]] = page.evaluate(
+        f"""() => document.getElementById({div!r}).data.map(
+            t => ({{name: t.name, x: Array.from(t.x || []), hover: t.hovertemplate || ""}}))""")
+    return traces
+
+
+@pytest.mark.slow
+def test_report_in_headless_chromium(report: Path) -> None:
+    from playwright.sync_api import sync_playwright
+
+    executable = ensure_chromium()
+    errors: list[str] = []
+    requests: list[str] = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("request", lambda r: requests.append(r.url))
+        page.goto(report.as_uri())
+        page.wait_for_function("document.querySelectorAll('.main-svg').length >= 10")
+        spectrum = _traces(page, "spectrum")
+        margin = _traces(page, "margin-curve")
+        errors_plot = _traces(page, "errors")
+        drawn_paths = page.evaluate("document.querySelectorAll('#spectrum .scatterlayer path')"
+                                    ".length")
+        ARTIFACTS.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=True)
+        browser.close()
+    assert errors == []
+    assert [u for u in requests if not u.startswith(("file:", "data:", "blob:"))] == []
+    names = [t["name"] for t in spectrum]
+    # The paper's hull: the chosen pair, its mirror, two rejected edges touching the origin.
+    assert names.count("rejected hull edge") == 2
+    assert "chosen pair 0" in names and "mirror (pair 1)" in names
+    assert all("touches the origin" in t["hover"] for t in spectrum
+               if t["name"] == "rejected hull edge")
+    assert drawn_paths >= 4
+    curve = {t["name"].split(" ")[0]: t for t in margin}
+    assert {"α", "β", "α_upper", "ε*"} <= set(curve)
+    assert len(curve["α"]["x"]) >= 5
+    assert {t["name"] for t in errors_plot} == {"DOB", "ISC", "MRAC", "fixed gains"}
+    assert (ARTIFACTS / "report.png").stat().st_size > 50_000
+
+
+@pytest.fixture
+def jobs_client(tmp_path: Path) -> Iterator[TestClient]:
+    with TestClient(create_app(Settings(db=str(tmp_path / "jobs.sqlite3"), workers=1))) as c:
+        yield c
+
+
+@pytest.mark.slow
+def test_job_report_route(jobs_client: TestClient, tmp_path: Path) -> None:
+    design = json.loads(short_paper(tmp_path).read_text())
+    design["name"], design["simulation"]["t_sim"] = "short paper run", 1.0
+    job = jobs_client.post("/v1/jobs", json={"designs": [design], "tasks": ["analyze"]}).json()
+    deadline = time.monotonic() + 120
+    while jobs_client.get(f"/v1/jobs/{job['id']}").json()["status"] != "succeeded":
+        assert time.monotonic() < deadline
+        time.sleep(0.1)
+    url = f"/v1/jobs/{job['id']}/results/0/report.html"
+    page = jobs_client.get(url)
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assert "gtp report: short paper run" in page.text and "Plotly.newPlot" in page.text
+    assert jobs_client.get(url).text == page.text  # rendered once, then served from disk
+    assert jobs_client.get(f"/v1/jobs/{job['id']}/results/1/report.html").status_code == 404
+    assert jobs_client.get("/v1/jobs/nope/results/0/report.html").status_code == 404
