@@ -292,7 +292,7 @@ def simulate(design: DesignLike, *, series: int | None = None,
 
 
 def analyze(design: DesignLike, *, series: int | None = None, plots: str | None = None,
-            axis: Sequence[float] | None = None,
+            html: str | None = None, axis: Sequence[float] | None = None,
             dimension: Literal[2, 3] = 3) -> AnalysisResult:
     """Spectrum, margins and the simulated comparison in one result (``gtp analyze``).
 
@@ -304,6 +304,9 @@ def analyze(design: DesignLike, *, series: int | None = None, plots: str | None 
         As in :func:`simulate`.
     plots : str, optional
         Also write the paper's figures as PNG files into this directory (needs matplotlib).
+    html : str, optional
+        Also write the interactive, self-contained HTML report to this path (needs plotly:
+        ``pip install 'gtp[report]'``).
     axis, dimension
         For a Laplacian, as in :func:`spectrum`.
 
@@ -325,7 +328,8 @@ def analyze(design: DesignLike, *, series: int | None = None, plots: str | None 
     >>> len(a.spectrum.pairs), a.margins.pair, list(a.simulate.controllers)
     (2, 0, ['dob'])
     """
-    return AnalysisResult(_run("analyze", design, axis, dimension, series=series, plots=plots))
+    return AnalysisResult(_run("analyze", design, axis, dimension, series=series, plots=plots,
+                               html=html))
 
 
 def _plain(bound: float | Sequence[float] | None) -> float | list[float] | None:
