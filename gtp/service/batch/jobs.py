@@ -75,6 +75,20 @@ def render_plots(design: str, directory: Path) -> list[str]:
     return files
 
 
+def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
+    """Write an analyze item's HTML report (its stored spectrum and margins, re-simulated)."""
+    from gtp.service import report
+    from gtp.service.tasks.context import DesignContext
+    from gtp.service.tasks.simulate import run_simulation
+
+    ctx = DesignContext(validate_design(json.loads(design)))
+    run = run_simulation(ctx, report.REPORT_SEGMENTS)
+    scratch = path.with_name(f"{path.name}.tmp-{uuid.uuid4().hex}")
+    scratch.write_text(report.build_report(ctx, run, analyzed["spectrum"], analyzed["margins"]),
+                       encoding="utf-8")
+    scratch.rename(path)
+
+
 # Why the job service refused: the HTTP layer maps each kind to a status code.
 RefusalKind = Literal["too_large", "unavailable", "not_found"]
 
@@ -395,15 +409,39 @@ class JobService:
     def plots_root(self) -> Path:
         return Path(self.settings.plots_dir or f"{self.settings.db}.plots")
 
-    def plots(self, job_id: str, k: int, owner: str | None) -> tuple[Path, list[str]] | None:
-        """Directory and file names of design ``k``'s figures, rendered on first request from
-        its stored analyze item (re-simulated once, then served from disk)."""
+    def _analyzed(self, job_id: str, k: int, owner: str | None, what: str
+                  ) -> tuple[str, str] | None:
+        """Content key and canonical design of design ``k``'s finished analyze item."""
         if self.store.get_job(job_id, owner) is None:
             return None
         found = self.store.done_item(job_id, k, "analyze")
         if found is None:
             raise JobRefused("not_found", f"design {k} of job {job_id!r} has no finished "
-                                          "'analyze' result; figures come from the analyze task")
+                                          f"'analyze' result; {what} come from the analyze task")
+        return found
+
+    def report(self, job_id: str, k: int, owner: str | None) -> Path | None:
+        """Design ``k``'s HTML report, rendered on first request from its stored analyze item
+        (re-simulated once, then served from disk)."""
+        found = self._analyzed(job_id, k, owner, "reports")
+        if found is None:
+            return None
+        key, design = found
+        path = self.plots_root / f"{key}.report.html"
+        with _RENDER_LOCK:
+            if not path.exists():
+                item = self.store.result(job_id, k, "analyze")
+                assert item is not None and item.result is not None
+                path.parent.mkdir(parents=True, exist_ok=True)
+                render_report(design, item.result, path)
+        return path
+
+    def plots(self, job_id: str, k: int, owner: str | None) -> tuple[Path, list[str]] | None:
+        """Directory and file names of design ``k``'s figures, rendered on first request from
+        its stored analyze item (re-simulated once, then served from disk)."""
+        found = self._analyzed(job_id, k, owner, "figures")
+        if found is None:
+            return None
         key, design = found
         directory = self.plots_root / key
         with _RENDER_LOCK:

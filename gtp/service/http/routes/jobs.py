@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, HTMLResponse
 
 from gtp.service.batch.jobs import JobService
 from gtp.service.schemas.jobs import (
@@ -95,3 +95,15 @@ def get_plot(job_id: str, name: str, request: Request, k: int = DesignIndex) -> 
     if path is None:
         raise _not_found(job_id)
     return FileResponse(path, media_type="image/png")
+
+
+@router.get("/jobs/{job_id}/results/{k}/report.html", response_class=HTMLResponse,
+            responses={200: {"content": {"text/html": {}},
+                             "description": "the self-contained HTML report"}})
+def get_report(job_id: str, request: Request, k: int = DesignIndex) -> FileResponse:
+    """Design ``k``'s interactive report (needs the analyze task; rendered on first request):
+    one self-contained HTML file that opens offline."""
+    path = jobs(request).report(job_id, k, principal(request))
+    if path is None:
+        raise _not_found(job_id)
+    return FileResponse(path, media_type="text/html")
