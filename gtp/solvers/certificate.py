@@ -1,4 +1,10 @@
-"""Certified upper bound on the growth rate for time-varying gain errors (cvxpy + Clarabel).
+"""Certified upper bound on the growth rate for time-varying gain errors.
+
+:func:`certified_bound` runs the structured modal bound (:mod:`gtp.solvers.structured`, O(n^3),
+every size and eps) and, for small designs where it is not already tight, the SDP below, and
+reports the smaller bound. A failure of either is a status with a reason, never an exception.
+
+SDP (cvxpy + Clarabel).
 
 A is block diagonal for every dtheta in the unitary basis ``I (x) [r, conj r, axis]`` (see
 :mod:`gtp.analysis.sensitivity`): ``x' = A(dtheta(t)) x`` splits into ``z' = M(dtheta(t)) z`` on
@@ -40,11 +46,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import SolverFailure
+from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 from gtp.solvers.status import SolverStatus
-from gtp.solvers.worst_case import box_bound
+from gtp.solvers.structured import ModalSplit, StructuredBound, lyapunov_matrix, structured_bound
+from gtp.solvers.worst_case import Bound, per_agent
 
 REL_TOL = 1e-2  # bisection stops when (upper - lower) <= REL_TOL * upper
 FIRST_STEP = 0.25  # first gamma tried: (1 + FIRST_STEP) * lower, typical of the gaps seen
@@ -54,9 +61,10 @@ CLARABEL_SETTINGS = {"chordal_decomposition_enable": False, "tol_gap_abs": 1e-7,
                      "tol_gap_rel": 1e-7, "tol_feas": 1e-7}
 STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
 # The LMI is a 4n x 4n real PSD cone whose KKT block Clarabel factors densely: time grows like
-# n^6 and memory like n^4 (n = 10: ~8 s, n = 20: ~7 min and 1.5 GB). Larger designs are not
-# certified by default rather than left running for hours.
-MAX_AGENTS = 12
+# n^6 and memory like n^4 (n = 10: ~8 s, n = 20: ~7 min and 1.5 GB): the SDP only refines small
+# designs, and only where the structured bound leaves a gap worth the time.
+SDP_MAX_AGENTS = 7
+SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
 ARC_VERTICES_MAX_N = 10  # exact vertex check of the cos-term up to 2^10 vertices
 
 _CLARABEL_STATUS = {
@@ -68,19 +76,50 @@ _CLARABEL_STATUS = {
 
 
 @dataclass(frozen=True)
-class Certificate:
-    """``alpha_upper`` bounds the growth rate of ``x' = A(dtheta(t)) x`` for every dtheta(t) in the
-    box: ``max(circular, axis)``. ``lyapunov`` is P on ``C^n (x) r`` with
-    ``P M(dtheta) + M(dtheta)^H P <= 2 circular P`` for every dtheta in the box."""
+class SdpCertificate:
+    """The SDP's bound: ``circular`` with ``P M(dtheta) + M(dtheta)^H P <= 2 circular P`` for every
+    dtheta in the box, P = ``lyapunov``; ``lower`` the largest gamma Clarabel found the LMI
+    infeasible at (or the given lower bound)."""
 
-    alpha_upper: float
     circular: float
-    axis: float | None  # 3-D only
-    lower: float  # largest gamma Clarabel found the LMI infeasible at (or the given lower bound)
+    lower: float
     lyapunov: NDArray[np.complex128]
     status: SolverStatus
     solves: int
     multiplier: Multiplier
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """``alpha_upper`` bounds the growth rate of ``x' = A(dtheta(t)) x`` for every dtheta(t) in the
+    box: ``max(circular, axis)``; None when nothing could be certified (then ``reason`` says
+    why). ``method`` is "structured" or "sdp" (whichever gave the smaller bound); ``sdp`` and
+    ``structured`` hold each method's result (None when not run or failed)."""
+
+    alpha_upper: float | None
+    circular: float | None
+    axis: float | None  # 3-D only
+    method: str | None
+    reason: str | None
+    structured: StructuredBound | None
+    sdp: SdpCertificate | None
+    split: ModalSplit
+
+    @property
+    def certified(self) -> bool:
+        return self.alpha_upper is not None
+
+    @property
+    def solves(self) -> int:
+        return self.sdp.solves if self.sdp is not None else 0
+
+    def lyapunov(self) -> NDArray[np.complex128]:
+        """P on ``C^n (x) r`` with ``P M + M^H P <= 2 circular P`` over the box (n x n, O(n^3))."""
+        if self.method == "sdp" and self.sdp is not None:
+            return self.sdp.lyapunov
+        if self.structured is None:
+            raise ValueError("no certificate: nothing to build a Lyapunov matrix from")
+        return lyapunov_matrix(self.split, self.structured)
 
 
 @dataclass(frozen=True)
@@ -230,22 +269,19 @@ def _solve(lmi: _Lmi, gamma: float) -> tuple[float, SolverStatus]:
     return (float(value) if value is not None else -math.inf), status
 
 
-def certified_bound(
-    lap: NDArray[np.float64],
+def sdp_bound(
+    network: Network,
     pair: Pair,
-    dimension: int,
-    bound: float | list[float] | NDArray[np.float64],
+    eps: NDArray[np.float64],
     *,
     lower: float = 0.0,
     rel_tol: float = REL_TOL,
-) -> Certificate:
-    """Upper bound ``alpha_upper`` on the growth rate for every time-varying ``dtheta(t)`` with
-    ``|dtheta_i| <= eps_i`` (SPEC section 4). ``lower`` (e.g. the attained worst case alpha, which
-    no common Lyapunov matrix can beat) starts the bisection."""
-    lap = np.asarray(lap, dtype=np.float64)
-    n = lap.shape[0]
-    eps = box_bound(bound, n)
-    lft = _lft(lap, pair, eps)
+) -> SdpCertificate | None:
+    """The SDP's circular bound for the box eps (None when no solve could be certified).
+    ``lower`` (e.g. the attained worst case alpha, which no common Lyapunov matrix can beat)
+    starts the bisection."""
+    n = network.n
+    lft = _lft(network.laplacian, pair, eps)
     lmi = _lmi(n)
     lmi.centre.value = lft.centre
     lmi.channels.value = lft.channels
@@ -270,31 +306,55 @@ def certified_bound(
         if hi < lo:  # a certificate beat an earlier "infeasible" claim: distrust the claims
             lo = floor
         gamma = 2.0 * gamma + scale if math.isinf(hi) else (lo + hi) / 2.0
-    if found is None:
-        raise SolverFailure("uncertainty.bound",
-                            f"no common Lyapunov matrix certifies this box (tried up to gamma = "
-                            f"{gamma:.3g}); the bound is too large for a quadratic certificate")
-    axis = axis_bound(pair, eps) if dimension == 3 else None
-    return Certificate(
-        alpha_upper=max(best, axis) if axis is not None else best,
-        circular=best, axis=axis, lower=lo, lyapunov=np.linalg.inv(found.q).astype(np.complex128),
-        status=status, solves=solves, multiplier=found,
-    )
+    if found is None or not math.isfinite(best):
+        return None
+    return SdpCertificate(circular=best, lower=lo,
+                          lyapunov=np.linalg.inv(found.q).astype(np.complex128), status=status,
+                          solves=solves, multiplier=found)
 
 
-def recertified_bound(
-    lap: NDArray[np.float64],
+def certified_bound(
+    network: Network,
     pair: Pair,
-    dimension: int,
-    bound: float | list[float] | NDArray[np.float64],
-    certificate: Certificate,
-) -> float:
-    """The growth bound an existing certificate's multipliers prove for another box (numpy, no
-    SDP): the channels scale by ``s_i = sin eps'_i / sin eps_i`` and so, to first order, do D
-    and G, which keeps ``Y D^{-1} Y^H`` consistent. Valid for any box; tight near the original."""
-    lap = np.asarray(lap, dtype=np.float64)
-    eps = box_bound(bound, lap.shape[0])
-    mult = certificate.multiplier
-    s = np.sin(eps) / np.sin(mult.eps)
-    _, whole = certified_gamma(_lft(lap, pair, eps), mult.gamma, mult.q, s * mult.d, s * mult.g)
-    return max(whole, axis_bound(pair, eps)) if dimension == 3 else whole
+    bound: Bound,
+    *,
+    lower: float = 0.0,
+    split: ModalSplit | None = None,
+    sdp: bool | None = None,
+) -> Certificate:
+    """Upper bound ``alpha_upper`` on the growth rate for every time-varying ``dtheta(t)`` with
+    ``|dtheta_i| <= eps_i`` (SPEC section 4). ``lower`` is a known lower bound (the attained
+    alpha); ``split`` reuses the eps-independent modal data across calls; ``sdp`` forces the SDP
+    on or off (default: small designs whose structured bound exceeds ``SDP_WORTH * lower``)."""
+    eps = per_agent(bound, network.n)
+    split = split if split is not None else ModalSplit(network, pair)
+    structured, reasons = _structured(split, eps)
+    circular = structured.circular if structured is not None else math.inf
+    run_sdp = sdp if sdp is not None else (
+        network.n <= SDP_MAX_AGENTS and np.all(eps > 0)
+        and circular > SDP_WORTH * max(lower, 1e-300))
+    solved = sdp_bound(network, pair, eps, lower=lower) if run_sdp else None
+    if run_sdp and solved is None:
+        reasons.append("the SDP found no certifiable multiplier")
+    method = "structured" if structured is not None else None
+    if solved is not None and solved.circular < circular:
+        circular, method = solved.circular, "sdp"
+    axis = axis_bound(pair, eps) if network.dimension == 3 else None
+    if method is None:
+        return Certificate(None, None, axis, None, "; ".join(reasons) or "no bound", structured,
+                           solved, split)
+    upper = max(circular, axis) if axis is not None else circular
+    return Certificate(upper, circular, axis, method, None, structured, solved, split)
+
+
+def _structured(split: ModalSplit, eps: NDArray[np.float64]
+                ) -> tuple[StructuredBound | None, list[str]]:
+    """The structured bound, or None and why (a singular eigenvector basis or a Lyapunov
+    equation without a positive solution: a defective or nearly defective Laplacian)."""
+    try:
+        found = structured_bound(split, eps)
+    except (np.linalg.LinAlgError, ValueError) as err:
+        return None, [f"structured bound unavailable ({err})"]
+    if not math.isfinite(found.circular):
+        return None, ["structured bound is not finite (ill-conditioned modal basis)"]
+    return found, []

@@ -4,10 +4,13 @@ radius within ``[1/(1+tau), 1+tau]`` over the mission horizon T, i.e.
     ``max(alpha(eps), beta(eps)) * T <= ln(1 + tau)``.
 
 The attained margin uses the worst case (:mod:`gtp.solvers.worst_case`); the guaranteed margin uses
-the certified growth bound ``alpha_upper`` (:mod:`gtp.solvers.certificate`, valid for time-varying
-errors) in place of alpha. The certificate bounds growth only, so the decay side of the guaranteed
-margin still rests on the attained beta. The rates grow about linearly with eps, so the root search
-starts from the first-order estimate and needs only a few evaluations.
+the structured certified growth bound ``alpha_upper`` (:mod:`gtp.solvers.structured`, valid for
+time-varying errors, O(n^3) once per design and cheap per eps) in place of alpha. The certificate
+bounds growth only, so the decay side of the guaranteed margin still rests on the attained beta
+(nondecreasing in eps, so it holds below eps*). The rates grow about linearly with eps, so the
+root searches start from the first-order estimate and need only a few evaluations.
+
+:func:`sweep` gives alpha, beta and alpha_upper at log-spaced bounds: the curve eps* is read from.
 """
 
 from __future__ import annotations
@@ -17,17 +20,20 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import sensitivities
-from gtp.solvers.certificate import Certificate, certified_bound, recertified_bound
+from gtp.solvers.certificate import certified_bound
+from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import DEFAULT_STARTS, worst_case
 
 REL_TOL = 1e-3  # relative accuracy of the attained margin
-GUARANTEED_REL_TOL = 1e-3  # cheap: numpy re-checks of two certificates
+GUARANTEED_REL_TOL = 1e-3  # cheap: the structured bound is O(n^2) per eps after its set-up
+UNCERTIFIED = 1e300  # the rate an uncertifiable box is treated as having
+MIN_BOUND = 1e-12  # rad: below this the search gives up (reported as "no margin")
 MAX_BOUND = 1.0  # rad: a larger margin is reported as "at least MAX_BOUND"
 BRACKET_STEP = 1.25
 
@@ -35,8 +41,9 @@ BRACKET_STEP = 1.25
 @dataclass(frozen=True)
 class Margin:
     """``bound`` = attained margin eps*, ``guaranteed_bound`` = certified one (None when not
-    asked for); ``rate_limit = ln(1 + tolerance) / horizon``; ``evaluations`` worst cases in the
-    attained search, ``certificates`` SDP bisections for the guaranteed one."""
+    asked for or not certifiable, then ``guaranteed_reason`` says why);
+    ``rate_limit = ln(1 + tolerance) / horizon``; ``evaluations`` worst cases in the attained
+    search, ``certificates`` structured bounds in the guaranteed one."""
 
     bound: float
     horizon: float
@@ -45,6 +52,7 @@ class Margin:
     guaranteed_bound: float | None
     evaluations: int
     certificates: int
+    guaranteed_reason: str | None = None
 
 
 def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol: float,
@@ -69,68 +77,106 @@ def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol
         else:
             hi = eps
             eps /= step
-        if eps < 1e-12:
+        if eps < MIN_BOUND:
             return 0.0, calls
     root = brentq(excess, lo, hi, xtol=rel_tol * lo, rtol=rel_tol)
     return max(lo, float(root) * (1.0 - rel_tol)), calls  # on the safe side of the tolerance
 
 
 def margin(
-    lap: NDArray[np.float64],
+    network: Network,
     pair: Pair,
-    axis: NDArray[np.float64],
-    dimension: int,
     horizon: float,
     tolerance: float,
     *,
     guaranteed: bool = True,
+    split: ModalSplit | None = None,
 ) -> Margin:
-    """Attained margin eps* (worst case) and, when ``guaranteed``, the certified margin."""
+    """Attained margin eps* (worst case) and, when ``guaranteed``, the certified margin.
+    ``split`` reuses the certificate's eps-independent modal data."""
     if not horizon > 0:
-        raise InvalidDesign("uncertainty.horizon", "must be > 0 (s)")
+        raise InvalidDesign("horizon", "must be > 0 (s)")
     if not tolerance > 0:
-        raise InvalidDesign("uncertainty.tolerance", "must be > 0")
-    n = lap.shape[0]
+        raise InvalidDesign("tolerance", "must be > 0")
+    n = network.n
     limit = math.log1p(tolerance) / horizon
-    slope = float(np.abs(sensitivities(lap, pair, axis, dimension).rate).sum(axis=0).max())
+    slope = float(np.abs(sensitivities(network.laplacian, pair, network.axis,
+                                       network.dimension).rate).sum(axis=0).max())
     guess = limit / slope if slope > 0 else MAX_BOUND
 
     def attained(eps: float, starts: int = 0) -> float:
-        wc = worst_case(lap, pair, axis, dimension, np.full(n, eps), starts=starts)
+        wc = worst_case(network, pair, np.full(n, eps), starts=starts)
         return max(wc.alpha, wc.beta)
 
     # The search uses the sensitivity-vertex start only; the answer is re-checked with the
     # random multi-starts too, and searched again with them if they find a worse rate.
     bound, calls = _largest(attained, limit, guess, REL_TOL, BRACKET_STEP)
-    calls += 1
-    if attained(bound, DEFAULT_STARTS) > limit:
-        bound, more = _largest(lambda eps: attained(eps, DEFAULT_STARTS), limit, bound,
-                               REL_TOL, BRACKET_STEP)
-        calls += more
-    certified, sdps = None, 0
-    if guaranteed and bound > 0:
-        certified, sdps = _guaranteed(lap, pair, axis, dimension, bound, limit)
-    return Margin(bound, horizon, tolerance, limit, certified, calls, sdps)
+    if bound > 0:
+        calls += 1
+        if attained(bound, DEFAULT_STARTS) > limit:
+            bound, more = _largest(lambda eps: attained(eps, DEFAULT_STARTS), limit, bound,
+                                   REL_TOL, BRACKET_STEP)
+            calls += more
+    if not guaranteed:
+        return Margin(bound, horizon, tolerance, limit, None, calls, 0)
+    if bound <= 0:
+        return Margin(bound, horizon, tolerance, limit, None, calls, 0,
+                      f"no bound above {MIN_BOUND:g} rad keeps the attained rate within the limit")
+    found, certs, reason = _guaranteed(network, pair, bound, limit, split)
+    return Margin(bound, horizon, tolerance, limit, found, calls, certs, reason)
 
 
-def _guaranteed(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64],
-                dimension: int, attained: float, limit: float) -> tuple[float, int]:
-    """Largest eps <= eps* whose growth is certified below ``limit``. One certificate (SDP
-    bisection) at eps*, then at the eps its multipliers reach; between them the search only
-    re-checks those multipliers in numpy. Every eps returned is certified. Below eps* the
-    decay side holds already (beta is nondecreasing in eps)."""
-    n = lap.shape[0]
-    best, centre, sdps = 0.0, attained, 0
-    for _ in range(2):
-        # alpha only seeds the bisection's floor: the vertex start is enough
-        alpha = worst_case(lap, pair, axis, dimension, np.full(n, centre), starts=0).alpha
-        cert = certified_bound(lap, pair, dimension, np.full(n, centre), lower=alpha)
-        sdps += 1
+def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
+                split: ModalSplit | None) -> tuple[float | None, int, str | None]:
+    """Largest eps <= eps* whose certified growth bound is below ``limit`` (every eps returned
+    is certified); below eps* the decay side holds already (beta is nondecreasing in eps)."""
+    split = split if split is not None else ModalSplit(network, pair)
+    calls = 0
 
-        def upper(eps: float, cert: Certificate = cert) -> float:
-            return recertified_bound(lap, pair, dimension, np.full(n, eps), cert)
+    def upper(eps: float) -> float:
+        nonlocal calls
+        calls += 1
+        cert = certified_bound(network, pair, eps, split=split, sdp=False)
+        # not certifiable counts as far above the limit (finite, for Brent's method)
+        return cert.alpha_upper if cert.alpha_upper is not None else UNCERTIFIED
 
-        found, _ = _largest(upper, limit, centre * limit / max(cert.alpha_upper, limit),
-                            GUARANTEED_REL_TOL, 1.0 + 2.0 * GUARANTEED_REL_TOL)
-        best, centre = max(best, min(found, attained)), found
-    return best, sdps
+    first = upper(attained)
+    if first <= limit:
+        return attained, calls, None
+    guess = attained * limit / first if first < UNCERTIFIED else attained / 10.0
+    found, more = _largest(upper, limit, guess, GUARANTEED_REL_TOL,
+                           1.0 + 20.0 * GUARANTEED_REL_TOL)
+    found = min(found, attained)
+    if found <= 0:
+        return None, calls + more, (f"no bound above {MIN_BOUND:g} rad has a certified growth "
+                                    "rate within the limit")
+    return found, calls + more, None
+
+
+@dataclass(frozen=True)
+class SweepPoint:
+    """alpha, beta (worst case) and alpha_upper (certified; None when not certifiable) at one
+    uniform bound."""
+
+    bound: float
+    alpha: float
+    beta: float
+    alpha_upper: float | None
+
+
+def sweep(network: Network, pair: Pair, eps_min: float, eps_max: float, count: int,
+          *, split: ModalSplit | None = None) -> tuple[SweepPoint, ...]:
+    """alpha, beta and alpha_upper at ``count`` log-spaced uniform bounds in
+    ``[eps_min, eps_max]`` (SPEC section 4, the curve a designer reads eps* from)."""
+    if not 0 < eps_min <= eps_max < math.pi:
+        raise InvalidDesign("sweep", f"needs 0 < EPS_MIN <= EPS_MAX < pi, got {eps_min:g}, "
+                                     f"{eps_max:g}")
+    if count < 1:
+        raise InvalidDesign("sweep", f"needs K >= 1 bounds, got {count}")
+    split = split if split is not None else ModalSplit(network, pair)
+    points = []
+    for eps in np.geomspace(eps_min, eps_max, count):
+        wc = worst_case(network, pair, float(eps))
+        cert = certified_bound(network, pair, float(eps), lower=wc.alpha, split=split)
+        points.append(SweepPoint(float(eps), wc.alpha, wc.beta, cert.alpha_upper))
+    return tuple(points)

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 
 from gtp.analysis.errors import InvalidDesign
-from gtp.analysis.network import gain_for_angle, system_matrix
+from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.sensitivity import (
     Sensitivity,
@@ -76,16 +76,21 @@ class WorstCase:
     bound: NDArray[np.float64]
 
 
-def box_bound(bound: float | list[float] | NDArray[np.float64], n: int) -> NDArray[np.float64]:
-    """Per-agent bounds eps_i > 0 from a scalar or a list of n values."""
+Bound = float | list[float] | NDArray[np.float64]
+
+
+def per_agent(bound: Bound, n: int, field: str = "bound") -> NDArray[np.float64]:
+    """Per-agent bounds ``0 <= eps_i < pi`` from a scalar or a list of n values (a zero bound is
+    an exactly known gain). ``field`` names the parameter in the error: the edge passes the
+    document's field, the solvers their own parameter."""
     eps = np.broadcast_to(np.asarray(bound, dtype=np.float64), (n,)) if np.ndim(bound) == 0 \
         else np.asarray(bound, dtype=np.float64)
     if eps.shape != (n,):
-        raise InvalidDesign("uncertainty.bound", f"needs one value per agent ({n}), got {eps.size}")
-    if not np.all(np.isfinite(eps)) or np.any(eps <= 0):
-        raise InvalidDesign("uncertainty.bound", "every bound must be a finite number > 0 (rad)")
+        raise InvalidDesign(field, f"needs one value per agent ({n}), got {eps.size}")
+    if not np.all(np.isfinite(eps)) or np.any(eps < 0):
+        raise InvalidDesign(field, "every bound must be a finite number >= 0 (rad)")
     if np.any(eps >= np.pi):
-        raise InvalidDesign("uncertainty.bound", "bounds must be below pi (rad)")
+        raise InvalidDesign(field, "bounds must be below pi (rad)")
     return np.array(eps)
 
 
@@ -119,10 +124,8 @@ def _eigenpair_nlp(n: int) -> Any:
 
 @dataclass(frozen=True)
 class _Problem:
-    lap: NDArray[np.float64]
+    network: Network
     pair: Pair
-    axis: NDArray[np.float64]
-    dimension: int
     eps: NDArray[np.float64]
     m0: NDArray[np.complex128]
     n0: NDArray[np.complex128]
@@ -132,7 +135,7 @@ class _Problem:
 
     @property
     def n(self) -> int:
-        return int(self.lap.shape[0])
+        return self.network.n
 
     def block(self, delta: NDArray[np.float64]) -> NDArray[np.complex128]:
         return np.cos(delta)[:, None] * self.m0 + np.sin(delta)[:, None] * self.n0
@@ -140,21 +143,19 @@ class _Problem:
     def full_eigenvalues(self, delta: NDArray[np.float64]) -> NDArray[np.complex128]:
         """Eigenvalues of the dn x dn real A(theta_f + delta), plain numpy."""
         th = self.pair.theta_f + delta
-        a = system_matrix(self.lap, th, gain_for_angle(self.pair.mu_a, th), self.axis,
-                          self.dimension)
+        a = self.network.system_matrix(th, gain_for_angle(self.pair.mu_a, th))
         return np.linalg.eigvals(a).astype(np.complex128)
 
 
-def _problem(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64], dimension: int,
-             eps: NDArray[np.float64]) -> _Problem:
-    n = lap.shape[0]
-    th = np.full(n, pair.theta_f)
-    modes = critical_modes(lap, pair, axis, dimension)
+def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem:
+    lap, axis, dim = network.laplacian, network.axis, network.dimension
+    th = np.full(network.n, pair.theta_f)
+    modes = critical_modes(lap, pair, axis, dim)
     return _Problem(
-        lap=lap, pair=pair, axis=axis, dimension=dimension, eps=eps,
+        network=network, pair=pair, eps=eps,
         m0=circular_block(lap, pair.mu_a, th), n0=circular_block_derivative(lap, pair.mu_a, th),
         lam0=modes.eigenvalues, u=modes.agent_right,
-        sens=sensitivities(lap, pair, axis, dimension),
+        sens=sensitivities(lap, pair, axis, dim),
     )
 
 
@@ -266,11 +267,9 @@ def _extreme(prob: _Problem, k: int, direction: str, starts: int, rng: np.random
 
 
 def worst_case(
-    lap: NDArray[np.float64],
+    network: Network,
     pair: Pair,
-    axis: NDArray[np.float64],
-    dimension: int,
-    bound: float | list[float] | NDArray[np.float64],
+    bound: Bound,
     *,
     starts: int = DEFAULT_STARTS,
     seed: int = 0,
@@ -279,8 +278,8 @@ def worst_case(
     (SPEC section 4): ``alpha = max_k max Re(lambda_k)``, ``beta = max_k -min Re(lambda_k)``.
     Reported rates are numpy eigenvalues of A at the returned (in-box) witnesses; ``status`` is
     the IPOPT status of the run that produced the alpha witness."""
-    eps = box_bound(bound, lap.shape[0])
-    prob = _problem(np.asarray(lap, dtype=np.float64), pair, axis, dimension, eps)
+    eps = per_agent(bound, network.n)
+    prob = _problem(network, pair, eps)
     rng = np.random.default_rng(seed)
     extremes = tuple(_extreme(prob, k, direction, starts, rng)
                      for k in range(2) for direction in ("max", "min"))

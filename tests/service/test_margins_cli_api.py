@@ -128,18 +128,19 @@ def test_whole_process_and_light_imports() -> None:
     assert loaded == []
 
 
-def test_large_design_skips_the_certificate_and_says_why(
+def test_larger_design_is_certified_by_the_structured_bound(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from gtp.solvers.certificate import MAX_AGENTS
+    from gtp.solvers.certificate import SDP_MAX_AGENTS
     from tests.analysis.test_sensitivity import random_design
 
-    lap, _ = random_design(3, MAX_AGENTS + 2)
+    lap, _ = random_design(3, SDP_MAX_AGENTS + 7)
     path = tmp_path / "big.json"
-    path.write_text(json.dumps({"graph": {"laplacian": lap.tolist()}, "axis": [1, 2, 3]}))
+    path.write_text(json.dumps({"graph": {"laplacian": lap.tolist()}, "axis": [1, 2, 3],
+                                "uncertainty": {"bound": 1e-3}}))
     assert main(["margins", str(path)]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["certified"]["status"] == "skipped" and doc["certified"]["alpha_upper"] is None
-    assert f"above {MAX_AGENTS}" in doc["certified"]["reason"]
-    assert doc["margin"]["guaranteed_bound"] is None
-    assert doc["worst_case"]["alpha"] > 0 and doc["margin"]["bound"] > 0
+    cert = doc["certified"]
+    assert cert["status"] == "certified" and cert["method"] == "structured"
+    assert cert["alpha_upper"] >= doc["worst_case"]["alpha"] > 0 and cert["solves"] == 0
+    assert 0 < doc["margin"]["guaranteed_bound"] <= doc["margin"]["bound"]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh, expm
 
-from gtp.analysis.network import gain_for_angle, system_matrix
+from gtp.analysis.network import Network, gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.sensitivity import circular_block
 from gtp.analysis.spectrum import spectrum
@@ -18,13 +18,14 @@ from tests.analysis.test_sensitivity import AXIS, random_design
 from tests.conftest import PAPER_L
 
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+PAPER = Network(PAPER_L, AXIS, 3)
 EPS = 0.01
 
 
 @pytest.fixture(scope="module")
 def paper() -> tuple[float, Certificate]:
-    alpha = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, EPS).alpha
-    return alpha, certified_bound(PAPER_L, PAPER_PAIR, 3, EPS, lower=alpha)
+    alpha = worst_case(PAPER, PAPER_PAIR, EPS).alpha
+    return alpha, certified_bound(PAPER, PAPER_PAIR, EPS, lower=alpha)
 
 
 def _block(lap: np.ndarray, pair: Pair, delta: np.ndarray) -> np.ndarray:
@@ -33,9 +34,10 @@ def _block(lap: np.ndarray, pair: Pair, delta: np.ndarray) -> np.ndarray:
 
 def test_paper_bound_is_above_alpha_with_a_small_gap(paper: tuple[float, Certificate]) -> None:
     alpha, cert = paper
-    assert cert.alpha_upper >= alpha
+    assert cert.alpha_upper is not None and cert.alpha_upper >= alpha
     assert cert.alpha_upper / alpha <= 1.5
-    assert cert.lower >= alpha * (1 - 1e-9)
+    assert cert.method == "sdp" and cert.sdp is not None  # tighter than the structured one here
+    assert cert.sdp.lower >= alpha * (1 - 1e-9)
     g = gain_for_angle(PAPER_PAIR.mu_a, PAPER_PAIR.theta_f + np.array([-EPS, EPS]))
     assert cert.axis == pytest.approx(-g.min(), rel=1e-12)
     assert cert.alpha_upper == cert.circular  # the axis part decays at about -g_f
@@ -44,7 +46,8 @@ def test_paper_bound_is_above_alpha_with_a_small_gap(paper: tuple[float, Certifi
 def test_lyapunov_inequality_holds_on_vertices_and_samples(paper: tuple[float, Certificate]
                                                            ) -> None:
     _, cert = paper
-    p, gamma = cert.lyapunov, cert.circular
+    p, gamma = cert.lyapunov(), cert.circular
+    assert gamma is not None
     rng = np.random.default_rng(0)
     points = np.vstack([np.array(list(itertools.product([-EPS, EPS], repeat=5))),
                         rng.uniform(-EPS, EPS, (300, 5))])
@@ -75,10 +78,11 @@ def test_random_fast_switching_stays_below_the_bound(paper: tuple[float, Certifi
     steps += [expm(_block(PAPER_L, PAPER_PAIR, rng.uniform(-EPS, EPS, 5)) * h)
               for _ in range(300)]
     z0 = rng.normal(size=5) + 1j * rng.normal(size=5)
-    assert _p_norm_rate(cert.lyapunov, steps, z0, h) <= cert.circular
+    assert cert.circular is not None
+    assert _p_norm_rate(cert.lyapunov(), steps, z0, h) <= cert.circular
     # Greedy switching, the worst for this Lyapunov function: still below, and above alpha's
     # frozen-parameter growth only by what the gap allows.
-    z, p, logs = z0 / np.linalg.norm(z0), cert.lyapunov, []
+    z, p, logs = z0 / np.linalg.norm(z0), cert.lyapunov(), []
     for _ in range(3000):
         cands = [f @ z for f in flows]
         vals = [np.real(c.conj() @ p @ c) for c in cands]
@@ -104,7 +108,8 @@ def test_full_system_growth_under_switching_is_below_alpha_upper(
     for k in rng.integers(0, len(flows), int(t_end / h)):
         x = flows[k] @ x
     # Euclidean norm: the P-norm bound up to sqrt(cond P), a constant factor.
-    slack = 0.5 * np.log(np.linalg.cond(cert.lyapunov)) / t_end
+    assert cert.alpha_upper is not None
+    slack = 0.5 * np.log(np.linalg.cond(cert.lyapunov())) / t_end
     assert np.log(np.linalg.norm(x) / x0) / t_end <= cert.alpha_upper + slack
 
 
@@ -112,20 +117,22 @@ def test_full_system_growth_under_switching_is_below_alpha_upper(
                          [(21, 4, 3, 0.02), (22, 6, 2, 0.01), (23, 7, 3, 0.005)])
 def test_random_digraphs_bound_is_above_alpha(seed: int, n: int, dim: int, eps: float) -> None:
     lap, pair = random_design(seed, n)
-    alpha = worst_case(lap, pair, AXIS, dim, eps).alpha
-    cert = certified_bound(lap, pair, dim, eps, lower=alpha)
-    assert cert.alpha_upper >= alpha
+    net = Network(lap, AXIS, dim)
+    alpha = worst_case(net, pair, eps).alpha
+    cert = certified_bound(net, pair, eps, lower=alpha)
+    assert cert.alpha_upper is not None and cert.alpha_upper >= alpha
     assert (cert.axis is None) == (dim == 2)
-    # Sound without the worst case's help too (a cold bisection from 0).
-    cold = certified_bound(lap, pair, dim, eps)
-    assert cold.alpha_upper >= alpha
+    # Each method is sound on its own, the SDP also without the worst case's help (from 0).
+    for method in (certified_bound(net, pair, eps, sdp=False),
+                   certified_bound(net, pair, eps, sdp=True)):
+        assert method.alpha_upper is not None and method.alpha_upper >= alpha
 
 
 def test_per_agent_bounds() -> None:
     eps = [0.02, 0.001, 0.01, 0.005, 0.03]
-    alpha = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, eps).alpha
-    cert = certified_bound(PAPER_L, PAPER_PAIR, 3, eps, lower=alpha)
-    assert alpha <= cert.alpha_upper <= 1.5 * alpha
+    alpha = worst_case(PAPER, PAPER_PAIR, eps).alpha
+    cert = certified_bound(PAPER, PAPER_PAIR, eps, lower=alpha)
+    assert cert.alpha_upper is not None and alpha <= cert.alpha_upper <= 1.5 * alpha
 
 
 def test_a_solver_panic_is_a_failed_step_not_a_crash(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -149,6 +156,6 @@ def test_a_solver_panic_is_a_failed_step_not_a_crash(monkeypatch: pytest.MonkeyP
 
     monkeypatch.setattr(lmi.problem, "solve", flaky_solve)
     pair = feasible_pairs(spectrum(PAPER_L)).pairs[0]
-    alpha = worst_case(PAPER_L, pair, AXIS, 3, 0.01).alpha
-    cert = certified_bound(PAPER_L, pair, 3, 0.01, lower=alpha)
-    assert calls["n"] >= 3 and cert.alpha_upper >= alpha
+    alpha = worst_case(PAPER, pair, 0.01).alpha
+    cert = certified_bound(PAPER, pair, 0.01, lower=alpha, sdp=True)
+    assert calls["n"] >= 3 and cert.sdp is not None and cert.sdp.circular >= alpha

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.network import Network
 from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.spectrum import spectrum
 from gtp.solvers.certificate import certified_bound
@@ -18,48 +19,48 @@ from tests.analysis.test_sensitivity import AXIS
 from tests.conftest import PAPER_L
 
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+PAPER = Network(PAPER_L, AXIS, 3)
 
 
 def _rate(eps: float) -> float:
-    wc = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, eps)
+    wc = worst_case(PAPER, PAPER_PAIR, eps)
     return max(wc.alpha, wc.beta)
 
 
 def test_paper_margin() -> None:
-    m = margin(PAPER_L, PAPER_PAIR, AXIS, 3, 100.0, 0.1)
+    m = margin(PAPER, PAPER_PAIR, 100.0, 0.1)
     assert m.rate_limit == pytest.approx(math.log(1.1) / 100.0)
     assert m.bound == pytest.approx(7.4e-4, rel=0.01)
     # The defining inequality holds at eps* and fails just above it.
     assert _rate(m.bound) * 100.0 <= math.log(1.1)
     assert _rate(m.bound * 1.003) * 100.0 > math.log(1.1)
-    assert m.evaluations <= 10 and m.certificates == 2
+    assert m.evaluations <= 10 and m.certificates <= 20
     # Guaranteed: certified at its value, and below the attained margin by about the gap.
     assert m.guaranteed_bound is not None
     assert m.guaranteed_bound < m.bound
-    alpha = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, m.guaranteed_bound).alpha
-    cert = certified_bound(PAPER_L, PAPER_PAIR, 3, m.guaranteed_bound, lower=alpha)
-    assert cert.alpha_upper * 100.0 <= math.log(1.1)
+    alpha = worst_case(PAPER, PAPER_PAIR, m.guaranteed_bound).alpha
+    cert = certified_bound(PAPER, PAPER_PAIR, m.guaranteed_bound, lower=alpha, sdp=False)
+    assert cert.alpha_upper is not None and cert.alpha_upper * 100.0 <= math.log(1.1)
     assert m.guaranteed_bound > m.bound / 1.5
 
 
 def test_margin_scales_with_the_horizon() -> None:
-    short = margin(PAPER_L, PAPER_PAIR, AXIS, 3, 10.0, 0.1, guaranteed=False)
+    short = margin(PAPER, PAPER_PAIR, 10.0, 0.1, guaranteed=False)
     assert short.guaranteed_bound is None
     assert short.bound == pytest.approx(7.4e-3, rel=0.02)  # rates are about linear in eps
 
 
 @pytest.mark.parametrize(("horizon", "tolerance", "field"),
-                         [(0.0, 0.1, "uncertainty.horizon"), (100.0, -1.0,
-                                                              "uncertainty.tolerance"),
-                          (float("nan"), 0.1, "uncertainty.horizon")])
+                         [(0.0, 0.1, "horizon"), (100.0, -1.0, "tolerance"),
+                          (float("nan"), 0.1, "horizon")])
 def test_invalid_mission_is_rejected(horizon: float, tolerance: float, field: str) -> None:
-    with pytest.raises(InvalidDesign, match=re.escape(field)):
-        margin(PAPER_L, PAPER_PAIR, AXIS, 3, horizon, tolerance)
+    with pytest.raises(InvalidDesign, match="^" + re.escape(field)):
+        margin(PAPER, PAPER_PAIR, horizon, tolerance)
 
 
 def test_two_dimensional_design() -> None:
-    m = margin(PAPER_L, PAPER_PAIR, AXIS, 2, 100.0, 0.1, guaranteed=False)
+    m = margin(Network(PAPER_L, AXIS, 2), PAPER_PAIR, 100.0, 0.1, guaranteed=False)
     # In 2-D the axis part is absent but the critical modes are the same: same margin.
-    assert m.bound == pytest.approx(margin(PAPER_L, PAPER_PAIR, AXIS, 3, 100.0, 0.1,
+    assert m.bound == pytest.approx(margin(PAPER, PAPER_PAIR, 100.0, 0.1,
                                            guaranteed=False).bound, rel=1e-6)
     assert np.isfinite(m.bound)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gtp.analysis.errors import InvalidDesign
-from gtp.analysis.network import gain_for_angle, system_matrix
+from gtp.analysis.network import Network, gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.spectrum import spectrum
 from gtp.solvers.status import SolverStatus
@@ -18,6 +18,7 @@ from tests.analysis.test_sensitivity import AXIS, random_design
 from tests.conftest import PAPER_L
 
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+PAPER = Network(PAPER_L, AXIS, 3)
 
 
 def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.ndarray:
@@ -36,7 +37,7 @@ def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.
 
 
 def test_paper_design_known_answer() -> None:
-    wc = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, 0.01)
+    wc = worst_case(PAPER, PAPER_PAIR, 0.01)
     assert wc.alpha == pytest.approx(0.0129454, abs=1e-6)
     assert wc.mode == "b"
     assert wc.status is SolverStatus.OPTIMAL
@@ -51,7 +52,7 @@ def test_paper_design_known_answer() -> None:
 
 def test_per_agent_bounds_and_witness_inside() -> None:
     eps = np.array([0.02, 0.001, 0.01, 0.005, 0.03])
-    wc = worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, eps.tolist())
+    wc = worst_case(PAPER, PAPER_PAIR, eps.tolist())
     assert np.all(np.abs(wc.delta_theta) <= eps)
     vertices = np.array(list(itertools.product([-1.0, 1.0], repeat=5))) * eps
     assert wc.alpha >= mode_rates(PAPER_L, PAPER_PAIR, vertices, 3).max() - 1e-12
@@ -63,7 +64,7 @@ def test_per_agent_bounds_and_witness_inside() -> None:
 def test_random_digraphs_beat_vertices_and_samples(seed: int, n: int, dim: int, eps: float
                                                    ) -> None:
     lap, pair = random_design(seed, n)
-    wc = worst_case(lap, pair, AXIS, dim, eps)
+    wc = worst_case(Network(lap, AXIS, dim), pair, eps)
     rng = np.random.default_rng(seed)
     points = np.vstack([np.array(list(itertools.product([-eps, eps], repeat=n))),
                         rng.uniform(-eps, eps, (500, n))])
@@ -77,21 +78,28 @@ def test_random_digraphs_beat_vertices_and_samples(seed: int, n: int, dim: int, 
     assert again == pytest.approx(wc.alpha, abs=1e-8)
 
 
-@pytest.mark.parametrize("bound", [0.0, -0.01, [0.01, 0.01, 0.0, 0.01, 0.01], float("nan")])
-def test_nonpositive_bound_is_rejected(bound: float | list[float]) -> None:
-    with pytest.raises(InvalidDesign, match=r"uncertainty\.bound"):
-        worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, bound)
+@pytest.mark.parametrize("bound", [-0.01, [0.01, 0.01, -0.1, 0.01, 0.01], float("nan"), 4.0])
+def test_invalid_bound_names_the_parameter(bound: float | list[float]) -> None:
+    with pytest.raises(InvalidDesign, match=r"^bound: "):
+        worst_case(PAPER, PAPER_PAIR, bound)
+
+
+def test_zero_bound_is_the_nominal_design() -> None:
+    """An exactly known gain is a valid box (internal callers reach it): the modes stay put."""
+    wc = worst_case(PAPER, PAPER_PAIR, 0.0)
+    assert abs(wc.alpha) <= 1e-9 and abs(wc.beta) <= 1e-9
+    np.testing.assert_array_equal(wc.delta_theta, 0.0)
 
 
 def test_wrong_number_of_bounds_is_rejected() -> None:
     with pytest.raises(InvalidDesign, match="one value per agent"):
-        worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, [0.01, 0.02])
+        worst_case(PAPER, PAPER_PAIR, [0.01, 0.02])
 
 
 def test_nlp_is_built_once_per_size() -> None:
-    worst_case(PAPER_L, PAPER_PAIR, AXIS, 3, 0.01)
+    worst_case(PAPER, PAPER_PAIR, 0.01)
     before = _eigenpair_nlp.cache_info()
-    worst_case(PAPER_L, PAPER_PAIR, AXIS, 2, 0.02)
+    worst_case(Network(PAPER_L, AXIS, 2), PAPER_PAIR, 0.02)
     after = _eigenpair_nlp.cache_info()
     assert after.misses == before.misses
     assert after.hits > before.hits

@@ -35,18 +35,27 @@ class WorstCaseOut(BaseModel):
 class CertifiedOut(BaseModel):
     alpha_upper: float | None = Field(
         description="growth-rate bound valid for every time-varying dtheta(t) in the box (1/s); "
-                    "null when the certificate was skipped (see `reason`)")
-    gap: float | None = Field(description="alpha_upper / alpha (null when alpha = 0 or skipped)")
+                    "null when nothing could be certified (see `reason`)")
+    gap: float | None = Field(description="alpha_upper / alpha (null when alpha = 0 or failed)")
     circular: float | None = Field(
         None, description="bound on the C^n (x) r part (common Lyapunov matrix)")
     axis: float | None = Field(None, description="bound on the axis part -min g_i (3-D only)")
+    critical: float | None = Field(
+        None, description="the structured bound's critical-pair node alone (the limit of "
+                          "`circular` as the coupling to the other modes vanishes)")
     lmi_lower: float | None = Field(
         None, description="largest gamma Clarabel reported the LMI infeasible at (a solver "
-                          "claim, not certified): the bisection's floor")
-    status: str = Field(description="Clarabel status of the SDP behind the bound (the bound "
-                                    "itself is re-verified in numpy), or 'skipped'")
+                          "claim, not certified): the bisection's floor (SDP only)")
+    status: Literal["certified", "failed"] = Field(
+        description="'certified' when alpha_upper is given, 'failed' otherwise (see `reason`)")
+    method: Literal["structured", "sdp"] | None = Field(
+        None, description="which bound is reported: the structured modal bound (every size) or "
+                          "the SDP (small designs, when tighter)")
+    sdp_status: str | None = Field(
+        None, description="Clarabel status of the SDP behind its bound (re-verified in numpy); "
+                          "null when the SDP was not run")
     solves: int = Field(0, description="SDPs solved in the bisection on gamma")
-    reason: str | None = Field(None, description="why the certificate was skipped")
+    reason: str | None = Field(None, description="why nothing could be certified")
 
 
 class MarginOut(BaseModel):
@@ -57,7 +66,9 @@ class MarginOut(BaseModel):
     rate_limit: float = Field(description="ln(1 + tolerance) / horizon (1/s)")
     guaranteed_bound: float | None = Field(
         description="same with alpha_upper in place of alpha (growth certified for "
-                    "time-varying errors; the decay side uses the attained beta)")
+                    "time-varying errors; the decay side uses the attained beta); null when no "
+                    "bound could be certified (see `guaranteed_reason`)")
+    guaranteed_reason: str | None = Field(None, description="why guaranteed_bound is null")
 
 
 class MarginsResponse(BaseModel):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.sensitivity import sensitivities
 from gtp.service.schemas.common import Complex
 from gtp.service.schemas.margins import (
@@ -14,9 +15,10 @@ from gtp.service.schemas.margins import (
     WorstCaseOut,
 )
 from gtp.service.tasks.context import DesignContext
-from gtp.solvers.certificate import MAX_AGENTS, Certificate, certified_bound
+from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.margin import margin
-from gtp.solvers.worst_case import WorstCase, box_bound, worst_case
+from gtp.solvers.structured import ModalSplit
+from gtp.solvers.worst_case import WorstCase, per_agent, worst_case
 
 
 def _worst_case_out(wc: WorstCase, omega: dict[str, float]) -> WorstCaseOut:
@@ -32,18 +34,19 @@ def _worst_case_out(wc: WorstCase, omega: dict[str, float]) -> WorstCaseOut:
     )
 
 
-def _certified_out(cert: Certificate | None, alpha: float, n: int) -> CertifiedOut:
-    if cert is None:
-        return CertifiedOut(
-            alpha_upper=None, gap=None, status="skipped",
-            reason=f"n = {n} agents is above {MAX_AGENTS}: the SDP's cost grows like n^6 "
-                   "(n = 20 takes minutes and 1.5 GB), so only the attained worst case is given",
-        )
+def _certified_out(cert: Certificate, alpha: float) -> CertifiedOut:
+    if cert.alpha_upper is None:
+        return CertifiedOut(alpha_upper=None, gap=None, axis=cert.axis, status="failed",
+                            reason=cert.reason, solves=cert.solves)
     return CertifiedOut(
         alpha_upper=cert.alpha_upper,
         gap=cert.alpha_upper / alpha if alpha > 0 else None,
-        circular=cert.circular, axis=cert.axis, lmi_lower=cert.lower,
-        status=cert.status.value, solves=cert.solves,
+        circular=cert.circular, axis=cert.axis,
+        lmi_lower=cert.sdp.lower if cert.sdp is not None else None,
+        status="certified", method=cert.method,
+        sdp_status=cert.sdp.status.value if cert.sdp is not None else None,
+        solves=cert.solves,
+        critical=cert.structured.critical if cert.structured is not None else None,
     )
 
 
@@ -53,21 +56,23 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
     net, unc = ctx.network, ctx.design.uncertainty
     chosen = ctx.pair(pair)
     given = unc.bound if bound is None else bound
-    eps = box_bound(given, net.n)
-    lap = net.laplacian
-    wc = worst_case(lap, chosen, net.axis, net.dimension, eps)
-    certify = net.n <= MAX_AGENTS
-    cert = certified_bound(lap, chosen, net.dimension, eps, lower=wc.alpha) if certify else None
-    marg = margin(lap, chosen, net.axis, net.dimension, unc.horizon, unc.tolerance,
-                  guaranteed=certify)
-    rates = sensitivities(lap, chosen, net.axis, net.dimension).rate
+    field = "uncertainty.bound" if bound is None else "bound"
+    eps = per_agent(given, net.n, field)
+    if not np.all(eps > 0):  # the edge: a user's bound must be positive
+        raise InvalidDesign(field, "every bound must be a finite number > 0 (rad)")
+    wc = worst_case(net, chosen, eps)
+    split = ModalSplit(net, chosen)
+    cert = certified_bound(net, chosen, eps, lower=wc.alpha, split=split)
+    marg = margin(net, chosen, unc.horizon, unc.tolerance, split=split)
+    rates = sensitivities(net.laplacian, chosen, net.axis, net.dimension).rate
     return MarginsResponse(
         pair=chosen.index,
         bound=given,
         worst_case=_worst_case_out(wc, {"a": chosen.omega_a, "b": chosen.omega_b}),
-        certified=_certified_out(cert, wc.alpha, net.n),
+        certified=_certified_out(cert, wc.alpha),
         margin=MarginOut(bound=marg.bound, horizon=marg.horizon, tolerance=marg.tolerance,
-                         rate_limit=marg.rate_limit, guaranteed_bound=marg.guaranteed_bound),
+                         rate_limit=marg.rate_limit, guaranteed_bound=marg.guaranteed_bound,
+                         guaranteed_reason=marg.guaranteed_reason),
         sensitivity=rates.tolist(),
         most_sensitive_agent=int(np.argmax(np.abs(rates).max(axis=1))),
     )

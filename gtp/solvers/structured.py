@@ -1,0 +1,429 @@
+"""Structured certified growth bound in modal coordinates: O(n^3), valid for time-varying errors.
+
+``z' = M(dtheta(t)) z`` with ``M(dtheta) = M0 + E(dtheta)``,
+``E(dtheta) = sum_i e_i [(cos dtheta_i - 1) m_i + sin dtheta_i n_i]`` (m_i, n_i rows i of M0, N0;
+see :mod:`gtp.analysis.sensitivity`). M0 = -g_f I - e^{i theta_f} L has L's eigenvectors V, so in
+``w = W z`` (W = V^{-1}) the nominal is diagonal: the two critical modes ``i omega_a, i omega_b``
+and n - 2 decaying ones. The Lyapunov function is ``z^H P z = sum_j d_j |w_j|^2`` with
+``d = (1, rho)`` on the critical pair and per-mode weights d_j on the others: in ``y = D^{1/2} w``
+the growth rate is the logarithmic norm ``max_{|y| = 1} y^H H(dtheta) y``,
+``H = Herm(D^{1/2} W M(dtheta) V D^{-1/2})``, for every dtheta(t) in the box. It is bounded by
+
+- the critical node ``gamma_c``: the exact maximum over unit ``u in C^2`` and the box of
+  ``u^H H_cc u``. For fixed u the agents separate: agent i adds
+  ``g(p_i, q_i, eps_i) = max_{|d| <= eps_i} (cos d - 1) p_i + sin d q_i``, with p_i, q_i affine in
+  the Bloch vector m of u (``u u^H = (I + m . sigma) / 2``). g is convex in (p, q) (a maximum of
+  linear functions), so the sum is convex in m and its maximum over the sphere is at most its
+  maximum over the vertices of a polytope containing the sphere (a scaled hull of a spherical
+  grid): rigorous, with no Lipschitz slack;
+- each other mode j: ``Re F0_jj + sum_i g(Re(W_ji M0V_ij), Re(W_ji N0V_ij), eps_i)`` (exact);
+- the couplings: ``|H_jl| <= (sqrt(d_j/d_l) B_jl + sqrt(d_l/d_j) B_lj) / 2`` with
+  ``B = |W| diag(1 - cos eps) |M0 V| + |W| diag(sin eps) |N0 V|`` (each entry's exact maximum
+  over the box) plus the rounding residual of W M0 V; the critical node's coupling to j is the
+  2-norm of its two entries.
+
+Then for unit y, ``y^H H y <= v^T N v <= lambda_max(N)`` with ``v = (|y_c|, |y_j|...)`` and N the
+symmetric comparison matrix (Schur complement form: the coupling enters at second order in eps,
+divided by each mode's own decay rate). rho is searched on a log grid; the weights d_j balance each
+mode's coupling to the critical pair. The number reported is ``lambda_max(N)`` from one final
+symmetric eigenvalue problem, plus a relative rounding margin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property, lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.linalg import solve_continuous_lyapunov
+from scipy.spatial import ConvexHull
+
+from gtp.analysis.network import Network
+from gtp.analysis.pattern import Pair
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+
+SPHERE_COARSE = 400  # grid points on the Bloch sphere during the rho search
+SPHERE_FINE = 4000  # grid points for the reported bound
+RHO_GRID = np.logspace(-3.0, 3.0, 25)
+RHO_REFINE = 9  # points of the local refinement around the best grid rho
+WEIGHT_RANGE = 1e6  # per-mode weights d_j are kept within [1/WEIGHT_RANGE, WEIGHT_RANGE]
+ROUNDING = 1e-10  # relative margin added to the reported bound (floating-point error)
+
+
+@lru_cache(maxsize=4)
+def circumscribed_vertices(points: int) -> NDArray[np.float64]:
+    """Vertices of a polytope that contains the unit sphere: the convex hull of a Fibonacci grid,
+    scaled so that its closest facet is at distance >= 1."""
+    k = np.arange(points) + 0.5
+    z = 1.0 - 2.0 * k / points
+    phi = math.pi * (1.0 + math.sqrt(5.0)) * k
+    rad = np.sqrt(1.0 - z * z)
+    grid = np.column_stack([rad * np.cos(phi), rad * np.sin(phi), z])
+    hull = ConvexHull(grid)
+    inradius = float(-hull.equations[:, 3].max())  # facets n . x + c <= 0: distance -c
+    return grid[hull.vertices] / inradius * (1.0 + 1e-12)
+
+
+def arc_gain(p: NDArray[np.float64], q: NDArray[np.float64], eps: NDArray[np.float64]
+             ) -> NDArray[np.float64]:
+    """``max_{|d| <= eps} (cos d - 1) p + sin d q`` elementwise: ``R cos(d - phi) - p`` with
+    ``(p, q) = R (cos phi, sin phi)`` peaks at d = phi when ``|phi| <= eps``, else at
+    d = sign(q) eps."""
+    r = np.hypot(p, q)
+    inside = np.abs(np.arctan2(q, p)) <= eps
+    interior = q * q / np.maximum(r + p, 1e-300)  # R - p without cancellation (p > 0 there)
+    edge = (np.cos(eps) - 1.0) * p + np.sin(eps) * np.abs(q)
+    return np.where(inside, interior, edge)
+
+
+def _bloch(h: NDArray[np.complex128]) -> NDArray[np.float64]:
+    """(h0, hx, hy, hz) with ``u^H Herm(h) u = h0 + (hx, hy, hz) . m`` for 2 x 2 h (last axes)."""
+    herm12 = (h[..., 0, 1] + np.conj(h[..., 1, 0])) / 2.0
+    d11, d22 = h[..., 0, 0].real, h[..., 1, 1].real
+    return np.stack([(d11 + d22) / 2.0, herm12.real, -herm12.imag, (d11 - d22) / 2.0], axis=-1)
+
+
+@dataclass(frozen=True)
+class StructuredBound:
+    """``circular`` bounds the growth of ``z' = M(dtheta(t)) z``; ``critical`` is the critical
+    node's own bound (the limit of ``circular`` as the couplings vanish); the other fields define
+    the Lyapunov function (:func:`lyapunov_matrix`)."""
+
+    circular: float
+    critical: float
+    rho: float
+    slow: int  # stable modes kept as their own nodes (the others form the fast block)
+    weights: NDArray[np.float64]  # d_j of those modes
+    kappa: float  # weight of the fast block
+
+
+class ModalSplit:
+    """The eps-independent part: eigenvectors of M0 and the products the bounds need."""
+
+    def __init__(self, network: Network, pair: Pair) -> None:
+        self.network, self.pair = network, pair
+        self._fast: dict[int, FastBlock] = {}
+
+    @cached_property
+    def basis(self) -> tuple[NDArray[np.complex128], NDArray[np.complex128],
+                              NDArray[np.complex128], NDArray[np.complex128],
+                              NDArray[np.complex128]]:
+        lap = self.network.laplacian
+        th = np.full(self.network.n, self.pair.theta_f)
+        m0 = circular_block(lap, self.pair.mu_a, th)
+        n0 = circular_block_derivative(lap, self.pair.mu_a, th)
+        _, v = np.linalg.eig(lap)
+        v = v.astype(np.complex128)
+        w = np.linalg.inv(v)
+        mv, nv = m0 @ v, n0 @ v
+        return v, w, mv, nv, w @ mv
+
+    @cached_property
+    def critical(self) -> tuple[int, int]:
+        """Indices of the modes i omega_a, i omega_b among the diagonal of W M0 V."""
+        lam = np.diag(self.basis[4])
+        a = int(np.argmin(np.abs(lam - 1j * self.pair.omega_a)))
+        rest = np.abs(lam - 1j * self.pair.omega_b)
+        rest[a] = np.inf
+        return a, int(np.argmin(rest))
+
+    @cached_property
+    def nominal(self) -> NDArray[np.complex128]:
+        """``F0 = W M0 V``: diagonal up to rounding."""
+        return self.basis[4]
+
+    @cached_property
+    def _uniform(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``|W| |M0 V|`` and ``|W| |N0 V|`` for a uniform bound (then B is a combination)."""
+        _, w, mv, nv, _ = self.basis
+        aw = np.abs(w)
+        return aw @ np.abs(mv), aw @ np.abs(nv)
+
+    @cached_property
+    def stable_order(self) -> NDArray[np.intp]:
+        """The non-critical modes, slowest decay first."""
+        rest = np.setdiff1d(np.arange(self.network.n), list(self.critical))
+        return rest[np.argsort(-self.nominal.diagonal().real[rest], kind="stable")]
+
+    def fast_block(self, k: int) -> FastBlock:
+        """The stable modes after the k slowest, in ``y_f = C X z`` (see :class:`FastBlock`)."""
+        if k not in self._fast:
+            self._fast[k] = _fast_block(self, k)
+        return self._fast[k]
+
+    @cached_property
+    def residual(self) -> NDArray[np.float64]:
+        res = np.abs(self.nominal)
+        np.fill_diagonal(res, 0.0)
+        return res
+
+    @cached_property
+    def diagonal_terms(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``Re(W_ji (M0 V)_ij)`` and ``Re(W_ji (N0 V)_ij)``, indexed [j, i]."""
+        _, w, mv, nv, _ = self.basis
+        return (w * mv.T).real, (w * nv.T).real
+
+    def couplings(self, eps: NDArray[np.float64]) -> NDArray[np.float64]:
+        """B: entrywise maxima of |E_jl| over the box, plus the nominal's rounding residual."""
+        if np.all(eps == eps[0]):
+            cos_part, sin_part = self._uniform
+            b = (1.0 - math.cos(eps[0])) * cos_part + math.sin(eps[0]) * sin_part
+        else:
+            _, w, mv, nv, _ = self.basis
+            aw = np.abs(w)
+            b = (aw * (1.0 - np.cos(eps))) @ np.abs(mv) + (aw * np.sin(eps)) @ np.abs(nv)
+        return b + self.residual
+
+    def critical_terms(self, rho: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
+                                                  NDArray[np.float64]]:
+        """Bloch coefficients of the critical block in ``y_c = diag(1, sqrt rho) w_c``: nominal
+        (4,), per-agent cos directions (n, 4) and sin directions (n, 4)."""
+        _, w, mv, nv, f0 = self.basis
+        c = list(self.critical)
+        scale = np.array([1.0, math.sqrt(rho)])
+        alpha = w[c, :].T * scale  # (n, 2): C_c W[c, i]
+        beta = mv[:, c] / scale  # (n, 2): (M0 V)[i, c] C_c^{-1}
+        eta = nv[:, c] / scale
+        nominal = scale[:, None] * f0[np.ix_(c, c)] / scale[None, :]
+        return (_bloch(nominal), _bloch(alpha[:, :, None] * beta[:, None, :]),
+                _bloch(alpha[:, :, None] * eta[:, None, :]))
+
+
+def critical_gamma(split: ModalSplit, eps: NDArray[np.float64], rho: float, points: int
+                   ) -> float:
+    """The critical node's bound: max over the circumscribed polytope's vertices (see module)."""
+    nominal, cos_dir, sin_dir = split.critical_terms(rho)
+    verts = np.column_stack([np.ones(len(circumscribed_vertices(points))),
+                             circumscribed_vertices(points)])  # (K, 4): [1, m]
+    p = verts @ cos_dir.T  # (K, n)
+    q = verts @ sin_dir.T
+    values = verts @ nominal + arc_gain(p, q, eps[None, :]).sum(axis=1)
+    return float(values.max())
+
+
+def _weights(b: NDArray[np.float64], a: int, bb: int, rho: float, slow: NDArray[np.intp]
+             ) -> NDArray[np.float64]:
+    """d_j minimising the critical node's coupling ``N_aj^2 + N_bj^2`` to mode j (closed form)."""
+    num = b[a, slow] ** 2 + rho * b[bb, slow] ** 2
+    den = b[slow, a] ** 2 + b[slow, bb] ** 2 / rho
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.sqrt(num / den)
+    d = np.where(np.isfinite(d) & (d > 0), d, 1.0)
+    return np.clip(d, 1.0 / WEIGHT_RANGE, WEIGHT_RANGE)
+
+
+def _norm(x: NDArray[np.complexfloating] | NDArray[np.floating]) -> float:
+    """Spectral norm (largest singular value) through the smaller Gram matrix."""
+    if x.size == 0:
+        return 0.0
+    gram = x @ x.conj().T if x.shape[0] <= x.shape[1] else x.conj().T @ x
+    return math.sqrt(max(float(np.linalg.eigvalsh(gram)[-1]), 0.0))
+
+
+@dataclass(frozen=True)
+class FastBlock:
+    """The modes outside ``K`` (critical pair + k slowest) together. With ``V_K, W_K`` their right
+    and left eigenvectors and Q an orthonormal basis of ``ker W_K`` (the complementary invariant
+    subspace), ``X = Q^H (I - V_K W_K)`` maps z to the block's coordinates, where M0 acts as
+    ``S = Q^H M0 Q``; the Lyapunov equation ``S^H P + P S = -I``, ``P = C^H C``, gives the metric.
+    ``rows = C X``, ``m_cols = M0 Q C^{-1}``, ``n_cols = N0 Q C^{-1}``; ``top`` is the
+    logarithmic norm of S in that metric (< 0); ``norms`` the three spectral norms; ``leak`` bounds
+    the nominal's off-diagonal blocks (zero but for rounding)."""
+
+    rows: NDArray[np.complex128]
+    m_cols: NDArray[np.complex128]
+    n_cols: NDArray[np.complex128]
+    top: float
+    norms: tuple[float, float, float]
+    leak: float
+
+
+def _fast_block(split: ModalSplit, k: int) -> FastBlock:
+    v, w, _, _, _ = split.basis
+    keep = np.concatenate([list(split.critical), split.stable_order[:k]]).astype(int)
+    v_k, w_k = v[:, keep], w[keep, :]
+    n = split.network.n
+    q_full, _ = np.linalg.qr(w_k.conj().T, mode="complete")
+    q = q_full[:, len(keep):]  # orthonormal basis of ker W_K
+    lap = split.network.laplacian
+    th = np.full(n, split.pair.theta_f)
+    m0 = circular_block(lap, split.pair.mu_a, th)
+    n0 = circular_block_derivative(lap, split.pair.mu_a, th)
+    x = q.conj().T - (q.conj().T @ v_k) @ w_k
+    s = q.conj().T @ m0 @ q
+    p = solve_continuous_lyapunov(s.conj().T, -np.eye(n - len(keep)))
+    p = (p + p.conj().T) / 2.0
+    c = np.linalg.cholesky(p).conj().T  # P = C^H C
+    c_inv = np.linalg.inv(c)
+    shifted = c @ s @ c_inv
+    top = float(np.linalg.eigvalsh((shifted + shifted.conj().T) / 2.0)[-1])
+    rows, m_cols, n_cols = c @ x, m0 @ q @ c_inv, n0 @ q @ c_inv
+    leak = max(_norm(w_k @ m_cols), _norm(rows @ m0 @ v_k))
+    return FastBlock(rows, m_cols, n_cols, top, (_norm(rows), _norm(m_cols), _norm(n_cols)),
+                     leak)
+
+
+@dataclass(frozen=True)
+class _Fast:
+    """Operator-norm data of the fast block f (modes in modal weight 1): ``own`` bounds
+    ``||E_ff||``, ``into`` and ``out_of`` factor the couplings to any row / column set."""
+
+    top: float  # logarithmic norm of the nominal fast block
+    own: float
+    leak: float
+    w_cos: float  # ||W_f C^{1/2}||
+    w_sin: float
+    mv_cos: float  # ||C^{1/2} (M0 V)_f||
+    nv_sin: float
+
+
+class _Bounds:
+    """The comparison matrices of one box eps (see module)."""
+
+    def __init__(self, split: ModalSplit, eps: NDArray[np.float64]) -> None:
+        self.split, self.eps = split, eps
+        self.b = split.couplings(eps)
+        self.diag = split.nominal.diagonal().real + arc_gain(
+            *split.diagonal_terms, eps[None, :]).sum(axis=1)
+        self.c_half = np.sqrt(1.0 - np.cos(eps))
+        self.s_half = np.sqrt(np.sin(eps))
+        self.uniform = bool(np.all(eps == eps[0]))
+        self.residual = float(np.linalg.norm(split.residual))
+        self._fast: dict[int, _Fast] = {}
+
+    def fast(self, k: int) -> _Fast | None:
+        """The block of the stable modes after the k slowest (None when empty)."""
+        order = self.split.stable_order
+        if k >= len(order):
+            return None
+        if k not in self._fast:
+            block = self.split.fast_block(k)
+            if self.uniform:
+                raw = block.norms
+                c, s = float(self.c_half[0]), float(self.s_half[0])
+                w_cos, w_sin, mv_cos, nv_sin = c * raw[0], s * raw[0], c * raw[1], s * raw[2]
+            else:
+                w_cos = _norm(block.rows * self.c_half)
+                w_sin = _norm(block.rows * self.s_half)
+                mv_cos = _norm(self.c_half[:, None] * block.m_cols)
+                nv_sin = _norm(self.s_half[:, None] * block.n_cols)
+            own = w_cos * mv_cos + w_sin * nv_sin
+            self._fast[k] = _Fast(block.top, own, block.leak, w_cos, w_sin, mv_cos, nv_sin)
+        return self._fast[k]
+
+    def _rows(self, rows: NDArray[np.complex128]) -> tuple[float, float]:
+        """(||X C^{1/2}||, ||X S^{1/2}||) for rows X of W (scaled)."""
+        return _norm(rows * self.c_half), _norm(rows * self.s_half)
+
+    def _cols(self, mv: NDArray[np.complex128], nv: NDArray[np.complex128]
+              ) -> tuple[float, float]:
+        return _norm(self.c_half[:, None] * mv), _norm(self.s_half[:, None] * nv)
+
+    def matrix(self, k: int, rho: float, gamma_c: float, kappa: float) -> NDArray[np.float64]:
+        """Comparison matrix: critical node, the k slowest stable modes, then the fast block."""
+        split, b = self.split, self.b
+        a, bb = split.critical
+        slow = split.stable_order[:k]
+        d = _weights(b, a, bb, rho, slow)
+        sd = np.sqrt(d)
+        size = 1 + k + (1 if k < len(split.stable_order) else 0)
+        out = np.zeros((size, size))
+        out[0, 0] = gamma_c
+        ratio = sd[:, None] / sd[None, :]
+        bs = b[np.ix_(slow, slow)]
+        out[1:k + 1, 1:k + 1] = (ratio * bs + ratio.T * bs.T) / 2.0
+        out[np.arange(1, k + 1), np.arange(1, k + 1)] = self.diag[slow]
+        n_a = (b[a, slow] / sd + sd * b[slow, a]) / 2.0
+        n_b = (math.sqrt(rho) * b[bb, slow] / sd + sd / math.sqrt(rho) * b[slow, bb]) / 2.0
+        out[0, 1:k + 1] = out[1:k + 1, 0] = np.hypot(n_a, n_b)
+        fast = self.fast(k)
+        if fast is None:
+            return out
+        _, w, mv, nv, _ = split.basis
+        scale = np.array([1.0, math.sqrt(rho)])
+        sk = math.sqrt(kappa)
+        res = fast.leak * max(sk, 1.0 / sk) * max(1.0, float(sd.max(initial=1.0)),
+                                                     float((1.0 / sd).max(initial=1.0)),
+                                                     math.sqrt(rho), 1.0 / math.sqrt(rho))
+        wc_cos, wc_sin = self._rows(scale[:, None] * w[list(split.critical), :])
+        mc_cos, nc_sin = self._cols(mv[:, list(split.critical)] / scale,
+                                    nv[:, list(split.critical)] / scale)
+        into = (wc_cos * fast.mv_cos + wc_sin * fast.nv_sin) / sk
+        out_of = sk * (fast.w_cos * mc_cos + fast.w_sin * nc_sin)
+        out[0, -1] = out[-1, 0] = (into + out_of) / 2.0 + res
+        if k:
+            wj_cos = np.linalg.norm(w[slow, :] * self.c_half, axis=1)
+            wj_sin = np.linalg.norm(w[slow, :] * self.s_half, axis=1)
+            mj_cos = np.linalg.norm(self.c_half[:, None] * mv[:, slow], axis=0)
+            nj_sin = np.linalg.norm(self.s_half[:, None] * nv[:, slow], axis=0)
+            into_j = sd / sk * (wj_cos * fast.mv_cos + wj_sin * fast.nv_sin)
+            out_j = sk / sd * (fast.w_cos * mj_cos + fast.w_sin * nj_sin)
+            out[1:k + 1, -1] = out[-1, 1:k + 1] = (into_j + out_j) / 2.0 + res
+        out[-1, -1] = fast.top + fast.own
+        return out
+
+
+KAPPA_GRID = np.logspace(-6.0, 6.0, 25)
+
+
+def _value(bounds: _Bounds, k: int, rho: float, gamma_c: float,
+           kappas: NDArray[np.float64] = KAPPA_GRID) -> tuple[float, float]:
+    """(min over kappa of lambda_max of the comparison matrix, that kappa)."""
+    if bounds.fast(k) is None:
+        return float(np.linalg.eigvalsh(bounds.matrix(k, rho, gamma_c, 1.0))[-1]), 1.0
+    values = [float(np.linalg.eigvalsh(bounds.matrix(k, rho, gamma_c, float(kap)))[-1])
+              for kap in kappas]
+    best = int(np.argmin(values))
+    return values[best], float(kappas[best])
+
+
+def _slow_counts(stable: int) -> list[int]:
+    """Numbers of stable modes kept as their own nodes: all of them for small designs."""
+    counts = {0, 2, 8}
+    if stable <= 64:
+        counts.add(stable)
+    return sorted(c for c in counts if c <= stable)
+
+
+def _local(center: float, ratio: float, count: int) -> NDArray[np.float64]:
+    return np.geomspace(center / ratio, center * ratio, count)
+
+
+def structured_bound(split: ModalSplit, eps: NDArray[np.float64]) -> StructuredBound:
+    """Certified growth bound of the circular part for the box eps (see module): rho from the
+    critical node alone, the block split and kappa at that rho, then rho and kappa refined."""
+    bounds = _Bounds(split, eps)
+    coarse = [critical_gamma(split, eps, float(r), SPHERE_COARSE) for r in RHO_GRID]
+    rho = float(RHO_GRID[int(np.argmin(coarse))])
+    gamma_c = min(coarse)
+    scored = [(_value(bounds, k, rho, gamma_c), k) for k in _slow_counts(len(split.stable_order))]
+    (value, kappa), k = min(scored)
+    step = float(RHO_GRID[1] / RHO_GRID[0])
+    for r in _local(rho, step, RHO_REFINE):
+        gc = critical_gamma(split, eps, float(r), SPHERE_COARSE)
+        v, kap = _value(bounds, k, float(r), gc)
+        if v < value:
+            value, kappa, rho = v, kap, float(r)
+    gamma_c = critical_gamma(split, eps, rho, SPHERE_FINE)
+    kstep = float(KAPPA_GRID[1] / KAPPA_GRID[0])
+    value, kappa = _value(bounds, k, rho, gamma_c, _local(kappa, kstep, 9))
+    a, bb = split.critical
+    weights = _weights(bounds.b, a, bb, rho, split.stable_order[:k])
+    return StructuredBound(value + ROUNDING * max(abs(value), abs(gamma_c)), gamma_c, rho, k,
+                           weights, kappa)
+
+
+def lyapunov_matrix(split: ModalSplit, bound: StructuredBound) -> NDArray[np.complex128]:
+    """P on ``C^n (x) r`` with ``d/dt z^H P z <= 2 bound.circular z^H P z``: ``T^H T`` with T the
+    rows ``W_a, sqrt(rho) W_b, sqrt(d_j) W_j`` (the slow modes), ``sqrt(kappa) C X`` (fast)."""
+    _, w, _, _, _ = split.basis
+    a, bb = split.critical
+    slow = split.stable_order[:bound.slow]
+    rows = [w[[a], :], math.sqrt(bound.rho) * w[[bb], :],
+            np.sqrt(bound.weights)[:, None] * w[slow, :]]
+    if bound.slow < len(split.stable_order):
+        rows.append(math.sqrt(bound.kappa) * split.fast_block(bound.slow).rows)
+    t = np.vstack(rows)
+    return (t.conj().T @ t).astype(np.complex128)
