@@ -105,19 +105,22 @@ def one(n: int) -> dict[str, Any]:
     from gtp.solvers.margin import margin
     from gtp.solvers.worst_case import worst_case
 
+    from gtp.analysis.network import Network
+
     lap, pair = design(n)
+    net = Network(lap, AXIS, 3)
     out: dict[str, Any] = {"n": n}
-    cold, warm, wc = _timed(lambda: worst_case(lap, pair, AXIS, 3, EPS), WC_REPS[n])
+    cold, warm, wc = _timed(lambda: worst_case(net, pair, EPS), WC_REPS[n])
     out.update(wc_cold_s=cold, wc_s=warm, alpha=wc.alpha, wc_status=wc.status.value)
     if n in CERT_REPS:
-        cold, warm, cert = _timed(lambda: certified_bound(lap, pair, 3, EPS, lower=wc.alpha),
+        cold, warm, cert = _timed(lambda: certified_bound(net, pair, EPS, lower=wc.alpha),
                                   CERT_REPS[n])
         out.update(cert_cold_s=cold, cert_s=warm, alpha_upper=cert.alpha_upper,
                    gap=cert.alpha_upper / wc.alpha, sdp_solves=cert.solves,
-                   cert_status=cert.status.value,
-                   lmi_lower_gap=cert.lower / wc.alpha)
+                   cert_status=cert.method,
+                   lmi_lower_gap=cert.sdp.lower / wc.alpha if cert.sdp else None)
         if n == 5:
-            cold, warm, marg = _timed(lambda: margin(lap, pair, AXIS, 3, 100.0, 0.1), 3)
+            cold, warm, marg = _timed(lambda: margin(net, pair, 100.0, 0.1), 3)
             out.update(margin_cold_s=cold, margin_s=warm, margin=marg.bound,
                        guaranteed_margin=marg.guaranteed_bound)
     out.update(baseline(lap, pair))
