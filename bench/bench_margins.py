@@ -101,11 +101,10 @@ def baseline(lap: np.ndarray, pair: Pair) -> dict[str, float]:
 
 
 def one(n: int) -> dict[str, Any]:
+    from gtp.analysis.network import Network
     from gtp.solvers.certificate import certified_bound
     from gtp.solvers.margin import margin
     from gtp.solvers.worst_case import worst_case
-
-    from gtp.analysis.network import Network
 
     lap, pair = design(n)
     net = Network(lap, AXIS, 3)
