@@ -216,6 +216,9 @@ class SimulationSpec(StrictModel):
 
 
 class DesignDocument(StrictModel):
+    name: str | None = Field(
+        None, max_length=200, description="label of the design in reports, job results and "
+        "JUnit (default: the file name)")
     graph: GraphSpec
     dimension: Literal[2, 3] = 3
     axis: list[float] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
