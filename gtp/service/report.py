@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import GtpError, InvalidDesign
+from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import positions
 from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.rotation import rotation_eigenvector
@@ -56,27 +56,13 @@ class MarginCurve:
 
 def margin_curve(ctx: DesignContext, eps_star: float, points: int = CURVE_POINTS) -> MarginCurve:
     """The curve a designer reads eps* from: bounds from eps*/30 to 30 eps* (within 1e-6..1)."""
-    from gtp.solvers.certificate import MAX_AGENTS, certified_bound
-    from gtp.solvers.worst_case import box_bound, worst_case
+    from gtp.solvers.margin import sweep
 
-    net, pair = ctx.network, ctx.pair()
     low, high = max(eps_star / 10.0, 1e-6), min(eps_star * 10.0, 1.0)
-    bounds = np.geomspace(low, max(high, 10.0 * low), points).tolist()
-    alpha, beta, upper = [], [], list[float | None]()
-    for eps in bounds:
-        box = box_bound(eps, net.n)
-        wc = worst_case(net.laplacian, pair, net.axis, net.dimension, box)
-        alpha.append(wc.alpha)
-        beta.append(wc.beta)
-        if net.n > MAX_AGENTS:
-            upper.append(None)
-            continue
-        try:
-            cert = certified_bound(net.laplacian, pair, net.dimension, box, lower=wc.alpha)
-            upper.append(cert.alpha_upper)
-        except GtpError:  # one failed certificate leaves a gap in the curve, not a failed report
-            upper.append(None)
-    return MarginCurve(bounds, alpha, beta, upper)
+    # an uncertifiable bound is a None in alpha_upper (a gap in the curve), never an error
+    curve = sweep(ctx.network, ctx.pair(), low, max(high, 10.0 * low), points)
+    return MarginCurve([p.bound for p in curve], [p.alpha for p in curve],
+                       [p.beta for p in curve], [p.alpha_upper for p in curve])
 
 
 def pattern_plane(axis: NDArray[np.float64], dimension: int) -> NDArray[np.float64]:
