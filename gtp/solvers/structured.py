@@ -63,7 +63,8 @@ def circumscribed_vertices(points: int) -> NDArray[np.float64]:
     grid = np.column_stack([rad * np.cos(phi), rad * np.sin(phi), z])
     hull = ConvexHull(grid)
     inradius = float(-hull.equations[:, 3].max())  # facets n . x + c <= 0: distance -c
-    return grid[hull.vertices] / inradius * (1.0 + 1e-12)
+    vertices: NDArray[np.float64] = grid[hull.vertices] / inradius * (1.0 + 1e-12)
+    return vertices
 
 
 def arc_gain(p: NDArray[np.float64], q: NDArray[np.float64], eps: NDArray[np.float64]
