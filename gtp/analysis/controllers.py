@@ -130,7 +130,7 @@ def mrac_reference(lap: NDArray[np.float64], theta_f: float, g_f: float,
     """Reference models and Lyapunov matrices; :class:`NotApplicable` naming the first agent whose
     ``A_ref_i`` is not Hurwitz (the Lyapunov equation then has no positive definite solution)."""
     if not q > 0:
-        raise InvalidDesign("simulation.q", "Q = q I needs q > 0")
+        raise InvalidDesign("q", "Q = q I needs q > 0")
     rot = rotation(theta_f, axis, dimension)
     eye = np.eye(dimension)
     a_ref = np.array([-g_f * eye - lap[i, i] * rot for i in range(lap.shape[0])])
@@ -139,7 +139,7 @@ def mrac_reference(lap: NDArray[np.float64], theta_f: float, g_f: float,
         # An eigenvalue mu_a = -L_ii puts A_ref_i exactly on the axis: round-off decides its sign.
         if worst >= -HURWITZ_TOL * max(1.0, abs(g_f) + abs(lap[i, i])):
             raise NotApplicable(
-                "simulation.controllers",
+                "controllers",
                 f"MRAC is not applicable: the reference model A_ref of agent {i} is not Hurwitz "
                 f"(eigenvalue real part {worst:.6g} >= 0; needs g_f + L_ii cos(theta_f) > 0)",
             )

@@ -35,11 +35,11 @@ class Disturbance:
         n = self.delta.size
         for name in ("omega", "step_times", "step_sizes"):
             if getattr(self, name).shape != (n,):
-                raise InvalidDesign(f"simulation.{name}", f"needs one value per agent ({n})")
+                raise InvalidDesign(name, f"needs one value per agent ({n})")
         if self.noise_std < 0 or not math.isfinite(self.noise_std):
-            raise InvalidDesign("simulation.noise_std", "must be a finite number >= 0")
+            raise InvalidDesign("noise_std", "must be a finite number >= 0")
         if self.noise_rate <= 0 or not math.isfinite(self.noise_rate):
-            raise InvalidDesign("simulation.noise_rate", "must be a finite number > 0 (Hz)")
+            raise InvalidDesign("noise_rate", "must be a finite number > 0 (Hz)")
 
     @property
     def n(self) -> int:

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import gain_matrices, positions
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import SimulationRun, gain_angles
+from gtp.solvers.comparison import SimulationRun, gain_angles
 
 STYLE: dict[str, dict[str, Any]] = {
     "reference": {"color": "black", "linestyle": "--", "label": "reference"},

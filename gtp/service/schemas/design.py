@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
 from functools import cached_property
 from typing import Annotated, Any, Literal, Self
 
@@ -19,7 +20,19 @@ from gtp.analysis.graph import (
 )
 from gtp.analysis.network import Network
 from gtp.analysis.rotation import unit_axis
+from gtp.analysis.scenario import (
+    DEFAULTS,
+    H_P,
+    H_V,
+    ISC_GAIN,
+    K_P,
+    K_V,
+    STEP_SIZE,
+    SimulationParameters,
+    check_parameters,
+)
 from gtp.service.design_limits import check_agents, check_steps
+from gtp.service.fields import SIMULATION_FIELDS, document_fields
 from gtp.service.schemas.common import StrictModel
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
@@ -105,21 +118,6 @@ class RequirementsSpec(StrictModel):
     controllers_keep_formation: list[ControllerName] | None = None
 
 
-# The paper's 5-agent values (section 4, SPEC section 5); for other n agent i takes paper agent
-# i mod 5.
-PAPER_DEFAULTS: dict[str, tuple[float, ...]] = {
-    "delta": (-0.08, 0.115, 0.0275, 0.11, 0.0063),
-    "omega": (14.8, 25.0, 17.8, 26.8, 17.4),
-    "step_times": (42.92, 26.32, 14.77, 9.60, 18.93),
-    "gamma_p": (5.0, 4.0, 9.0, 3.0, 1.0),
-    "gamma_v": (10.0, 7.5, 5.0, 7.0, 2.0),
-}
-PAPER_THETA0 = (3.0293, 3.1808, 3.0488, 3.069, 3.0128)
-PAPER_THETA_F = 3.0772951  # the paper's theta_f; theta(0) defaults keep its offsets from it
-PAPER_POSITIONS = ((15.0, 4.0, 0.0), (5.0, 3.0, 0.0), (8.0, 5.0, 0.0), (13.0, 19.0, 0.0),
-                   (6.0, 3.0, 0.0))
-PER_AGENT = ("delta", "omega", "step_times", "step_sizes", "theta0", "k_p", "k_v", "h_p", "h_v",
-             "m", "phi", "gamma_p", "gamma_v")
 PerAgent = float | list[float]
 
 
@@ -127,32 +125,36 @@ class SimulationSpec(StrictModel):
     """Controller comparison inputs (SPEC section 5). Per-agent entries take one number (all
     agents) or one per agent; left out, they take the paper's values (cycled for n != 5)."""
 
-    t_sim: PositiveFloat = Field(100.0, description="simulated time (s)")
-    dt: PositiveFloat = Field(1e-3, description="RK4 step (s)")
+    t_sim: PositiveFloat = Field(DEFAULTS.t_sim, description="simulated time (s)")
+    dt: PositiveFloat = Field(DEFAULTS.dt, description="RK4 step (s)")
     controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
     max_steps: Annotated[int, Field(ge=1)] = Field(
         2_000_000, description="refuse runs with t_sim/dt above this many steps")
     series: Annotated[int, Field(ge=1, le=100_000)] | None = Field(
         None, description="downsample the trajectories to this many intervals (K + 1 samples)")
-    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the held white noise")
+    seed: Annotated[int, Field(ge=0)] = Field(DEFAULTS.seed,
+                                              description="seed of the held white noise")
     theta0: list[float] | None = Field(
         None, description="theta_i(0) (rad); default theta_f + the paper's offsets, cycled")
     delta: PerAgent | None = Field(None, description="sine amplitude delta_i (rad/s^2)")
     omega: PerAgent | None = Field(None, description="sine frequency omega_i (rad/s)")
     step_times: PerAgent | None = Field(None, description="step time t_i in % of t_sim")
-    step_sizes: PerAgent = Field(0.1, description="step size s_i (rad/s^2)")
-    noise_std: float = Field(0.01, ge=0, description="white noise standard deviation")
-    noise_rate: PositiveFloat = Field(100.0, description="noise hold rate (Hz)")
-    k_p: PerAgent = Field(10.0, description="PD gain kappa_p (> 0)")
-    k_v: PerAgent = Field(10.0, description="PD gain kappa_v (> 0)")
-    h_p: PerAgent = Field(0.0, description="observer gain h_p")
-    h_v: PerAgent = Field(50.0, description="observer gain h_v (> 0): d_hat converges at rate h_v")
-    m: PerAgent = Field(0.5, description="ISC switching gain m_i (> 0)")
+    step_sizes: PerAgent = Field(STEP_SIZE, description="step size s_i (rad/s^2)")
+    noise_std: float = Field(DEFAULTS.noise_std, ge=0,
+                             description="white noise standard deviation")
+    noise_rate: PositiveFloat = Field(DEFAULTS.noise_rate, description="noise hold rate (Hz)")
+    k_p: PerAgent = Field(K_P, description="PD gain kappa_p (> 0)")
+    k_v: PerAgent = Field(K_V, description="PD gain kappa_v (> 0)")
+    h_p: PerAgent = Field(H_P, description="observer gain h_p")
+    h_v: PerAgent = Field(H_V,
+                          description="observer gain h_v (> 0): d_hat converges at rate h_v")
+    m: PerAgent = Field(ISC_GAIN, description="ISC switching gain m_i (> 0)")
     phi: PerAgent | None = Field(None, description="ISC boundary layer (> 0); none: pure sign")
-    q: PositiveFloat = Field(5.0, description="MRAC Lyapunov weight, Q = q I")
+    q: PositiveFloat = Field(DEFAULTS.q, description="MRAC Lyapunov weight, Q = q I")
     gamma_p: PerAgent | None = Field(None, description="MRAC adaptation rate Gamma_p (> 0)")
     gamma_v: PerAgent | None = Field(None, description="MRAC adaptation rate Gamma_v (> 0)")
-    normalized: bool = Field(True, description="MRAC normalised by m2 = 1 + |p|^2 + |pJ|^2")
+    normalized: bool = Field(DEFAULTS.normalized,
+                             description="MRAC normalised by m2 = 1 + |p|^2 + |pJ|^2")
 
     @model_validator(mode="after")
     def _within_step_limit(self) -> Self:
@@ -174,45 +176,17 @@ class SimulationSpec(StrictModel):
                 "enlarge dt, shorten t_sim or raise simulation.max_steps",
             )
 
-    def per_agent(self, name: str, n: int) -> np.ndarray:
-        """Field ``name`` as n values (scalar broadcast, None -> paper default), or InvalidDesign
-        naming the field when a list has the wrong length or a gain has the wrong sign."""
-        value = getattr(self, name)
-        if value is None:
-            paper = PAPER_DEFAULTS[name]
-            out = np.array([paper[i % len(paper)] for i in range(n)], dtype=np.float64)
-        elif isinstance(value, list):
-            if len(value) != n:
-                raise InvalidDesign(f"simulation.{name}",
-                                    f"needs one value per agent ({n}), got {len(value)}")
-            out = np.array(value, dtype=np.float64)
-        else:
-            out = np.full(n, float(value))
-        positive = {"k_p", "k_v", "h_v", "m", "phi", "gamma_p", "gamma_v", "omega"}
-        if name in positive and np.any(out <= 0):
-            raise InvalidDesign(f"simulation.{name}", "every value must be > 0")
-        if name == "step_times" and np.any((out < 0) | (out > 100)):
-            raise InvalidDesign(f"simulation.{name}", "is a percentage of t_sim, in [0, 100]")
-        return out
-
-    def theta0_for(self, theta_f: float, n: int) -> np.ndarray:
-        """theta_i(0): given, or theta_f plus the paper's offsets theta_i(0) - 3.0772951 (cycled;
-        exactly the paper's values for its design)."""
-        if self.theta0 is None:
-            offsets = [PAPER_THETA0[i % 5] - PAPER_THETA_F for i in range(n)]
-            return theta_f + np.array(offsets)
-        if len(self.theta0) != n:
-            raise InvalidDesign("simulation.theta0",
-                                f"needs one value per agent ({n}), got {len(self.theta0)}")
-        return np.array(self.theta0, dtype=np.float64)
+    def parameters(self, tolerance: float) -> SimulationParameters:
+        """This section as the maths layer's parameters (the paper's defaults live there)."""
+        given = {f.name: getattr(self, f.name) for f in fields(SimulationParameters)
+                 if f.name != "tolerance"}
+        given["controllers"] = tuple(self.controllers)
+        return SimulationParameters(**given, tolerance=tolerance)
 
     def check_agents(self, n: int) -> None:
-        """Every per-agent entry resolves for n agents (raises InvalidDesign otherwise)."""
-        for name in PER_AGENT:
-            if name == "theta0":
-                self.theta0_for(0.0, n)
-            elif name != "phi" or self.phi is not None:
-                self.per_agent(name, n)
+        """Every per-agent entry resolves for n agents (InvalidDesign naming the field)."""
+        with document_fields(SIMULATION_FIELDS):
+            check_parameters(self.parameters(DEFAULTS.tolerance), n)
 
 
 class DesignDocument(StrictModel):
