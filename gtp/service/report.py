@@ -26,7 +26,7 @@ from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.rotation import rotation_eigenvector
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import SimulationRun
+from gtp.solvers.comparison import SimulationRun
 
 REPORT_SEGMENTS = 1000  # trajectory samples in the report (positions move at |omega| ~ 1 rad/s)
 REPORT_AGENTS = 8  # per-agent panels drawn; larger designs show the first ones and say so

@@ -24,7 +24,8 @@ from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.spectrum import spectrum
 from gtp.service.loading import validate_design
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import SimulationRun, run_simulation
+from gtp.service.tasks.simulate import run_simulation
+from gtp.solvers.comparison import SimulationRun
 from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, PAPER_X0
 
 AXIS = PAPER_AXIS

@@ -56,7 +56,7 @@ def test_switch_times_include_the_noise_clock() -> None:
 
 
 def test_rejects_wrong_lengths_and_bad_noise() -> None:
-    with pytest.raises(InvalidDesign, match=r"simulation\.omega"):
+    with pytest.raises(InvalidDesign, match=r"^omega: "):  # the parameter, not the field
         Disturbance(np.zeros(2), np.zeros(3), np.zeros(2), np.zeros(2), 0.0, 1.0, 0, 1.0)
     with pytest.raises(InvalidDesign, match="noise_rate"):
         Disturbance(np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), 0.0, 0.0, 0, 1.0)

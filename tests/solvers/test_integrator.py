@@ -12,7 +12,8 @@ from scipy.linalg import expm
 from gtp.analysis.simulation import initial_state, time_grid
 from gtp.service.loading import validate_design
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import SimulationRun, run_simulation
+from gtp.service.tasks.simulate import run_simulation
+from gtp.solvers.comparison import SimulationRun
 from gtp.solvers.integrator import simulate
 from gtp.solvers.status import SolverStatus
 from tests.conftest import PAPER_JSON

@@ -10,7 +10,8 @@ from gtp.service.report import REPORT_SEGMENTS
 from gtp.service.schemas.simulation import AnalyzeResponse
 from gtp.service.tasks import TASKS, run_task
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import DEFAULT_SEGMENTS, Progress, response, run_simulation
+from gtp.service.tasks.simulate import response, run_simulation
+from gtp.solvers.comparison import DEFAULT_SEGMENTS, Progress
 
 PLOT_SEGMENTS = 2000  # samples of the figures' time axes when no --series is given
 
