@@ -16,6 +16,7 @@ from gtp.service.tasks import TASKS
 from gtp.service.workers import watch_parent
 
 watch_parent()
-for _module in TASKS.values():
-    import_module(_module)
+for _task in TASKS.values():
+    for _reference in (_task.runner, _task.response):
+        import_module(_reference.partition(":")[0])
 import_module("gtp.service.loading")

@@ -210,11 +210,12 @@ class WorkerPool:
 
     def shutdown(self) -> None:
         """Stop now: queued calls are cancelled, running ones aborted, every worker killed."""
-        self._closed = True
         with self._mu:
-            running = list(self._running.values())
-        for call in running:
-            self.abort(call.future)
+            self._closed = True
+            for call in self._running.values():
+                call.aborted = True
+            for slot in self._slots:
+                slot.kill()
         while True:
             try:
                 pending = self._queue.get_nowait()
@@ -236,9 +237,11 @@ class WorkerPool:
         except Exception:
             log.exception("could not start a worker process")
         while (call := self._queue.get()) is not None:
-            if not call.future.set_running_or_notify_cancel():
-                continue
-            with self._mu:
+            with self._mu:  # registered before it counts as running: abort() can always find it
+                if self._closed:
+                    call.future.cancel()
+                if not call.future.set_running_or_notify_cancel():
+                    continue
                 self._running[k] = call
             try:
                 outcome, value = self._call(slot, call)
@@ -261,7 +264,10 @@ class WorkerPool:
     def _call(self, slot: _Slot, call: _Call) -> tuple[str, Any]:
         try:
             conn = slot.ensure()
-            conn.send((call.fn, call.args))
+            with self._mu:  # an abort() before this point must not reach a fresh process
+                if call.aborted:
+                    return "error", WorkerAborted()
+                conn.send((call.fn, call.args))
             if not wait([conn], timeout=call.timeout):
                 slot.kill()
                 return "error", WorkerTimeout(call.timeout)

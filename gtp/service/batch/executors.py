@@ -18,10 +18,13 @@ import uuid
 from abc import ABC, abstractmethod
 from concurrent.futures import Executor, Future, InvalidStateError
 from concurrent.futures.process import BrokenProcessPool
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gtp.analysis.errors import GtpError
 from gtp.service.workers import WorkerDied, WorkerPool, WorkerTimeout
+
+if TYPE_CHECKING:
+    from gtp.service.tasks import Task
 
 log = logging.getLogger("gtp.jobs")
 
@@ -54,25 +57,25 @@ def run_item(task: str, design: str) -> dict[str, Any]:
     except BaseException:  # a bug (or a Rust solver's panic) fails this item only
         return {"error": internal_error(task)}
 
-def run_document(task: str, design: str, options: dict[str, Any],
-                 exclude_none: bool) -> tuple[str, ...]:
+def run_document(task: Task, design: str, options: dict[str, Any]) -> tuple[str, ...]:
     """A synchronous HTTP analysis in a worker: ``("ok", json_text)``, ``("domain", class name,
     field, message)`` for a ``GtpError`` (re-raised by the server) or ``("internal", message)``.
 
-    Domain errors travel as fields because ``GtpError``'s two-argument constructor does not
-    survive pickling."""
+    The registry entry travels with the call, so a task registered after the workers started
+    runs too. Domain errors travel as fields because ``GtpError``'s two-argument constructor
+    does not survive pickling."""
     from gtp.service.loading import validate_design
-    from gtp.service.tasks import run_task
+    from gtp.service.tasks.context import DesignContext
 
     try:
-        doc = run_task(task, validate_design(json.loads(design)), **options)
-        return "ok", doc.model_dump_json(exclude_none=exclude_none)
+        doc = task.run(DesignContext(validate_design(json.loads(design))), **options)
+        return "ok", doc.model_dump_json(exclude_none=task.exclude_none)
     except GtpError as err:
         return "domain", err.__class__.__name__, err.field, err.message
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException:
-        return "internal", internal_error(task)
+        return "internal", internal_error(task.name)
 
 
 class TaskExecutor(ABC):
@@ -161,7 +164,8 @@ class DaskExecutor(TaskExecutor):
 
     @property
     def capacity(self) -> int:
-        return max(1, sum(self._client.nthreads().values()))
+        threads: dict[str, int] = self._client.nthreads()
+        return max(1, sum(threads.values()))
 
     def run(self, task: str, design: str, timeout: float) -> Future[dict[str, Any]]:
         return self._pool.submit(run_item, task, design)

@@ -13,7 +13,7 @@ import threading
 from collections import OrderedDict
 from typing import Any
 
-from gtp.service.batch.jobs import canonical_json, content_key
+from gtp.service.content import canonical_json, content_key
 from gtp.service.schemas.design import DesignDocument
 
 

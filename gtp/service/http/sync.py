@@ -1,7 +1,7 @@
 """Synchronous analyses under a deadline: the one place every ``POST /v1/<task>`` goes through.
 
-- **Cheap work inline.** A design small enough for the task's inline size (a small spectrum:
-  well under a millisecond, less than any hand-off) is answered on the event loop.
+- **Cheap work inline.** A design within the task's ``inline_agents`` (registry; a small
+  spectrum: well under a millisecond, less than any hand-off) is answered on the event loop.
 - **Everything else in a stoppable worker** (:class:`gtp.service.workers.WorkerPool`, pre-started
   processes reused between requests). Past the deadline (``GTP_SYNC_TIMEOUT``, counted from the
   request's arrival, queueing included), when the client disconnects, or when a SIGTERM's drain
@@ -31,11 +31,11 @@ from starlette.types import Receive
 from gtp.analysis import errors
 from gtp.analysis.errors import GtpError, InvalidDesign
 from gtp.service.batch.executors import run_document
-from gtp.service.batch.jobs import canonical_json
+from gtp.service.content import canonical_json
 from gtp.service.http.results_cache import SYNC_RESULTS
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.settings import Settings
-from gtp.service.tasks import TASK_OBSERVERS, run_task
+from gtp.service.tasks import TASK_OBSERVERS, Task, run_task
 from gtp.service.workers import WorkerAborted, WorkerPool
 
 # Optimistic unit costs (seconds), from the fastest measurements in bench/ on this code:
@@ -47,7 +47,6 @@ _WORST_CASE = 8e-6
 _CERTIFICATE = 2.0
 _STEP_OP = 0.5e-9
 _SERIES_VALUE = 5e-8
-_INLINE_SPECTRUM_AGENTS = 32  # spectra this small are cheaper than a hand-off (~0.5 ms)
 
 JSON = "application/json"
 
@@ -162,33 +161,33 @@ class SyncRunner:
         if pool is not None:
             pool.shutdown()
 
-    async def run(self, request: Request, kind: str, design: DesignDocument,
-                  options: dict[str, Any], exclude_none: bool = False) -> Response:
+    async def run(self, request: Request, task: Task, design: DesignDocument,
+                  options: dict[str, Any]) -> Response:
         """The task's JSON (from the cache, inline or from a worker) or the refusal."""
         started = time.monotonic()
         if self._draining:
             return _error(503, "the server is shutting down; retry shortly", retry_after=5)
+        kind = task.name
         _check(self.settings, kind, design, options.get("series"))
         key = SYNC_RESULTS.key(kind, design, options)
         cached = SYNC_RESULTS.get(key)
         if cached is not None:
             return Response(cached, media_type=JSON)
-        if kind == "spectrum" and design.network.n <= _INLINE_SPECTRUM_AGENTS:
-            text = run_task(kind, design, **options).model_dump_json(exclude_none=exclude_none)
+        if design.network.n <= task.inline_agents:  # cheaper than any hand-off
+            text = run_task(kind, design, **options).model_dump_json(
+                exclude_none=task.exclude_none)
         else:
-            reply = await self._in_worker(request, kind, design, options, exclude_none, started)
+            reply = await self._in_worker(request, task, design, options, started)
             if isinstance(reply, Response):
                 return reply
             text = reply
         SYNC_RESULTS.put(key, text)
         return Response(text, media_type=JSON)
 
-    async def _in_worker(self, request: Request, kind: str, design: DesignDocument,
-                         options: dict[str, Any], exclude_none: bool,
-                         started: float) -> str | Response:
-        deadline = self.settings.sync_timeout
-        future = self.pool.submit(run_document, kind, canonical_json(design), options,
-                                  exclude_none)
+    async def _in_worker(self, request: Request, task: Task, design: DesignDocument,
+                         options: dict[str, Any], started: float) -> str | Response:
+        kind, deadline = task.name, self.settings.sync_timeout
+        future = self.pool.submit(run_document, task, canonical_json(design), options)
         result = asyncio.wrap_future(future)
         gone = asyncio.ensure_future(_disconnected(request.receive))
         stop = asyncio.ensure_future(self._stop.wait()) if self._stop else None

@@ -1,59 +1,55 @@
 """Synchronous analyses: POST a design document, get the same JSON the CLI prints.
 
-Each route hands the validated design to the app's :class:`gtp.service.http.sync.SyncRunner`,
-the one place that decides inline vs worker, applies the deadline and stops abandoned work. The
-answer is the model's own JSON (``model_dump_json``, serialised once): letting FastAPI
-re-validate and re-encode the result against ``response_model`` cost more than the paper
-design's whole analysis (1.4 ms of 3.6 ms per request, measured). ``response_model`` still
-documents the body in OpenAPI.
+One route per task of the registry (``gtp.service.tasks.TASKS``): ``POST /v1/<task>`` with the
+task's REST options as query parameters. Each route hands the validated design to the app's
+:class:`gtp.service.http.sync.SyncRunner`, the one place every synchronous task goes through: it
+decides inline vs worker (a design within the task's ``inline_agents`` is answered on the event
+loop), applies the deadline and stops abandoned work. The answer is the model's own JSON
+(``model_dump_json``, serialised once): letting FastAPI re-validate and re-encode the result
+against ``response_model`` cost more than the paper design's whole analysis (1.4 ms of 3.6 ms per
+request, measured). ``response_model`` still documents the body in OpenAPI.
 """
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 from fastapi import APIRouter, Query, Request, Response
 
 from gtp.service.http.sync import SyncRunner
 from gtp.service.schemas.design import DesignDocument
-from gtp.service.schemas.margins import MarginsResponse
-from gtp.service.schemas.simulation import AnalyzeResponse, SimulateResponse
-from gtp.service.schemas.spectrum import SpectrumResponse
-
-router = APIRouter(prefix="/v1", tags=["analysis"])
+from gtp.service.tasks import TASKS, Task, resolve
 
 
-async def _run(request: Request, kind: str, design: DesignDocument, exclude_none: bool = False,
-               **options: Any) -> Response:
-    runner: SyncRunner = request.app.state.sync
-    return await runner.run(request, kind, design, options, exclude_none)
+def _endpoint(task: Task) -> Callable[..., Awaitable[Response]]:
+    """``POST /v1/<task>``: the design as body, the task's REST options as query parameters."""
+
+    async def endpoint(request: Request, design: DesignDocument, **options: Any) -> Response:
+        runner: SyncRunner = request.app.state.sync
+        return await runner.run(request, task, design, options)
+
+    # FastAPI reads the parameters from the signature: declare each option as a query parameter.
+    raw = inspect.Parameter("request", inspect.Parameter.KEYWORD_ONLY, annotation=Request)
+    body = inspect.Parameter("design", inspect.Parameter.KEYWORD_ONLY, annotation=DesignDocument)
+    queries = [
+        inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY,
+                          default=Query(None, description=o.help), annotation=o.annotation | None)
+        for o in task.http_options
+    ]
+    endpoint.__signature__ = inspect.Signature([raw, body, *queries])  # type: ignore[attr-defined]
+    endpoint.__name__ = f"post_{task.name}"  # keeps the operationIds
+    endpoint.__doc__ = task.summary
+    return endpoint
 
 
-@router.post("/spectrum", response_model=SpectrumResponse)
-async def post_spectrum(request: Request, design: DesignDocument) -> Response:
-    """Eigenvalues of -L, feasible (mu_a, mu_b) pairs with theta_f, g_f, omegas, rejected edges."""
-    return await _run(request, "spectrum", design)
-
-
-@router.post("/margins", response_model=MarginsResponse)
-async def post_margins(request: Request, design: DesignDocument) -> Response:
-    """Worst case alpha/beta with witness, certified alpha_upper and gap, margin eps* and the
-    per-agent sensitivities, for ``uncertainty.bound`` and ``pair`` of the document."""
-    return await _run(request, "margins", design)
-
-
-@router.post("/simulate", response_model=SimulateResponse, response_model_exclude_none=True)
-async def post_simulate(
-    request: Request,
-    design: DesignDocument,
-    series: int | None = Query(None, ge=1, le=100_000,
-                               description="also return positions at K+1 equally spaced times"),
-) -> Response:
-    """DOB, ISC, MRAC and fixed gains against the reference trajectory: per-controller metrics."""
-    return await _run(request, "simulate", design, exclude_none=True, series=series)
-
-
-@router.post("/analyze", response_model=AnalyzeResponse, response_model_exclude_none=True)
-async def post_analyze(request: Request, design: DesignDocument) -> Response:
-    """Spectrum, margins (when available) and the simulated comparison in one document."""
-    return await _run(request, "analyze", design, exclude_none=True)
+def build_router() -> APIRouter:
+    """One POST route per task of the registry, as it stands when the app is created."""
+    router = APIRouter(prefix="/v1", tags=["analysis"])
+    for task in TASKS.values():
+        router.add_api_route(
+            f"/{task.name}", _endpoint(task), methods=["POST"],
+            response_model=resolve(task.response), response_model_exclude_none=task.exclude_none,
+        )
+    return router
