@@ -26,8 +26,8 @@ How to add a task (e.g. ``design``): three pieces, nothing else to register.
        ),
 
    That gives ``gtp design FILE [--out NEW.json]``, ``POST /v1/design`` and the job task
-   ``design``. The Python function is one more wrapper in ``gtp/api.py`` calling
-   ``run_task("design", ...)`` (exported in ``gtp/__init__.py``).
+   ``design``. The Python function ``gtp.design`` is a wrapper in ``gtp/api.py`` (see its module
+   docstring) with its result class in ``gtp/results.py``, exported in ``gtp/__init__.py``.
 
 How to add an option (e.g. ``--sweep EPS_MIN EPS_MAX [K]`` to margins): one :class:`Option` in
 the task's ``options`` and the keyword in its runner::
@@ -37,11 +37,17 @@ the task's ``options`` and the keyword in its runner::
            value=float, nargs="+", metavar="EPS")
 
 ``annotation`` validates the value from every front end (CLI: ``error: --sweep: ...``, exit 2;
-REST: 422 naming the query parameter). ``http=False`` keeps an option on the command line only
-(the document already carries it, or it is about local files); ``runner=False`` keeps it out of
-the runner's keywords (``cli_finish`` receives every option). A text rendering is ``table=``
-(``"module:function"`` taking the response model, returning a string): it adds
-``--format json|table`` to the command.
+REST: 422 naming the query parameter; Python: InvalidDesign from ``gtp.margins(..., sweep=...)``
+once the keyword is added to that function in ``gtp/api.py``).
+Batch jobs run each task with the document alone (a job item is (design, task), keyed by their
+content), so an option a job must honour also needs a document field the runner falls back to
+(as ``--series`` falls back to ``simulation.series``).
+
+``http=False`` keeps an option on the command line only (the document already carries it, or
+it is about local files); ``runner=False`` keeps it out of the runner's keywords
+(``cli_finish`` receives every option). A text rendering is ``table=`` (``"module:function"``
+taking the response model, returning a string): it adds ``--format json|table`` to the command
+(e.g. ``table="gtp.service.cli.tables:margins"`` for margins).
 """
 
 from __future__ import annotations
