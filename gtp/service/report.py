@@ -69,7 +69,8 @@ def pattern_plane(axis: NDArray[np.float64], dimension: int) -> NDArray[np.float
     """Orthonormal basis (2, d) of the plane the steady pattern turns in (orthogonal to the
     axis): the real and imaginary parts of the rotation eigenvector r = (e1 - i e2) / sqrt 2."""
     r = rotation_eigenvector(axis, dimension)
-    return np.sqrt(2.0) * np.array([r.real, -r.imag])
+    plane: NDArray[np.float64] = np.sqrt(2.0) * np.array([r.real, -r.imag])
+    return plane
 
 
 # --- figures ---------------------------------------------------------------------------------
