@@ -3,7 +3,7 @@
 A result is keyed by a hash of (canonical design, task, code version), so a design spelt
 differently but meaning the same (key order, defaults written out or left out) has the same key.
 Shared by the batch jobs (``gtp.service.batch``) and the HTTP results cache
-(``gtp.service.http``), which depend on this module, never on each other.
+(``gtp.service.http``): the cache needs the key, not the job machinery.
 """
 
 from __future__ import annotations
