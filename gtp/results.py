@@ -11,6 +11,7 @@ attributes worth typing (any other field of the model is reachable too).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cached_property
 from html import escape
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -387,11 +388,11 @@ class AnalysisResult(Result):
     simulate: SimulationResult
     plots: list[str] | None
 
-    @property
+    @cached_property
     def spectrum(self) -> SpectrumResult:
         return SpectrumResult(SpectrumResponse.model_validate(self.document_part("spectrum")))
 
-    @property
+    @cached_property
     def margins(self) -> MarginsResult:
         return MarginsResult(MarginsResponse.model_validate(self.document_part("margins")))
 
