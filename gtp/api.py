@@ -7,9 +7,11 @@ prints: ``result.to_dict()`` is the command's JSON. A design is a :class:`Design
 ``dimension``). A :class:`Design` keeps its spectrum and pairs once computed, so asking it for
 margins after the spectrum does not recompute them.
 
-To add a task's function (e.g. ``gtp.design``): ``return DesignResult(_run("design", design,
-axis, dimension, out=None, ...))`` with its result class in :mod:`gtp.results`, and export it in
-``gtp/__init__.py``.
+To add a task's function (e.g. ``gtp.design``): a function like :func:`margins` whose body is
+``return DesignResult(_run("design", design, axis, dimension, **its_options))``, its result
+class in :mod:`gtp.results` (a :class:`gtp.results.Result` subclass naming the response model,
+with annotations for the attributes worth typing and a ``figure`` for ``plot()``), and both
+names in ``_EXPORTS`` and ``__all__`` of ``gtp/__init__.py``.
 """
 
 from __future__ import annotations
@@ -166,8 +168,9 @@ def as_design(design: DesignLike, axis: AxisLike | None = None,
 def _run(task: str, design: DesignLike, axis: AxisLike | None,
          dimension: Literal[2, 3], **options: Any) -> BaseModel:
     """Run a registry task with its options validated as every front end validates them."""
-    checked = {o.name: o.validate(options[o.name], o.name)
-               for o in TASKS[task].options if o.name in options}
+    entry = TASKS[task]
+    checked = entry.runner_options({o.name: o.validate(options[o.name], o.name)
+                                    for o in entry.options if o.name in options})
     return run_task(task, as_design(design, axis, dimension).context, **checked)
 
 
