@@ -50,3 +50,11 @@ def modules_loaded_by(statements: str, modules: tuple[str, ...]) -> tuple[list[s
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     loaded: list[str] = ast.literal_eval(run.stderr.strip().splitlines()[-1])
     return loaded, run.stdout
+
+
+@pytest.fixture(scope="session")
+def image_wheels(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """gtp's wheel built once per run as the Dockerfile's first stage builds it (no deps)."""
+    from tests.install import build_image_wheels
+
+    return build_image_wheels(tmp_path_factory.mktemp("image"))
