@@ -9,10 +9,12 @@ import sys
 import tomllib
 from importlib.metadata import PackageNotFoundError, version
 
+import pytest
 from packaging.requirements import Requirement
 from packaging.utils import canonicalize_name
 
 import gtp
+from gtp.service.cli.main import main
 from tests.conftest import ROOT
 
 CONSTRAINTS = ROOT / "constraints.txt"
@@ -70,3 +72,30 @@ def test_version_flag_prints_the_single_sourced_version() -> None:
     assert done.stdout.strip() == f"gtp {gtp.__version__}"
     assert version("gtp") == gtp.__version__, "pyproject reads the version from gtp.__version__"
     assert re.fullmatch(r"\d+\.\d+\.\d+", gtp.__version__)
+
+
+def _readme_dependency_table() -> set[str]:
+    install = (ROOT / "README.md").read_text().split("## Install\n", 1)[1].split("\n## ", 1)[0]
+    names: set[str] = set()
+    for line in install.splitlines():
+        if line.startswith("| ") and not line.startswith(("| package", "|---")):
+            names |= {canonicalize_name(Requirement(n.strip()).name)
+                      for n in line.split("|")[1].split(",")}
+    return names
+
+
+def test_the_readme_says_why_each_dependency_is_there() -> None:
+    table = _readme_dependency_table()
+    missing = sorted({r.name for r in _requirements()
+                      if canonicalize_name(r.name) not in table | {"gtp"}})
+    assert not missing, f"add a row to the README's Install table: {missing}"
+
+
+def test_a_missing_extra_is_named(monkeypatch: pytest.MonkeyPatch,
+                                  capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setitem(sys.modules, "uvicorn", None)  # `import uvicorn` now fails as if absent
+    code = main(["serve"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == ""
+    assert err.startswith("error: `gtp serve` needs the 'server' extra: "
+                          "pip install 'gtp[server]' (")

@@ -36,8 +36,8 @@ EXIT_INTERNAL = 3
 # name, not an internal error.
 EXTRA_OF: dict[str, str] = {
     "fastapi": "server", "starlette": "server", "uvicorn": "server",
-    "prometheus_client": "server", "pydantic_settings": "server",
-    "dask": "dask", "distributed": "dask", "matplotlib": "plots",
+    "prometheus_client": "server", "pydantic_settings": "server", "fastapi_offline": "server",
+    "dask": "dask", "distributed": "dask", "matplotlib": "plots", "plotly": "report",
 }
 
 
