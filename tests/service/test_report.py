@@ -52,8 +52,8 @@ def ensure_chromium() -> str:
     if not Path(CHROMIUM).exists():
         if os.geteuid() != 0 or shutil.which("apt-get") is None:
             pytest.skip("chromium is not installed and cannot be installed here")
-        subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], check=True,
-                       capture_output=True, timeout=600)
+        for step in (["apt-get", "update", "-q"], ["apt-get", "install", "-y", "-q", "chromium"]):
+            subprocess.run(step, check=True, capture_output=True, timeout=600)
     return CHROMIUM
 
 
