@@ -59,3 +59,10 @@ def rotation_eigenvector(axis: NDArray[np.float64], dimension: int) -> NDArray[n
     e1 = e1 / np.linalg.norm(e1)
     e2 = k @ e1
     return (e1 - 1.0j * e2) / np.sqrt(2.0)
+
+
+def pattern_plane(axis: NDArray[np.float64], dimension: int) -> NDArray[np.float64]:
+    """Orthonormal basis (2, d) of the plane the steady pattern turns in (orthogonal to the axis):
+    ``sqrt 2 [Re r, -Im r]`` for the rotation eigenvector ``r = (e1 - i e2) / sqrt 2``."""
+    r = rotation_eigenvector(axis, dimension)
+    return np.sqrt(2.0) * np.array([r.real, -r.imag])

@@ -1,6 +1,10 @@
-"""The paper's figures regenerated from one simulation run (matplotlib, Agg backend, PNG).
+"""The paper's figures regenerated from one simulation run (matplotlib, Agg, PNG), drawn so that
+every series stays visible: errors against the reference beside the overlays, distinct colours
+*and* line styles, shared limits across panels, mathtext labels with units, legends outside the
+data.
 
-Imported only when figures are asked for (matplotlib is slow to import).
+Imported only when figures are asked for (matplotlib is slow to import). Figures are built with
+``matplotlib.figure.Figure`` (no pyplot state).
 """
 
 from __future__ import annotations
@@ -8,112 +12,201 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
 from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import gain_matrices, positions
+from gtp.analysis.rotation import pattern_plane
 from gtp.service.tasks.context import DesignContext
 from gtp.service.tasks.simulate import SimulationRun, gain_angles
 
 STYLE: dict[str, dict[str, Any]] = {
-    "reference": {"color": "black", "linestyle": "--", "label": "reference"},
-    "dob": {"color": "tab:blue", "label": "DOB"},
-    "isc": {"color": "tab:orange", "label": "ISC"},
-    "mrac": {"color": "tab:green", "label": "MRAC"},
-    "fixed": {"color": "tab:red", "label": "fixed gains"},
+    "reference": {"color": "black", "linestyle": (0, (4, 2)), "label": "reference"},
+    "dob": {"color": "tab:blue", "linestyle": "-", "label": "DOB"},
+    "isc": {"color": "tab:orange", "linestyle": (0, (1, 1.5)), "label": "ISC"},
+    "mrac": {"color": "tab:green", "linestyle": "-.", "label": "MRAC"},
+    "fixed": {"color": "tab:red", "linestyle": (0, (6, 2, 1, 2)), "label": "fixed gains"},
 }
+# Wider lines are drawn first (DRAW_ORDER), so a series lying on another still shows at its edges:
+# DOB and ISC often coincide, ISC's dots then run along DOB's wide line.
+WIDTH = {"reference": 0.9, "dob": 2.6, "isc": 1.4, "mrac": 1.4, "fixed": 1.0}
+DRAW_ORDER = ("fixed", "mrac", "dob", "isc")
 EIGEN_SAMPLES = 300  # time samples of the eigenvalue migration (Fig. 11)
+DPI = 110
+POS = "(m)"  # positions are in the design's length unit
+
+
+def _figure(width: float, height: float) -> Figure:
+    return Figure(figsize=(width, height), layout="constrained")
 
 
 def _save(fig: Figure, directory: Path, name: str) -> str:
-    fig.savefig(directory / name, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    fig.savefig(directory / name, dpi=DPI)
     return name
 
 
+def _legend_below(fig: Figure, axes: Axes | None = None, ncol: int = 5) -> None:
+    """One legend for the whole figure, outside (below) every panel."""
+    source = axes if axes is not None else fig.axes[0]
+    handles, labels = source.get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    fig.legend(unique.values(), unique.keys(), loc="outside lower center", ncol=ncol,
+               fontsize=8, frameon=False)
+
+
+def _line(ax: Axes, system: str, *data: Any, **extra: Any) -> None:
+    style = {k: v for k, v in STYLE[system].items() if k not in extra}
+    ax.plot(*data, linewidth=extra.pop("linewidth", WIDTH[system]), **style, **extra)
+
+
+def _drawn(systems: tuple[str, ...]) -> list[str]:
+    return [s for s in DRAW_ORDER if s in systems]
+
+
+def _edge(ax: Axes, a: complex, b: complex, **style: Any) -> None:
+    ax.plot([a.real, b.real], [a.imag, b.imag], **style)
+
+
 def _spectrum(ctx: DesignContext, run: SimulationRun) -> Figure:
-    """Fig. 2/5: eigenvalues of -L with their convex hull and the chosen pair; eigenvalues of
-    A(theta_f) with the four on the imaginary axis."""
+    """Fig. 2/5: eigenvalues of -L with every convex-hull edge (chosen pair, its mirror, other
+    feasible pairs, rejected edges numbered with their reason); eigenvalues of A(theta_f) with
+    the four on the imaginary axis."""
     mu = ctx.spectrum.eigenvalues
-    pair = run.pair
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
-    ax1.scatter(mu.real, mu.imag, color="tab:blue", zorder=3, label="mu_i (eigenvalues of -L)")
-    ax1.plot([pair.mu_a.real, pair.mu_b.real], [pair.mu_a.imag, pair.mu_b.imag], color="tab:red",
-             linewidth=2, label=f"pair {pair.index}: (mu_a, mu_b)")
+    pairs, pair = ctx.pairs, run.pair
+    fig = _figure(11.5, 5.6)
+    ax1, ax2 = fig.subplots(1, 2)
+    for k, rej in enumerate(pairs.rejected):
+        _edge(ax1, rej.mu_a, rej.mu_b, color="grey", linestyle=":", linewidth=1.6,
+              label=f"rejected edge {k + 1}: {rej.reason.split(':')[0]}")
+        mid = (rej.mu_a + rej.mu_b) / 2
+        ax1.annotate(str(k + 1), (mid.real, mid.imag), fontsize=8, color="dimgrey",
+                     xytext=(3, 3), textcoords="offset points")
+    for p in pairs.pairs:
+        if p.index == pair.index:
+            style = {"color": "tab:red", "linewidth": 3.0, "label": f"chosen pair {p.index}: "
+                     r"$(\mu_a, \mu_b)$"}
+        elif p.index == pair.mirror_of:
+            style = {"color": "tab:purple", "linewidth": 2.0, "linestyle": "--",
+                     "label": f"mirror (pair {p.index})"}
+        else:
+            style = {"color": "tab:green", "linewidth": 1.6, "label": f"feasible pair {p.index}"}
+        _edge(ax1, p.mu_a, p.mu_b, **style)
+    ax1.scatter(mu.real, mu.imag, color="tab:blue", zorder=3, s=30,
+                label=r"$\mu_i$ (eigenvalues of $-L$)")
     ax1.axhline(0, color="grey", linewidth=0.5)
     ax1.axvline(0, color="grey", linewidth=0.5)
-    ax1.set(xlabel="Re mu (1/s)", ylabel="Im mu (1/s)", title="Spectrum of -L")
-    ax1.legend(loc="best", fontsize=8)
+    ax1.set(xlabel=r"$\mathrm{Re}\,\mu$ (1/s)", ylabel=r"$\mathrm{Im}\,\mu$ (1/s)",
+            title=r"Spectrum of $-L$ and its convex hull", aspect="equal")
+    ax1.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8, frameon=False)
     net = ctx.network
     n = net.n
     lam = np.linalg.eigvals(net.system_matrix(np.full(n, pair.theta_f), np.full(n, pair.g_f)))
     critical = np.abs(lam.real) < 1e-6 * max(1.0, float(np.abs(lam).max()))
     ax2.scatter(lam.real[~critical], lam.imag[~critical], color="tab:blue", s=18,
-                label="eigenvalues of A(theta_f)")
+                label=r"eigenvalues of $A(\theta_f)$")
     ax2.scatter(lam.real[critical], lam.imag[critical], color="tab:red", marker="x", s=60,
-                label="+-i omega_a, +-i omega_b")
+                zorder=3, label=r"$\pm i\omega_a$, $\pm i\omega_b$")
     ax2.axvline(0, color="grey", linewidth=0.8)
-    ax2.set(xlabel="Re lambda (1/s)", ylabel="Im lambda (rad/s)",
-            title=f"Eigenvalue placement: theta_f = {pair.theta_f:.4f} rad, g_f = {pair.g_f:.4f}")
-    ax2.legend(loc="best", fontsize=8)
+    ax2.set(xlabel=r"$\mathrm{Re}\,\lambda$ (1/s)", ylabel=r"$\mathrm{Im}\,\lambda$ (rad/s)",
+            title=rf"Eigenvalues of $A$: $\theta_f$ = {pair.theta_f:.4f} rad, "
+                  rf"$g_f$ = {pair.g_f:.4f} 1/s")
+    ax2.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8, frameon=False)
     return fig
+
+
+def _plane(run: SimulationRun, system: str, agent: int | None = None) -> NDArray[np.float64]:
+    """Positions in the pattern plane (xi, eta), (T, n, 2) or (T, 2) for one agent."""
+    traj, prm = run.trajectory, run.params
+    basis = pattern_plane(np.asarray(prm.axis), traj.layout.dimension)
+    path = positions(traj.states, traj.layout, system) @ basis.T
+    return path if agent is None else path[:, agent, :]
 
 
 def _reference_patterns(run: SimulationRun) -> Figure:
-    """Fig. 5 (left): every agent's reference pattern."""
-    traj = run.trajectory
-    ref = positions(traj.states, traj.layout, "reference")  # (T, n, d)
-    fig = plt.figure(figsize=(6.5, 5.5))
-    ax: Any = fig.add_subplot(projection="3d" if traj.layout.dimension == 3 else None)
+    """Fig. 5 (left): every agent's reference pattern, in the plane it turns in."""
+    ref = _plane(run, "reference")
+    fig = _figure(6.5, 6.2)
+    ax = fig.subplots()
     for i in range(ref.shape[1]):
-        ax.plot(*ref[:, i, :].T, linewidth=0.8, label=f"agent {i}")
-    ax.set(xlabel="x", ylabel="y", title="Reference patterns (theta_i = theta_f, no disturbance)")
-    if traj.layout.dimension == 3:
-        ax.set_zlabel("z")
-    ax.legend(loc="upper left", fontsize=7)
+        ax.plot(ref[:, i, 0], ref[:, i, 1], linewidth=0.8, label=f"agent {i}")
+    ax.set(xlabel=rf"$\xi$ {POS}", ylabel=rf"$\eta$ {POS}", aspect="equal",
+           title=r"Reference patterns ($\theta_i = \theta_f$, no disturbance)")
+    _legend_below(fig, ax, ncol=min(ref.shape[1], 6))
     return fig
 
 
-def _agent0_3d(run: SimulationRun) -> Figure:
-    """Fig. 7: agent 0's pattern under each controller, against the reference."""
-    traj, lay = run.trajectory, run.trajectory.layout
-    systems = lay.systems[1:]
-    fig = plt.figure(figsize=(4.2 * max(1, len(systems)), 4.2))
-    ref = positions(traj.states, lay, "reference")[:, 0, :]
-    three = lay.dimension == 3
+def _distance(run: SimulationRun, system: str, agent: int) -> NDArray[np.float64]:
+    traj = run.trajectory
+    ref = positions(traj.states, traj.layout, "reference")[:, agent, :]
+    path = positions(traj.states, traj.layout, system)[:, agent, :]
+    distance = np.linalg.norm(path - ref, axis=1)
+    return np.where(distance > 0.0, distance, np.nan)  # x(0) is shared: nothing on a log axis
+
+
+def _agent0_pattern(run: SimulationRun) -> Figure:
+    """Fig. 7: agent 0 under each controller against the reference (pattern plane, shared limits),
+    and below each the distance to the reference over time (shared log axis)."""
+    systems = run.trajectory.layout.systems[1:]
+    cols = len(systems)
+    fig = _figure(3.6 * cols, 7.2)
+    axes = fig.subplots(2, cols, squeeze=False, height_ratios=[1.4, 1.0], sharey="row")
+    ref = _plane(run, "reference", 0)
+    paths = {s: _plane(run, s, 0) for s in systems}
+    every = np.concatenate([ref, *paths.values()])
+    low, high = every.min(axis=0), every.max(axis=0)
+    pad = 0.05 * float((high - low).max())
     for k, system in enumerate(systems):
-        ax: Any = fig.add_subplot(1, max(1, len(systems)), k + 1,
-                                  projection="3d" if three else None)
-        path = positions(traj.states, lay, system)[:, 0, :]
-        ax.plot(*ref.T, **STYLE["reference"], linewidth=0.8)
-        ax.plot(*path.T, color=STYLE[system]["color"], linewidth=0.8, label=STYLE[system]["label"])
-        ax.set(title=f"agent 0: {STYLE[system]['label']}", xlabel="x", ylabel="y")
-        if three:
-            ax.set_zlabel("z")
-        ax.legend(loc="upper left", fontsize=7)
+        top, bottom = axes[0, k], axes[1, k]
+        _line(top, system, paths[system][:, 0], paths[system][:, 1], linewidth=1.4)
+        _line(top, "reference", ref[:, 0], ref[:, 1])  # on top: the difference shows
+        top.set(xlim=(low[0] - pad, high[0] + pad), ylim=(low[1] - pad, high[1] + pad),
+                aspect="equal", title=f"agent 0: {STYLE[system]['label']}",
+                xlabel=rf"$\xi$ {POS}", ylabel=rf"$\eta$ {POS}" if k == 0 else None)
+        _line(bottom, system, run.trajectory.times, _distance(run, system, 0), linewidth=1.0,
+              linestyle="-")
+        bottom.set(yscale="log", xlabel="t (s)",
+                   ylabel=r"$|p_0 - p_{\mathrm{ref},0}|$ " + POS if k == 0 else None)
+        bottom.grid(True, which="major", alpha=0.3)
+    _legend_below(fig, _handles_axes(fig, ["reference", *systems]), ncol=cols + 1)
     return fig
+
+
+def _handles_axes(fig: Figure, systems: list[str]) -> Axes:
+    """An invisible axes holding one line per system, for a figure-wide legend."""
+    ax = fig.add_axes((0, 0, 0.01, 0.01), in_layout=False)
+    ax.set_axis_off()
+    for system in systems:
+        _line(ax, system, [], [])
+    return ax
 
 
 def _agent0_xyz(run: SimulationRun) -> Figure:
-    """Fig. 8: agent 0's x, y, z components over time."""
+    """Fig. 8: agent 0's x, y, z over time (reference dashed on top), and beside each the
+    difference to the reference (what the overlay cannot show)."""
     traj, lay = run.trajectory, run.trajectory.layout
-    fig, axes = plt.subplots(lay.dimension, 1, figsize=(10, 2.4 * lay.dimension), sharex=True)
-    for system in lay.systems:
+    d = lay.dimension
+    fig = _figure(12, 2.3 * d + 0.8)
+    axes = fig.subplots(d, 2, sharex=True, squeeze=False)
+    ref = positions(traj.states, lay, "reference")[:, 0, :]
+    for system in _drawn(lay.systems):
         path = positions(traj.states, lay, system)[:, 0, :]
-        for c, ax in enumerate(np.atleast_1d(axes)):
-            ax.plot(traj.times, path[:, c], linewidth=0.8, **STYLE[system])
-    for c, ax in enumerate(np.atleast_1d(axes)):
-        ax.set_ylabel("xyz"[c])
-    np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=7, ncol=5)
-    np.atleast_1d(axes)[0].set_title("Agent 0: position components")
-    np.atleast_1d(axes)[-1].set_xlabel("t (s)")
+        for c in range(d):
+            _line(axes[c, 0], system, traj.times, path[:, c])
+            _line(axes[c, 1], system, traj.times, path[:, c] - ref[:, c], linestyle="-",
+                  linewidth=0.9)
+    for c in range(d):
+        _line(axes[c, 0], "reference", traj.times, ref[:, c])
+        axes[c, 0].set_ylabel(f"${'xyz'[c]}_0$ {POS}")
+        axes[c, 1].set_ylabel(f"${'xyz'[c]}_0 - {'xyz'[c]}_{{\\mathrm{{ref}},0}}$ {POS}")
+    axes[0, 0].set_title("Agent 0: position components")
+    axes[0, 1].set_title("Agent 0: difference to the reference")
+    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 1].set_xlabel("t (s)")
+    _legend_below(fig, _handles_axes(fig, list(lay.systems)), ncol=len(lay.systems))
     return fig
 
 
@@ -137,68 +230,123 @@ def _gain_matrix(run: SimulationRun) -> Figure:
     """Fig. 9: the entries of agent 0's gain matrix over time."""
     traj, lay = run.trajectory, run.trajectory.layout
     d = lay.dimension
-    fig, axes = plt.subplots(d, d, figsize=(11, 8), sharex=True)
-    for system in lay.systems[1:]:
+    fig = _figure(12, 2.6 * d + 1.2)
+    axes = fig.subplots(d, d, sharex=True, squeeze=False)
+    for system in _drawn(lay.systems):
         mats = agent0_gain_matrix(run, system)
         for r in range(d):
             for c in range(d):
-                axes[r, c].plot(traj.times, mats[:, r, c], linewidth=0.7, **STYLE[system])
+                _line(axes[r, c], system, traj.times, mats[:, r, c], linewidth=WIDTH[system] * 0.7)
     for r in range(d):
         for c in range(d):
-            axes[r, c].set_title(f"A_0[{r}][{c}]", fontsize=9)
+            ax = axes[r, c]
+            ax.set_title(f"$A_0[{r},{c}]$ (1/s)", fontsize=9)
+            ax.yaxis.set_major_locator(MaxNLocator(4))  # few ticks: no colliding labels
+            ax.tick_params(labelsize=8)
     for c in range(d):
         axes[-1, c].set_xlabel("t (s)")
-    axes[0, 0].legend(loc="best", fontsize=7)
-    fig.suptitle("Agent 0's gain matrix A_0 = -g(theta_0) I - L_00 R(theta_0) (+ dK_p for MRAC)")
+    fig.suptitle(r"Agent 0's gain matrix $A_0 = -g(\theta_0)\,I - L_{00}\,R(\theta_0)$ "
+                 r"($+\,\Delta K_p$ for MRAC)")
+    _legend_below(fig, _handles_axes(fig, list(lay.systems[1:])), ncol=len(lay.systems) - 1)
     return fig
 
 
 def _theta_effort(run: SimulationRun) -> Figure:
-    """Fig. 10: theta_0(t) and the accumulated control effort of the robust controllers."""
+    """Fig. 10: theta_0(t), its distance to theta_f (log scale: DOB and ISC apart), and the
+    accumulated control effort: angle input for DOB and ISC, corrective velocity for MRAC (other
+    units, its own panel). MRAC corrects the motion, not the angle: its theta_0 is the uncorrected
+    one, the same as fixed gains', so the two are drawn once."""
     traj, lay = run.trajectory, run.trajectory.layout
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(10, 6.5), sharex=True)
-    top.axhline(float(run.params.theta_f), **STYLE["reference"])
-    for system in lay.systems[1:]:
-        top.plot(traj.times, gain_angles(run, system, traj.times)[:, 0], linewidth=0.8,
-                 color=STYLE[system]["color"], label=STYLE[system]["label"])
-        if system in ("dob", "isc"):
-            effort = traj.states[lay.slices[(system, "effort")]][0]
-            bottom.plot(traj.times, effort, **STYLE[system])
-    top.set(ylabel="theta_0 (rad)", title="Agent 0's gain angle (theta_f dashed)")
-    top.legend(loc="best", fontsize=7)
-    bottom.set(xlabel="t (s)", ylabel="int_0^t u_0^2 dt (rad^2/s^3)",
-               title="Agent 0's accumulated control effort")
-    bottom.legend(loc="best", fontsize=7)
+    theta_f = float(run.params.theta_f)
+    fig = _figure(12, 7.4)
+    axes = fig.subplots(2, 2, sharex=True)
+    (angle, distance), (effort, velocity) = axes
+    angle.axhline(theta_f, **{**STYLE["reference"], "label": r"$\theta_f$"}, linewidth=1.0)
+    angle_systems: list[str] = [s for s in ("fixed", "dob", "isc") if s in lay.systems]
+    if "mrac" in lay.systems and "fixed" not in lay.systems:
+        angle_systems.insert(0, "mrac")
+    for system in angle_systems:
+        theta = gain_angles(run, system, traj.times)[:, 0]
+        label = STYLE[system]["label"]
+        if system in ("fixed", "mrac") and {"fixed", "mrac"} <= set(lay.systems):
+            label = r"fixed gains and MRAC (uncorrected $\theta_u$)"
+        _line(angle, system, traj.times, theta, label=label, linewidth=WIDTH[system] * 0.6)
+        gap = np.abs(theta - theta_f)
+        _line(distance, system, traj.times, np.where(gap > 0, gap, np.nan), label=label,
+              linewidth=WIDTH[system] * 0.6)
+    angle.set(ylabel=r"$\theta_0$ (rad)", title=r"Agent 0's gain angle $\theta_0$")
+    distance.set(ylabel=r"$|\theta_0 - \theta_f|$ (rad)", yscale="log",
+                 title=r"Distance to $\theta_f$ (log scale)")
+    for system in (s for s in ("dob", "isc") if s in lay.systems):
+        _line(effort, system, traj.times, traj.states[lay.slices[(system, "effort")]][0])
+    effort.set(xlabel="t (s)", ylabel=r"$\int_0^t u_0^2\,dt$ (rad$^2$/s$^3$)",
+               title="Accumulated angle input (DOB, ISC)")
+    if "mrac" in lay.systems:
+        _line(velocity, "mrac", traj.times, traj.states[lay.slices[("mrac", "effort")]][0])
+        velocity.set(title="Accumulated corrective velocity (MRAC)",
+                     ylabel=r"$\int_0^t |u_0|^2\,dt$ (m$^2$/s)")
+    else:
+        velocity.set_axis_off()
+    velocity.set_xlabel("t (s)")
+    for ax in axes.flat:
+        ax.grid(True, alpha=0.3)
+    handles, labels = [], []
+    for ax in (angle, effort, velocity):
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=8,
+               frameon=False)
     return fig
 
 
-def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
-    """Fig. 11: the two rightmost upper-half-plane eigenvalues of A(theta(t)) under DOB and ISC
-    (circle: start, cross: end)."""
-    traj = run.trajectory
+def _critical_path(ctx: DesignContext, run: SimulationRun, system: str,
+                   times: NDArray[np.float64]) -> NDArray[np.complex128]:
+    """The two rightmost upper-half-plane eigenvalues of A(theta(t)), (T, 2) by frequency."""
     net, prm = ctx.network, run.params
-    pick = np.unique(np.linspace(0, traj.times.size - 1, EIGEN_SAMPLES).astype(int))
-    fig, ax = plt.subplots(figsize=(7, 5))
-    for system in (s for s in ("dob", "isc") if s in traj.layout.systems):
-        theta = gain_angles(run, system, traj.times[pick])
-        paths = []
-        for th in theta:
-            gains = np.real(complex(prm.mu_re, prm.mu_im) * np.exp(1j * th))
-            lam = np.linalg.eigvals(net.system_matrix(th, gains))
-            upper = lam[lam.imag > 1e-9]
-            chosen = upper[np.argsort(-upper.real)[:2]]
-            paths.append(chosen[np.argsort(chosen.imag)])  # by frequency: keeps each mode's path
-        path = np.array(paths)
-        for k in range(path.shape[1]):
-            ax.plot(path[:, k].real, path[:, k].imag, color=STYLE[system]["color"],
-                    linewidth=0.9, label=STYLE[system]["label"] if k == 0 else None)
-            ax.plot(path[0, k].real, path[0, k].imag, "o", color=STYLE[system]["color"],
-                    fillstyle="none")
-            ax.plot(path[-1, k].real, path[-1, k].imag, "x", color=STYLE[system]["color"])
-    ax.axvline(0, color="grey", linewidth=0.8)
-    ax.set(xlabel="Re lambda (1/s)", ylabel="Im lambda (rad/s)",
-           title="Critical eigenvalues of A(theta(t)) (o start, x end)")
-    ax.legend(loc="best", fontsize=8)
+    theta = gain_angles(run, system, times)
+    paths = []
+    for th in theta:
+        gains = np.real(complex(prm.mu_re, prm.mu_im) * np.exp(1j * th))
+        lam = np.linalg.eigvals(net.system_matrix(th, gains))
+        upper = lam[lam.imag > 1e-9]
+        chosen = upper[np.argsort(-upper.real)[:2]]
+        paths.append(chosen[np.argsort(chosen.imag)])  # by frequency: keeps each mode's path
+    return np.array(paths)
+
+
+def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
+    """Fig. 11: the critical eigenvalues of A(theta(t)) under DOB and ISC, one column each
+    (shared limits), one row per mode (o start, x end, + the target i omega)."""
+    traj = run.trajectory
+    last = traj.times.size - 1
+    # Half the samples log-spaced from the start, where the angles converge fast.
+    pick = np.unique(np.concatenate([np.linspace(0, last, EIGEN_SAMPLES // 2),
+                                     np.geomspace(1, last, EIGEN_SAMPLES // 2)]).astype(int))
+    systems = [s for s in ("dob", "isc") if s in traj.layout.systems]
+    fig = _figure(4.8 * len(systems) + 0.6, 7.0)
+    axes = fig.subplots(2, len(systems), squeeze=False, sharex="row", sharey="row")
+    targets = sorted(abs(w) for w in (run.pair.omega_a, run.pair.omega_b))
+    for k, system in enumerate(systems):
+        path = _critical_path(ctx, run, system, traj.times[pick])
+        color = STYLE[system]["color"]
+        for mode in range(path.shape[1]):
+            ax = axes[1 - mode, k]  # faster mode on top
+            ax.plot(path[:, mode].real, path[:, mode].imag, color=color, linewidth=1.0,
+                    label=STYLE[system]["label"])
+            ax.plot(path[0, mode].real, path[0, mode].imag, "o", color=color, fillstyle="none",
+                    label="start")
+            ax.plot(path[-1, mode].real, path[-1, mode].imag, "x", color=color, label="end")
+            ax.plot(0.0, targets[mode], "+", color="black", markersize=12,
+                    label=r"target $i|\omega|$")
+            ax.axvline(0, color="grey", linewidth=0.8)
+            ax.set(title=f"{STYLE[system]['label']}: mode at |ω| = {targets[mode]:.4g} rad/s",
+                   xlabel=r"$\mathrm{Re}\,\lambda$ (1/s)",
+                   ylabel=r"$\mathrm{Im}\,\lambda$ (rad/s)" if k == 0 else None)
+            ax.xaxis.set_major_locator(MaxNLocator(5))
+            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+    fig.suptitle(r"Critical eigenvalues of $A(\theta(t))$ as the gain angles converge")
     return fig
 
 
@@ -210,21 +358,22 @@ def prepare_directory(directory: Path) -> None:
         raise InvalidDesign("--plots", f"cannot create {directory}: {err.strerror}") from None
 
 
+def build_figures(ctx: DesignContext, run: SimulationRun) -> dict[str, Figure]:
+    """Every figure the run supports, by file name."""
+    systems = run.trajectory.layout.systems
+    figures = {"fig02_05_spectrum.png": _spectrum(ctx, run),
+               "fig05_reference_patterns.png": _reference_patterns(run)}
+    if len(systems) > 1:
+        figures |= {"fig07_agent0_pattern.png": _agent0_pattern(run),
+                    "fig08_agent0_components.png": _agent0_xyz(run),
+                    "fig09_agent0_gain_matrix.png": _gain_matrix(run),
+                    "fig10_theta_effort.png": _theta_effort(run)}
+    if "dob" in systems or "isc" in systems:
+        figures["fig11_eigen_migration.png"] = _eigen_migration(ctx, run)
+    return figures
+
+
 def write_figures(ctx: DesignContext, run: SimulationRun, directory: Path) -> list[str]:
     """Write every figure into ``directory`` (created); returns the file names."""
     prepare_directory(directory)
-    systems = run.trajectory.layout.systems
-    files = [
-        _save(_spectrum(ctx, run), directory, "fig02_05_spectrum.png"),
-        _save(_reference_patterns(run), directory, "fig05_reference_patterns.png"),
-    ]
-    if len(systems) > 1:
-        files += [
-            _save(_agent0_3d(run), directory, "fig07_agent0_pattern.png"),
-            _save(_agent0_xyz(run), directory, "fig08_agent0_components.png"),
-            _save(_gain_matrix(run), directory, "fig09_agent0_gain_matrix.png"),
-            _save(_theta_effort(run), directory, "fig10_theta_effort.png"),
-        ]
-    if "dob" in systems or "isc" in systems:
-        files.append(_save(_eigen_migration(ctx, run), directory, "fig11_eigen_migration.png"))
-    return files
+    return [_save(fig, directory, name) for name, fig in build_figures(ctx, run).items()]

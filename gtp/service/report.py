@@ -18,12 +18,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from gtp.analysis.errors import GtpError, InvalidDesign
 from gtp.analysis.metrics import positions
 from gtp.analysis.pattern import annulus_radii, critical_modes
-from gtp.analysis.rotation import rotation_eigenvector
+from gtp.analysis.rotation import pattern_plane
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.tasks.context import DesignContext
 from gtp.service.tasks.simulate import SimulationRun
@@ -77,13 +76,6 @@ def margin_curve(ctx: DesignContext, eps_star: float, points: int = CURVE_POINTS
         except GtpError:  # one failed certificate leaves a gap in the curve, not a failed report
             upper.append(None)
     return MarginCurve(bounds, alpha, beta, upper)
-
-
-def pattern_plane(axis: NDArray[np.float64], dimension: int) -> NDArray[np.float64]:
-    """Orthonormal basis (2, d) of the plane the steady pattern turns in (orthogonal to the
-    axis): the real and imaginary parts of the rotation eigenvector r = (e1 - i e2) / sqrt 2."""
-    r = rotation_eigenvector(axis, dimension)
-    return np.sqrt(2.0) * np.array([r.real, -r.imag])
 
 
 # --- figures ---------------------------------------------------------------------------------

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -67,3 +68,40 @@ def test_agent0_gain_matrix_series() -> None:
                                               run.params.axis, 3)[0])
     assert not np.allclose(mrac[-1], gain_matrices(np.array([theta_u0]), mu, np.array([1.5]),
                                                    run.params.axis, 3)[0], atol=1e-6)
+
+
+def _labels(ax: Any) -> list[str]:
+    return [str(line.get_label()) for line in ax.get_lines()]
+
+
+def test_figures_draw_every_series() -> None:
+    """The spectrum draws the whole hull (chosen pair, mirror, each rejected edge); every
+    controller has its line in every overlay and error panel, MRAC its own effort panel."""
+    from gtp.service.plots import build_figures
+
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 0.5, "dt": 1e-3}
+    ctx = DesignContext(validate_design(doc))
+    figures = build_figures(ctx, run_simulation(ctx, 20))
+    assert list(figures) == FIGURES
+    hull = _labels(figures["fig02_05_spectrum.png"].axes[0])
+    assert "chosen pair 0: $(\\mu_a, \\mu_b)$" in hull and "mirror (pair 1)" in hull
+    assert [label for label in hull if label.startswith("rejected edge")] == [
+        "rejected edge 1: touches the origin", "rejected edge 2: touches the origin"]
+    controllers = ["DOB", "ISC", "MRAC", "fixed gains"]
+    pattern = figures["fig07_agent0_pattern.png"].axes
+    for k, name in enumerate(controllers):
+        assert _labels(pattern[k]) == [name, "reference"]  # the reference drawn on top
+        assert _labels(pattern[len(controllers) + k]) == [name]  # its error below
+    # Shared limits: every overlay shows the same window.
+    assert len({ax.get_xlim() for ax in pattern[:len(controllers)]}) == 1
+    components = figures["fig08_agent0_components.png"].axes
+    assert set(_labels(components[0])) == {*controllers, "reference"}
+    effort = figures["fig10_theta_effort.png"].axes
+    assert _labels(effort[2]) == ["DOB", "ISC"] and _labels(effort[3]) == ["MRAC"]
+    migration = figures["fig11_eigen_migration.png"].axes
+    assert [_labels(ax)[0] for ax in migration] == ["DOB", "ISC", "DOB", "ISC"]
+    for fig in figures.values():  # units on every labelled axis
+        for ax in fig.axes:
+            for label in (ax.get_xlabel(), ax.get_ylabel()):
+                assert not label or label.endswith(")"), label
