@@ -22,7 +22,7 @@ from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import gain_matrices, positions
 from gtp.analysis.rotation import pattern_plane
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import SimulationRun, gain_angles
+from gtp.solvers.comparison import SimulationRun, gain_angles
 
 STYLE: dict[str, dict[str, Any]] = {
     "reference": {"color": "black", "linestyle": (0, (4, 2)), "label": "reference"},
