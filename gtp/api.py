@@ -84,6 +84,18 @@ class Design:
         """Index of the feasible pair the document selects."""
         return self.document.pair
 
+    def updated(self, **sections: Any) -> Design:
+        """A copy with some document sections changed, validated again.
+
+        A mapping is merged into the section of that name (``simulation={"t_sim": 10.0}``
+        keeps the section's other entries); ``graph`` and every other value replace it.
+        """
+        doc = self.to_dict()
+        for name, value in sections.items():
+            merge = isinstance(value, Mapping) and isinstance(doc.get(name), dict)
+            doc[name] = {**doc[name], **value} if merge and name != "graph" else value
+        return Design(validate_design(doc), self.source)
+
     def to_dict(self) -> dict[str, Any]:
         """The document as JSON (defaults filled in): what ``POST /v1/<task>`` accepts."""
         data: dict[str, Any] = self.document.model_dump(mode="json", by_alias=True,
@@ -256,8 +268,8 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
 
 
 def simulate(design: DesignLike, *, series: int | None = None,
-             axis: AxisLike | None = None,
-             dimension: Literal[2, 3] = 3) -> SimulationResult:
+             axis: AxisLike | None = None, dimension: Literal[2, 3] = 3,
+             **simulation: Any) -> SimulationResult:
     """Simulate DOB, ISC, MRAC and fixed gains against the reference (SPEC section 5).
 
     Parameters
@@ -269,6 +281,9 @@ def simulate(design: DesignLike, *, series: int | None = None,
         Also return every agent's position at ``series + 1`` equally spaced times.
     axis, dimension
         For a Laplacian, as in :func:`spectrum`.
+    **simulation
+        Entries of the document's ``simulation`` section to change for this run (``t_sim``,
+        ``dt``, ``controllers``, ``k_p``, ...: SPEC section 5), checked as the document is.
 
     Returns
     -------
@@ -291,7 +306,12 @@ def simulate(design: DesignLike, *, series: int | None = None,
     True
     >>> sim.series["dob"].shape
     (11, 5, 3)
+    >>> gtp.simulate(doc, t_sim=0.5, controllers=["isc"]).info.t_sim
+    0.5
     """
+    if simulation:
+        design = as_design(design, axis, dimension).updated(simulation=simulation)
+        axis, dimension = None, 3
     return SimulationResult(_run("simulate", design, axis, dimension, series=series))
 
 

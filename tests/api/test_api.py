@@ -105,6 +105,24 @@ def test_load_design_errors_are_the_cli_errors(
     assert code == 2 and err == f"error: {exc.value}\n"
 
 
+def test_simulation_entries_change_for_one_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    design = gtp.load_design(PAPER_JSON)
+    sim = gtp.simulate(design, t_sim=0.2, controllers=["fixed"], k_p=[5.0] * 5)
+    assert sim.info.t_sim == 0.2 and list(sim.controllers) == ["fixed"]
+    assert design.document.simulation.t_sim == 100.0  # the design itself is unchanged
+    changed = json.loads(PAPER_JSON.read_text())
+    changed["simulation"] = {**changed.get("simulation", {}), "t_sim": 0.2, "k_p": [5.0] * 5,
+                             "controllers": ["fixed"]}
+    path = tmp_path / "changed.json"
+    path.write_text(json.dumps(changed))
+    code, doc, _ = _cli(capsys, "simulate", str(path))
+    assert code == 0 and sim.to_dict() == doc
+    with pytest.raises(gtp.InvalidDesign, match=r"simulation\.k_p: needs one value per agent"):
+        gtp.simulate(design, t_sim=0.2, k_p=[1.0, 2.0])
+
+
 def test_options_are_checked_like_the_cli() -> None:
     with pytest.raises(gtp.InvalidDesign, match=r"^bound: "):
         gtp.margins(PAPER_JSON, bound=-0.01)
