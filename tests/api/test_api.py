@@ -41,6 +41,7 @@ def test_spectrum_equals_the_cli_for_every_example(
     assert gtp.spectrum(str(path)).to_dict() == doc
 
 
+@pytest.mark.slow  # two margin runs (IPOPT multi-start + SDP): about 5 s
 def test_margins_equal_the_cli_on_the_paper_design(capsys: pytest.CaptureFixture[str]) -> None:
     code, doc, _ = _cli(capsys, "margins", str(PAPER_JSON), "--bound", "0.02", "--pair", "1")
     assert code == 0
