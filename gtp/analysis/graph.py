@@ -6,6 +6,7 @@ Convention (SPEC section 2): ``a[i][j] >= 0`` means agent i receives agent j's p
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -16,6 +17,13 @@ from gtp.analysis.errors import InvalidDesign
 
 MIN_AGENTS = 3
 ROW_SUM_TOL = 1e-9
+# Input range: every weight (and Laplacian entry) and every agent's total in-weight (the Laplacian
+# diagonal) within 1e12, so row sums and everything computed from L stay finite.
+MAX_WEIGHT = 1e12
+# Memory budget for one dense n x n float64 array (the Laplacian), checked before allocating:
+# 512 MiB, i.e. at most 8192 agents.
+MAX_DENSE_BYTES = 512 * 2**20
+MAX_DENSE_AGENTS = math.isqrt(MAX_DENSE_BYTES // 8)
 
 
 @dataclass(frozen=True)
@@ -27,17 +35,55 @@ class Edge:
     weight: float
 
 
+@dataclass(frozen=True)
+class EdgeList:
+    """A digraph stored sparsely: edge k is ``source[k] -> target[k]`` with ``weight[k]`` (agent
+    ``target[k]`` pursues ``source[k]``); the dense Laplacian is built only on demand."""
+
+    n: int
+    source: NDArray[np.int64]
+    target: NDArray[np.int64]
+    weight: NDArray[np.float64]
+
+    def laplacian(self) -> NDArray[np.float64]:
+        """The dense ``L = D_in - A``, within the memory budget :data:`MAX_DENSE_BYTES`."""
+        require_dense_budget(self.n, "graph.n")
+        a = np.zeros((self.n, self.n))
+        np.add.at(a, (self.target, self.source), self.weight)
+        return laplacian(a)
+
+
+def require_dense_budget(n: int, field: str) -> None:
+    """InvalidDesign naming ``field`` when an n x n float64 array exceeds MAX_DENSE_BYTES."""
+    if n > MAX_DENSE_AGENTS:
+        raise InvalidDesign(
+            field, f"{n} agents need a {8 * n * n / 2**30:.3g} GiB dense Laplacian, over the "
+            f"memory budget of {MAX_DENSE_BYTES // 2**20} MiB (at most {MAX_DENSE_AGENTS} agents)"
+        )
+
+
 def _square_finite(matrix: NDArray[np.float64], field: str) -> NDArray[np.float64]:
     m = np.asarray(matrix, dtype=np.float64)
     if m.ndim != 2 or m.shape[0] != m.shape[1]:
         raise InvalidDesign(field, f"must be a square matrix, got shape {list(m.shape)}")
     if m.shape[0] < MIN_AGENTS:
         raise InvalidDesign(field, f"needs at least {MIN_AGENTS} agents, got n = {m.shape[0]}")
-    bad = np.argwhere(~np.isfinite(m))
+    bad = np.argwhere(~(np.abs(m) <= MAX_WEIGHT))  # also catches NaN
     if bad.size:
         i, j = bad[0]
-        raise InvalidDesign(field, f"entry [{i}][{j}] is not a finite number")
+        raise InvalidDesign(
+            field, f"entry [{i}][{j}] is not a finite number within +-{MAX_WEIGHT:.0e}"
+        )
     return m
+
+
+def _require_in_weights(in_weight: NDArray[np.float64], field: str) -> None:
+    """Each agent's total in-weight (a row sum of A, the diagonal of L) within MAX_WEIGHT."""
+    bad = np.flatnonzero(in_weight > MAX_WEIGHT)
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidDesign(field, f"the weights agent {i} receives sum to {in_weight[i]:.6g}, "
+                                   f"above {MAX_WEIGHT:.0e}")
 
 
 def laplacian(adjacency: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -49,33 +95,40 @@ def laplacian(adjacency: NDArray[np.float64]) -> NDArray[np.float64]:
         raise InvalidDesign("graph.adjacency", f"weight [{i}][{j}] = {a[i, j]} is negative")
     lap = -a  # a fresh array: the caller's matrix is left alone
     np.fill_diagonal(lap, 0.0)  # self-loops do not change L = D_in - A
-    lap[np.diag_indices_from(lap)] = -lap.sum(axis=1)
+    in_weight = -lap.sum(axis=1)
+    _require_in_weights(in_weight, "graph.adjacency")
+    lap[np.diag_indices_from(lap)] = in_weight
     return lap
+
+
+def edge_list(edges: Sequence[Edge], n: int) -> EdgeList:
+    """The digraph given as edges ``from -> to`` (agent ``to`` pursues ``from``), validated and
+    kept sparse: O(n + edges) memory whatever n is."""
+    if n < MIN_AGENTS:
+        raise InvalidDesign("graph.n", f"needs at least {MIN_AGENTS} agents, got n = {n}")
+    for k, e in enumerate(edges):  # Python ints first: an index like 10**30 must not overflow
+        for name, idx in (("from", e.source), ("to", e.target)):
+            if not 0 <= idx < n:
+                raise InvalidDesign(
+                    f"graph.edges[{k}].{name}", f"agent {idx} is out of range 0..{n - 1}"
+                )
+    src = np.array([e.source for e in edges], dtype=np.int64)
+    dst = np.array([e.target for e in edges], dtype=np.int64)
+    weight = np.array([e.weight for e in edges], dtype=np.float64)
+    bad = np.flatnonzero(~((weight >= 0) & (weight <= MAX_WEIGHT)))
+    if bad.size:
+        k = int(bad[0])
+        raise InvalidDesign(f"graph.edges[{k}].weight",
+                            f"must be a finite number in [0, {MAX_WEIGHT:.0e}], got {weight[k]}")
+    loops = src == dst  # self-loops do not change L = D_in - A
+    in_weight = np.bincount(dst[~loops], weights=weight[~loops], minlength=n)
+    _require_in_weights(in_weight.astype(np.float64), "graph")
+    return EdgeList(n, src, dst, weight)
 
 
 def laplacian_from_edges(edges: Sequence[Edge], n: int) -> NDArray[np.float64]:
     """Laplacian of the digraph given as edges ``from -> to`` (agent ``to`` pursues ``from``)."""
-    if n < MIN_AGENTS:
-        raise InvalidDesign("graph.n", f"needs at least {MIN_AGENTS} agents, got n = {n}")
-    src = np.array([e.source for e in edges], dtype=np.int64)
-    dst = np.array([e.target for e in edges], dtype=np.int64)
-    weight = np.array([e.weight for e in edges], dtype=np.float64)
-    for name, idx in (("from", src), ("to", dst)):
-        bad = np.flatnonzero((idx < 0) | (idx >= n))
-        if bad.size:
-            k = int(bad[0])
-            raise InvalidDesign(
-                f"graph.edges[{k}].{name}", f"agent {idx[k]} is out of range 0..{n - 1}"
-            )
-    bad = np.flatnonzero(~np.isfinite(weight) | (weight < 0))
-    if bad.size:
-        k = int(bad[0])
-        raise InvalidDesign(
-            f"graph.edges[{k}].weight", f"must be a finite number >= 0, got {weight[k]}"
-        )
-    a = np.zeros((n, n))
-    np.add.at(a, (dst, src), weight)
-    return laplacian(a)
+    return edge_list(edges, n).laplacian()
 
 
 def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -97,11 +150,21 @@ def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
     return m
 
 
-def _successors(lap: NDArray[np.float64]) -> list[list[int]]:
+Digraph = NDArray[np.float64] | EdgeList  # a dense Laplacian or a sparse edge list
+
+
+def _successors(graph: Digraph) -> list[list[int]]:
     """Adjacency lists of edges ``from -> to``: agent i listens to j (L_ij < 0) gives j -> i."""
-    succ: list[list[int]] = [[] for _ in range(lap.shape[0])]
-    for i, j in zip(*np.nonzero(lap < 0), strict=True):
-        succ[int(j)].append(int(i))
+    if isinstance(graph, EdgeList):
+        real = (graph.weight > 0) & (graph.source != graph.target)
+        listeners, speakers = graph.target[real], graph.source[real]
+        n = graph.n
+    else:
+        listeners, speakers = np.nonzero(graph < 0)
+        n = graph.shape[0]
+    succ: list[list[int]] = [[] for _ in range(n)]
+    for i, j in zip(listeners.tolist(), speakers.tolist(), strict=True):
+        succ[j].append(i)
     return succ
 
 
@@ -169,14 +232,14 @@ def strongly_connected_components(lap: NDArray[np.float64]) -> list[NDArray[np.i
     return [np.array(sorted(c), dtype=np.int64) for c in _tarjan(_successors(lap))]
 
 
-def unreachable_agents(lap: NDArray[np.float64]) -> tuple[int, list[int]]:
+def unreachable_agents(graph: Digraph) -> tuple[int, list[int]]:
     """Best root candidate and the agents it cannot reach along edges ``from -> to``.
 
     A directed spanning tree exists exactly when the condensation has one source component;
     otherwise the report comes from the source component that reaches most agents.
     """
-    n = lap.shape[0]
-    succ = _successors(lap)
+    succ = _successors(graph)
+    n = len(succ)
     label = [0] * n
     components = _tarjan(succ)
     for k, comp in enumerate(components):
@@ -189,9 +252,10 @@ def unreachable_agents(lap: NDArray[np.float64]) -> tuple[int, list[int]]:
     return root, [i for i in range(n) if not reach[root][i]]
 
 
-def require_spanning_tree(lap: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Raise :class:`InvalidDesign` unless the digraph of ``lap`` has a directed spanning tree."""
-    root, missing = unreachable_agents(lap)
+def require_spanning_tree(graph: Digraph) -> None:
+    """Raise :class:`InvalidDesign` unless the digraph (a Laplacian or an edge list) has a
+    directed spanning tree."""
+    root, missing = unreachable_agents(graph)
     if missing:
         shown = ", ".join(str(i) for i in missing[:20]) + (" ..." if len(missing) > 20 else "")
         raise InvalidDesign(
@@ -199,4 +263,3 @@ def require_spanning_tree(lap: NDArray[np.float64]) -> NDArray[np.float64]:
             "has no directed spanning tree: no agent reaches every other; "
             f"from the best root candidate, agent {root}, agents [{shown}] are unreachable",
         )
-    return lap

@@ -9,16 +9,19 @@ from gtp.analysis.errors import InvalidDesign
 
 
 def unit_axis(axis: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
-    """Normalise the rotation axis; a zero or non-finite axis is rejected."""
+    """Normalise the rotation axis: ``a / |a|``, computed as ``b / |b|`` with ``b = a / max|a_i|``
+    so that neither the norm of a huge axis overflows nor a tiny one underflows. A zero or
+    non-finite axis is rejected."""
     a = np.asarray(axis, dtype=np.float64)
     if a.shape != (3,):
         raise InvalidDesign("axis", f"must have 3 components, got {a.size}")
     if not np.all(np.isfinite(a)):
         raise InvalidDesign("axis", "components must be finite numbers")
-    norm = float(np.linalg.norm(a))
-    if norm < 1e-12:
+    scale = float(np.abs(a).max())
+    if scale == 0.0:
         raise InvalidDesign("axis", "must not be the zero vector")
-    return a / norm
+    b = a / scale
+    return b / float(np.linalg.norm(b))
 
 
 def cross_matrix(axis: NDArray[np.float64]) -> NDArray[np.float64]:

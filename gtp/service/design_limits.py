@@ -1,21 +1,22 @@
-"""Design-size caps of the server (agents per design, simulation steps), checked by the design
-schema's validators before any work starts, so a refusal is a 422 naming the field.
+"""Design-size caps of a server (agents per design, simulation steps), passed explicitly to the
+design schema's validators through pydantic's validation context, so a refusal is a 422 naming
+the field and comes before any work.
 
-The HTTP middleware in :mod:`gtp.service.http.limits` publishes the server's caps in a context
-variable for the duration of each request; outside a request (the CLI, batch workers) there is no
-cap. This module stays free of web-framework imports because every CLI command imports the design
-schema.
+The HTTP layer and the job service validate with ``context=validation_context(limits)``; the CLI
+and batch workers (whose designs were capped when the job was accepted) pass none, so only the
+schema's fixed input ranges apply. This module stays free of web-framework imports because every
+CLI command imports the design schema.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
-from contextvars import ContextVar
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from gtp.analysis.errors import InvalidDesign
+
+_KEY = "gtp_design_limits"
 
 
 @dataclass(frozen=True)
@@ -24,49 +25,32 @@ class DesignLimits:
     max_sim_steps: int | None = None
 
 
-_ACTIVE: ContextVar[DesignLimits | None] = ContextVar("gtp_design_limits", default=None)
-_UNLIMITED = DesignLimits()
+UNLIMITED = DesignLimits()
 
 
-def active_limits() -> DesignLimits:
-    return _ACTIVE.get() or _UNLIMITED
+def validation_context(limits: DesignLimits) -> dict[str, Any]:
+    """The ``context=`` argument that applies ``limits`` to a design's validation."""
+    return {_KEY: limits}
 
 
-@contextmanager
-def design_limits(limits: DesignLimits) -> Iterator[None]:
-    """Apply ``limits`` to every design validated inside the block."""
-    token = _ACTIVE.set(limits)
-    try:
-        yield
-    finally:
-        _ACTIVE.reset(token)
+def limits_in(context: Any) -> DesignLimits:
+    """The limits a validation context carries (none: :data:`UNLIMITED`)."""
+    found = context.get(_KEY) if isinstance(context, Mapping) else None
+    return found if isinstance(found, DesignLimits) else UNLIMITED
 
 
-def declared_agents(graph: Any) -> int | None:
-    """Number of agents a raw ``graph`` mapping declares (rows or ``n``), without building it."""
-    if not isinstance(graph, Mapping):
-        return None
-    for key in ("laplacian", "adjacency"):
-        if isinstance(graph.get(key), list):
-            return len(graph[key])
-    n = graph.get("n")
-    return n if isinstance(n, int) and not isinstance(n, bool) else None
-
-
-def check_agents(graph: Any) -> None:
-    """InvalidDesign naming ``graph`` when it declares more agents than the server accepts."""
-    cap = active_limits().max_agents
-    n = declared_agents(graph)
-    if cap is not None and n is not None and n > cap:
+def check_agents(n: int, limits: DesignLimits, field: str) -> None:
+    """InvalidDesign naming ``field`` when ``n`` agents exceed the server's cap."""
+    cap = limits.max_agents
+    if cap is not None and n > cap:
         raise InvalidDesign(
-            "graph", f"{n} agents exceed this server's limit of {cap} (GTP_MAX_AGENTS)"
+            field, f"{n} agents exceed this server's limit of {cap} (GTP_MAX_AGENTS)"
         )
 
 
-def check_steps(t_sim: float, dt: float) -> None:
-    """InvalidDesign naming ``simulation`` when t_sim/dt exceeds the server's step cap."""
-    cap = active_limits().max_sim_steps
-    steps = t_sim / dt
+def check_steps(steps: float, limits: DesignLimits) -> None:
+    """InvalidDesign naming ``simulation`` when ``steps`` (t_sim/dt) exceed the server's cap."""
+    cap = limits.max_sim_steps
     if cap is not None and steps > cap:
         raise InvalidDesign(
             "simulation",

@@ -16,7 +16,8 @@ from fastapi.testclient import TestClient
 
 import gtp.service.http.routes.analysis
 import gtp.service.schemas.design
-from gtp.service.design_limits import active_limits
+from gtp.analysis.errors import InvalidDesign
+from gtp.service.design_limits import DesignLimits
 from gtp.service.http.app import create_app
 from gtp.service.loading import validate_design
 from gtp.service.settings import Settings
@@ -87,20 +88,30 @@ def _never(*_: Any) -> Any:
     raise AssertionError("the graph was built although the design is over the limit")
 
 
-@pytest.mark.parametrize("graph", [
-    {"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11},
-    {"adjacency": [[0.0] * 11 for _ in range(11)]},
-    {"laplacian": [[0.0] * 11 for _ in range(11)]},
+@pytest.mark.parametrize(("graph", "field"), [
+    ({"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11}, "graph.n"),
+    ({"adjacency": [[0.0] * 11 for _ in range(11)]}, "graph.adjacency"),
+    ({"laplacian": [[0.0] * 11 for _ in range(11)]}, "graph.laplacian"),
 ])
-def test_too_many_agents_is_422_naming_graph_before_any_work(
-    client: TestClient, graph: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+def test_too_many_agents_is_422_naming_the_field_before_any_work(
+    client: TestClient, graph: dict[str, Any], field: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    for builder in ("laplacian", "laplacian_from_edges", "validate_laplacian"):
+    for builder in ("laplacian", "edge_list", "validate_laplacian"):
         monkeypatch.setattr(gtp.service.schemas.design, builder, _never)
     r = client.post("/v1/spectrum", json={"graph": graph})
     assert r.status_code == 422
-    assert r.json() == {"detail": "graph: 11 agents exceed this server's limit of 10 "
+    assert r.json() == {"detail": f"{field}: 11 agents exceed this server's limit of 10 "
                                   "(GTP_MAX_AGENTS)"}
+
+
+@pytest.mark.parametrize("n", ["8000", 2500.0, 11.0, "11", True])
+def test_the_agent_cap_cannot_be_bypassed_with_a_string_or_float_n(
+    client: TestClient, n: Any
+) -> None:
+    chain = [{"from": i, "to": i + 1} for i in range(10)]
+    r = client.post("/v1/spectrum", json={"graph": {"edges": chain, "n": n}})
+    assert r.status_code == 422
+    assert r.json()["detail"] == "graph.n: Input should be a valid integer"
 
 
 def test_too_many_simulation_steps_is_422_naming_simulation(client: TestClient) -> None:
@@ -123,11 +134,16 @@ def test_job_designs_are_held_to_the_same_limits(client: TestClient) -> None:
     assert "GTP_MAX_AGENTS" in results[0]["error"]
 
 
-def test_no_limits_outside_a_request() -> None:
-    """The CLI and batch workers validate without the server's caps."""
-    assert active_limits().max_agents is None and active_limits().max_sim_steps is None
+def test_limits_are_passed_explicitly() -> None:
+    """The CLI and batch workers validate without the server's caps; the server passes its
+    own (no state is shared between validations)."""
     chain = {"graph": {"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11},
              "simulation": {"t_sim": 100.0, "dt": 1e-4}}
+    assert validate_design(chain).network.n == 11
+    with pytest.raises(InvalidDesign, match="graph.n: 11 agents exceed"):
+        validate_design(chain, limits=DesignLimits(max_agents=10))
+    with pytest.raises(InvalidDesign, match="1e\\+06 steps exceed"):
+        validate_design(chain, limits=DesignLimits(max_sim_steps=10**5))
     assert validate_design(chain).network.n == 11
 
 

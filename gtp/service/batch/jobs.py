@@ -38,6 +38,7 @@ from gtp.service.batch.store import (
     StoreUnavailable,
     WorkItem,
 )
+from gtp.service.design_limits import UNLIMITED, DesignLimits
 from gtp.service.loading import validate_design
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.schemas.jobs import (
@@ -112,9 +113,9 @@ def canonical_json(doc: DesignDocument) -> str:
     return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
 
-def canonical_design(content: Any, source: str) -> str:
-    """Validate raw content and return its :func:`canonical_json`."""
-    return canonical_json(validate_design(content, source))
+def canonical_design(content: Any, source: str, limits: DesignLimits = UNLIMITED) -> str:
+    """Validate raw content (within ``limits``) and return its :func:`canonical_json`."""
+    return canonical_json(validate_design(content, source, limits))
 
 
 def content_key(design: str, task: str) -> str:
@@ -365,7 +366,8 @@ class JobService:
         if store.pending_count() + count > s.max_queued:
             raise JobRefused(503, f"the job queue is full ({s.max_queued} items); retry later",
                              retry_after=30)
-        canonical, items = self._items(request)
+        limits = DesignLimits(s.max_agents, s.max_sim_steps)
+        canonical, items = self._items(request, limits)
         job_id = uuid.uuid4().hex
         store.create_job(job_id, owner, request.tasks, canonical, items, s.job_wall_time)
         assert self._runner is not None
@@ -375,12 +377,13 @@ class JobService:
         return _summary(row)
 
     @staticmethod
-    def _items(request: JobRequest) -> tuple[list[str | None], list[NewItem]]:
+    def _items(request: JobRequest, limits: DesignLimits
+               ) -> tuple[list[str | None], list[NewItem]]:
         canonical: list[str | None] = []
         items: list[NewItem] = []
         for k, content in enumerate(request.designs):
             try:
-                design: str | None = canonical_design(content, f"designs[{k}]")
+                design: str | None = canonical_design(content, f"designs[{k}]", limits)
                 error = None
             except GtpError as err:
                 design, error = None, str(err)

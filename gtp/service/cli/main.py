@@ -1,4 +1,5 @@
-"""`gtp` command line: JSON on stdout, `error: <message>` on stderr.
+"""`gtp` command line: JSON on stdout, `error: <message>` on stderr, always exactly one line
+(CI tools read it): warnings are not printed, multi-line messages are joined.
 
 Exit codes: 0 success, 2 invalid input, 1 a `gtp check` requirement failed, 3 internal error.
 Each subcommand lives in ``gtp.service.cli.<name>`` and imports its heavy dependencies lazily.
@@ -9,6 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from importlib import import_module
 from typing import NoReturn
@@ -32,8 +34,12 @@ EXIT_INTERNAL = 3
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"error: {message}\n(see `{self.prog} --help`)\n")
+        _error(f"{message} (see `{self.prog} --help`)")
         raise SystemExit(EXIT_INVALID)
+
+
+def _error(message: str) -> None:
+    sys.stderr.write(f"error: {' '.join(message.split())}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,22 +55,29 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    with warnings.catch_warnings():
+        # Last resort: the numerics avoid overflow by validating input ranges first, but a
+        # warning would still break the one-line stderr contract (GTP_DEBUG shows them).
+        if not os.environ.get("GTP_DEBUG"):
+            warnings.simplefilter("ignore")
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         code: int = args.handler(args)
         return code
     except GtpError as err:
-        sys.stderr.write(f"error: {err}\n")
+        _error(str(err))
         return EXIT_INVALID
     except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted\n")
+        _error("interrupted")
         return 130
     except Exception as err:  # a bug, not bad input: say so without a traceback
         if os.environ.get("GTP_DEBUG"):
             raise
-        sys.stderr.write(
-            f"error: internal error ({err.__class__.__name__}: {err}); "
-            "rerun with GTP_DEBUG=1 for details\n"
-        )
+        _error(f"internal error ({err.__class__.__name__}: {err}); "
+               "rerun with GTP_DEBUG=1 for details")
         return EXIT_INTERNAL
 
 

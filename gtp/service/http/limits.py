@@ -5,19 +5,24 @@
   as it passes the cap, so an oversized upload is never buffered.
 - Design size: agents per design (``max_agents``) and simulation steps (``max_sim_steps``) are
   checked by the design schema's validators, before the Laplacian is even built, so a refusal is
-  a 422 naming the field. The middleware publishes the server's caps in a context variable for
-  the duration of each request; outside a request (the CLI, batch workers) there is no cap.
+  a 422 naming the field. Routes take their design through :data:`Design`, which validates the
+  body with the server's caps as pydantic's validation context (FastAPI's own body validation
+  has no context); outside the server (the CLI, batch workers) there is no cap.
 """
 
 from __future__ import annotations
 
 import json
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated, Any
 
+from fastapi import Body, Depends, Request
+from fastapi.exceptions import RequestValidationError
+from pydantic import ValidationError, ValidatorFunctionWrapHandler, WrapValidator
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from gtp.service.design_limits import DesignLimits, design_limits
+from gtp.service.design_limits import DesignLimits, validation_context
+from gtp.service.schemas.design import DesignDocument
 
 if TYPE_CHECKING:
     from fastapi import FastAPI
@@ -35,13 +40,37 @@ class BodyTooLarge(HTTPException):
         )
 
 
-class LimitsMiddleware:
-    """413 for oversized bodies; publishes the design limits while the request runs."""
+def _as_parsed(value: Any, _: ValidatorFunctionWrapHandler) -> Any:
+    return value
 
-    def __init__(self, app: ASGIApp, max_body_bytes: int, limits: DesignLimits) -> None:
+
+async def _validated_design(
+    request: Request,
+    # Documented as the design document ($ref DesignDocument), parsed as JSON by FastAPI but
+    # not validated by it: validated below, with the server's caps.
+    body: Annotated[DesignDocument, WrapValidator(_as_parsed), Body()],
+) -> DesignDocument:
+    """The request body as a design, validated with this server's caps (a 422 otherwise)."""
+    try:
+        return DesignDocument.model_validate(body, context=request.app.state.design_context)
+    except ValidationError as exc:
+        raise RequestValidationError(_in_body(exc.errors(include_url=False))) from None
+
+
+def _in_body(errors: list[Any]) -> list[Any]:
+    return [{**e, "loc": ("body", *e["loc"])} for e in errors]
+
+
+# A route's design parameter: ``design: Design``.
+Design = Annotated[DesignDocument, Depends(_validated_design)]
+
+
+class LimitsMiddleware:
+    """413 for oversized bodies."""
+
+    def __init__(self, app: ASGIApp, max_body_bytes: int) -> None:
         self.app = app
         self.max_body_bytes = max_body_bytes
-        self.limits = limits
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -69,13 +98,12 @@ class LimitsMiddleware:
             started = started or message["type"] == "http.response.start"
             await send(message)
 
-        with design_limits(self.limits):
-            try:
-                await self.app(scope, receive_capped, send_tracked)
-            except BodyTooLarge:
-                if started:
-                    raise
-                await _send_error(send, too_large)
+        try:
+            await self.app(scope, receive_capped, send_tracked)
+        except BodyTooLarge:
+            if started:
+                raise
+            await _send_error(send, too_large)
 
 
 def _content_length(scope: Scope) -> int | None:
@@ -103,8 +131,6 @@ async def _send_error(send: Send, error: HTTPException) -> None:
 
 
 def install_limits(app: FastAPI, settings: Settings) -> None:
-    app.add_middleware(
-        LimitsMiddleware,
-        max_body_bytes=settings.max_body_bytes,
-        limits=DesignLimits(settings.max_agents, settings.max_sim_steps),
-    )
+    app.add_middleware(LimitsMiddleware, max_body_bytes=settings.max_body_bytes)
+    app.state.design_context = validation_context(
+        DesignLimits(settings.max_agents, settings.max_sim_steps))

@@ -2,24 +2,39 @@
 
 from __future__ import annotations
 
+import math
 from functools import cached_property
 from typing import Annotated, Any, Literal, Self
 
 import numpy as np
-from pydantic import Field, PositiveFloat, model_validator
+from pydantic import (
+    BeforeValidator,
+    Field,
+    Strict,
+    ValidationError,
+    ValidationInfo,
+    ValidatorFunctionWrapHandler,
+    WrapValidator,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.graph import (
+    MAX_DENSE_BYTES,
+    MAX_WEIGHT,
     Edge,
+    EdgeList,
+    edge_list,
     laplacian,
-    laplacian_from_edges,
+    require_dense_budget,
     require_spanning_tree,
     validate_laplacian,
 )
 from gtp.analysis.network import Network
 from gtp.analysis.rotation import unit_axis
-from gtp.service.design_limits import check_agents, check_steps
+from gtp.service.design_limits import check_agents, check_steps, limits_in
 from gtp.service.schemas.common import StrictModel
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
@@ -30,29 +45,79 @@ def _invalid(err: InvalidDesign) -> PydanticCustomError:
     return PydanticCustomError("invalid_design", "{message}", {"message": str(err)})
 
 
+# Input types (SPEC section 6): an integer is a JSON integer and a number a JSON number, never a
+# string, a bool or (for integers) a float; NaN and infinity are refused by StrictModel. The
+# ranges keep every derived quantity finite (README, "Limits").
+Real = Annotated[float, Strict()]
+Count = Annotated[int, Strict()]
+Entry = Annotated[float, Strict(), Field(ge=-MAX_WEIGHT, le=MAX_WEIGHT)]
+MAX_COORDINATE = 1e9  # initial positions (m)
+MAX_ANGLE = 1e3  # theta(0) (rad)
+MAX_PARAMETER = 1e6  # simulation gains, rates, amplitudes, frequencies and noise
+MAX_TIME = 1e9  # t_sim and the mission horizon (s)
+MAX_STEPS = 10**8  # simulation.max_steps: the time grid alone is 8 bytes per step
+Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
+Parameter = Annotated[float, Strict(), Field(ge=-MAX_PARAMETER, le=MAX_PARAMETER)]
+
+
+def _one_or_per_agent(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+    """One message for ``number | list[number]``: the error of the branch the value is meant
+    for, not pydantic's one per union branch."""
+    try:
+        return handler(value)
+    except ValidationError as exc:
+        errors = [e for e in exc.errors()
+                  if str(e["loc"][0]).startswith("list[") == isinstance(value, list)]
+        if isinstance(value, list) and errors:
+            where = "".join(f"[{part}]" for part in errors[0]["loc"][1:])
+            detail = f"item {where}: {errors[0]['msg']}"
+        elif isinstance(value, bool) or not isinstance(value, (int, float)) or not errors:
+            detail = "must be a number or a list of numbers (one per agent)"
+        else:
+            detail = errors[0]["msg"]
+        raise PydanticCustomError("one_or_per_agent", "{detail}", {"detail": detail}) from None
+
+
+def _integer(value: Any) -> Any:
+    """Literal[2, 3] alone takes 2.0 and True-like values; an integer field takes integers."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise PydanticCustomError("int_type", "Input should be a valid integer")
+    return value
+
+
 class EdgeSpec(StrictModel):
-    source: int = Field(alias="from", description="agent whose position is sent")
-    target: int = Field(alias="to", description="agent that receives it (pursues `from`)")
-    weight: float = Field(1.0, ge=0)
+    source: Count = Field(alias="from", ge=0, description="agent whose position is sent")
+    target: Count = Field(alias="to", ge=0,
+                          description="agent that receives it (pursues `from`)")
+    weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT)
 
 
 class GraphSpec(StrictModel):
-    """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`)."""
+    """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`). Edge lists stay sparse:
+    the dense Laplacian is built only when an analysis needs it."""
 
-    laplacian: list[list[float]] | None = None
-    adjacency: list[list[float]] | None = None
+    laplacian: list[list[Entry]] | None = None
+    adjacency: list[list[Entry]] | None = None
     edges: list[EdgeSpec] | None = None
-    n: int | None = Field(None, description="number of agents (with `edges`)")
+    n: Count | None = Field(None, description="number of agents (with `edges`; with a matrix it "
+                                              "must equal its size)")
 
-    @model_validator(mode="before")
+    # Caps on the validated values, before the graph is built: the server's (from the
+    # validation context) and the dense memory budget.
+    @field_validator("laplacian", "adjacency")
     @classmethod
-    def _within_server_limit(cls, data: Any) -> Any:
-        # Before any field is parsed: an oversized graph is refused without building it.
-        try:
-            check_agents(data)
-        except InvalidDesign as err:
-            raise _invalid(err) from None
-        return data
+    def _matrix_within_limits(cls, rows: list[list[float]] | None, info: ValidationInfo
+                              ) -> list[list[float]] | None:
+        if rows is not None:
+            _within_limits(len(rows), info, f"graph.{info.field_name}")
+        return rows
+
+    @field_validator("n")
+    @classmethod
+    def _n_within_limits(cls, n: int | None, info: ValidationInfo) -> int | None:
+        if n is not None:
+            _within_limits(n, info, "graph.n")
+        return n
 
     @model_validator(mode="after")
     def _one_form(self) -> Self:
@@ -66,20 +131,42 @@ class GraphSpec(StrictModel):
         if self.edges is not None and self.n is None:
             raise PydanticCustomError("graph_n", "'n' is required with 'edges'")
         try:
-            require_spanning_tree(self.matrix)
+            if self.edges is None and self.n is not None and self.n != self.agents:
+                raise InvalidDesign("graph.n", f"is {self.n} but graph.{given[0]} is "
+                                               f"{self.agents} x {self.agents}")
+            require_spanning_tree(self.sparse if self.edges is not None else self.matrix)
         except InvalidDesign as err:
             raise _invalid(err) from None
         return self
 
+    @property
+    def agents(self) -> int:
+        """Number of agents n (without building anything)."""
+        rows = self.laplacian if self.laplacian is not None else self.adjacency
+        return len(rows) if rows is not None else int(self.n or 0)
+
+    @cached_property
+    def sparse(self) -> EdgeList:
+        """The `edges` form as a validated sparse edge list."""
+        edges = [Edge(e.source, e.target, e.weight) for e in self.edges or []]
+        return edge_list(edges, int(self.n or 0))
+
     @cached_property
     def matrix(self) -> np.ndarray:
-        """The Laplacian L = D_in - A, validated."""
+        """The Laplacian L = D_in - A, validated (dense: built when an analysis needs it)."""
         if self.laplacian is not None:
             return validate_laplacian(_as_matrix(self.laplacian, "graph.laplacian"))
         if self.adjacency is not None:
             return laplacian(_as_matrix(self.adjacency, "graph.adjacency"))
-        edges = [Edge(e.source, e.target, e.weight) for e in self.edges or []]
-        return laplacian_from_edges(edges, int(self.n or 0))
+        return self.sparse.laplacian()
+
+
+def _within_limits(n: int, info: ValidationInfo, field: str) -> None:
+    try:
+        check_agents(n, limits_in(info.context), field)
+        require_dense_budget(n, field)
+    except InvalidDesign as err:
+        raise _invalid(err) from None
 
 
 def _as_matrix(rows: list[list[float]], field: str) -> np.ndarray:
@@ -89,19 +176,24 @@ def _as_matrix(rows: list[list[float]], field: str) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(len(rows), -1)
 
 
+Bound = Annotated[float, Strict(), Field(gt=0, lt=math.pi)]
+
+
 class UncertaintySpec(StrictModel):
-    bound: PositiveFloat | list[PositiveFloat] = Field(
-        0.01, description="|dtheta_i| <= bound (rad): one value or one per agent"
+    bound: Annotated[Bound | list[Bound], WrapValidator(_one_or_per_agent)] = Field(
+        0.01, description="|dtheta_i| <= bound (rad, in (0, pi)): one value or one per agent"
     )
-    horizon: PositiveFloat = Field(100.0, description="mission horizon T (s)")
-    tolerance: PositiveFloat = Field(
-        0.1, description="radius may change by a factor within [1/(1+tol), 1+tol]"
+    horizon: Real = Field(100.0, ge=1e-3, le=MAX_TIME, description="mission horizon T (s)")
+    tolerance: Real = Field(
+        0.1, ge=1e-6, le=1e3,
+        description="radius may change by a factor within [1/(1+tol), 1+tol]"
     )
 
 
 class RequirementsSpec(StrictModel):
-    min_feasible_pairs: Annotated[int, Field(ge=0)] | None = None
-    min_margin: PositiveFloat | None = Field(None, description="attained margin eps* (rad)")
+    min_feasible_pairs: Annotated[Count, Field(ge=0)] | None = None
+    min_margin: Annotated[Real, Field(gt=0)] | None = Field(
+        None, description="attained margin eps* (rad)")
     controllers_keep_formation: list[ControllerName] | None = None
 
 
@@ -120,44 +212,47 @@ PAPER_POSITIONS = ((15.0, 4.0, 0.0), (5.0, 3.0, 0.0), (8.0, 5.0, 0.0), (13.0, 19
                    (6.0, 3.0, 0.0))
 PER_AGENT = ("delta", "omega", "step_times", "step_sizes", "theta0", "k_p", "k_v", "h_p", "h_v",
              "m", "phi", "gamma_p", "gamma_v")
-PerAgent = float | list[float]
+PerAgent = Annotated[Parameter | list[Parameter], WrapValidator(_one_or_per_agent)]
 
 
 class SimulationSpec(StrictModel):
     """Controller comparison inputs (SPEC section 5). Per-agent entries take one number (all
     agents) or one per agent; left out, they take the paper's values (cycled for n != 5)."""
 
-    t_sim: PositiveFloat = Field(100.0, description="simulated time (s)")
-    dt: PositiveFloat = Field(1e-3, description="RK4 step (s)")
+    t_sim: Real = Field(100.0, gt=0, le=MAX_TIME, description="simulated time (s)")
+    dt: Real = Field(1e-3, gt=0, description="RK4 step (s)")
     controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
-    max_steps: Annotated[int, Field(ge=1)] = Field(
-        2_000_000, description="refuse runs with t_sim/dt above this many steps")
-    series: Annotated[int, Field(ge=1, le=100_000)] | None = Field(
+    max_steps: Count = Field(
+        2_000_000, ge=1, le=MAX_STEPS,
+        description="refuse runs with t_sim/dt (or t_sim * noise_rate) above this many steps")
+    series: Annotated[Count, Field(ge=1, le=100_000)] | None = Field(
         None, description="downsample the trajectories to this many intervals (K + 1 samples)")
-    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the held white noise")
-    theta0: list[float] | None = Field(
+    seed: Count = Field(0, ge=0, le=2**64 - 1, description="seed of the held white noise")
+    theta0: list[Annotated[float, Strict(), Field(ge=-MAX_ANGLE, le=MAX_ANGLE)]] | None = Field(
         None, description="theta_i(0) (rad); default theta_f + the paper's offsets, cycled")
     delta: PerAgent | None = Field(None, description="sine amplitude delta_i (rad/s^2)")
     omega: PerAgent | None = Field(None, description="sine frequency omega_i (rad/s)")
     step_times: PerAgent | None = Field(None, description="step time t_i in % of t_sim")
     step_sizes: PerAgent = Field(0.1, description="step size s_i (rad/s^2)")
-    noise_std: float = Field(0.01, ge=0, description="white noise standard deviation")
-    noise_rate: PositiveFloat = Field(100.0, description="noise hold rate (Hz)")
+    noise_std: Real = Field(0.01, ge=0, le=MAX_PARAMETER,
+                            description="white noise standard deviation")
+    noise_rate: Real = Field(100.0, gt=0, le=MAX_PARAMETER, description="noise hold rate (Hz)")
     k_p: PerAgent = Field(10.0, description="PD gain kappa_p (> 0)")
     k_v: PerAgent = Field(10.0, description="PD gain kappa_v (> 0)")
     h_p: PerAgent = Field(0.0, description="observer gain h_p")
     h_v: PerAgent = Field(50.0, description="observer gain h_v (> 0): d_hat converges at rate h_v")
     m: PerAgent = Field(0.5, description="ISC switching gain m_i (> 0)")
     phi: PerAgent | None = Field(None, description="ISC boundary layer (> 0); none: pure sign")
-    q: PositiveFloat = Field(5.0, description="MRAC Lyapunov weight, Q = q I")
+    q: Real = Field(5.0, gt=0, le=MAX_PARAMETER, description="MRAC Lyapunov weight, Q = q I")
     gamma_p: PerAgent | None = Field(None, description="MRAC adaptation rate Gamma_p (> 0)")
     gamma_v: PerAgent | None = Field(None, description="MRAC adaptation rate Gamma_v (> 0)")
-    normalized: bool = Field(True, description="MRAC normalised by m2 = 1 + |p|^2 + |pJ|^2")
+    normalized: Annotated[bool, Strict()] = Field(
+        True, description="MRAC normalised by m2 = 1 + |p|^2 + |pJ|^2")
 
     @model_validator(mode="after")
-    def _within_step_limit(self) -> Self:
+    def _within_step_limit(self, info: ValidationInfo) -> Self:
         try:
-            check_steps(self.t_sim, self.dt)
+            check_steps(self.t_sim / self.dt, limits_in(info.context))
             self._check_grid()
         except InvalidDesign as err:
             raise _invalid(err) from None
@@ -172,6 +267,25 @@ class SimulationSpec(StrictModel):
                 "simulation.dt",
                 f"t_sim/dt = {steps:.4g} steps exceed max_steps = {self.max_steps}: "
                 "enlarge dt, shorten t_sim or raise simulation.max_steps",
+            )
+        held = self.t_sim * self.noise_rate
+        if held > self.max_steps:
+            raise InvalidDesign(
+                "simulation.noise_rate",
+                f"t_sim * noise_rate = {held:.4g} held noise values exceed max_steps = "
+                f"{self.max_steps}: lower noise_rate, shorten t_sim or raise simulation.max_steps",
+            )
+
+    def check_noise_table(self, n: int) -> None:
+        """The held-noise table (t_sim * noise_rate + 1 rows of n values) fits the memory
+        budget of one dense array."""
+        size = 8 * n * (math.floor(self.t_sim * self.noise_rate) + 1)
+        if size > MAX_DENSE_BYTES:
+            raise InvalidDesign(
+                "simulation.noise_rate",
+                f"the held noise of {n} agents over t_sim * noise_rate = "
+                f"{self.t_sim * self.noise_rate:.4g} holds needs {size / 2**30:.3g} GiB, over "
+                f"the memory budget of {MAX_DENSE_BYTES // 2**20} MiB: lower noise_rate",
             )
 
     def per_agent(self, name: str, n: int) -> np.ndarray:
@@ -217,11 +331,11 @@ class SimulationSpec(StrictModel):
 
 class DesignDocument(StrictModel):
     graph: GraphSpec
-    dimension: Literal[2, 3] = 3
-    axis: list[float] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
-                              max_length=3, description="rotation axis (normalised); 3-D only")
-    pair: Annotated[int, Field(ge=0)] = Field(0, description="index of the feasible pair to use")
-    initial_positions: list[list[float]] | None = Field(
+    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = 3
+    axis: list[Real] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
+                             max_length=3, description="rotation axis (normalised); 3-D only")
+    pair: Count = Field(0, ge=0, le=2**31 - 1, description="index of the feasible pair to use")
+    initial_positions: list[list[Coordinate]] | None = Field(
         None, description="one row of `dimension` coordinates per agent"
     )
     uncertainty: UncertaintySpec = Field(default_factory=UncertaintySpec)
@@ -234,7 +348,7 @@ class DesignDocument(StrictModel):
             unit_axis(self.axis)
         except InvalidDesign as err:
             raise _invalid(err) from None
-        n = self.graph.matrix.shape[0]
+        n = self.graph.agents
         if self.initial_positions is not None:
             shape = (len(self.initial_positions), {len(r) for r in self.initial_positions})
             if shape[0] != n or shape[1] != {self.dimension}:
@@ -250,6 +364,7 @@ class DesignDocument(StrictModel):
             ))
         try:
             self.simulation.check_agents(n)
+            self.simulation.check_noise_table(n)
         except InvalidDesign as err:
             raise _invalid(err) from None
         return self

@@ -15,6 +15,7 @@ from fastapi import APIRouter, Query, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel
 
+from gtp.service.http.limits import Design
 from gtp.service.http.results_cache import SYNC_RESULTS
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.schemas.margins import MarginsResponse
@@ -38,7 +39,7 @@ def _run(kind: str, design: DesignDocument, **options: Any) -> BaseModel:
 
 
 @router.post("/spectrum", response_model=SpectrumResponse)
-async def post_spectrum(design: DesignDocument) -> Response:
+async def post_spectrum(design: Design) -> Response:
     """Eigenvalues of -L, feasible (mu_a, mu_b) pairs with theta_f, g_f, omegas, rejected edges."""
     if design.network.n <= INLINE_SPECTRUM_AGENTS:
         return _json(_run("spectrum", design))
@@ -46,7 +47,7 @@ async def post_spectrum(design: DesignDocument) -> Response:
 
 
 @router.post("/margins", response_model=MarginsResponse)
-def post_margins(design: DesignDocument) -> Response:
+def post_margins(design: Design) -> Response:
     """Worst case alpha/beta with witness, certified alpha_upper and gap, margin eps* and the
     per-agent sensitivities, for ``uncertainty.bound`` and ``pair`` of the document."""
     return _json(_run("margins", design))
@@ -54,7 +55,7 @@ def post_margins(design: DesignDocument) -> Response:
 
 @router.post("/simulate", response_model=SimulateResponse, response_model_exclude_none=True)
 def post_simulate(
-    design: DesignDocument,
+    design: Design,
     series: int | None = Query(None, ge=1, le=100_000,
                                description="also return positions at K+1 equally spaced times"),
 ) -> Response:
@@ -63,6 +64,6 @@ def post_simulate(
 
 
 @router.post("/analyze", response_model=AnalyzeResponse, response_model_exclude_none=True)
-def post_analyze(design: DesignDocument) -> Response:
+def post_analyze(design: Design) -> Response:
     """Spectrum, margins (when available) and the simulated comparison in one document."""
     return _json(_run("analyze", design), exclude_none=True)
