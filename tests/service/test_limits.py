@@ -140,7 +140,7 @@ def test_limits_are_passed_explicitly() -> None:
     chain = {"graph": {"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11},
              "simulation": {"t_sim": 100.0, "dt": 1e-4}}
     assert validate_design(chain).network.n == 11
-    with pytest.raises(InvalidDesign, match="graph.n: 11 agents exceed"):
+    with pytest.raises(InvalidDesign, match=r"graph\.n: 11 agents exceed"):
         validate_design(chain, limits=DesignLimits(max_agents=10))
     with pytest.raises(InvalidDesign, match="1e\\+06 steps exceed"):
         validate_design(chain, limits=DesignLimits(max_sim_steps=10**5))
