@@ -49,11 +49,11 @@ def check_agents(n: int, limits: DesignLimits, field: str) -> None:
 
 
 def check_steps(steps: float, limits: DesignLimits) -> None:
-    """InvalidDesign naming ``simulation`` when ``steps`` (t_sim/dt) exceed the server's cap."""
+    """InvalidDesign naming ``simulation.dt`` when ``steps`` (t_sim/dt) exceed the server's cap."""
     cap = limits.max_sim_steps
     if cap is not None and steps > cap:
         raise InvalidDesign(
-            "simulation",
+            "simulation.dt",
             f"t_sim/dt = {steps:.4g} steps exceed this server's limit of {cap} "
             "(GTP_MAX_SIM_STEPS): shorten t_sim or enlarge dt",
         )

@@ -9,6 +9,7 @@ from pydantic import ValidationError
 
 # Locations FastAPI adds in front of the document's own fields.
 _TRANSPORT_LOCS = {"body", "query", "path"}
+MAX_SHOWN = 5  # problems named in one message
 
 
 def field_path(loc: Sequence[int | str]) -> str:
@@ -33,7 +34,10 @@ def describe_errors(errors: Sequence[Mapping[str, Any]]) -> str:
         msg = msg.removeprefix("Value error, ")
         path = field_path(err.get("loc", ()))
         lines.append(f"{path}: {msg}" if path else msg)
-    return "; ".join(dict.fromkeys(lines))
+    distinct = list(dict.fromkeys(lines))
+    # A matrix of strings has one error per entry: name a few, count the rest.
+    more = f"; and {len(distinct) - MAX_SHOWN} more" if len(distinct) > MAX_SHOWN else ""
+    return "; ".join(distinct[:MAX_SHOWN]) + more
 
 
 def describe_validation_error(exc: ValidationError) -> str:

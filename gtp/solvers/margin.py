@@ -133,4 +133,6 @@ def _guaranteed(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64],
         found, _ = _largest(upper, limit, centre * limit / max(cert.alpha_upper, limit),
                             GUARANTEED_REL_TOL, 1.0 + 2.0 * GUARANTEED_REL_TOL)
         best, centre = max(best, min(found, attained)), found
+        if centre <= 0.0:  # nothing certified below eps*: no second certificate to try
+            break
     return best, sdps

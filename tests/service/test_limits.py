@@ -114,12 +114,12 @@ def test_the_agent_cap_cannot_be_bypassed_with_a_string_or_float_n(
     assert r.json()["detail"] == "graph.n: Input should be a valid integer"
 
 
-def test_too_many_simulation_steps_is_422_naming_simulation(client: TestClient) -> None:
+def test_too_many_simulation_steps_is_422_naming_simulation_dt(client: TestClient) -> None:
     doc = json.loads(PAPER_JSON.read_text())
     doc["simulation"]["dt"] = 1e-4  # 1e6 steps over t_sim = 100 s: more than 2e5
     r = client.post("/v1/spectrum", json=doc)
     assert r.status_code == 422
-    assert r.json()["detail"].startswith("simulation: t_sim/dt = 1e+06 steps exceed this "
+    assert r.json()["detail"].startswith("simulation.dt: t_sim/dt = 1e+06 steps exceed this "
                                          "server's limit of 200000 (GTP_MAX_SIM_STEPS)")
     doc["simulation"]["dt"] = 1e-3
     assert client.post("/v1/spectrum", json=doc).status_code == 200

@@ -55,6 +55,8 @@ MAX_COORDINATE = 1e9  # initial positions (m)
 MAX_ANGLE = 1e3  # theta(0) (rad)
 MAX_PARAMETER = 1e6  # simulation gains, rates, amplitudes, frequencies and noise
 MAX_TIME = 1e9  # t_sim and the mission horizon (s)
+# RK4 is stable on the negative real axis for h * lambda >= -2.785 (its stability polynomial).
+RK4_REAL_STABILITY = 2.785
 MAX_STEPS = 10**8  # simulation.max_steps: the time grid alone is 8 bytes per step
 Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
 Parameter = Annotated[float, Strict(), Field(ge=-MAX_PARAMETER, le=MAX_PARAMETER)]
@@ -268,6 +270,16 @@ class SimulationSpec(StrictModel):
                 f"t_sim/dt = {steps:.4g} steps exceed max_steps = {self.max_steps}: "
                 "enlarge dt, shorten t_sim or raise simulation.max_steps",
             )
+        for name in ("h_v", "k_v"):  # stiff real modes -h_v (observer) and ~ -k_v (PD loop)
+            value = getattr(self, name)
+            fastest = max(value) if isinstance(value, list) else value
+            if fastest * self.dt > RK4_REAL_STABILITY:
+                raise InvalidDesign(
+                    "simulation.dt",
+                    f"dt = {self.dt:.4g} s is too large for simulation.{name} = {fastest:.4g}: "
+                    f"RK4 is unstable for that mode beyond dt = {RK4_REAL_STABILITY:.4g}/{name}"
+                    f" = {RK4_REAL_STABILITY / fastest:.4g} s",
+                )
         held = self.t_sim * self.noise_rate
         if held > self.max_steps:
             raise InvalidDesign(
