@@ -182,6 +182,8 @@ TASKS: dict[str, Task] = {
         options=(
             Option("plots", "--plots", "write the paper's figures as PNG files into DIR",
                    metavar="DIR", http=False),
+            Option("html", "--html", "also write the interactive, self-contained HTML report "
+                                     "to PATH", metavar="PATH", http=False),
             SERIES,
         ),
         exclude_none=True, progress=True,
