@@ -236,6 +236,23 @@ INVALID_DESIGNS = st.one_of(
                                                                  "fixed"))),
         st.builds(lambda m: {"min_feasible_pairs": m}, st.integers(max_value=-1)))),
     st.builds(lambda t: _with(simulation={"t_sim": t}), st.floats(max_value=0)),
+    # lax types: integers given as bools, floats or strings; numbers given as strings
+    st.builds(lambda v: _with(pair=v), st.one_of(
+        st.booleans(), st.floats(0, 3), st.integers(0, 3).map(str))),
+    st.builds(lambda f, t: _with(graph={"edges": [{"from": f, "to": t}], "n": 3}),
+              st.booleans(), st.booleans()),
+    st.builds(lambda n: _with(graph={"edges": [{"from": 0, "to": 1}, {"from": 1, "to": 2}],
+                                     "n": n}), st.one_of(st.integers(3, 10**7).map(str),
+                                                         st.integers(3, 10**7).map(float))),
+    st.builds(lambda k, v: _with(uncertainty={k: v}),
+              st.sampled_from(["bound", "horizon", "tolerance"]),
+              st.one_of(st.floats(0.01, 1).map(str), st.floats(1e13, 1e308))),
+    # overflowing numbers
+    st.builds(lambda k, v: _with(simulation={k: v}),
+              st.sampled_from(["noise_rate", "noise_std", "h_p", "k_p", "t_sim", "q", "delta"]),
+              st.floats(1e13, 1e308)),
+    st.builds(lambda w: _with(graph={"adjacency": [[0, w, 0], [0, 0, w], [w, 0, 0]]}),
+              st.floats(1e13, 1e308)),
     st.one_of(st.lists(st.integers(), max_size=3), st.integers(), st.text(max_size=20)),
 )
 
@@ -259,7 +276,7 @@ def test_invalid_designs_through_the_cli(command: str, tmp_path: Path) -> None:
             code = main([command, str(path)])
         stderr = err.getvalue()
         assert code == 2, (doc, stderr)
-        assert stderr.startswith("error: "), stderr
+        assert stderr.startswith("error: ") and stderr.count("\n") == 1, stderr
         assert "Traceback" not in stderr and "internal error" not in stderr, stderr
         assert str(path) in stderr  # the message says which file
 
