@@ -26,7 +26,7 @@ from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.rotation import rotation_eigenvector
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import SimulationRun
+from gtp.solvers.comparison import SimulationRun
 
 REPORT_SEGMENTS = 1000  # trajectory samples in the report (positions move at |omega| ~ 1 rad/s)
 REPORT_AGENTS = 8  # per-agent panels drawn; larger designs show the first ones and say so
@@ -69,7 +69,8 @@ def pattern_plane(axis: NDArray[np.float64], dimension: int) -> NDArray[np.float
     """Orthonormal basis (2, d) of the plane the steady pattern turns in (orthogonal to the
     axis): the real and imaginary parts of the rotation eigenvector r = (e1 - i e2) / sqrt 2."""
     r = rotation_eigenvector(axis, dimension)
-    return np.sqrt(2.0) * np.array([r.real, -r.imag])
+    plane: NDArray[np.float64] = np.sqrt(2.0) * np.array([r.real, -r.imag])
+    return plane
 
 
 # --- figures ---------------------------------------------------------------------------------

@@ -115,7 +115,7 @@ CASES: list[tuple[str, dict[str, Any] | str, str]] = [
     ("JSON objects 50000 deep", '{"a":' * 50_000 + "1" + "}" * 50_000, "nested deeper than"),
     ("integer of 5000 digits", '{"pair": ' + "9" * 5000 + "}", "4300 digits"),
 ]
-CLI_ONLY: list[tuple[str, str, str]] = [
+CLI_ONLY: list[tuple[str, dict[str, Any] | str, str]] = [
     ("YAML flow 20000 deep", "[" * 20_000 + "]" * 20_000, "nested deeper than"),
     ("YAML blocks 2000 deep", "".join(" " * i + "- \n" for i in range(2000)),
      "nested deeper than"),
