@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from pydantic import ValidationError
 
 from gtp.analysis.errors import InvalidDesign
@@ -24,18 +25,16 @@ if TYPE_CHECKING:
     import yaml
 
 MAX_NESTING = 64  # a design is at most 5 levels deep (graph.edges[k].from)
-_JSON_STRING = re.compile(r'"(?:[^"\\]++|\\.)*+"')
+_JSON_STRING = re.compile(r'"[^"\\]*(?:\\.[^"\\]*)*"')  # unrolled: the fastest form
 _NOT_BRACKET = re.compile(r"[^\[\]{}]+")
 _TOO_DEEP = f"is nested deeper than {MAX_NESTING} levels"
 
 
 def json_nesting(text: str) -> int:
     """Deepest ``[``/``{`` nesting of JSON text, counted without parsing (strings skipped)."""
-    depth = deepest = 0
-    for bracket in _NOT_BRACKET.sub("", _JSON_STRING.sub("", text)):
-        depth += 1 if bracket in "[{" else -1
-        deepest = max(deepest, depth)
-    return deepest
+    brackets = np.frombuffer(_NOT_BRACKET.sub("", _JSON_STRING.sub("", text)).encode(), np.uint8)
+    opening = (brackets == ord("[")) | (brackets == ord("{"))
+    return int(np.cumsum(np.where(opening, 1, -1)).max(initial=0))
 
 
 def _yaml_message(err: yaml.YAMLError) -> str:
@@ -80,7 +79,10 @@ def _problem(err: ValueError) -> str:
 def parse_text(text: str, source: str) -> Any:
     """JSON first (fast path for large matrices), YAML otherwise."""
     stripped = text.lstrip()
-    if stripped[:1] in ("[", "{") and json_nesting(stripped) > MAX_NESTING:
+    # Few brackets cannot nest deeply: most designs skip the scan.
+    brackets = stripped.count("[") + stripped.count("{")
+    if stripped[:1] in ("[", "{") and brackets > MAX_NESTING and \
+            json_nesting(stripped) > MAX_NESTING:
         raise InvalidDesign(source, _TOO_DEEP)
     try:
         return json.loads(text)
