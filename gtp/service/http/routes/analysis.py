@@ -19,6 +19,7 @@ from fastapi import APIRouter, Query, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel
 
+from gtp.service.http.limits import Design
 from gtp.service.http.results_cache import SYNC_RESULTS
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.tasks import TASKS, Task, resolve, run_task
@@ -44,7 +45,8 @@ def _endpoint(task: Task) -> Callable[..., Awaitable[Response]]:
         return _json(result, task.exclude_none)
 
     # FastAPI reads the parameters from the signature: declare each option as a query parameter.
-    body = inspect.Parameter("design", inspect.Parameter.KEYWORD_ONLY, annotation=DesignDocument)
+    # Design: the body validated with this server's caps (see http/limits.py).
+    body = inspect.Parameter("design", inspect.Parameter.KEYWORD_ONLY, annotation=Design)
     queries = [
         inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY,
                           default=Query(None, description=o.help), annotation=o.annotation | None)
