@@ -47,7 +47,7 @@ class EdgeList:
 
     def laplacian(self) -> NDArray[np.float64]:
         """The dense ``L = D_in - A``, within the memory budget :data:`MAX_DENSE_BYTES`."""
-        require_dense_budget(self.n, "graph.n")
+        require_dense_budget(self.n, "n")
         a = np.zeros((self.n, self.n))
         np.add.at(a, (self.target, self.source), self.weight)
         return laplacian(a)
@@ -88,15 +88,15 @@ def _require_in_weights(in_weight: NDArray[np.float64], field: str) -> None:
 
 def laplacian(adjacency: NDArray[np.float64]) -> NDArray[np.float64]:
     """Graph Laplacian ``L = D_in - A`` (paper eq. 1-3) of a weighted adjacency matrix."""
-    a = _square_finite(adjacency, "graph.adjacency")
+    a = _square_finite(adjacency, "adjacency")
     neg = np.argwhere(a < 0)
     if neg.size:
         i, j = neg[0]
-        raise InvalidDesign("graph.adjacency", f"weight [{i}][{j}] = {a[i, j]} is negative")
+        raise InvalidDesign("adjacency", f"weight [{i}][{j}] = {a[i, j]} is negative")
     lap = -a  # a fresh array: the caller's matrix is left alone
     np.fill_diagonal(lap, 0.0)  # self-loops do not change L = D_in - A
     in_weight = -lap.sum(axis=1)
-    _require_in_weights(in_weight, "graph.adjacency")
+    _require_in_weights(in_weight, "adjacency")
     lap[np.diag_indices_from(lap)] = in_weight
     return lap
 
@@ -105,12 +105,12 @@ def edge_list(edges: Sequence[Edge], n: int) -> EdgeList:
     """The digraph given as edges ``from -> to`` (agent ``to`` pursues ``from``), validated and
     kept sparse: O(n + edges) memory whatever n is."""
     if n < MIN_AGENTS:
-        raise InvalidDesign("graph.n", f"needs at least {MIN_AGENTS} agents, got n = {n}")
+        raise InvalidDesign("n", f"needs at least {MIN_AGENTS} agents, got n = {n}")
     for k, e in enumerate(edges):  # Python ints first: an index like 10**30 must not overflow
         for name, idx in (("from", e.source), ("to", e.target)):
             if not 0 <= idx < n:
                 raise InvalidDesign(
-                    f"graph.edges[{k}].{name}", f"agent {idx} is out of range 0..{n - 1}"
+                    f"edges[{k}].{name}", f"agent {idx} is out of range 0..{n - 1}"
                 )
     src = np.array([e.source for e in edges], dtype=np.int64)
     dst = np.array([e.target for e in edges], dtype=np.int64)
@@ -118,7 +118,7 @@ def edge_list(edges: Sequence[Edge], n: int) -> EdgeList:
     bad = np.flatnonzero(~((weight >= 0) & (weight <= MAX_WEIGHT)))
     if bad.size:
         k = int(bad[0])
-        raise InvalidDesign(f"graph.edges[{k}].weight",
+        raise InvalidDesign(f"edges[{k}].weight",
                             f"must be a finite number in [0, {MAX_WEIGHT:.0e}], got {weight[k]}")
     loops = src == dst  # self-loops do not change L = D_in - A
     in_weight = np.bincount(dst[~loops], weights=weight[~loops], minlength=n)
@@ -133,20 +133,20 @@ def laplacian_from_edges(edges: Sequence[Edge], n: int) -> NDArray[np.float64]:
 
 def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
     """Check that ``matrix`` is a digraph Laplacian: off-diagonals <= 0, rows summing to 0."""
-    m = _square_finite(matrix, "graph.laplacian")
+    m = _square_finite(matrix, "laplacian")
     pos = np.argwhere(m > 0)
     pos = pos[pos[:, 0] != pos[:, 1]]
     if pos.size:
         i, j = pos[0]
         raise InvalidDesign(
-            "graph.laplacian", f"off-diagonal entry [{i}][{j}] = {m[i, j]} is positive"
+            "laplacian", f"off-diagonal entry [{i}][{j}] = {m[i, j]} is positive"
         )
     sums = m.sum(axis=1)
     scale = max(1.0, float(np.abs(m).max()))
     bad = np.flatnonzero(np.abs(sums) > ROW_SUM_TOL * scale * m.shape[0])
     if bad.size:
         i = int(bad[0])
-        raise InvalidDesign("graph.laplacian", f"row {i} sums to {sums[i]:.6g}, not 0")
+        raise InvalidDesign("laplacian", f"row {i} sums to {sums[i]:.6g}, not 0")
     return m
 
 

@@ -16,6 +16,9 @@ from dataclasses import fields
 from gtp.analysis.errors import GtpError
 from gtp.analysis.scenario import SimulationParameters
 
+# The graph builders' parameters (gtp.analysis.graph) in the document.
+GRAPH_FIELDS = {"laplacian": "graph.laplacian", "adjacency": "graph.adjacency",
+                "edges": "graph.edges", "n": "graph.n"}
 # The simulated comparison's parameters (gtp.analysis.scenario) in the document.
 SIMULATION_FIELDS = {f.name: f"simulation.{f.name}" for f in fields(SimulationParameters)} | {
     "x0": "initial_positions", "tolerance": "uncertainty.tolerance",

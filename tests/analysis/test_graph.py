@@ -44,7 +44,7 @@ def test_paper_laplacian_from_adjacency(paper_laplacian: np.ndarray) -> None:
 def test_bad_adjacency(matrix: np.ndarray, needle: str) -> None:
     with pytest.raises(InvalidDesign, match=needle) as err:
         laplacian(matrix)
-    assert err.value.field == "graph.adjacency"
+    assert err.value.field == "adjacency"  # the parameter (the schema maps it to graph.adjacency)
 
 
 def test_bad_laplacian_rows_and_signs() -> None:
@@ -57,13 +57,13 @@ def test_bad_laplacian_rows_and_signs() -> None:
 def test_edge_out_of_range_names_the_edge() -> None:
     with pytest.raises(InvalidDesign) as err:
         laplacian_from_edges([Edge(0, 1, 1.0), Edge(0, 7, 1.0)], 3)
-    assert err.value.field == "graph.edges[1].to"
+    assert err.value.field == "edges[1].to"
 
 
 def test_negative_edge_weight() -> None:
     with pytest.raises(InvalidDesign) as err:
         laplacian_from_edges([Edge(0, 1, -1.0)], 3)
-    assert err.value.field == "graph.edges[0].weight"
+    assert err.value.field == "edges[0].weight"
 
 
 def test_spanning_tree_detection_names_unreachable_agents() -> None:

@@ -47,7 +47,7 @@ from gtp.analysis.scenario import (
     check_parameters,
 )
 from gtp.service.design_limits import check_agents, check_steps, limits_in
-from gtp.service.fields import SIMULATION_FIELDS, document_fields
+from gtp.service.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.service.schemas.common import StrictModel
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
@@ -164,16 +164,18 @@ class GraphSpec(StrictModel):
     def sparse(self) -> EdgeList:
         """The `edges` form as a validated sparse edge list."""
         edges = [Edge(e.source, e.target, e.weight) for e in self.edges or []]
-        return edge_list(edges, int(self.n or 0))
+        with document_fields(GRAPH_FIELDS):
+            return edge_list(edges, int(self.n or 0))
 
     @cached_property
     def matrix(self) -> np.ndarray:
         """The Laplacian L = D_in - A, validated (dense: built when an analysis needs it)."""
-        if self.laplacian is not None:
-            return validate_laplacian(_as_matrix(self.laplacian, "graph.laplacian"))
-        if self.adjacency is not None:
-            return laplacian(_as_matrix(self.adjacency, "graph.adjacency"))
-        return self.sparse.laplacian()
+        with document_fields(GRAPH_FIELDS):
+            if self.laplacian is not None:
+                return validate_laplacian(_as_matrix(self.laplacian, "graph.laplacian"))
+            if self.adjacency is not None:
+                return laplacian(_as_matrix(self.adjacency, "graph.adjacency"))
+            return self.sparse.laplacian()
 
 
 def _within_limits(n: int, info: ValidationInfo, field: str) -> None:
