@@ -8,17 +8,21 @@ import contextlib
 import copy
 import io
 import json
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+import gtp.service.cli.tasks
+from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.rotation import unit_axis
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from gtp.service.loading import MAX_NESTING, json_nesting
+from gtp.service.loading import MAX_NESTING, json_nesting, load_design, validate_design
 from gtp.service.settings import Settings
 from tests.conftest import PAPER_JSON
 
@@ -207,6 +211,14 @@ def test_extreme_but_valid_designs_are_answered(name: str, doc: dict[str, Any],
     assert check(json.loads(captured.out)) and captured.err == ""
 
 
+def test_python_callers_may_pass_numpy_integers() -> None:
+    """Strict means no bool, float or string; numpy integers from library callers are integers."""
+    doc = _doc(graph={"edges": CYCLE, "n": np.int64(3)}, pair=np.int32(0))
+    assert validate_design(doc).graph.n == 3
+    with pytest.raises(InvalidDesign, match=r"graph\.n: Input should be a valid integer"):
+        validate_design(_doc(graph={"edges": CYCLE, "n": np.float64(3)}))
+
+
 @pytest.mark.parametrize("axis", [[1e308, 1e308, 1e308], [1e-320, 1e-320, 1e-320], [3, 0, 4]])
 def test_unit_axis_scales_before_the_norm(axis: list[float]) -> None:
     expected = {3: [0.6, 0.0, 0.8]}.get(int(axis[0]), [3**-0.5] * 3)
@@ -217,3 +229,43 @@ def test_json_nesting_skips_strings() -> None:
     assert json_nesting('{"a": [[1], {"b": "[[[[{{{{"}]}') == 3
     assert json_nesting('["\\"[[[", [[]]]') == 3
     assert json_nesting("[" * (MAX_NESTING + 1)) == MAX_NESTING + 1
+
+
+EXTREME_SIMULATIONS: list[tuple[str, dict[str, Any]]] = [
+    ("positions at the limit", {"initial_positions": [[1e9, -1e9, 1e9]] * 5}),
+    ("axis 1e308", {"axis": [BIG, BIG, BIG]}),
+    ("k_p at the limit", {"simulation__k_p": 1e6}),
+    ("h_p at the limit", {"simulation__h_p": 1e6}),
+    ("noise_std at the limit", {"simulation__noise_std": 1e6}),
+    ("disturbance at the limit", {"simulation__delta": 1e6, "simulation__omega": 1e6,
+                                  "simulation__step_sizes": 1e6}),
+    ("theta0 at the limit", {"simulation__theta0": [1e3, -1e3, 1e3, -1e3, 1e3]}),
+]
+
+
+@pytest.mark.parametrize(("name", "changes"), EXTREME_SIMULATIONS, ids=_ids(EXTREME_SIMULATIONS))
+def test_values_at_the_limits_raise_no_warning(name: str, changes: dict[str, Any],
+                                               tmp_path: Path,
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """Prevented, not filtered: with the CLI's filter off (GTP_DEBUG) and warnings as errors,
+    a simulation at the edges of the input ranges runs clean."""
+    doc = _doc(**changes)
+    doc["simulation"].update(t_sim=0.2, controllers=["dob", "isc", "fixed"])
+    path = tmp_path / "design.json"
+    path.write_text(json.dumps(doc))
+    monkeypatch.setenv("GTP_DEBUG", "1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert _cli("simulate", path) == (0, "")
+
+
+def test_a_warning_never_reaches_stderr(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The last-resort filter of the CLI entry: stderr stays empty (or one error line)."""
+    def warn_then_load(path: str) -> Any:
+        warnings.warn("overflow encountered in reduce", RuntimeWarning, stacklevel=1)
+        return load_design(path)
+
+    monkeypatch.setattr(gtp.service.cli.tasks, "load_design", warn_then_load)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # without the CLI's filter: an internal error, exit 3
+        assert _cli("spectrum", PAPER_JSON) == (0, "")

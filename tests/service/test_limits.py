@@ -125,13 +125,16 @@ def test_too_many_simulation_steps_is_422_naming_simulation_dt(client: TestClien
     assert client.post("/v1/spectrum", json=doc).status_code == 200
 
 
-def test_job_designs_are_held_to_the_same_limits(client: TestClient) -> None:
-    big = {"graph": {"edges": [], "n": 11}}
+@pytest.mark.parametrize(("n", "needle"), [(11, "GTP_MAX_AGENTS"), ("8000", "valid integer"),
+                                           (2500.0, "valid integer")])
+def test_job_designs_are_held_to_the_same_limits(client: TestClient, n: Any, needle: str
+                                                 ) -> None:
+    big = {"graph": {"edges": [], "n": n}}
     r = client.post("/v1/jobs", json={"designs": [big], "tasks": ["spectrum"]})
     assert r.status_code == 202
     results = client.get(f"/v1/jobs/{r.json()['id']}").json()["results"]
     assert [res["status"] for res in results] == ["error"]
-    assert "GTP_MAX_AGENTS" in results[0]["error"]
+    assert results[0]["error"].startswith("designs[0]: graph.n: ") and needle in results[0]["error"]
 
 
 def test_limits_are_passed_explicitly() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import fields
 from functools import cached_property
 from typing import Annotated, Any, Literal, Self
@@ -58,11 +59,19 @@ def _invalid(err: InvalidDesign) -> PydanticCustomError:
     return PydanticCustomError("invalid_design", "{message}", {"message": str(err)})
 
 
+def _integer(value: Any) -> Any:
+    """An integer field takes JSON integers and, from Python callers, numpy integers; never a
+    bool, a float or a string (Literal[2, 3] alone would take 2.0)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise PydanticCustomError("int_type", "Input should be a valid integer")
+    return int(value)
+
+
 # Input types (SPEC section 6): an integer is a JSON integer and a number a JSON number, never a
 # string, a bool or (for integers) a float; NaN and infinity are refused by StrictModel. The
 # ranges keep every derived quantity finite (README, "Limits").
 Real = Annotated[float, Strict()]
-Count = Annotated[int, Strict()]
+Count = Annotated[int, BeforeValidator(_integer)]
 Entry = Annotated[float, Strict(), Field(ge=-MAX_WEIGHT, le=MAX_WEIGHT)]
 MAX_COORDINATE = 1e9  # initial positions (m)
 MAX_ANGLE = 1e3  # theta(0) (rad)
@@ -91,13 +100,6 @@ def _one_or_per_agent(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
         else:
             detail = errors[0]["msg"]
         raise PydanticCustomError("one_or_per_agent", "{detail}", {"detail": detail}) from None
-
-
-def _integer(value: Any) -> Any:
-    """Literal[2, 3] alone takes 2.0 and True-like values; an integer field takes integers."""
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise PydanticCustomError("int_type", "Input should be a valid integer")
-    return value
 
 
 class EdgeSpec(StrictModel):
