@@ -14,6 +14,7 @@ import pytest
 import gtp
 import gtp.api
 from gtp.service.cli.main import main
+from tests.analysis.test_sensitivity import random_design
 from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by
 
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
@@ -39,6 +40,20 @@ def test_spectrum_equals_the_cli_for_every_example(
     assert code == 0 and EXAMPLES
     assert gtp.spectrum(gtp.load_design(path)).to_dict() == doc
     assert gtp.spectrum(str(path)).to_dict() == doc
+
+
+@pytest.mark.parametrize(("seed", "n", "dimension"), [(0, 4, 3), (1, 7, 2), (2, 12, 3)])
+def test_spectrum_of_generated_laplacians_equals_the_cli(
+    seed: int, n: int, dimension: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    lap, _ = random_design(seed, n)
+    axis = np.random.default_rng(seed).normal(size=3)
+    path = tmp_path / "generated.json"
+    path.write_text(json.dumps({"graph": {"laplacian": lap.tolist()}, "axis": axis.tolist(),
+                                "dimension": dimension}))
+    code, doc, _ = _cli(capsys, "spectrum", str(path))
+    assert code == 0 and doc["pairs"]
+    assert gtp.spectrum(lap, axis=axis, dimension=dimension).to_dict() == doc
 
 
 @pytest.mark.slow  # two margin runs (IPOPT multi-start + SDP): about 5 s
