@@ -106,6 +106,7 @@ class Result:
 
     def __init__(self, document: BaseModel) -> None:
         self._document = document
+        self._converted: dict[str, Any] = {}  # a long series is converted once, not per access
 
     def __init_subclass__(cls) -> None:
         super().__init_subclass__()
@@ -121,7 +122,9 @@ class Result:
             fields = ", ".join(type(self._document).model_fields)
             raise AttributeError(f"{type(self).__name__} has no attribute {name!r}; it has "
                                  f"{fields}") from None
-        return convert(value)
+        if name not in self._converted:
+            self._converted[name] = convert(value)
+        return self._converted[name]
 
     def __dir__(self) -> list[str]:
         return sorted({*super().__dir__(), *type(self._document).model_fields})
