@@ -11,6 +11,7 @@ attributes worth typing (any other field of the model is reachable too).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import cached_property
 from html import escape
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -105,6 +106,7 @@ class Result:
 
     def __init__(self, document: BaseModel) -> None:
         self._document = document
+        self._converted: dict[str, Any] = {}  # a long series is converted once, not per access
 
     def __init_subclass__(cls) -> None:
         super().__init_subclass__()
@@ -120,7 +122,9 @@ class Result:
             fields = ", ".join(type(self._document).model_fields)
             raise AttributeError(f"{type(self).__name__} has no attribute {name!r}; it has "
                                  f"{fields}") from None
-        return convert(value)
+        if name not in self._converted:
+            self._converted[name] = convert(value)
+        return self._converted[name]
 
     def __dir__(self) -> list[str]:
         return sorted({*super().__dir__(), *type(self._document).model_fields})
@@ -387,11 +391,11 @@ class AnalysisResult(Result):
     simulate: SimulationResult
     plots: list[str] | None
 
-    @property
+    @cached_property
     def spectrum(self) -> SpectrumResult:
         return SpectrumResult(SpectrumResponse.model_validate(self.document_part("spectrum")))
 
-    @property
+    @cached_property
     def margins(self) -> MarginsResult:
         return MarginsResult(MarginsResponse.model_validate(self.document_part("margins")))
 

@@ -9,16 +9,19 @@ from gtp.analysis.errors import InvalidDesign
 
 
 def unit_axis(axis: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:
-    """Normalise the rotation axis; a zero or non-finite axis is rejected."""
+    """Normalise the rotation axis: ``a / |a|``, computed as ``b / |b|`` with ``b = a / max|a_i|``
+    so that neither the norm of a huge axis overflows nor a tiny one underflows. A zero or
+    non-finite axis is rejected."""
     a = np.asarray(axis, dtype=np.float64)
     if a.shape != (3,):
         raise InvalidDesign("axis", f"must have 3 components, got {a.size}")
     if not np.all(np.isfinite(a)):
         raise InvalidDesign("axis", "components must be finite numbers")
-    norm = float(np.linalg.norm(a))
-    if norm < 1e-12:
+    scale = float(np.abs(a).max())
+    if scale == 0.0:
         raise InvalidDesign("axis", "must not be the zero vector")
-    return a / norm
+    b = a / scale
+    return b / float(np.linalg.norm(b))
 
 
 def cross_matrix(axis: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -65,3 +68,11 @@ def rotation_eigenvector(axis: NDArray[np.float64], dimension: int) -> NDArray[n
     e2 = k @ e1
     r = (e1 - 1.0j * e2) / np.sqrt(2.0)
     return r
+
+
+def pattern_plane(axis: NDArray[np.float64], dimension: int) -> NDArray[np.float64]:
+    """Orthonormal basis (2, d) of the plane the steady pattern turns in (orthogonal to the axis):
+    ``sqrt 2 [Re r, -Im r]`` for the rotation eigenvector ``r = (e1 - i e2) / sqrt 2``."""
+    r = rotation_eigenvector(axis, dimension)
+    basis: NDArray[np.float64] = np.sqrt(2.0) * np.array([r.real, -r.imag])
+    return basis

@@ -14,6 +14,7 @@ import pytest
 import gtp
 import gtp.api
 from gtp.service.cli.main import main
+from tests.analysis.test_sensitivity import random_design
 from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by
 
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
@@ -41,6 +42,21 @@ def test_spectrum_equals_the_cli_for_every_example(
     assert gtp.spectrum(str(path)).to_dict() == doc
 
 
+@pytest.mark.parametrize(("seed", "n", "dimension"), [(0, 4, 3), (1, 7, 2), (2, 12, 3)])
+def test_spectrum_of_generated_laplacians_equals_the_cli(
+    seed: int, n: int, dimension: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    lap, _ = random_design(seed, n)
+    axis = np.random.default_rng(seed).normal(size=3)
+    path = tmp_path / "generated.json"
+    path.write_text(json.dumps({"graph": {"laplacian": lap.tolist()}, "axis": axis.tolist(),
+                                "dimension": dimension}))
+    code, doc, _ = _cli(capsys, "spectrum", str(path))
+    assert code == 0 and doc["pairs"]
+    assert gtp.spectrum(lap, axis=axis, dimension=dimension).to_dict() == doc
+
+
+@pytest.mark.slow  # two margin runs (IPOPT multi-start + SDP): about 5 s
 def test_margins_equal_the_cli_on_the_paper_design(capsys: pytest.CaptureFixture[str]) -> None:
     code, doc, _ = _cli(capsys, "margins", str(PAPER_JSON), "--bound", "0.02", "--pair", "1")
     assert code == 0
@@ -103,6 +119,24 @@ def test_load_design_errors_are_the_cli_errors(
     with pytest.raises(gtp.InvalidDesign) as exc:
         gtp.load_design(missing)
     assert code == 2 and err == f"error: {exc.value}\n"
+
+
+def test_simulation_entries_change_for_one_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    design = gtp.load_design(PAPER_JSON)
+    sim = gtp.simulate(design, t_sim=0.2, controllers=["fixed"], k_p=[5.0] * 5)
+    assert sim.info.t_sim == 0.2 and list(sim.controllers) == ["fixed"]
+    assert design.document.simulation.t_sim == 100.0  # the design itself is unchanged
+    changed = json.loads(PAPER_JSON.read_text())
+    changed["simulation"] = {**changed.get("simulation", {}), "t_sim": 0.2, "k_p": [5.0] * 5,
+                             "controllers": ["fixed"]}
+    path = tmp_path / "changed.json"
+    path.write_text(json.dumps(changed))
+    code, doc, _ = _cli(capsys, "simulate", str(path))
+    assert code == 0 and sim.to_dict() == doc
+    with pytest.raises(gtp.InvalidDesign, match=r"simulation\.k_p: needs one value per agent"):
+        gtp.simulate(design, t_sim=0.2, k_p=[1.0, 2.0])
 
 
 def test_options_are_checked_like_the_cli() -> None:

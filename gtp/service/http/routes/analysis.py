@@ -18,6 +18,7 @@ from typing import Any
 
 from fastapi import APIRouter, Query, Request, Response
 
+from gtp.service.http.limits import Design
 from gtp.service.http.sync import SyncRunner
 from gtp.service.schemas.design import DesignDocument
 from gtp.service.tasks import TASKS, Task, resolve
@@ -32,7 +33,8 @@ def _endpoint(task: Task) -> Callable[..., Awaitable[Response]]:
 
     # FastAPI reads the parameters from the signature: declare each option as a query parameter.
     raw = inspect.Parameter("request", inspect.Parameter.KEYWORD_ONLY, annotation=Request)
-    body = inspect.Parameter("design", inspect.Parameter.KEYWORD_ONLY, annotation=DesignDocument)
+    # Design: the body validated with this server's caps (see http/limits.py).
+    body = inspect.Parameter("design", inspect.Parameter.KEYWORD_ONLY, annotation=Design)
     queries = [
         inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY,
                           default=Query(None, description=o.help), annotation=o.annotation | None)
