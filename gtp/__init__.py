@@ -29,22 +29,28 @@ if TYPE_CHECKING:
         NotApplicable,
         SolverFailure,
     )
-    from gtp.api import Design, analyze, load_design, margins, simulate, spectrum
-    from gtp.results import AnalysisResult, MarginsResult, SimulationResult, SpectrumResult
+    from gtp.api import Design, analyze, check, load_design, margins, simulate, spectrum
+    from gtp.results import (
+        AnalysisResult,
+        CheckResult,
+        MarginsResult,
+        SimulationResult,
+        SpectrumResult,
+    )
 
 # Public name -> the module that defines it (imported when the name is first used).
 _EXPORTS = {
-    **dict.fromkeys(("Design", "load_design", "spectrum", "margins", "simulate", "analyze"),
-                    "gtp.api"),
-    **dict.fromkeys(("SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult"),
-                    "gtp.results"),
+    **dict.fromkeys(("Design", "load_design", "spectrum", "margins", "simulate", "analyze",
+                     "check"), "gtp.api"),
+    **dict.fromkeys(("SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult",
+                     "CheckResult"), "gtp.results"),
     **dict.fromkeys(("GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable",
                      "SolverFailure"), "gtp.analysis.errors"),
 }
 __all__ = [  # noqa: RUF022 (grouped as above, not sorted)
     "__version__",
-    "Design", "load_design", "spectrum", "margins", "simulate", "analyze",
-    "SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult",
+    "Design", "load_design", "spectrum", "margins", "simulate", "analyze", "check",
+    "SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult", "CheckResult",
     "GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable", "SolverFailure",
 ]
 

@@ -28,7 +28,13 @@ from pydantic import BaseModel
 
 from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network
-from gtp.results import AnalysisResult, MarginsResult, SimulationResult, SpectrumResult
+from gtp.results import (
+    AnalysisResult,
+    CheckResult,
+    MarginsResult,
+    SimulationResult,
+    SpectrumResult,
+)
 from gtp.service.loading import load_design as _load_path
 from gtp.service.loading import validate_design
 from gtp.service.schemas.design import DesignDocument
@@ -354,6 +360,41 @@ def analyze(design: DesignLike, *, series: int | None = None, plots: str | None 
     """
     return AnalysisResult(_run("analyze", design, axis, dimension, series=series, plots=plots,
                                html=html))
+
+
+def check(design: DesignLike, *, axis: AxisLike | None = None,
+          dimension: Literal[2, 3] = 3) -> CheckResult:
+    """Evaluate the design's ``requirements`` (``gtp check``: SPEC section 6).
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design with a ``requirements`` section (see :func:`load_design`).
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum` (it has no requirements: nothing to check).
+
+    Returns
+    -------
+    CheckResult
+        ``passed``, and ``checks``: per requirement what was measured against what is required
+        (``detail`` is the line ``gtp check`` prints); ``to_dict()`` is the design's entry of
+        ``gtp check``'s JSON.
+
+    Examples
+    --------
+    >>> import gtp
+    >>> a = [[0, 1, 0.5, 0, 0], [0, 0, 1.5, 0, 0], [0, 0, 0, 1.5, 0], [1, 1, 0, 0, 0],
+    ...      [0, 0, 0, 2, 0]]
+    >>> r = gtp.check({"graph": {"adjacency": a}, "requirements": {"min_feasible_pairs": 3}})
+    >>> r
+    CheckResult(passed=False, 0 of 1 requirement(s) hold)
+    >>> r.checks[0].detail
+    'min_feasible_pairs FAILS: measured 2 feasible pair(s), required >= 3'
+    """
+    from gtp.service.checks import check_design
+
+    d = as_design(design, axis, dimension)
+    return CheckResult(check_design(d.document, d.source or "<design>"))
 
 
 def _plain(bound: float | Sequence[float] | None) -> float | list[float] | None:

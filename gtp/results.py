@@ -46,6 +46,8 @@ from gtp.service.schemas.spectrum import (
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from gtp.service.checks import Check, DesignReport
+
 _VIEWS: dict[type[BaseModel], type[Result]] = {}
 
 
@@ -410,3 +412,48 @@ class AnalysisResult(Result):
     def _repr_html_(self) -> str:
         return "".join(part._repr_html_() for part in (self.spectrum, self.margins,
                                                        self.simulate))
+
+
+# --- requirements ----------------------------------------------------------------------------
+
+
+class CheckResult:
+    """The design's requirements, each measured against what it requires (``gtp check``)."""
+
+    def __init__(self, report: DesignReport) -> None:
+        self.report = report
+
+    @property
+    def passed(self) -> bool:
+        """Every requirement holds (and the design could be checked)."""
+        return self.report.passed
+
+    @property
+    def checks(self) -> tuple[Check, ...]:
+        """One entry per requirement: ``requirement``, ``passed``, ``measured``, ``required``,
+        ``detail`` (one readable line)."""
+        return self.report.checks
+
+    @property
+    def error(self) -> str | None:
+        """Why the design could not be checked, if it could not."""
+        return self.report.error
+
+    def to_dict(self) -> dict[str, Any]:
+        """This design's entry of ``gtp check``'s JSON (``"designs"[k]``)."""
+        return self.report.as_json()
+
+    def __repr__(self) -> str:
+        if self.error is not None:
+            return f"CheckResult(error={self.error!r})"
+        held = sum(c.passed for c in self.checks)
+        return (f"CheckResult(passed={self.passed}, {held} of {len(self.checks)} "
+                f"requirement(s) hold)")
+
+    def _repr_html_(self) -> str:
+        rows = "".join(f"<tr><td>{escape(c.requirement)}</td>"
+                       f"<td>{'holds' if c.passed else '<b>FAILS</b>'}</td>"
+                       f"<td>{escape(c.measured_text)}</td><td>{escape(c.required_text)}</td></tr>"
+                       for c in self.checks)
+        head = "<tr><th>requirement</th><th></th><th>measured</th><th>required</th></tr>"
+        return f"<table><caption>{escape(repr(self))}</caption>{head}{rows}</table>"

@@ -139,6 +139,20 @@ def test_simulation_entries_change_for_one_run(
         gtp.simulate(design, t_sim=0.2, k_p=[1.0, 2.0])
 
 
+def test_check_equals_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    design = json.loads(PAPER_JSON.read_text())
+    design["simulation"] = {"t_sim": 0.5, "controllers": ["dob", "fixed"]}
+    design["requirements"] = {"min_feasible_pairs": 3, "controllers_keep_formation": ["dob"]}
+    path = tmp_path / "requirements.json"
+    path.write_text(json.dumps(design))
+    code, doc, _ = _cli(capsys, "check", str(path))
+    assert code == 1
+    report = gtp.check(path)
+    assert report.to_dict() == doc["designs"][0] and not report.passed
+    assert [c.passed for c in report.checks] == [False, True]
+    assert "1 of 2" in repr(report) and "FAILS" in report._repr_html_()
+
+
 def test_options_are_checked_like_the_cli() -> None:
     with pytest.raises(gtp.InvalidDesign, match=r"^bound: "):
         gtp.margins(PAPER_JSON, bound=-0.01)
