@@ -174,7 +174,10 @@ def as_design(design: DesignLike, axis: AxisLike | None = None,
         if isinstance(design, DesignDocument):
             return Design(design)
         return load_design(design)
-    lap = np.asarray(design, dtype=np.float64)
+    try:
+        lap = np.asarray(design, dtype=np.float64)
+    except (TypeError, ValueError):  # ragged rows, or not numbers
+        raise InvalidDesign("laplacian", "must be a square matrix of numbers") from None
     if lap.ndim != 2:
         raise InvalidDesign("laplacian", f"must be a square matrix, got shape {lap.shape}")
     doc: dict[str, Any] = {"graph": {"laplacian": lap.tolist()}, "dimension": dimension}

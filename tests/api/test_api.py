@@ -87,6 +87,10 @@ def test_a_numpy_laplacian_is_a_design() -> None:
     assert planar.dimension == 2 and len(planar.pairs) == 2
     with pytest.raises(TypeError, match="bare Laplacian"):
         gtp.spectrum(gtp.load_design(PAPER_JSON), dimension=2)
+    with pytest.raises(gtp.InvalidDesign, match=r"^laplacian: must be a square matrix"):
+        gtp.spectrum([[1.0, -1.0], [0.0]])
+    with pytest.raises(gtp.InvalidDesign, match=r"^graph\.laplacian: row 0 sums to 1"):
+        gtp.spectrum(np.eye(3))
 
 
 def test_typed_results() -> None:
