@@ -14,9 +14,10 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-import gtp.service.http.routes.analysis
+import gtp.service.http.sync
 import gtp.service.schemas.design
-from gtp.service.design_limits import active_limits
+from gtp.analysis.errors import InvalidDesign
+from gtp.service.design_limits import DesignLimits
 from gtp.service.http.app import create_app
 from gtp.service.loading import validate_design
 from gtp.service.settings import Settings
@@ -87,47 +88,65 @@ def _never(*_: Any) -> Any:
     raise AssertionError("the graph was built although the design is over the limit")
 
 
-@pytest.mark.parametrize("graph", [
-    {"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11},
-    {"adjacency": [[0.0] * 11 for _ in range(11)]},
-    {"laplacian": [[0.0] * 11 for _ in range(11)]},
+@pytest.mark.parametrize(("graph", "field"), [
+    ({"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11}, "graph.n"),
+    ({"adjacency": [[0.0] * 11 for _ in range(11)]}, "graph.adjacency"),
+    ({"laplacian": [[0.0] * 11 for _ in range(11)]}, "graph.laplacian"),
 ])
-def test_too_many_agents_is_422_naming_graph_before_any_work(
-    client: TestClient, graph: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+def test_too_many_agents_is_422_naming_the_field_before_any_work(
+    client: TestClient, graph: dict[str, Any], field: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    for builder in ("laplacian", "laplacian_from_edges", "validate_laplacian"):
+    for builder in ("laplacian", "edge_list", "validate_laplacian"):
         monkeypatch.setattr(gtp.service.schemas.design, builder, _never)
     r = client.post("/v1/spectrum", json={"graph": graph})
     assert r.status_code == 422
-    assert r.json() == {"detail": "graph: 11 agents exceed this server's limit of 10 "
+    assert r.json() == {"detail": f"{field}: 11 agents exceed this server's limit of 10 "
                                   "(GTP_MAX_AGENTS)"}
 
 
-def test_too_many_simulation_steps_is_422_naming_simulation(client: TestClient) -> None:
+@pytest.mark.parametrize("n", ["8000", 2500.0, 11.0, "11", True])
+def test_the_agent_cap_cannot_be_bypassed_with_a_string_or_float_n(
+    client: TestClient, n: Any
+) -> None:
+    chain = [{"from": i, "to": i + 1} for i in range(10)]
+    r = client.post("/v1/spectrum", json={"graph": {"edges": chain, "n": n}})
+    assert r.status_code == 422
+    assert r.json()["detail"] == "graph.n: Input should be a valid integer"
+
+
+def test_too_many_simulation_steps_is_422_naming_simulation_dt(client: TestClient) -> None:
     doc = json.loads(PAPER_JSON.read_text())
     doc["simulation"]["dt"] = 1e-4  # 1e6 steps over t_sim = 100 s: more than 2e5
     r = client.post("/v1/spectrum", json=doc)
     assert r.status_code == 422
-    assert r.json()["detail"].startswith("simulation: t_sim/dt = 1e+06 steps exceed this "
+    assert r.json()["detail"].startswith("simulation.dt: t_sim/dt = 1e+06 steps exceed this "
                                          "server's limit of 200000 (GTP_MAX_SIM_STEPS)")
     doc["simulation"]["dt"] = 1e-3
     assert client.post("/v1/spectrum", json=doc).status_code == 200
 
 
-def test_job_designs_are_held_to_the_same_limits(client: TestClient) -> None:
-    big = {"graph": {"edges": [], "n": 11}}
+@pytest.mark.parametrize(("n", "needle"), [(11, "GTP_MAX_AGENTS"), ("8000", "valid integer"),
+                                           (2500.0, "valid integer")])
+def test_job_designs_are_held_to_the_same_limits(client: TestClient, n: Any, needle: str
+                                                 ) -> None:
+    big = {"graph": {"edges": [], "n": n}}
     r = client.post("/v1/jobs", json={"designs": [big], "tasks": ["spectrum"]})
     assert r.status_code == 202
     results = client.get(f"/v1/jobs/{r.json()['id']}").json()["results"]
     assert [res["status"] for res in results] == ["error"]
-    assert "GTP_MAX_AGENTS" in results[0]["error"]
+    assert results[0]["error"].startswith("designs[0]: graph.n: ") and needle in results[0]["error"]
 
 
-def test_no_limits_outside_a_request() -> None:
-    """The CLI and batch workers validate without the server's caps."""
-    assert active_limits().max_agents is None and active_limits().max_sim_steps is None
+def test_limits_are_passed_explicitly() -> None:
+    """The CLI and batch workers validate without the server's caps; the server passes its
+    own (no state is shared between validations)."""
     chain = {"graph": {"edges": [{"from": i, "to": i + 1} for i in range(10)], "n": 11},
              "simulation": {"t_sim": 100.0, "dt": 1e-4}}
+    assert validate_design(chain).network.n == 11
+    with pytest.raises(InvalidDesign, match=r"graph\.n: 11 agents exceed"):
+        validate_design(chain, limits=DesignLimits(max_agents=10))
+    with pytest.raises(InvalidDesign, match="1e\\+06 steps exceed"):
+        validate_design(chain, limits=DesignLimits(max_sim_steps=10**5))
     assert validate_design(chain).network.n == 11
 
 
@@ -137,7 +156,7 @@ def test_internal_error_body_has_no_traceback(
     def broken(*_: Any, **__: Any) -> Any:
         raise RuntimeError("secret internal state")
 
-    monkeypatch.setattr(gtp.service.http.routes.analysis, "run_task", broken)
+    monkeypatch.setattr(gtp.service.http.sync, "run_task", broken)
     r = client.post("/v1/spectrum", content=PAPER_JSON.read_bytes(), headers=JSON)
     assert r.status_code == 500
     detail = r.json()["detail"]
