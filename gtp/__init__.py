@@ -29,10 +29,20 @@ if TYPE_CHECKING:
         NotApplicable,
         SolverFailure,
     )
-    from gtp.api import Design, analyze, check, load_design, margins, simulate, spectrum
+    from gtp.api import (
+        Design,
+        analyze,
+        check,
+        design,
+        load_design,
+        margins,
+        simulate,
+        spectrum,
+    )
     from gtp.results import (
         AnalysisResult,
         CheckResult,
+        DesignResult,
         MarginsResult,
         SimulationResult,
         SpectrumResult,
@@ -41,16 +51,17 @@ if TYPE_CHECKING:
 # Public name -> the module that defines it (imported when the name is first used).
 _EXPORTS = {
     **dict.fromkeys(("Design", "load_design", "spectrum", "margins", "simulate", "analyze",
-                     "check"), "gtp.api"),
+                     "check", "design"), "gtp.api"),
     **dict.fromkeys(("SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult",
-                     "CheckResult"), "gtp.results"),
+                     "CheckResult", "DesignResult"), "gtp.results"),
     **dict.fromkeys(("GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable",
                      "SolverFailure"), "gtp.analysis.errors"),
 }
 __all__ = [  # noqa: RUF022 (grouped as above, not sorted)
     "__version__",
-    "Design", "load_design", "spectrum", "margins", "simulate", "analyze", "check",
+    "Design", "load_design", "spectrum", "margins", "simulate", "analyze", "check", "design",
     "SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult", "CheckResult",
+    "DesignResult",
     "GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable", "SolverFailure",
 ]
 

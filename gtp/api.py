@@ -31,6 +31,7 @@ from gtp.analysis.network import Network
 from gtp.results import (
     AnalysisResult,
     CheckResult,
+    DesignResult,
     MarginsResult,
     SimulationResult,
     SpectrumResult,
@@ -363,6 +364,47 @@ def analyze(design: DesignLike, *, series: int | None = None, plots: str | None 
     """
     return AnalysisResult(_run("analyze", design, axis, dimension, series=series, plots=plots,
                                html=html))
+
+
+def design(design: DesignLike, *, axis: AxisLike | None = None, dimension: Literal[2, 3] = 3,
+           **synthesis: Any) -> DesignResult:
+    """Edge weights that make the pattern most robust at the same time scale (``gtp design``:
+    SPEC section 7).
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design (see :func:`load_design`): its graph lists the allowed edges, its ``synthesis``
+        section the goals; or a Laplacian L (n x n), whose nonzero entries are the edges.
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum`.
+    **synthesis
+        Entries of the ``synthesis`` section to change for this run (``omega_slow``,
+        ``settling``, ``ratio`` = (p, q), ``weights`` = {"min", "max"}, ``fixed``, ``starts``,
+        ``seed``), checked as the document is.
+
+    Returns
+    -------
+    DesignResult
+        ``design`` (the new :class:`Design`), ``before`` and ``after`` (``pair``, ``omega``,
+        ``ratio``, ``settling``, ``margin``, ``weights``), ``improvement``, ``status``,
+        ``constraints``; ``to_dict()`` is ``gtp design``'s JSON.
+
+    Examples
+    --------
+    >>> import gtp
+    >>> a = [[0, 1, 0.5, 0, 0], [0, 0, 1.5, 0, 0], [0, 0, 0, 1.5, 0], [1, 1, 0, 0, 0],
+    ...      [0, 0, 0, 2, 0]]
+    >>> r = gtp.design({"graph": {"adjacency": a}, "axis": [1, 2, 3]}, starts=1)
+    >>> r.status, r.improvement > 3, all(c.holds for c in r.constraints)
+    ('optimal', True, True)
+    >>> round(r.after.omega[1] / r.before.omega[1], 6)  # the slow frequency is kept
+    1.0
+    """
+    if synthesis:
+        design = as_design(design, axis, dimension).updated(synthesis=synthesis)
+        axis, dimension = None, 3
+    return DesignResult(_run("design", design, axis, dimension))
 
 
 def check(design: DesignLike, *, axis: AxisLike | None = None,

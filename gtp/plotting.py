@@ -10,12 +10,20 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from gtp.results import AnalysisResult, MarginsResult, SimulationResult, SpectrumResult
+    from gtp.api import Design
+    from gtp.results import (
+        AnalysisResult,
+        DesignResult,
+        MarginsResult,
+        SimulationResult,
+        SpectrumResult,
+    )
 
 COLORS = {"reference": "black", "dob": "tab:blue", "isc": "tab:orange", "mrac": "tab:green",
           "fixed": "tab:red"}
@@ -117,4 +125,59 @@ def analysis_figure(a: AnalysisResult) -> Figure:
     _spectrum(ax1, a.spectrum)
     _sensitivity(ax2, a.margins)
     _metrics(ax3, a.simulate)
+    return fig
+
+
+CURVE_POINTS = 12  # bounds per margin curve in design_figure
+
+
+def _designed_spectrum(ax: Axes, design: Design, label: str, color: str) -> None:
+    from gtp.api import spectrum
+
+    s = spectrum(design)
+    p = s.pairs[design.pair]
+    mu = s.eigenvalues
+    ax.scatter(mu.real, mu.imag, color=color, zorder=3, s=18, label=f"{label}: eigenvalues")
+    ax.plot([p.mu_a.real, p.mu_b.real], [p.mu_a.imag, p.mu_b.imag], color=color, linewidth=2,
+            label=f"{label}: pair {p.index}, omega = [{p.omega[0]:.4g}, {p.omega[1]:.4g}]")
+
+
+def _margin_curve(ax: Axes, design: Design, eps: NDArray[np.float64], label: str, color: str,
+                  eps_star: float) -> None:
+    from gtp.solvers.margin import sweep
+
+    points = sweep(design.network, design.context.pair(), float(eps[0]), float(eps[-1]),
+                   eps.size)
+    rate = [max(q.alpha, q.beta) for q in points]
+    upper = [np.nan if q.alpha_upper is None else q.alpha_upper for q in points]
+    ax.loglog([q.bound for q in points], rate, color=color, marker="o", markersize=3,
+              label=f"{label}: max(alpha, beta)")
+    ax.loglog([q.bound for q in points], upper, color=color, linestyle="--",
+              label=f"{label}: alpha_upper (certified)")
+    ax.axvline(eps_star, color=color, linewidth=0.8, linestyle=":")
+
+
+def design_figure(r: DesignResult) -> Figure:
+    """Left: the spectra of -L before and after, with the pair's hull edge. Right: the margin
+    curves of both designs (worst-case rate and certified bound against eps, computed here by a
+    margins sweep of each) with the rate limit ln(1 + tau) / T and each eps* (dotted)."""
+    fig, (left, right) = new_figure(2, width=6.0)
+    before, after = r.before_design, r.design
+    _designed_spectrum(left, before, "before", "tab:blue")
+    _designed_spectrum(left, after, "after", "tab:orange")
+    left.axhline(0, color="grey", linewidth=0.5)
+    left.axvline(0, color="grey", linewidth=0.5)
+    left.set(xlabel="Re mu (1/s)", ylabel="Im mu (1/s)",
+             title=f"Spectrum of -L, slow |omega| = {min(np.abs(r.after.omega)):.4g} rad/s kept")
+    left.legend(loc="best", fontsize=7)
+    marg_b, marg_a = r.before.margin, r.after.margin
+    eps = np.geomspace(marg_b.bound / 4.0, min(marg_a.bound * 4.0, 1.0), CURVE_POINTS)
+    _margin_curve(right, before, eps, "before", "tab:blue", marg_b.bound)
+    _margin_curve(right, after, eps, "after", "tab:orange", marg_a.bound)
+    right.axhline(marg_b.rate_limit, color="black", linewidth=0.8,
+                  label=f"rate limit ln(1 + tau) / T = {marg_b.rate_limit:.3g} 1/s")
+    improved = "" if r.improvement is None else f", x{r.improvement:.3g} ({r.improvement_basis})"
+    right.set(xlabel="uniform bound eps (rad)", ylabel="rate (1/s)",
+              title=f"Margin curves: eps* {marg_b.bound:.3g} -> {marg_a.bound:.3g} rad{improved}")
+    right.legend(loc="best", fontsize=7)
     return fig

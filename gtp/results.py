@@ -42,10 +42,12 @@ from gtp.service.schemas.spectrum import (
     RejectedOut,
     SpectrumResponse,
 )
+from gtp.service.schemas.synthesis import ConstraintOut, DesignPoint, DesignResponse
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
+    from gtp.api import Design
     from gtp.service.checks import Check, DesignReport
 
 _VIEWS: dict[type[BaseModel], type[Result]] = {}
@@ -316,6 +318,67 @@ class MarginsResult(Result):
         body = "".join(f"<tr><th style='text-align:left'>{k}</th><td>{escape(str(v))}</td></tr>"
                        for k, v in rows)
         return f"<table><caption>MarginsResult</caption>{body}</table>"
+
+
+# --- design (weight synthesis) --------------------------------------------------------------
+
+
+class DesignPointResult(Result):
+    model = DesignPoint
+    pair: int
+    omega: NDArray[np.float64]
+    ratio: float
+    settling: float
+    sensitivity: float
+    margin: MarginResult
+
+    @property
+    def weights(self) -> dict[tuple[int, int], float]:
+        """``{(from, to): weight}`` of every allowed edge."""
+        return {(e.source, e.target): e.weight for e in self.document.weights}  # type: ignore[attr-defined]
+
+
+class ConstraintResult(Result):
+    model = ConstraintOut
+    name: str
+    holds: bool
+
+
+class DesignResult(Result):
+    """Synthesised weights (``gtp design``): the new design, its analysis before and after, the
+    margin improvement and every constraint as measured on the new design."""
+
+    model = DesignResponse
+    figure = "design_figure"  # both spectra and both margin curves
+    before: DesignPointResult
+    after: DesignPointResult
+    improvement: float | None
+    improvement_basis: str
+    status: str
+    reason: str
+    constraints: list[ConstraintResult]
+
+    @property
+    def design(self) -> Design:
+        """The new design (validated), ready for :func:`gtp.margins` and the rest."""
+        from gtp.api import load_design
+
+        return load_design(self.document.design)  # type: ignore[attr-defined]
+
+    @property
+    def before_design(self) -> Design:
+        """The input design: the new one with the input's weights and pair."""
+        design = self.design
+        edges = [{"from": s, "to": t, "weight": w} for (s, t), w in self.before.weights.items()]
+        return design.updated(graph={"edges": edges, "n": design.n}, pair=self.before.pair)
+
+    def __repr__(self) -> str:
+        improved = "n/a" if self.improvement is None else f"{self.improvement:.3g}x"
+        held = sum(c.holds for c in self.constraints)
+        return (f"DesignResult(status={self.status!r}, improvement={improved} "
+                f"({self.improvement_basis}), margin {self.before.margin.bound:.4g} -> "
+                f"{self.after.margin.bound:.4g} rad, {held} of {len(self.constraints)} "
+                "constraint(s) hold)")
 
 
 # --- simulation ------------------------------------------------------------------------------

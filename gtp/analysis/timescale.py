@@ -11,7 +11,12 @@ eps* by c, so robustness is compared at a fixed time scale:
   gives ``g_f`` itself, and the axis part ``Re(mu_j) - g_f <= -g_f`` is never slower), the same
   in 2-D and 3-D;
 - the **frequency ratio** ``omega_fast / omega_slow`` (signed: negative when the two rotations turn
-  in opposite senses); p/q makes the curve closed.
+  in opposite senses); p/q makes the curve closed;
+- the **separation** ``|omega_fast| - |omega_slow|``: the distance between the nearest two of the
+  four critical eigenvalues ``+-i omega_a, +-i omega_b``. Closer than the non-critical modes are to
+  the axis, the two critical modes couple at second order and the first-order fragility stops
+  predicting the margin (on a seeded 10-agent design, weights with ratio 1.01 looked 68 times less
+  fragile at first order and had a 10 times smaller guaranteed margin).
 
 The first-order fragility is ``max_k sum_i |d Re(lambda_k) / d theta_i|`` (the analytic
 sensitivities of :mod:`gtp.analysis.sensitivity`): the attained margin is about
@@ -26,7 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.pattern import Pair
+from gtp.analysis.pattern import Pair, critical_modes
+from gtp.analysis.rotation import rotation_eigenvector
 from gtp.analysis.spectrum import Spectrum
 
 FREQUENCY_RTOL = 1e-6  # a pinned frequency or ratio holds within this relative error
@@ -43,6 +49,10 @@ class TimeScale:
     ratio: float
     settling: float
     slow_mode: int
+
+    @property
+    def separation(self) -> float:
+        return abs(self.ratio * self.slow_frequency) - self.slow_frequency
 
 
 def critical_indices(spec: Spectrum, pair: Pair) -> tuple[int, int]:
@@ -82,6 +92,27 @@ def first_order_slope(rate: NDArray[np.float64]) -> float:
     return float(np.abs(rate).sum(axis=0).max())
 
 
+def modal_coupling(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64],
+                   dimension: int) -> float:
+    """``sqrt(sum_i |s_ab,i| * sum_i |s_ba,i|)``: how strongly the gain errors couple the two
+    critical modes. In modal coordinates the critical block of A(theta_f + dtheta) is
+    ``diag(i omega_a, i omega_b) + sum_i dtheta_i S_i + O(dtheta^2)`` with
+    ``(S_i)_kj = conj(y_k,i) u_j,i (omega_a - omega_j + i g_f)`` (y, u the left and right vectors
+    of -L, ``y_k^H u_k = 1``; the diagonal is :mod:`gtp.analysis.sensitivity`'s). With the
+    Lyapunov function ``|D x|^2``, D diagonal, the growth rate under any time-varying
+    ``|dtheta_i| <= eps`` is at most ``eps (first_order_slope + modal_coupling)`` to first order
+    (the Hermitian part of the 2 x 2 block, D balancing its off-diagonal entries): a large
+    coupling is what makes a design with a small slope certify poorly."""
+    modes = critical_modes(lap, pair, axis, dimension)
+    r = rotation_eigenvector(axis, dimension)
+    n = lap.shape[0]
+    y = [modes.left[k].reshape(n, dimension) @ r.conj() for k in range(2)]
+    u = modes.agent_right
+    factors = (1j * pair.g_f, pair.omega_a - pair.omega_b + 1j * pair.g_f)
+    spread = [float(np.abs(y[k].conj() * u[1 - k] * factors[1 - k]).sum()) for k in range(2)]
+    return float(np.sqrt(spread[0] * spread[1]))
+
+
 @dataclass(frozen=True)
 class Constraint:
     """One requirement of a synthesis, measured on a design."""
@@ -94,11 +125,13 @@ class Constraint:
 
 @dataclass(frozen=True)
 class Targets:
-    """What the synthesis must keep: the slow frequency, a settling rate at least ``settling``,
-    the ratio when given, weights within [lower, upper] per edge (equal bounds fix an edge)."""
+    """What the synthesis must keep: the slow frequency, a settling rate and a separation at
+    least ``settling`` and ``separation``, the ratio when given, weights within [lower, upper]
+    per edge (equal bounds fix an edge)."""
 
     omega_slow: float
     settling: float
+    separation: float
     ratio: float | None
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
@@ -122,6 +155,8 @@ def constraints(scale: TimeScale | None, weights: NDArray[np.float64], targets: 
                               <= FREQUENCY_RTOL))
         out.append(Constraint("settling", scale.settling, targets.settling,
                               scale.settling >= targets.settling * (1.0 - SETTLING_RTOL)))
+        out.append(Constraint("separation", scale.separation, targets.separation,
+                              scale.separation >= targets.separation * (1.0 - SETTLING_RTOL)))
         if targets.ratio is not None:
             out.append(Constraint("ratio", scale.ratio, targets.ratio,
                                   _relative_error(scale.ratio, targets.ratio) <= FREQUENCY_RTOL))
@@ -144,6 +179,7 @@ def violation(scale: TimeScale | None, weights: NDArray[np.float64], targets: Ta
     w = np.asarray(weights, dtype=np.float64)
     total = _relative_error(scale.slow_frequency, targets.omega_slow)
     total += max(0.0, targets.settling - scale.settling) / targets.settling
+    total += max(0.0, targets.separation - scale.separation) / targets.separation
     if targets.ratio is not None:
         total += _relative_error(scale.ratio, targets.ratio)
     total += float(np.sum(np.maximum(targets.lower - w, 0.0) + np.maximum(w - targets.upper, 0.0))

@@ -10,14 +10,19 @@ participation factors (``R'(theta) r = i e^{i theta} r`` and ``L u_k = -mu_k u_k
 and with ``d = mu_a - mu_b``, ``e^{i theta_f} = i conj(d) / |d|`` (paper eq. 12), so g_f and the
 omegas are smooth in the eigenvalues. The NLP over the weights w of the allowed edges is
 
-    min  t   s.t.  t >= sum_i |Re(d lambda_k / d theta_i)|  (k = a, b; epigraph variables s)
+    min  t   s.t.  t >= sum_i |Re(d lambda_k / d theta_i)| + coupling  (k = a, b; epigraph
+                                                                    variables s for the |.|)
                    eigenpair equations of mu_a, mu_b (right and left) and of K competitors nu_j,
-                   |omega_slow| = target, |omega_fast| >= (1 + gap) target,
+                   |omega_slow| = target, |omega_fast| >= target + separation,
                    [omega_fast / omega_slow = r],
                    g_f >= settling, Re(nu_j e^{i theta_f}) <= g_f - settling,
                    lower <= w <= upper,
 
 all in the n x n complex spectrum of -L (2-D and 3-D alike: see :mod:`gtp.analysis.timescale`).
+The objective is the first-order bound on the certified growth rate per radian of error
+(:func:`gtp.analysis.timescale.modal_coupling`): the slope alone is blind to how strongly the
+errors couple the two critical modes, and minimising it drives designs there (a seeded 10-agent
+design: slope 4.8 times smaller, guaranteed margin 3 times smaller).
 The competitors are the K non-critical eigenvalues nearest the pair's hull edge; when the numpy
 check finds another one too close, the NLP is solved again with the competitors picked afresh
 (an active set). The NLP depends on the edge structure and K only (the targets and the
@@ -49,6 +54,7 @@ from gtp.analysis.timescale import (
     TimeScale,
     constraints,
     first_order_slope,
+    modal_coupling,
     support,
     time_scale,
     violation,
@@ -60,28 +66,36 @@ DEFAULT_STARTS = 4  # IPOPT starts besides the input weights
 SAMPLES = 200  # random weight vectors screened for the starts
 COMPETITORS = 6  # non-critical eigenvalues tracked in the NLP
 ROUNDS = 3  # active-set rounds per start
-FREQUENCY_GAP = 0.01  # |omega_fast| >= (1 + gap) |omega_slow|: the frequencies stay distinct
+MAX_ITERATIONS = 150  # per IPOPT run: a run stopped early still gives a checked candidate
+SMOOTHING = 1e-4  # |.| as sqrt(.^2 + SMOOTHING^2) in the coupling: smooth (and well scaled) at 0
 
 
 @dataclass(frozen=True)
 class Candidate:
     """Weights judged by the numpy analysis. ``pair`` is the feasible pair designed around (in
-    the candidate's own spectrum), ``slope`` its first-order fragility, ``holds`` whether every
+    the candidate's own spectrum), ``slope`` and ``coupling`` its first-order fragility
+    (:mod:`gtp.analysis.timescale`; ranked by their sum), ``holds`` whether every
     constraint holds, ``origin`` "input" or "start k"."""
 
     weights: NDArray[np.float64]
     pair: Pair | None
     scale: TimeScale | None
     slope: float
+    coupling: float
     holds: bool
     violation: float
     status: SolverStatus
     origin: str
 
+    @property
+    def fragility(self) -> float:
+        """``slope + coupling``: first-order bound on the growth rate per radian of error."""
+        return self.slope + self.coupling
+
 
 @dataclass(frozen=True)
 class Synthesis:
-    """Candidates best first: those meeting every constraint by slope, then the others by
+    """Candidates best first: those meeting every constraint by fragility, then the others by
     violation. ``status`` is INFEASIBLE when none meets them all (the first is then the
     closest), else the IPOPT status of the solve that produced the first."""
 
@@ -140,8 +154,8 @@ def _times(ar: Any, ai: Any, br: Any, bi: Any) -> tuple[Any, Any]:
 @lru_cache(maxsize=8)
 def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: int) -> _Nlp:
     """IPOPT solver for one edge structure and K rivals (x as in :class:`_Layout`);
-    p = [c_a, c_b, q_a, q_b, c_1..c_K (2n each), omega target, settling, ratio, slow selector
-    (1: mode a is the slow one), sign of omega_slow, sign of omega_fast].
+    p = [c_a, c_b, q_a, q_b, c_1..c_K (2n each), omega target, settling, separation, ratio,
+    slow selector (1: mode a is the slow one), sign of omega_slow, sign of omega_fast].
 
     Right eigenpairs: ``(-L - mu) v = 0, c^H v = 1`` (square, regular for a simple eigenvalue).
     Left vectors: the bordered system ``(-L^T - mu_k) z_k + xi_k q_k = 0, z_k^T u_k = 1``; the
@@ -152,7 +166,7 @@ def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: in
 
     lay = _Layout(n, len(source), k)
     x = ca.SX.sym("x", lay.size)
-    p = ca.SX.sym("p", 2 * n * (4 + k) + 6)
+    p = ca.SX.sym("p", 2 * n * (4 + k) + 7)
     w = x[:lay.m]
 
     def neg_lap(vr: Any, vi: Any, transpose: bool) -> list[Any]:
@@ -190,7 +204,8 @@ def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: in
     zs = [vector(lay.vectors + 2 * n * (2 + j)) for j in range(2)]
     given = [(p[2 * n * j:2 * n * j + n], p[2 * n * j + n:2 * n * (j + 1)]) for j in range(4 + k)]
     cs, qs = given[:2] + given[4:], given[2:4]
-    omega_target, settling, ratio, slow_a, sign_slow, sign_fast = (p[j - 6] for j in range(6))
+    omega_target, settling, separation, ratio, slow_a, sign_slow, sign_fast = (
+        p[j - 7] for j in range(7))
 
     dr, di = mus[0][0] - mus[1][0], mus[0][1] - mus[1][1]
     size = ca.sqrt(dr * dr + di * di)
@@ -202,7 +217,7 @@ def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: in
 
     eq: list[Any] = [sign_slow * omega_slow - omega_target]
     ineq: list[Any] = [g_f - settling,
-                       sign_fast * omega_fast - (1 + FREQUENCY_GAP) * omega_target]
+                       sign_fast * omega_fast - omega_target - separation]
     for j in range(2):
         eq += eigen_residual(*mus[j], us[j], transpose=False)
         eq += bordered(j)
@@ -218,16 +233,22 @@ def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: in
         ineq.append(g_f - settling - (nu_r * cos_t - nu_i * sin_t))
     slack, t = x[lay.slack:lay.slack + 2 * n], x[lay.size - 1]
     factors = [(ca.SX(0), g_f), (omegas[0] - omegas[1], g_f)]  # omega_a - omega_k + i g_f
+    spread = []
+    for k in range(2):  # |z_k,i u_j,i f_j| summed over agents, j the other mode
+        cr, ci = _times(*zs[k], *us[1 - k])
+        mr, mi = _times(cr, ci, *factors[1 - k])
+        spread.append(ca.sum1(ca.sqrt(mr * mr + mi * mi + SMOOTHING ** 2)))
+    coupling = ca.sqrt(spread[0] * spread[1])
     for j, (fr, fi) in enumerate(factors):
         pr, pi = _times(*zs[j], *us[j])
         rate = pr * fr - pi * fi
         s_j = slack[j * n:(j + 1) * n]
-        ineq += [s_j - rate, s_j + rate, t - ca.sum1(s_j)]
+        ineq += [s_j - rate, s_j + rate, t - ca.sum1(s_j) - coupling]
     free = omega_fast - ratio * omega_slow  # held at 0 only when a ratio is asked for
     equalities, inequalities = ca.vertcat(*eq), ca.vertcat(*ineq)
     opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                             "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7,
-                            "ipopt.max_iter": 300}
+                            "ipopt.max_iter": MAX_ITERATIONS}
     solver = ca.nlpsol("weights", "ipopt",
                        {"x": x, "p": p, "f": t, "g": ca.vertcat(equalities, inequalities, free)},
                        opts)
@@ -256,17 +277,19 @@ def _assess(network: Network, edges: EdgeSet, weights: NDArray[np.float64], choo
     spec = spectrum(lap)
     pairs = feasible_pairs(spec).pairs
     if not pairs:
-        return Candidate(weights, None, None, np.inf, False, np.inf, status, origin)
+        return Candidate(weights, None, None, np.inf, np.inf, False, np.inf, status, origin)
     pair = choose(pairs)
     scale = time_scale(spec, pair)
     slope = first_order_slope(sensitivities(lap, pair, network.axis, network.dimension).rate)
+    coupling = modal_coupling(lap, pair, network.axis, network.dimension)
     holds = all(c.holds for c in constraints(scale, weights, targets))
-    return Candidate(weights, pair, scale, slope, holds, violation(scale, weights, targets),
+    return Candidate(weights, pair, scale, slope, coupling, holds,
+                     violation(scale, weights, targets),
                      status, origin)
 
 
 def _rank(c: Candidate) -> tuple[bool, float]:
-    return (not c.holds, c.slope if c.holds else c.violation)
+    return (not c.holds, c.fragility if c.holds else c.violation)
 
 
 def _samples(network: Network, edges: EdgeSet, weights: NDArray[np.float64], theta_f: float,
@@ -339,7 +362,7 @@ def _solve(nlp: _Nlp, edges: EdgeSet, cand: Candidate, targets: Targets
     sign_slow = float(np.sign(omegas[slow]))
     sign_fast = (sign_slow * float(np.sign(targets.ratio)) if targets.ratio is not None
                  else float(np.sign(omegas[1 - slow])))
-    params = np.concatenate([normals, [targets.omega_slow, targets.settling,
+    params = np.concatenate([normals, [targets.omega_slow, targets.settling, targets.separation,
                                        targets.ratio or 0.0, 1.0 - slow, sign_slow, sign_fast]])
     inf = np.full(lay.size - lay.m, np.inf)
     lower = np.concatenate([targets.lower, -inf])

@@ -34,6 +34,9 @@ class SynthesisSpec(StrictModel):
     settling: PositiveFloat | None = Field(
         None, description="every non-critical mode decays at least this fast (1/s); default: "
                           "the input's slowest non-critical decay rate")
+    separation: PositiveFloat | None = Field(
+        None, description="|omega_fast| - |omega_slow| at least this (rad/s); default: the "
+                          "settling rate, or the input's separation when smaller")
     ratio: tuple[int, int] | None = Field(
         None, description="[p, q]: omega_fast / omega_slow = p / q (a closed curve; negative "
                           "when the rotations turn in opposite senses), |p| > q > 0")

@@ -16,7 +16,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gtp.analysis.errors import GtpError, InvalidDesign
-from gtp.analysis.timescale import Targets, constraints, first_order_slope, time_scale
+from gtp.analysis.timescale import (
+    Targets,
+    TimeScale,
+    constraints,
+    first_order_slope,
+    time_scale,
+)
 from gtp.analysis.weights import EdgeSet, edge_set, edges_of_laplacian
 from gtp.service.loading import validate_design
 from gtp.service.schemas.design import DesignDocument, GraphSpec
@@ -46,9 +52,11 @@ def allowed_edges(graph: GraphSpec) -> EdgeSet:
     return edge_set(int(graph.n or 0), list(pairs))
 
 
-def targets(spec: SynthesisSpec, edges: EdgeSet, weights: NDArray[np.float64], omega_slow: float,
-            settling: float) -> Targets:
-    """The synthesis block resolved against the input design (its time scale by default)."""
+def targets(spec: SynthesisSpec, edges: EdgeSet, weights: NDArray[np.float64], scale: TimeScale
+            ) -> Targets:
+    """The synthesis block resolved against the input design: by default its slow frequency and
+    settling rate, and a separation of the critical modes at least that settling rate (or the
+    input's separation, when smaller)."""
     top = float(weights.max())
     bounds = spec.weights
     lo, hi = (bounds.min, bounds.max) if bounds else (DEFAULT_SPAN[0] * top, DEFAULT_SPAN[1] * top)
@@ -60,7 +68,10 @@ def targets(spec: SynthesisSpec, edges: EdgeSet, weights: NDArray[np.float64], o
                                 f"edge {source} -> {target} is not an edge of the graph")
         lower[e] = upper[e] = weights[e]
     ratio = None if spec.ratio is None else spec.ratio[0] / spec.ratio[1]
-    return Targets(spec.omega_slow or omega_slow, spec.settling or settling, ratio, lower, upper)
+    settling = spec.settling or scale.settling
+    separation = spec.separation or min(settling, scale.separation)
+    return Targets(spec.omega_slow or scale.slow_frequency, settling, separation, ratio, lower,
+                   upper)
 
 
 def _document(design: DesignDocument, edges: EdgeSet, weights: NDArray[np.float64], pair: int
@@ -145,7 +156,7 @@ def run(ctx: DesignContext) -> DesignResponse:
     edges = allowed_edges(design.graph)
     weights = -net.laplacian[edges.target, edges.source]
     scale = time_scale(ctx.spectrum, pair)
-    goal = targets(design.synthesis, edges, weights, scale.slow_frequency, scale.settling)
+    goal = targets(design.synthesis, edges, weights, scale)
     syn = synthesize(net, pair, edges, goal, starts=design.synthesis.starts,
                      seed=design.synthesis.seed)
     before = _point(ctx, _margins(ctx), edges)

@@ -1,0 +1,123 @@
+"""`gtp design`, `POST /v1/design` and the `design` job task: SPEC section 7 keys, the numbers
+checked against `gtp margins` on the input and the output document, and every refusal."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from gtp.service.cli.main import main
+from gtp.service.http.app import create_app
+from gtp.service.loading import validate_design
+from gtp.service.tasks import run_task
+from tests.conftest import PAPER_JSON
+
+FAST = {"seed": 0}  # the default starts
+
+
+def _paper(**synthesis: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads(PAPER_JSON.read_text())
+    doc["synthesis"] = {**FAST, **synthesis}
+    return doc
+
+
+@pytest.fixture(scope="module")
+def paper_result(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
+    folder = tmp_path_factory.mktemp("design")
+    src, out = folder / "paper.json", folder / "new.json"
+    src.write_text(json.dumps(_paper()))
+    import contextlib
+    import io
+
+    buffer = io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        assert main(["design", str(src), "--out", str(out)]) == 0
+    return json.loads(buffer.getvalue()), out
+
+
+def test_output_keys_and_paper_improvement(paper_result: tuple[dict[str, Any], Path]) -> None:
+    doc, out = paper_result
+    assert set(doc) >= {"design", "before", "after", "improvement", "status", "constraints"}
+    for side in ("before", "after"):
+        assert set(doc[side]) >= {"pair", "omega", "ratio", "settling", "margin"}
+        assert set(doc[side]["margin"]) >= {"bound", "guaranteed_bound"}
+    assert doc["status"] == "optimal"
+    assert doc["improvement_basis"] == "guaranteed_bound"
+    assert doc["improvement"] == pytest.approx(
+        doc["after"]["margin"]["guaranteed_bound"] / doc["before"]["margin"]["guaranteed_bound"])
+    assert doc["improvement"] >= 3.0
+    assert all(c["holds"] for c in doc["constraints"])
+    assert {c["name"] for c in doc["constraints"]} >= {"omega_slow", "settling", "weights"}
+    slow = [min(abs(w) for w in doc[side]["omega"]) for side in ("before", "after")]
+    assert slow[1] == pytest.approx(slow[0], rel=1e-6)
+    assert json.loads(out.read_text()) == doc["design"]
+
+
+def test_before_and_after_are_what_margins_reports(
+        paper_result: tuple[dict[str, Any], Path]) -> None:
+    doc, out = paper_result
+    for side, document in (("before", _paper()), ("after", json.loads(out.read_text()))):
+        margins = run_task("margins", validate_design(document)).model_dump(mode="json")
+        assert doc[side]["margin"] == margins["margin"]
+        assert doc[side]["pair"] == margins["pair"]
+
+
+def test_the_output_keeps_the_input_document(paper_result: tuple[dict[str, Any], Path]) -> None:
+    doc, _ = paper_result
+    new = doc["design"]
+    assert new["synthesis"] == FAST and new["axis"] == [1.0, 2.0, 3.0]
+    lap = new["graph"]["laplacian"]
+    old = json.loads(PAPER_JSON.read_text())["graph"]["laplacian"]
+    assert [[x != 0 for x in row] for row in lap] == [[x != 0 for x in row] for row in old]
+    weights = {(e["from"], e["to"]): e["weight"] for e in doc["after"]["weights"]}
+    assert all(lap[t][s] == -w for (s, t), w in weights.items())
+
+
+def test_edges_form_keeps_zero_weight_edges_allowed() -> None:
+    edges = [{"from": s, "to": t, "weight": w} for s, t, w in
+             ((1, 0, 1.0), (2, 0, 0.5), (2, 1, 1.5), (3, 2, 1.5), (0, 3, 1.0), (1, 3, 1.0),
+              (3, 4, 2.0), (4, 2, 0.0))]
+    doc = {"graph": {"edges": edges, "n": 5}, "axis": [1, 2, 3], "synthesis": FAST}
+    result = run_task("design", validate_design(doc)).model_dump(mode="json")
+    out = result["design"]["graph"]["edges"]
+    assert [(e["from"], e["to"]) for e in out] == [(e["from"], e["to"]) for e in edges]
+    assert out[-1]["weight"] >= 0.2  # the allowed edge 4 -> 2 now has a weight in the bounds
+    assert all(c["holds"] for c in result["constraints"])
+
+
+def test_infeasible_ratio_is_a_status_not_an_error() -> None:
+    result = run_task("design", validate_design(_paper(ratio=[1000, 1])))
+    doc = result.model_dump(mode="json")
+    assert doc["status"] == "infeasible" and "closest" in doc["reason"]
+    assert next(c for c in doc["constraints"] if c["name"] == "ratio")["required"] == 1000.0
+    assert not all(c["holds"] for c in doc["constraints"])
+    assert doc["after"]["margin"]["bound"] > 0  # the closest weights, analysed
+
+
+@pytest.mark.parametrize(("synthesis", "message"), [
+    ({"fixed": [[0, 4]]}, "synthesis.fixed[0]: edge 0 -> 4 is not an edge of the graph"),
+    ({"ratio": [1, 2]}, "|p| > q > 0"),
+    ({"weights": {"min": 2.0, "max": 1.0}}, "min = 2.0 is above max = 1.0"),
+    ({"starts": -1}, "synthesis.starts"),
+])
+def test_bad_synthesis_blocks_name_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                             synthesis: dict[str, Any], message: str) -> None:
+    src = tmp_path / "bad.json"
+    src.write_text(json.dumps(_paper(**synthesis)))
+    assert main(["design", str(src)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and message in err and "Traceback" not in err
+
+
+def test_http_route_and_its_refusal() -> None:
+    with TestClient(create_app()) as client:
+        bad = client.post("/v1/design", json=_paper(fixed=[[0, 4]]))
+        assert bad.status_code == 422
+        assert "synthesis.fixed[0]" in bad.json()["detail"]
+        good = client.post("/v1/design", json=_paper())
+        assert good.status_code == 200
+        assert good.json()["improvement"] >= 3.0

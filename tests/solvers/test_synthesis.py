@@ -1,0 +1,107 @@
+"""Weight synthesis (gtp.solvers.synthesis): every answer re-checked by the spectrum analysis,
+never taken from the optimiser's variables."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gtp.analysis.network import Network
+from gtp.analysis.pattern import Pair, feasible_pairs
+from gtp.analysis.sensitivity import sensitivities
+from gtp.analysis.spectrum import spectrum
+from gtp.analysis.timescale import (
+    Targets,
+    constraints,
+    first_order_slope,
+    modal_coupling,
+    time_scale,
+)
+from gtp.analysis.weights import edges_of_laplacian
+from gtp.solvers.status import SolverStatus
+from gtp.solvers.synthesis import Candidate, synthesize
+from tests.analysis.test_sensitivity import random_design
+from tests.conftest import PAPER_AXIS, PAPER_L
+
+
+def _problem(lap: np.ndarray, pair: Pair, dim: int = 3, ratio: float | None = None
+             ) -> tuple[Network, Targets]:
+    scale = time_scale(spectrum(lap), pair)
+    edges, w = edges_of_laplacian(lap)
+    goal = Targets(scale.slow_frequency, scale.settling, min(scale.settling, scale.separation),
+                   ratio, np.full(edges.m, 0.1 * w.max()), np.full(edges.m, 10 * w.max()))
+    return Network(lap, PAPER_AXIS, dim), goal
+
+
+def _recheck(net: Network, cand: Candidate, goal: Targets) -> float:
+    """Constraints and fragility of the candidate's weights from scratch (numpy analysis)."""
+    edges, _ = edges_of_laplacian(net.laplacian)
+    lap = edges.laplacian(cand.weights)
+    spec = spectrum(lap)
+    assert cand.pair is not None
+    pair = min(feasible_pairs(spec).pairs, key=lambda p: abs(p.mu_a - cand.pair.mu_a)  # type: ignore[union-attr]
+               + abs(p.mu_b - cand.pair.mu_b))  # type: ignore[union-attr]
+    failed = [c.name for c in constraints(time_scale(spec, pair), cand.weights, goal)
+              if not c.holds]
+    assert failed == []
+    rates = sensitivities(lap, pair, net.axis, net.dimension).rate
+    return first_order_slope(rates) + modal_coupling(lap, pair, net.axis, net.dimension)
+
+
+def _fragility(net: Network, pair: Pair) -> float:
+    rates = sensitivities(net.laplacian, pair, net.axis, net.dimension).rate
+    return first_order_slope(rates) + modal_coupling(net.laplacian, pair, net.axis,
+                                                     net.dimension)
+
+
+def test_paper_design_is_three_times_less_fragile() -> None:
+    pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
+    net, goal = _problem(PAPER_L, pair)
+    syn = synthesize(net, pair, edges_of_laplacian(PAPER_L)[0], goal, seed=0)
+    assert syn.status is SolverStatus.OPTIMAL
+    best = syn.best
+    assert best.holds and best.origin != "input"
+    assert _fragility(net, pair) / _recheck(net, best, goal) >= 3.0
+    assert any(c.origin == "input" for c in syn.candidates)
+
+
+def test_paper_ratio_pinned() -> None:
+    pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
+    net, goal = _problem(PAPER_L, pair, ratio=-8067 / 1000)
+    syn = synthesize(net, pair, edges_of_laplacian(PAPER_L)[0], goal, seed=0, starts=2)
+    assert syn.best.holds
+    assert syn.best.scale is not None
+    assert syn.best.scale.ratio == pytest.approx(-8.067, rel=1e-6)
+    assert _recheck(net, syn.best, goal) <= _fragility(net, pair) * (1 + 1e-9)
+
+
+def test_a_ratio_no_weights_give_ends_infeasible_with_the_closest() -> None:
+    pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
+    net, goal = _problem(PAPER_L, pair, ratio=1000.0)
+    syn = synthesize(net, pair, edges_of_laplacian(PAPER_L)[0], goal, seed=0, starts=2)
+    assert syn.status is SolverStatus.INFEASIBLE
+    assert not any(c.holds for c in syn.candidates)
+    assert syn.best.violation == min(c.violation for c in syn.candidates)
+    assert "closest" in syn.reason
+
+
+def test_fixed_edges_keep_their_weight() -> None:
+    pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
+    net, goal = _problem(PAPER_L, pair)
+    edges, w = edges_of_laplacian(PAPER_L)
+    goal.lower[[0, 6]] = goal.upper[[0, 6]] = w[[0, 6]]
+    syn = synthesize(net, pair, edges, goal, seed=1, starts=2)
+    assert syn.best.holds
+    assert syn.best.weights[[0, 6]].tolist() == w[[0, 6]].tolist()
+    _recheck(net, syn.best, goal)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("seed", "n", "dim"), [(11, 5, 3), (12, 6, 2), (13, 8, 3),
+                                                (14, 10, 2)])
+def test_seeded_designs_meet_every_constraint(seed: int, n: int, dim: int) -> None:
+    lap, pair = random_design(seed, n)
+    net, goal = _problem(lap, pair, dim)
+    syn = synthesize(net, pair, edges_of_laplacian(lap)[0], goal, seed=seed, starts=2)
+    assert syn.best.holds
+    assert _recheck(net, syn.best, goal) <= _fragility(net, pair) * (1 + 1e-6)
