@@ -182,10 +182,22 @@ def test_every_route_validates_the_same_way(route: str, client: TestClient) -> N
     assert r.status_code == 422 and r.json()["detail"].startswith("simulation.noise_rate: ")
 
 
-def test_an_invalid_matrix_names_a_few_entries_and_counts_the_rest(client: TestClient) -> None:
-    rows = [["1"] * 5 for _ in range(5)]
-    detail = client.post("/v1/spectrum", json={"graph": {"laplacian": rows}}).json()["detail"]
-    assert detail.count("Input should be a valid number") == 5 and detail.endswith("and 20 more")
+@pytest.mark.parametrize(("graph", "expected"), [
+    ({"laplacian": [["1"] * 1000 for _ in range(1000)]},
+     "graph.laplacian[0][0]: Input should be a valid number"),
+    ({"edges": [{"from": "0", "to": 1}] * 100_000, "n": 3},
+     "graph.edges[0].from: Input should be a valid integer"),
+])
+def test_a_million_bad_entries_cost_one_error(graph: dict[str, Any], expected: str,
+                                              client: TestClient) -> None:
+    """Lists stop at their first bad item (no error object per entry: that was 1.2 GB)."""
+    assert client.post("/v1/spectrum", json={"graph": graph}).json()["detail"] == expected
+
+
+def test_many_problems_are_named_five_at_a_time(client: TestClient) -> None:
+    doc = {"graph": {"laplacian": LAP}, **{f"unknown_{k}": k for k in range(7)}}
+    detail = client.post("/v1/spectrum", json=doc).json()["detail"]
+    assert detail.count("Extra inputs are not permitted") == 5 and detail.endswith("and 2 more")
 
 
 VALID: list[tuple[str, dict[str, Any], Callable[[dict[str, Any]], bool]]] = [
@@ -269,3 +281,13 @@ def test_a_warning_never_reaches_stderr(tmp_path: Path, monkeypatch: pytest.Monk
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # without the CLI's filter: an internal error, exit 3
         assert _cli("spectrum", PAPER_JSON) == (0, "")
+
+
+@pytest.mark.slow
+def test_margins_of_a_huge_axis_are_those_of_its_direction(client: TestClient) -> None:
+    """/v1/margins with axis [1e308] * 3 (its norm overflowed before): the answer of [1, 1, 1]."""
+    huge = client.post("/v1/margins", json=_doc(axis=[BIG, BIG, BIG]))
+    assert huge.status_code == 200, huge.text
+    unit = client.post("/v1/margins", json=_doc(axis=[1.0, 1.0, 1.0])).json()
+    for part, key in (("worst_case", "alpha"), ("margin", "bound")):
+        assert huge.json()[part][key] == pytest.approx(unit[part][key], rel=1e-6)

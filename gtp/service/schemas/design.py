@@ -82,6 +82,11 @@ RK4_REAL_STABILITY = 2.785
 MAX_STEPS = 10**8  # simulation.max_steps: the time grid alone is 8 bytes per step
 Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
 Parameter = Annotated[float, Strict(), Field(ge=-MAX_PARAMETER, le=MAX_PARAMETER)]
+Angle = Annotated[float, Strict(), Field(ge=-MAX_ANGLE, le=MAX_ANGLE)]
+# Every list stops at its first bad item: a body of a million bad entries must cost one error,
+# not a million error objects (1.2 GB and 20 s for a 1000 x 1000 matrix of strings).
+FAIL_FAST = Field(fail_fast=True)
+Matrix = Annotated[list[Annotated[list[Entry], FAIL_FAST]], FAIL_FAST]
 
 
 def _one_or_per_agent(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
@@ -113,9 +118,9 @@ class GraphSpec(StrictModel):
     """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`). Edge lists stay sparse:
     the dense Laplacian is built only when an analysis needs it."""
 
-    laplacian: list[list[Entry]] | None = None
-    adjacency: list[list[Entry]] | None = None
-    edges: list[EdgeSpec] | None = None
+    laplacian: Matrix | None = None
+    adjacency: Matrix | None = None
+    edges: Annotated[list[EdgeSpec], FAIL_FAST] | None = None
     n: Count | None = Field(None, description="number of agents (with `edges`; with a matrix it "
                                               "must equal its size)")
 
@@ -197,7 +202,8 @@ Bound = Annotated[float, Strict(), Field(gt=0, lt=math.pi)]
 
 
 class UncertaintySpec(StrictModel):
-    bound: Annotated[Bound | list[Bound], WrapValidator(_one_or_per_agent)] = Field(
+    bound: Annotated[Bound | Annotated[list[Bound], FAIL_FAST],
+                     WrapValidator(_one_or_per_agent)] = Field(
         0.01, description="|dtheta_i| <= bound (rad, in (0, pi)): one value or one per agent"
     )
     horizon: Real = Field(100.0, ge=1e-3, le=MAX_TIME, description="mission horizon T (s)")
@@ -211,10 +217,11 @@ class RequirementsSpec(StrictModel):
     min_feasible_pairs: Annotated[Count, Field(ge=0)] | None = None
     min_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="attained margin eps* (rad)")
-    controllers_keep_formation: list[ControllerName] | None = None
+    controllers_keep_formation: Annotated[list[ControllerName], FAIL_FAST] | None = None
 
 
-PerAgent = Annotated[Parameter | list[Parameter], WrapValidator(_one_or_per_agent)]
+PerAgent = Annotated[Parameter | Annotated[list[Parameter], FAIL_FAST],
+                     WrapValidator(_one_or_per_agent)]
 
 
 class SimulationSpec(StrictModel):
@@ -223,7 +230,8 @@ class SimulationSpec(StrictModel):
 
     t_sim: Real = Field(DEFAULTS.t_sim, gt=0, le=MAX_TIME, description="simulated time (s)")
     dt: Real = Field(DEFAULTS.dt, gt=0, description="RK4 step (s)")
-    controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
+    controllers: Annotated[list[ControllerName], FAIL_FAST] = Field(
+        default_factory=lambda: list(ALL_CONTROLLERS))
     max_steps: Count = Field(
         2_000_000, ge=1, le=MAX_STEPS,
         description="refuse runs with t_sim/dt (or t_sim * noise_rate) above this many steps")
@@ -231,7 +239,7 @@ class SimulationSpec(StrictModel):
         None, description="downsample the trajectories to this many intervals (K + 1 samples)")
     seed: Count = Field(DEFAULTS.seed, ge=0, le=2**64 - 1,
                         description="seed of the held white noise")
-    theta0: list[Annotated[float, Strict(), Field(ge=-MAX_ANGLE, le=MAX_ANGLE)]] | None = Field(
+    theta0: Annotated[list[Angle], FAIL_FAST] | None = Field(
         None, description="theta_i(0) (rad); default theta_f + the paper's offsets, cycled")
     delta: PerAgent | None = Field(None, description="sine amplitude delta_i (rad/s^2)")
     omega: PerAgent | None = Field(None, description="sine frequency omega_i (rad/s)")
@@ -326,7 +334,8 @@ class DesignDocument(StrictModel):
     axis: list[Real] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
                              max_length=3, description="rotation axis (normalised); 3-D only")
     pair: Count = Field(0, ge=0, le=2**31 - 1, description="index of the feasible pair to use")
-    initial_positions: list[list[Coordinate]] | None = Field(
+    initial_positions: Annotated[list[Annotated[list[Coordinate], FAIL_FAST]],
+                                 FAIL_FAST] | None = Field(
         None, description="one row of `dimension` coordinates per agent"
     )
     uncertainty: UncertaintySpec = Field(default_factory=UncertaintySpec)
