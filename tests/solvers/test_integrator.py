@@ -1,4 +1,4 @@
-"""The CasADi RK4 engine: exact against the matrix exponential, exact switching, reproducible."""
+"""The compiled RK4 engine: the model's formulas, the matrix exponential, exact switching, seeds."""
 
 from __future__ import annotations
 
@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from gtp.analysis.simulation import initial_state, time_grid
+from gtp.analysis.simulation import (
+    WINDOW_FRACTION,
+    Segment,
+    flatten,
+    position_errors,
+    rhs,
+    time_grid,
+)
 from gtp.service.loading import validate_design
 from gtp.service.tasks.context import DesignContext
 from gtp.service.tasks.simulate import SimulationRun, run_simulation
@@ -96,20 +103,57 @@ def test_noise_response_independent_of_dt() -> None:
         fine.metrics["dob"].overall.control_effort, rel=1e-3)
 
 
-@pytest.mark.slow
-def test_compiled_step_equals_virtual_machine() -> None:
-    run = _run(4, t_sim=0.5, dt=1e-3)
-    prm, dist = run.params, run.disturbance
-    lay = run.trajectory.layout
-    x_init = initial_state(prm, lay, np.asarray(_positions(run, "reference")[:, 0]
-                                               .reshape(3, 5).T))
-    segments = time_grid(0.5, 1e-3, dist.switch_times(), 4)
-    controllers = lay.systems[1:]
-    vm = simulate(prm, controllers, dist, segments, x_init, compile_mode="never")
-    cc = simulate(prm, controllers, dist, segments, x_init, compile_mode="always")
-    assert not vm.compiled and cc.compiled
-    assert np.max(np.abs(vm.states - cc.states)) <= 1e-12 * max(1.0, np.abs(vm.states).max())
-    assert np.max(np.abs(vm.states - run.trajectory.states)) <= 1e-12 * np.abs(vm.states).max()
+def _numpy_rk4(run: SimulationRun, segments: list[Segment]) -> np.ndarray:
+    """The model's own formulas (:func:`rhs` with numpy) in a plain RK4 loop: the oracle."""
+    prm, lay, dist = run.params, run.trajectory.layout, run.disturbance
+    x = run.trajectory.states[:, 0].copy()
+    start = (1.0 - WINDOW_FRACTION) * dist.t_sim
+    for seg in segments:
+        for t, h in zip(seg.t0, seg.h, strict=True):
+            if h == 0.0:
+                continue
+            mid = t + h / 2
+            d_pc, window = dist.piecewise(np.array([mid]))[0], float(mid >= start)
+
+            def f(state: np.ndarray, time: float, d_pc: np.ndarray = d_pc,
+                  window: float = window) -> np.ndarray:
+                return np.concatenate(flatten(rhs(state, time, d_pc, window, prm, lay, np), lay))
+
+            xo = x[:lay.ode_size]
+            k1 = f(x, t)
+            k2 = f(np.concatenate([xo + h / 2 * k1, x[lay.ode_size:]]), t + h / 2)
+            k3 = f(np.concatenate([xo + h / 2 * k2, x[lay.ode_size:]]), t + h / 2)
+            k4 = f(np.concatenate([xo + h * k3, x[lay.ode_size:]]), t + h)
+            x[:lay.ode_size] = xo + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            for system, sl in lay.max_error.items():
+                x[sl] = np.maximum(x[sl], position_errors(x, lay, system, np))
+    return x
+
+
+VARIANTS: list[tuple[str, dict[str, Any], int]] = [
+    ("3-D, all controllers", {}, 3),
+    ("2-D, boundary layer, raw MRAC", {"phi": 0.05, "normalized": False}, 2),
+    ("3-D, steps at t = 0, strong noise", {"step_times": 0.0, "noise_std": 0.3, "h_p": 2.0}, 3),
+]
+
+
+@pytest.mark.parametrize(("name", "simulation", "dimension"), VARIANTS,
+                         ids=[v[0] for v in VARIANTS])
+def test_compiled_loop_equals_the_model_formulas(name: str, simulation: dict[str, Any],
+                                                 dimension: int) -> None:
+    """Every block of every system after 60 steps (a noise switch and the metric window inside)
+    equals a numpy RK4 of :func:`rhs` to round-off."""
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 0.06, "dt": 1e-3, "noise_rate": 50.0, **simulation}
+    if dimension == 2:
+        doc["dimension"] = 2
+        doc["initial_positions"] = [row[:2] for row in doc["initial_positions"]]
+    run = run_simulation(DesignContext(validate_design(doc)), 2)
+    segments = time_grid(0.06, 1e-3, run.disturbance.switch_times(), 2)
+    expected = _numpy_rk4(run, segments)
+    got = run.trajectory.final
+    assert run.trajectory.compiled
+    assert np.max(np.abs(got - expected)) <= 1e-12 * max(1.0, float(np.abs(expected).max()))
 
 
 def test_progress_is_reported_per_segment() -> None:
