@@ -6,7 +6,8 @@ components of n agents, component-major), the controller's own states and four r
 (``effort`` = int u^2, ``gain_variation`` = int ||dA_i/dt||_F, ``error2`` = int |p_i - p_ref_i|^2,
 ``window2`` = int over the last 20 % of |p_i|^2); a final block keeps each agent's running maximum
 position error (updated after every step, not integrated). The right-hand side is written with the
-``xp`` namespace (numpy or casadi) so the integrator compiles exactly these formulas.
+``xp`` namespace (numpy or casadi): it is the model's statement, and the compiled engine
+(:mod:`gtp.solvers.rk4_kernel`, the same formulas per agent) is tested against it.
 """
 
 from __future__ import annotations
