@@ -19,7 +19,8 @@ from gtp.analysis.simulation import (
 )
 from gtp.service.loading import validate_design
 from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import SimulationRun, run_simulation
+from gtp.service.tasks.simulate import run_simulation
+from gtp.solvers.comparison import SimulationRun
 from gtp.solvers.integrator import simulate
 from gtp.solvers.status import SolverStatus
 from tests.conftest import PAPER_JSON

@@ -11,7 +11,6 @@ is cached finishes without running, and identical items in flight share one exec
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import threading
@@ -22,10 +21,8 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
-from functools import lru_cache
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Literal, cast
 
 from gtp.analysis.errors import GtpError
 from gtp.service.batch.executors import TaskExecutor, make_executor, run_item
@@ -38,8 +35,9 @@ from gtp.service.batch.store import (
     StoreUnavailable,
     WorkItem,
 )
+from gtp.service.content import canonical_json, content_key
+from gtp.service.design_limits import UNLIMITED, DesignLimits
 from gtp.service.loading import validate_design
-from gtp.service.schemas.design import DesignDocument
 from gtp.service.schemas.jobs import (
     ItemState,
     JobPage,
@@ -54,10 +52,6 @@ from gtp.service.settings import Settings
 
 log = logging.getLogger("gtp.jobs")
 
-# gtp's own package root (never a same-named folder elsewhere on sys.path).
-_ROOT = Path(__file__).resolve().parents[2]
-# Source trees whose change can change a task's result; the routes and CLI cannot.
-_RESULT_CODE = ("analysis", "solvers", "service/tasks", "service/schemas")
 # A worker crash is retried this many times before the item is failed (a poison design).
 _MAX_CRASHES = 3
 _POLL = 0.25
@@ -82,43 +76,37 @@ def render_plots(design: str, directory: Path) -> list[str]:
     return files
 
 
-class JobRefused(Exception):
-    """A job the service will not take now: ``status`` is the HTTP status to answer with."""
+def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
+    """Write an analyze item's HTML report (its stored spectrum and margins, re-simulated)."""
+    from gtp.service import report
+    from gtp.service.tasks.context import DesignContext
+    from gtp.service.tasks.simulate import run_simulation
 
-    def __init__(self, status: int, message: str, retry_after: int | None = None) -> None:
+    ctx = DesignContext(validate_design(json.loads(design)))
+    run = run_simulation(ctx, report.REPORT_SEGMENTS)
+    scratch = path.with_name(f"{path.name}.tmp-{uuid.uuid4().hex}")
+    scratch.write_text(report.build_report(ctx, run, analyzed["spectrum"], analyzed["margins"]),
+                       encoding="utf-8")
+    scratch.rename(path)
+
+
+# Why the job service refused: the HTTP layer maps each kind to a status code.
+RefusalKind = Literal["too_large", "unavailable", "not_found"]
+
+
+class JobRefused(Exception):
+    """A request the job service will not serve: ``kind`` says why (too large for this server,
+    unavailable for now: retry after ``retry_after`` seconds, or nothing to serve)."""
+
+    def __init__(self, kind: RefusalKind, message: str, retry_after: int | None = None) -> None:
         super().__init__(message)
-        self.status = status
+        self.kind = kind
         self.retry_after = retry_after
 
 
-@lru_cache(maxsize=1)
-def code_version() -> str:
-    """Package version plus a hash of every source file that can influence a result."""
-    digest = hashlib.sha256()
-    for tree in _RESULT_CODE:
-        for path in sorted((_ROOT / tree).rglob("*.py")):
-            digest.update(str(path.relative_to(_ROOT)).encode())
-            digest.update(path.read_bytes())
-    try:
-        package = version("gtp")
-    except PackageNotFoundError:
-        package = "unknown"
-    return f"{package}+{digest.hexdigest()[:16]}"
-
-
-def canonical_json(doc: DesignDocument) -> str:
-    """A validated design as sorted, compact JSON (defaults filled in): the cache identity."""
-    data = doc.model_dump(mode="json", by_alias=True, exclude_none=True)
-    return json.dumps(data, sort_keys=True, separators=(",", ":"))
-
-
-def canonical_design(content: Any, source: str) -> str:
-    """Validate raw content and return its :func:`canonical_json`."""
-    return canonical_json(validate_design(content, source))
-
-
-def content_key(design: str, task: str) -> str:
-    return hashlib.sha256(f"{code_version()}\0{task}\0{design}".encode()).hexdigest()
+def canonical_design(content: Any, source: str, limits: DesignLimits = UNLIMITED) -> str:
+    """Validate raw content (within ``limits``) and return its :func:`canonical_json`."""
+    return canonical_json(validate_design(content, source, limits))
 
 
 def _at(epoch: float) -> datetime:
@@ -344,11 +332,11 @@ class JobService:
     def store(self) -> JobStore:
         if self._store is None:
             if self.draining:
-                raise JobRefused(503, "the server is shutting down", retry_after=5)
+                raise JobRefused("unavailable", "the server is shutting down", retry_after=5)
             try:
                 self.start()
             except StoreUnavailable as err:
-                raise JobRefused(503, str(err), retry_after=30) from None
+                raise JobRefused("unavailable", str(err), retry_after=30) from None
         assert self._store is not None
         return self._store
 
@@ -356,16 +344,19 @@ class JobService:
         """Validate each design on its own, store the job (before answering), wake the runner."""
         s = self.settings
         if self.draining:
-            raise JobRefused(503, "the server is shutting down; retry shortly", retry_after=5)
+            raise JobRefused("unavailable", "the server is shutting down; retry shortly",
+                             retry_after=5)
         if len(request.designs) > s.max_designs:
-            raise JobRefused(413, f"designs: {len(request.designs)} designs exceed the limit of "
-                                  f"{s.max_designs} per job (GTP_MAX_DESIGNS)")
+            raise JobRefused("too_large", f"designs: {len(request.designs)} designs exceed the "
+                                          f"limit of {s.max_designs} per job (GTP_MAX_DESIGNS)")
         store = self.store
         count = len(request.designs) * len(request.tasks)
         if store.pending_count() + count > s.max_queued:
-            raise JobRefused(503, f"the job queue is full ({s.max_queued} items); retry later",
+            raise JobRefused("unavailable",
+                             f"the job queue is full ({s.max_queued} items); retry later",
                              retry_after=30)
-        canonical, items = self._items(request)
+        limits = DesignLimits(s.max_agents, s.max_sim_steps)
+        canonical, items = self._items(request, limits)
         job_id = uuid.uuid4().hex
         store.create_job(job_id, owner, request.tasks, canonical, items, s.job_wall_time)
         assert self._runner is not None
@@ -375,12 +366,13 @@ class JobService:
         return _summary(row)
 
     @staticmethod
-    def _items(request: JobRequest) -> tuple[list[str | None], list[NewItem]]:
+    def _items(request: JobRequest, limits: DesignLimits
+               ) -> tuple[list[str | None], list[NewItem]]:
         canonical: list[str | None] = []
         items: list[NewItem] = []
         for k, content in enumerate(request.designs):
             try:
-                design: str | None = canonical_design(content, f"designs[{k}]")
+                design: str | None = canonical_design(content, f"designs[{k}]", limits)
                 error = None
             except GtpError as err:
                 design, error = None, str(err)
@@ -420,15 +412,39 @@ class JobService:
     def plots_root(self) -> Path:
         return Path(self.settings.plots_dir or f"{self.settings.db}.plots")
 
-    def plots(self, job_id: str, k: int, owner: str | None) -> tuple[Path, list[str]] | None:
-        """Directory and file names of design ``k``'s figures, rendered on first request from
-        its stored analyze item (re-simulated once, then served from disk)."""
+    def _analyzed(self, job_id: str, k: int, owner: str | None, what: str
+                  ) -> tuple[str, str] | None:
+        """Content key and canonical design of design ``k``'s finished analyze item."""
         if self.store.get_job(job_id, owner) is None:
             return None
         found = self.store.done_item(job_id, k, "analyze")
         if found is None:
-            raise JobRefused(404, f"design {k} of job {job_id!r} has no finished 'analyze' "
-                                  "result; figures come from the analyze task")
+            raise JobRefused("not_found", f"design {k} of job {job_id!r} has no finished "
+                                          f"'analyze' result; {what} come from the analyze task")
+        return found
+
+    def report(self, job_id: str, k: int, owner: str | None) -> Path | None:
+        """Design ``k``'s HTML report, rendered on first request from its stored analyze item
+        (re-simulated once, then served from disk)."""
+        found = self._analyzed(job_id, k, owner, "reports")
+        if found is None:
+            return None
+        key, design = found
+        path = self.plots_root / f"{key}.report.html"
+        with _RENDER_LOCK:
+            if not path.exists():
+                item = self.store.result(job_id, k, "analyze")
+                assert item is not None and item.result is not None
+                path.parent.mkdir(parents=True, exist_ok=True)
+                render_report(design, item.result, path)
+        return path
+
+    def plots(self, job_id: str, k: int, owner: str | None) -> tuple[Path, list[str]] | None:
+        """Directory and file names of design ``k``'s figures, rendered on first request from
+        its stored analyze item (re-simulated once, then served from disk)."""
+        found = self._analyzed(job_id, k, owner, "figures")
+        if found is None:
+            return None
         key, design = found
         directory = self.plots_root / key
         with _RENDER_LOCK:
@@ -445,7 +461,8 @@ class JobService:
         directory, files = found
         if f"{name}.png" not in files:
             available = ", ".join(f.removesuffix(".png") for f in files)
-            raise JobRefused(404, f"no figure {name!r} for design {k}; available: {available}")
+            raise JobRefused("not_found",
+                             f"no figure {name!r} for design {k}; available: {available}")
         return directory / f"{name}.png"
 
     def readiness(self) -> dict[str, Any]:

@@ -1,7 +1,11 @@
-"""`gtp` command line: JSON on stdout, `error: <message>` on stderr.
+"""`gtp` command line: JSON on stdout, `error: <message>` on stderr, always exactly one line
+(CI tools read it): warnings are not printed, multi-line messages are joined.
 
-Exit codes: 0 success, 2 invalid input, 1 a `gtp check` requirement failed, 3 internal error.
-Each subcommand lives in ``gtp.service.cli.<name>`` and imports its heavy dependencies lazily.
+Exit codes: 0 success, 2 invalid input, 1 a `gtp check` requirement failed, 3 no answer for a
+valid input (a solver failed: ``SolverFailure``; or an internal error).
+Every analysis task of the registry (``gtp.service.tasks.TASKS``) is a subcommand built by
+``gtp.service.cli.tasks``; the other commands live in ``gtp.service.cli.<name>``. Each imports its
+heavy dependencies lazily.
 """
 
 from __future__ import annotations
@@ -9,17 +13,18 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 from importlib import import_module
 from typing import NoReturn
 
-from gtp.analysis.errors import GtpError
+from gtp import __version__
+from gtp.analysis.errors import GtpError, SolverFailure
+from gtp.service.cli import tasks as task_commands
+from gtp.service.tasks import TASKS
 
+# Commands that are not analysis tasks (those come from TASKS).
 COMMANDS: dict[str, str] = {
-    "spectrum": "eigenvalues of -L, feasible pairs, critical gains and patterns",
-    "margins": "worst-case drift, certified bound, robustness margin and sensitivities",
-    "simulate": "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
-    "analyze": "spectrum + margins + simulation in one document (--plots DIR for figures)",
     "check": "evaluate each design's requirements (CI): exit 1 when one fails; JUnit/markdown",
     "serve": "run the HTTP service",
     "submit": "submit designs as a batch job to a running service (prints the job id)",
@@ -29,16 +34,32 @@ COMMANDS: dict[str, str] = {
 EXIT_INVALID = 2
 EXIT_INTERNAL = 3
 
+# Optional dependencies (pyproject extras) by import name: a missing one is a setup problem to
+# name, not an internal error.
+EXTRA_OF: dict[str, str] = {
+    "fastapi": "server", "starlette": "server", "uvicorn": "server",
+    "prometheus_client": "server", "pydantic_settings": "server", "fastapi_offline": "server",
+    "dask": "dask", "distributed": "dask", "matplotlib": "plots", "plotly": "report",
+}
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"error: {message}\n(see `{self.prog} --help`)\n")
+        _error(f"{message} (see `{self.prog} --help`)")
         raise SystemExit(EXIT_INVALID)
+
+
+def _error(message: str) -> None:
+    sys.stderr.write(f"error: {' '.join(message.split())}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="gtp", description="Generalized topology pursuit formation analysis.")
+    parser.add_argument("--version", action="version", version=f"gtp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, task in TASKS.items():
+        task_commands.configure(sub.add_parser(name, help=task.summary,
+                                               description=task.summary), task)
     for name, summary in COMMANDS.items():
         module = import_module(f"gtp.service.cli.{name}")
         cmd = sub.add_parser(name, help=summary, description=summary)
@@ -49,23 +70,45 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    with warnings.catch_warnings():
+        # Last resort: the numerics avoid overflow by validating input ranges first, but a
+        # warning would still break the one-line stderr contract (GTP_DEBUG shows them).
+        if not os.environ.get("GTP_DEBUG"):
+            warnings.simplefilter("ignore")
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         code: int = args.handler(args)
         return code
+    except SolverFailure as err:  # not the input's fault: not exit 2
+        _error(str(err))
+        return EXIT_INTERNAL
     except GtpError as err:
-        sys.stderr.write(f"error: {err}\n")
+        _error(str(err))
         return EXIT_INVALID
     except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted\n")
+        _error("interrupted")
         return 130
     except Exception as err:  # a bug, not bad input: say so without a traceback
+        extra = _missing_extra(err)
+        if extra is not None:
+            _error(f"`gtp {args.command}` needs the '{extra}' extra: "
+                   f"pip install 'gtp[{extra}]' ({err})")
+            return EXIT_INVALID
         if os.environ.get("GTP_DEBUG"):
             raise
-        sys.stderr.write(
-            f"error: internal error ({err.__class__.__name__}: {err}); "
-            "rerun with GTP_DEBUG=1 for details\n"
-        )
+        _error(f"internal error ({err.__class__.__name__}: {err}); "
+               "rerun with GTP_DEBUG=1 for details")
         return EXIT_INTERNAL
+
+
+def _missing_extra(err: Exception) -> str | None:
+    """The extra that provides the module whose import failed, if it is an optional one."""
+    if not isinstance(err, ModuleNotFoundError) or err.name is None:
+        return None
+    return EXTRA_OF.get(err.name.partition(".")[0])
 
 
 if __name__ == "__main__":
