@@ -25,6 +25,10 @@ RUN pip install --no-index --find-links=/tmp/wheels --constraint /tmp/wheels/con
     && rm -rf /tmp/wheels
 USER 10001:10001
 WORKDIR /home/gtp
+# Compile the simulation kernel now (numba, ~10 s) into ~/.cache/gtp/numba, so the container's
+# first simulation loads it in a fraction of a second instead.
+RUN printf '%s' '{"graph": {"laplacian": [[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0], [0, 0, 1.5, -1.5, 0], [-1, -1, 0, 2, 0], [0, 0, 0, -2, 2]]}, "axis": [1, 2, 3], "simulation": {"t_sim": 0.01}}' > /tmp/warm.json \
+    && gtp simulate /tmp/warm.json > /dev/null && rm /tmp/warm.json
 VOLUME ["/data"]
 EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s --retries=3 \

@@ -141,7 +141,7 @@ def _gain_rate2(s: float, c: float, rate: float, lii: float, d: int, sca: np.nda
     beta = -L_ii cos, gamma = -L_ii sin: ``||K||^2 = ||K^2||^2 = 2``, ``tr K^2 = -2`` and K is
     orthogonal to I and K^2, so the square is ``((d - 2) alpha^2 + 2 beta^2
     + 2 (gamma - alpha)^2) theta'^2``."""
-    alpha = sca[MU_RE] * s + sca[MU_IM] * c
+    alpha: float = sca[MU_RE] * s + sca[MU_IM] * c
     beta = -lii * c
     gamma = -lii * s
     return ((d - 2) * alpha * alpha + 2 * beta * beta + 2 * (gamma - alpha) ** 2) * rate * rate
