@@ -16,8 +16,9 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 	rm -f $(VENV)/.installed-*
 	touch $@
 
+# `make serve PORT=8080` (and HOST=0.0.0.0) for another address than gtp serve's default.
 serve: $(STAMP)
-	$(BIN)/gtp serve
+	$(BIN)/gtp serve $(if $(PORT),--port $(PORT)) $(if $(HOST),--host $(HOST))
 
 test: $(STAMP) lint typecheck
 	$(BIN)/python -m pytest -q

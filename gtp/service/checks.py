@@ -63,13 +63,18 @@ class DesignReport:
     checks: tuple[Check, ...] = ()
     error: str | None = None
     seconds: float = 0.0
+    label: str | None = None  # the design's `name` (the file name unless the document has one)
+
+    @property
+    def name(self) -> str:
+        return self.label or self.source
 
     @property
     def passed(self) -> bool:
         return self.error is None and all(c.passed for c in self.checks)
 
     def as_json(self) -> dict[str, Any]:
-        return {"file": self.source, "passed": self.passed, "error": self.error,
+        return {"file": self.source, "name": self.name, "passed": self.passed, "error": self.error,
                 "checks": [c.as_json() for c in self.checks]}
 
 
@@ -113,8 +118,10 @@ def check_design(design: DesignDocument, source: str) -> DesignReport:
         if req.controllers_keep_formation:
             checks += _keeps_formation(design, list(dict.fromkeys(req.controllers_keep_formation)))
     except InvalidDesign as err:
-        return DesignReport(source, error=f"{source}: {err}", seconds=time.perf_counter() - start)
-    return DesignReport(source, tuple(checks), seconds=time.perf_counter() - start)
+        return DesignReport(source, error=f"{source}: {err}", seconds=time.perf_counter() - start,
+                            label=design.name)
+    return DesignReport(source, tuple(checks), seconds=time.perf_counter() - start,
+                        label=design.name)
 
 
 def _timed(evaluate: Callable[[], Check]) -> Check:
@@ -200,7 +207,10 @@ def junit_xml(run: CheckRun) -> bytes:
     measured and the required value, invalid designs are errors."""
     root = ET.Element("testsuites", _suite_attrs("gtp check", run.reports))
     for report in run.reports:
-        suite = ET.SubElement(root, "testsuite", _suite_attrs(report.source, [report]))
+        suite = ET.SubElement(root, "testsuite", _suite_attrs(report.name, [report]))
+        if report.name != report.source:
+            properties = ET.SubElement(suite, "properties")
+            ET.SubElement(properties, "property", name="file", value=report.source)
         if report.error is not None:
             case = ET.SubElement(suite, "testcase", classname=report.source, name="design",
                                  time=f"{report.seconds:.3f}")

@@ -55,8 +55,4 @@ def validate_design(content: Any, source: str = "") -> DesignDocument:
 
 
 def load_design(path: str) -> DesignDocument:
-    """The validated design in ``path``, labelled with the file name unless it has a ``name``."""
-    design = validate_design(read_document(path), "<stdin>" if path == "-" else path)
-    if design.name is None and path != "-":
-        design = design.model_copy(update={"name": Path(path).name})
-    return design
+    return validate_design(read_document(path), "<stdin>" if path == "-" else path)

@@ -50,10 +50,15 @@ def test_submit_wait_shows_progress_and_prints_results(server: Server, tmp_path:
     code, out, err = _run(capsys, "submit", str(PAPER_JSON_PATH), str(bad), "--wait",
                           "--interval", "0.1", "--url", server.url)
     assert code == 0
-    assert "2/2 succeeded" in err and "[" in err
+    # stderr is not a terminal here: one plain line per change of progress, no bar, no \r.
+    lines = err.splitlines()
+    assert "\r" not in err and lines[-1] == "job succeeded: 2/2 done"
+    assert len(lines) == len(set(lines))
     doc: dict[str, Any] = json.loads(out)
     assert [r["status"] for r in doc["results"]] == ["done", "error"]
-    assert doc["results"][1]["error"].startswith("designs[1]: graph")
+    # Designs are labelled with their file names.
+    assert [r.get("label") for r in doc["results"]] == ["paper.json", None]
+    assert doc["results"][1]["error"].startswith("designs[1] (bad.json): graph")
 
 
 @pytest.mark.parametrize(("argv", "message"), [
@@ -73,3 +78,33 @@ def test_unreachable_server_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
     url = f"http://127.0.0.1:{free_port()}"
     code, _, err = _run(capsys, "status", "abc", "--url", url)
     assert code == 2 and err.startswith(f"error: --url: cannot reach the server at {url}")
+
+
+def test_jobs_and_cancel(server: Server, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = _run(capsys, "submit", str(PAPER_JSON_PATH), "--tasks", "spectrum,margins",
+                        "--url", server.url)
+    job_id = out.strip()
+    code, out, _ = _run(capsys, "cancel", job_id, "--url", server.url)
+    assert code == 0 and json.loads(out)["id"] == job_id
+    assert json.loads(out)["status"] in ("cancelled", "succeeded")  # it may have finished first
+    code, out, _ = _run(capsys, "jobs", "--url", server.url)
+    page = json.loads(out)
+    assert code == 0 and page["jobs"][0]["id"] == job_id and page["total"] >= 1
+    code, out, _ = _run(capsys, "jobs", "--format", "table", "--limit", "1", "--url", server.url)
+    lines = out.splitlines()
+    assert lines[0].split() == ["id", "status", "done", "created", "(UTC)", "tasks"]
+    assert lines[1].startswith(job_id) and lines[1].endswith("spectrum,margins")
+    assert lines[-1].startswith("1 of ")
+    code, _, err = _run(capsys, "cancel", "nope", "--url", server.url)
+    assert code == 2 and "404" in err
+
+
+def test_gtp_port_sets_the_default_url(server: Server, monkeypatch: pytest.MonkeyPatch,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.delenv("GTP_URL", raising=False)
+    monkeypatch.setenv("GTP_PORT", server.url.rsplit(":", 1)[1])
+    code, out, _ = _run(capsys, "jobs")
+    assert code == 0 and "jobs" in json.loads(out)
+    monkeypatch.setenv("GTP_URL", server.url)
+    monkeypatch.setenv("GTP_PORT", "1")  # GTP_URL wins
+    assert _run(capsys, "jobs")[0] == 0

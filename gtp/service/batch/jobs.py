@@ -108,6 +108,12 @@ def canonical_design(content: Any, source: str) -> str:
     return canonical_json(validate_design(content, source))
 
 
+def _source(k: int, content: Any) -> str:
+    """How an error names design ``k``: its index, and its ``name`` when it has one."""
+    name = content.get("name") if isinstance(content, dict) else None
+    return f"designs[{k}] ({name})" if isinstance(name, str) else f"designs[{k}]"
+
+
 def _at(epoch: float) -> datetime:
     return datetime.fromtimestamp(epoch, UTC)
 
@@ -122,8 +128,8 @@ def _summary(row: JobRow) -> JobSummary:
 
 
 def _result(row: ResultRow) -> JobResult:
-    return JobResult(design=row.k, task=row.task, status=cast(ItemState, row.status),
-                     result=row.result, error=row.error)
+    return JobResult(design=row.k, label=row.label, task=row.task,
+                     status=cast(ItemState, row.status), result=row.result, error=row.error)
 
 
 @dataclass
@@ -369,7 +375,7 @@ class JobService:
         items: list[NewItem] = []
         for k, content in enumerate(request.designs):
             try:
-                design: str | None = canonical_design(content, f"designs[{k}]")
+                design: str | None = canonical_design(content, _source(k, content))
                 error = None
             except GtpError as err:
                 design, error = None, str(err)

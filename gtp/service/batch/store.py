@@ -127,6 +127,20 @@ class ResultRow:
     status: str
     result: Any | None
     error: str | None
+    label: str | None = None  # the design's name
+
+
+# Items with their cached result and their design's name (valid designs only).
+_RESULT_COLUMNS = ("items.k, items.task, items.status, items.error, cache.result,"
+                   " json_extract(designs.content, '$.name') AS label")
+_RESULT_JOIN = ("items LEFT JOIN cache ON items.status = 'done' AND cache.key = items.key"
+                " LEFT JOIN designs ON designs.job_id = items.job_id AND designs.k = items.k")
+
+
+def _result_row(r: sqlite3.Row) -> ResultRow:
+    return ResultRow(k=r["k"], task=r["task"], status=r["status"], error=r["error"],
+                     result=json.loads(r["result"]) if r["result"] is not None else None,
+                     label=r["label"])
 
 
 _JOB_COLUMNS = "id, owner, status, tasks, total, done, created, started, finished, error"
@@ -239,27 +253,20 @@ class JobStore:
         """Every item of a job in submission order, with its result when done."""
         with self._lock:
             rows = self._db.execute(
-                "SELECT items.k, items.task, items.status, items.error, cache.result"
-                " FROM items LEFT JOIN cache ON items.status = 'done' AND cache.key = items.key"
+                f"SELECT {_RESULT_COLUMNS} FROM {_RESULT_JOIN}"
                 " WHERE items.job_id = ? ORDER BY items.pos", (job_id,),
             ).fetchall()
         return [
-            ResultRow(k=r["k"], task=r["task"], status=r["status"], error=r["error"],
-                      result=json.loads(r["result"]) if r["result"] is not None else None)
-            for r in rows
+            _result_row(r) for r in rows
         ]
 
     def result(self, job_id: str, k: int, task: str) -> ResultRow | None:
         with self._lock:
             r = self._db.execute(
-                "SELECT items.k, items.task, items.status, items.error, cache.result"
-                " FROM items LEFT JOIN cache ON items.status = 'done' AND cache.key = items.key"
+                f"SELECT {_RESULT_COLUMNS} FROM {_RESULT_JOIN}"
                 " WHERE items.job_id = ? AND items.k = ? AND items.task = ?", (job_id, k, task),
             ).fetchone()
-        if r is None:
-            return None
-        return ResultRow(k=r["k"], task=r["task"], status=r["status"], error=r["error"],
-                         result=json.loads(r["result"]) if r["result"] is not None else None)
+        return None if r is None else _result_row(r)
 
     def done_item(self, job_id: str, k: int, task: str) -> tuple[str, str] | None:
         """(content key, canonical design) of a finished item, or None when not done."""

@@ -20,9 +20,18 @@ from gtp.analysis.errors import GtpError
 DEFAULT_URL = "http://127.0.0.1:8000"
 
 
+def default_url() -> str:
+    """GTP_URL, else the local server on GTP_PORT (the port `gtp serve` reads), else 8000."""
+    if os.environ.get("GTP_URL"):
+        return os.environ["GTP_URL"]
+    port = os.environ.get("GTP_PORT")
+    return f"http://127.0.0.1:{port}" if port else DEFAULT_URL
+
+
 def add_connection_args(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--url", default=os.environ.get("GTP_URL", DEFAULT_URL),
-                        help=f"server base URL (default {DEFAULT_URL}, GTP_URL)")
+    parser.add_argument("--url", default=default_url(),
+                        help=f"server base URL (default GTP_URL, else http://127.0.0.1:GTP_PORT, "
+                             f"else {DEFAULT_URL})")
     parser.add_argument("--token", default=os.environ.get("GTP_TOKEN"),
                         help="bearer token when the server requires one (GTP_TOKEN)")
     parser.add_argument("--timeout", type=float, default=30.0, help="HTTP timeout (s)")

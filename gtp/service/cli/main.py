@@ -27,6 +27,8 @@ COMMANDS: dict[str, str] = {
     "serve": "run the HTTP service",
     "submit": "submit designs as a batch job to a running service (prints the job id)",
     "status": "show a batch job's status, progress and results",
+    "jobs": "list your batch jobs on a running service (newest first)",
+    "cancel": "cancel a batch job on a running service",
 }
 
 EXIT_INVALID = 2

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 from gtp.analysis.errors import GtpError
@@ -21,7 +22,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="spectrum",
                         help="comma-separated analyses to run on every design (default spectrum)")
     parser.add_argument("--wait", action="store_true",
-                        help="wait for the job with a progress bar on stderr, then print it")
+                        help="wait for the job (progress on stderr: a bar on a terminal, a line "
+                             "per change otherwise), then print it")
     parser.add_argument("--interval", type=float, default=0.5, help="poll interval with --wait (s)")
     add_connection_args(parser)
 
@@ -31,18 +33,37 @@ def _bar(done: int, total: int, status: str, width: int = 30) -> str:
     return f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {status}"
 
 
+def show_progress(done: int, total: int, status: str, last: tuple[int, str] | None,
+                  terminal: bool) -> None:
+    """A redrawn bar on a terminal; otherwise (CI logs, pipes) one line per change."""
+    if terminal:
+        sys.stderr.write(_bar(done, total, status) + ("\n" if status in _TERMINAL else ""))
+    elif last != (done, status):
+        sys.stderr.write(f"job {status}: {done}/{total} done\n")
+    sys.stderr.flush()
+
+
 def wait_for(client: Any, job_id: str, interval: float) -> dict[str, Any]:
-    """Poll the job (progress only, bar on stderr) until it ends; return the full document."""
+    """Poll the job (progress only) until it ends, showing progress on stderr; return the full
+    document."""
+    terminal = sys.stderr.isatty()
+    last: tuple[int, str] | None = None
     while True:
         doc = request_json(client, "GET", f"/v1/jobs/{job_id}", params={"results": "false"})
-        done, total = doc["progress"]["done"], doc["progress"]["total"]
-        sys.stderr.write(_bar(done, total, doc["status"]))
-        sys.stderr.flush()
-        if doc["status"] in _TERMINAL:
-            sys.stderr.write("\n")
+        done, status = doc["progress"]["done"], doc["status"]
+        show_progress(done, doc["progress"]["total"], status, last, terminal)
+        last = (done, status)
+        if status in _TERMINAL:
             full: dict[str, Any] = request_json(client, "GET", f"/v1/jobs/{job_id}")
             return full
         time.sleep(interval)
+
+
+def labelled(content: Any, path: str) -> Any:
+    """The design with its file name as ``name`` when it has none (job results carry it)."""
+    if isinstance(content, dict) and "name" not in content and path != "-":
+        return {"name": Path(path).name, **content}
+    return content
 
 
 def main(args: argparse.Namespace) -> int:
@@ -52,7 +73,8 @@ def main(args: argparse.Namespace) -> int:
     if args.interval <= 0:
         raise GtpError("--interval", "must be positive")
     # The server validates each design on its own, so a bad file fails only its own results.
-    body = {"designs": [read_document(path) for path in args.files], "tasks": tasks}
+    body = {"designs": [labelled(read_document(path), path) for path in args.files],
+            "tasks": tasks}
     with connect(args) as client:
         job = request_json(client, "POST", "/v1/jobs", json=body)
         if not args.wait:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from gtp.service.schemas.common import Complex
+from gtp.service.schemas.margins import MarginsResponse
+from gtp.service.schemas.simulation import NotApplicableOut, SimulateResponse
 from gtp.service.schemas.spectrum import SpectrumResponse
 
 
@@ -27,4 +29,44 @@ def spectrum(doc: SpectrumResponse) -> str:
         )
     lines.append(f"rejected hull edges: {len(doc.rejected)}")
     lines += [f"  {_c(r.mu_a)} -> {_c(r.mu_b)}: {r.reason}" for r in doc.rejected]
+    return "\n".join(lines)
+
+
+def margins(doc: MarginsResponse) -> str:
+    wc, cert, m = doc.worst_case, doc.certified, doc.margin
+    upper = "not computed" if cert.alpha_upper is None else f"{cert.alpha_upper:.6g} 1/s"
+    gap = "" if cert.gap is None else f" (gap alpha_upper/alpha = {cert.gap:.4g})"
+    guaranteed = "-" if m.guaranteed_bound is None else f"{m.guaranteed_bound:.6g} rad"
+    lines = [
+        f"pair {doc.pair}, bound eps = {doc.bound} rad",
+        f"worst case: alpha = {wc.alpha:.6g} 1/s (mode {wc.mode}), "
+        f"beta = {wc.beta:.6g} 1/s (mode {wc.beta_mode}), IPOPT {wc.status}",
+        f"certified:  alpha_upper = {upper}{gap}, {cert.status}"
+        + (f" ({cert.reason})" if cert.reason else ""),
+        f"margin:     eps* = {m.bound:.6g} rad attained, {guaranteed} guaranteed "
+        f"(T = {m.horizon:g} s, tolerance {m.tolerance:g}, rate limit {m.rate_limit:.4g} 1/s)",
+        f"  {'agent':>5}  {'witness dtheta':>14}  {'dRe(l_a)/dtheta':>15}  {'dRe(l_b)/dtheta':>15}",
+    ]
+    for i, (d, (s_a, s_b)) in enumerate(zip(wc.delta_theta, doc.sensitivity, strict=True)):
+        mark = "  <- most sensitive" if i == doc.most_sensitive_agent else ""
+        lines.append(f"  {i:>5}  {d:>14.6g}  {s_a:>15.6g}  {s_b:>15.6g}{mark}")
+    return "\n".join(lines)
+
+
+def simulate(doc: SimulateResponse) -> str:
+    info = doc.info
+    lines = [f"pair {info.pair}, t_sim = {info.t_sim:g} s, dt = {info.dt:g} s, {info.steps} steps "
+             f"({info.engine}), seed {info.seed}, initial positions: {info.initial_positions}",
+             f"  {'controller':<11}  {'rel. effort':>11}  {'effort':>10}  {'max err':>9}  "
+             f"{'rms err':>9}  {'radius':>7}  {'r_a':>7}  {'r_b':>7}  kept"]
+    for name, c in doc.controllers.items():
+        if isinstance(c, NotApplicableOut):
+            lines.append(f"  {name:<11}  not applicable: {c.reason}")
+            continue
+        r_a, r_b = (f"{r:.4f}" if r is not None else "-" for r in c.mode_amplitude_ratio)
+        lines.append(f"  {name:<11}  {c.relative_effort:>11.3f}  {c.control_effort:>10.4g}  "
+                     f"{c.max_error:>9.4g}  {c.rms_error:>9.4g}  {c.radius_ratio:>7.4f}  "
+                     f"{r_a:>7}  {r_b:>7}  {'yes' if c.kept else 'NO'}")
+    lines.append(f"kept: both mode amplitude ratios within [1/(1+tol), 1+tol], "
+                 f"tol = {info.tolerance:g}")
     return "\n".join(lines)

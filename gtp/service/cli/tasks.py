@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 from gtp.service.cli.output import emit_json, progress_bar
@@ -29,6 +30,8 @@ def main(task: Task, args: argparse.Namespace) -> int:
     options: dict[str, Any] = {o.name: o.validate(getattr(args, o.name), o.flag)
                                for o in task.options}
     design = load_design(args.file)
+    if design.name is None and args.file != "-":  # the report's title
+        design = design.model_copy(update={"name": Path(args.file).name})
     extra = {"progress": progress_bar(task.name)} if task.progress else {}
     result = run_task(task.name, design, **task.runner_options(options), **extra)
     if task.table is not None and args.format == "table":

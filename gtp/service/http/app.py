@@ -15,6 +15,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from gtp.analysis.errors import GtpError, SolverFailure
 from gtp.service.batch.jobs import JobRefused, JobService, RefusalKind
 from gtp.service.errors import describe_errors
+from gtp.service.http.docs import install_docs, operation_id
 from gtp.service.http.limits import install_limits
 from gtp.service.http.observability import install_observability
 from gtp.service.http.results_cache import SYNC_RESULTS
@@ -87,6 +88,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Design and robustness analysis for generalized-topology-pursuit formations",
         version="0.1.0",
         lifespan=_lifespan,
+        docs_url=None, redoc_url=None,  # served from local assets by install_docs
+        generate_unique_id_function=operation_id,
     )
     app.state.settings = settings or Settings()
     app.state.jobs = JobService(app.state.settings)
@@ -103,6 +106,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     routers = ((analysis_routes.build_router(), V1_ERRORS), (jobs_routes.router, JOB_ERRORS))
     for router, errors in routers:
         app.include_router(router, dependencies=auth, responses=errors)
+    install_docs(app)
     install_limits(app, app.state.settings)
     install_observability(app, app.state.settings)  # last: outermost middleware
     return app

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field, field_validator
+from pydantic import BaseModel, Field, WithJsonSchema, field_validator
 
 from gtp.service.schemas.common import StrictModel
 from gtp.service.tasks import TASKS
@@ -14,8 +14,13 @@ JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 ItemState = Literal["pending", "running", "done", "error", "cancelled"]
 
 
+# Each design is validated on its own when the job is stored, so the body accepts any value;
+# documented as a design document, so clients and Swagger see the real shape.
+JobDesign = Annotated[Any, WithJsonSchema({"$ref": "#/components/schemas/DesignDocument"})]
+
+
 class JobRequest(StrictModel):
-    designs: list[Any] = Field(
+    designs: list[JobDesign] = Field(
         min_length=1,
         description="design documents (the same as POST /v1/spectrum takes); each is validated "
         "on its own, so an invalid design fails only its own results",
@@ -43,6 +48,8 @@ class Progress(BaseModel):
 
 class JobResult(BaseModel):
     design: int = Field(description="index of the design in the request (from 0)")
+    label: str | None = Field(None, description="the design's `name` (gtp submit sets the file "
+                                                "name); null for an invalid design")
     task: str
     status: ItemState
     result: dict[str, Any] | None = Field(None, description="the task's document, when done")

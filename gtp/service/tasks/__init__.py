@@ -173,13 +173,14 @@ TASKS: dict[str, Task] = {
             Option("pair", "--pair", "index of the feasible pair (overrides pair)",
                    annotation=int, value=int, metavar="K", http=False),
         ),
-        in_analyze=True,
+        in_analyze=True, table="gtp.service.cli.tables:margins",
     ),
     "simulate": Task(
         "simulate", "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
         runner="gtp.service.tasks.simulate:run",
         response="gtp.service.schemas.simulation:SimulateResponse",
         options=(SERIES,), exclude_none=True, progress=True,
+        table="gtp.service.cli.tables:simulate",
     ),
     "analyze": Task(
         "analyze", "spectrum + margins + simulation in one document (--plots DIR for figures)",

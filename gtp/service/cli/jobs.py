@@ -1,0 +1,42 @@
+"""`gtp jobs [--limit N] [--offset K] [--format json|table]`: the caller's batch jobs, newest
+first."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+from gtp.service.cli.client import add_connection_args, connect, request_json
+from gtp.service.cli.output import emit_json
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--limit", type=int, default=20, help="jobs per page (default 20)")
+    parser.add_argument("--offset", type=int, default=0, help="jobs to skip (newest first)")
+    parser.add_argument("--format", choices=["json", "table"], default="json")
+    add_connection_args(parser)
+
+
+def table(page: dict[str, Any]) -> str:
+    lines = [f"{'id':<32}  {'status':<9}  {'done':>9}  {'created (UTC)':<19}  tasks"]
+    for job in page["jobs"]:
+        progress = f"{job['progress']['done']}/{job['progress']['total']}"
+        created = job["created"].replace("T", " ")[:19]
+        lines.append(f"{job['id']:<32}  {job['status']:<9}  {progress:>9}  {created:<19}  "
+                     f"{','.join(job['tasks'])}")
+    shown = page["offset"] + len(page["jobs"])
+    more = f"; next: --offset {page['next_offset']}" if page.get("next_offset") else ""
+    lines.append(f"{len(page['jobs'])} of {page['total']} job(s) shown (up to {shown}){more}")
+    return "\n".join(lines)
+
+
+def main(args: argparse.Namespace) -> int:
+    params = {"limit": str(args.limit), "offset": str(args.offset)}
+    with connect(args) as client:
+        page = request_json(client, "GET", "/v1/jobs", params=params)
+    if args.format == "table":
+        sys.stdout.write(table(page) + "\n")
+    else:
+        emit_json(page)
+    return 0
