@@ -7,9 +7,11 @@ prints: ``result.to_dict()`` is the command's JSON. A design is a :class:`Design
 ``dimension``). A :class:`Design` keeps its spectrum and pairs once computed, so asking it for
 margins after the spectrum does not recompute them.
 
-To add a task's function (e.g. ``gtp.design``): ``return DesignResult(_run("design", design,
-axis, dimension, out=None, ...))`` with its result class in :mod:`gtp.results`, and export it in
-``gtp/__init__.py``.
+To add a task's function (e.g. ``gtp.design``): a function like :func:`margins` whose body is
+``return DesignResult(_run("design", design, axis, dimension, **its_options))``, its result
+class in :mod:`gtp.results` (a :class:`gtp.results.Result` subclass naming the response model,
+with annotations for the attributes worth typing and a ``figure`` for ``plot()``), and both
+names in ``_EXPORTS`` and ``__all__`` of ``gtp/__init__.py``.
 """
 
 from __future__ import annotations
@@ -81,6 +83,18 @@ class Design:
     def pair(self) -> int:
         """Index of the feasible pair the document selects."""
         return self.document.pair
+
+    def updated(self, **sections: Any) -> Design:
+        """A copy with some document sections changed, validated again.
+
+        A mapping is merged into the section of that name (``simulation={"t_sim": 10.0}``
+        keeps the section's other entries); ``graph`` and every other value replace it.
+        """
+        doc = self.to_dict()
+        for name, value in sections.items():
+            merge = isinstance(value, Mapping) and isinstance(doc.get(name), dict)
+            doc[name] = {**doc[name], **value} if merge and name != "graph" else value
+        return Design(validate_design(doc), self.source)
 
     def to_dict(self) -> dict[str, Any]:
         """The document as JSON (defaults filled in): what ``POST /v1/<task>`` accepts."""
@@ -166,8 +180,9 @@ def as_design(design: DesignLike, axis: AxisLike | None = None,
 def _run(task: str, design: DesignLike, axis: AxisLike | None,
          dimension: Literal[2, 3], **options: Any) -> BaseModel:
     """Run a registry task with its options validated as every front end validates them."""
-    checked = {o.name: o.validate(options[o.name], o.name)
-               for o in TASKS[task].options if o.name in options}
+    entry = TASKS[task]
+    checked = entry.runner_options({o.name: o.validate(options[o.name], o.name)
+                                    for o in entry.options if o.name in options})
     return run_task(task, as_design(design, axis, dimension).context, **checked)
 
 
@@ -253,8 +268,8 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
 
 
 def simulate(design: DesignLike, *, series: int | None = None,
-             axis: AxisLike | None = None,
-             dimension: Literal[2, 3] = 3) -> SimulationResult:
+             axis: AxisLike | None = None, dimension: Literal[2, 3] = 3,
+             **simulation: Any) -> SimulationResult:
     """Simulate DOB, ISC, MRAC and fixed gains against the reference (SPEC section 5).
 
     Parameters
@@ -266,6 +281,9 @@ def simulate(design: DesignLike, *, series: int | None = None,
         Also return every agent's position at ``series + 1`` equally spaced times.
     axis, dimension
         For a Laplacian, as in :func:`spectrum`.
+    **simulation
+        Entries of the document's ``simulation`` section to change for this run (``t_sim``,
+        ``dt``, ``controllers``, ``k_p``, ...: SPEC section 5), checked as the document is.
 
     Returns
     -------
@@ -288,7 +306,12 @@ def simulate(design: DesignLike, *, series: int | None = None,
     True
     >>> sim.series["dob"].shape
     (11, 5, 3)
+    >>> gtp.simulate(doc, t_sim=0.5, controllers=["isc"]).info.t_sim
+    0.5
     """
+    if simulation:
+        design = as_design(design, axis, dimension).updated(simulation=simulation)
+        axis, dimension = None, 3
     return SimulationResult(_run("simulate", design, axis, dimension, series=series))
 
 
