@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from difflib import get_close_matches
+from typing import Any, get_args
 
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 
 # Locations FastAPI adds in front of the document's own fields.
 _TRANSPORT_LOCS = {"body", "query", "path"}
@@ -23,14 +24,62 @@ def field_path(loc: Sequence[int | str]) -> str:
     return out
 
 
+def _model_of(annotation: Any) -> type[BaseModel] | None:
+    """The pydantic model inside an annotation (``X | None``, ``list[X]``, ``Annotated``)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    return next((m for arg in get_args(annotation) if (m := _model_of(arg)) is not None), None)
+
+
+def _keys_at(loc: Sequence[int | str]) -> list[list[str]]:
+    """The keys accepted where ``loc`` points (its parent model's fields), walking from the design
+    document and from the job request: one list per root the path exists in."""
+    from gtp.service.schemas.design import DesignDocument
+    from gtp.service.schemas.jobs import JobRequest
+
+    parts = [p for p in loc[:-1] if isinstance(p, str) and p not in _TRANSPORT_LOCS]
+    found = []
+    for root in (DesignDocument, JobRequest):
+        model: type[BaseModel] | None = root
+        for part in parts:
+            assert model is not None
+            fields = {f.alias or name: f for name, f in model.model_fields.items()}
+            model = _model_of(fields[part].annotation) if part in fields else None
+            if model is None:
+                break
+        if model is not None:
+            found.append([f.alias or name for name, f in model.model_fields.items()])
+    return found
+
+
+def _unknown_key(loc: Sequence[int | str]) -> str:
+    """``unknown key; did you mean 'simulation'?`` (difflib), or the keys accepted there."""
+    candidates = _keys_at(loc)
+    for keys in candidates:
+        close = get_close_matches(str(loc[-1]), keys, n=1, cutoff=0.6)
+        if close:
+            return f"unknown key; did you mean {close[0]!r}?"
+    if not candidates:
+        return "unknown key"
+    return "unknown key; expected one of: " + ", ".join(candidates[0])
+
+
 def describe_errors(errors: Sequence[Mapping[str, Any]]) -> str:
     """One line per problem: ``field: message``; domain errors already carry their field."""
     lines = []
     for err in errors:
         msg = str(err.get("msg", "invalid"))
-        if err.get("type") == "invalid_design":
+        kind = err.get("type")
+        if kind == "invalid_design":
             lines.append(msg)
             continue
+        if kind == "json_invalid":  # FastAPI's location is the character position, not a field
+            position = next((p for p in err.get("loc", ()) if isinstance(p, int)), 0)
+            problem = (err.get("ctx") or {}).get("error", msg)
+            lines.append(f"body: not valid JSON ({problem} at character {position})")
+            continue
+        if kind == "extra_forbidden":
+            msg = _unknown_key(err.get("loc", ()))
         msg = msg.removeprefix("Value error, ")
         path = field_path(err.get("loc", ()))
         lines.append(f"{path}: {msg}" if path else msg)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 
 class Complex(BaseModel):
-    re: float
-    im: float
+    re: float = Field(description="real part")
+    im: float = Field(description="imaginary part")
 
     @classmethod
     def of(cls, z: complex) -> Complex:

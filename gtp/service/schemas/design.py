@@ -104,16 +104,19 @@ class EdgeSpec(StrictModel):
     source: Count = Field(alias="from", ge=0, description="agent whose position is sent")
     target: Count = Field(alias="to", ge=0,
                           description="agent that receives it (pursues `from`)")
-    weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT)
+    weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT, description="edge weight a[to][from] >= 0")
 
 
 class GraphSpec(StrictModel):
     """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`). Edge lists stay sparse:
     the dense Laplacian is built only when an analysis needs it."""
 
-    laplacian: list[list[Entry]] | None = None
-    adjacency: list[list[Entry]] | None = None
-    edges: list[EdgeSpec] | None = None
+    laplacian: list[list[Entry]] | None = Field(
+        None, description="Laplacian L = D_in - A, n x n (rows sum to 0, off-diagonal <= 0)")
+    adjacency: list[list[Entry]] | None = Field(
+        None, description="weighted adjacency a[i][j] >= 0: agent i receives agent j's position")
+    edges: list[EdgeSpec] | None = Field(
+        None, description="edge list {from, to, weight} (with `n`)")
     n: Count | None = Field(None, description="number of agents (with `edges`; with a matrix it "
                                               "must equal its size)")
 
@@ -206,10 +209,12 @@ class UncertaintySpec(StrictModel):
 
 
 class RequirementsSpec(StrictModel):
-    min_feasible_pairs: Annotated[Count, Field(ge=0)] | None = None
+    min_feasible_pairs: Annotated[Count, Field(
+        ge=0)] | None = Field(None, description="at least this many feasible pairs")
     min_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="attained margin eps* (rad)")
-    controllers_keep_formation: list[ControllerName] | None = None
+    controllers_keep_formation: list[ControllerName] | None = Field(
+        None, description="these controllers must keep both critical modes")
 
 
 PerAgent = Annotated[Parameter | list[Parameter], WrapValidator(_one_or_per_agent)]
@@ -221,7 +226,9 @@ class SimulationSpec(StrictModel):
 
     t_sim: Real = Field(DEFAULTS.t_sim, gt=0, le=MAX_TIME, description="simulated time (s)")
     dt: Real = Field(DEFAULTS.dt, gt=0, description="RK4 step (s)")
-    controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
+    controllers: list[ControllerName] = Field(
+        default_factory=lambda: list(ALL_CONTROLLERS), description="controllers to compare (the "
+        "reference always runs)")
     max_steps: Count = Field(
         2_000_000, ge=1, le=MAX_STEPS,
         description="refuse runs with t_sim/dt (or t_sim * noise_rate) above this many steps")
@@ -319,17 +326,24 @@ class DesignDocument(StrictModel):
     name: str | None = Field(
         None, max_length=200, description="label of the design in reports, job results and "
         "JUnit (default: the file name)")
-    graph: GraphSpec
-    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = 3
+    graph: GraphSpec = Field(
+        description="the communication digraph: a Laplacian, an adjacency matrix or edges")
+    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = Field(
+        3, description="2 (planar) or 3 (rotation about `axis`)")
     axis: list[Real] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
                              max_length=3, description="rotation axis (normalised); 3-D only")
     pair: Count = Field(0, ge=0, le=2**31 - 1, description="index of the feasible pair to use")
     initial_positions: list[list[Coordinate]] | None = Field(
         None, description="one row of `dimension` coordinates per agent"
     )
-    uncertainty: UncertaintySpec = Field(default_factory=UncertaintySpec)
-    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
-    requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)
+    uncertainty: UncertaintySpec = Field(
+        default_factory=UncertaintySpec, description="gain-angle uncertainty bound and mission "
+        "horizon/tolerance")
+    simulation: SimulationSpec = Field(
+        default_factory=SimulationSpec, description="controller comparison settings (defaults: "
+        "the paper's)")
+    requirements: RequirementsSpec = Field(
+        default_factory=RequirementsSpec, description="what `gtp check` requires of this design")
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:

@@ -43,27 +43,27 @@ class JobRequest(StrictModel):
 
 class Progress(BaseModel):
     done: int = Field(description="finished (design, task) items, including failed ones")
-    total: int
+    total: int = Field(description="(design, task) items in the job")
 
 
 class JobResult(BaseModel):
     design: int = Field(description="index of the design in the request (from 0)")
     label: str | None = Field(None, description="the design's `name` (gtp submit sets the file "
                                                 "name); null for an invalid design")
-    task: str
-    status: ItemState
+    task: str = Field(description="the task's name")
+    status: ItemState = Field(description="pending, running, done, error or cancelled")
     result: dict[str, Any] | None = Field(None, description="the task's document, when done")
     error: str | None = Field(None, description="why this item failed, when it did")
 
 
 class JobSummary(BaseModel):
-    id: str
-    status: JobState
-    progress: Progress
-    tasks: list[str]
-    created: datetime
-    started: datetime | None = None
-    finished: datetime | None = None
+    id: str = Field(description="job id (32 hex digits)")
+    status: JobState = Field(description="queued, running, succeeded, failed or cancelled")
+    progress: Progress = Field(description="finished and total (design, task) items")
+    tasks: list[str] = Field(description="tasks run on every design")
+    created: datetime = Field(description="when the job was stored (UTC)")
+    started: datetime | None = Field(None, description="when its first item started (UTC)")
+    finished: datetime | None = Field(None, description="when its last item ended (UTC)")
     error: str | None = Field(None, description="why the job as a whole failed, when it did")
 
 
@@ -74,18 +74,18 @@ class JobStatus(JobSummary):
 
 
 class JobPage(BaseModel):
-    jobs: list[JobSummary]
+    jobs: list[JobSummary] = Field(description="the caller's jobs on this page, newest first")
     total: int = Field(description="the caller's jobs in all")
-    limit: int
-    offset: int
+    limit: int = Field(description="page size asked for")
+    offset: int = Field(description="jobs skipped before this page")
     next_offset: int | None = Field(None, description="offset of the next page, if any")
 
 
 class PlotLink(BaseModel):
     name: str = Field(description="figure name (the file name without .png)")
-    url: str
+    url: str = Field(description="where to GET the PNG")
 
 
 class JobPlots(BaseModel):
-    design: int
-    plots: list[PlotLink]
+    design: int = Field(description="index of the design in the job (from 0)")
+    plots: list[PlotLink] = Field(description="every figure of the design, with its URL")

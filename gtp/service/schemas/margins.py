@@ -12,10 +12,12 @@ ModeName = Literal["a", "b"]
 
 
 class ExtremeOut(BaseModel):
-    mode: ModeName
-    direction: Literal["max", "min"]
+    mode: ModeName = Field(description="critical mode (a or b)")
+    direction: Literal["max", "min"] = Field(
+        description="max: largest Re(lambda_k) on the box; min: smallest")
     rate: float = Field(description="Re(lambda_k) at delta_theta (numpy eigenvalue of A)")
-    delta_theta: list[float]
+    delta_theta: list[float] = Field(
+        description="the maximising (or minimising) dtheta per agent (rad)")
     status: str = Field(description="IPOPT status of the run that found it")
 
 
@@ -26,7 +28,7 @@ class WorstCaseOut(BaseModel):
     mode: ModeName = Field(description="critical mode reaching alpha")
     omega: float = Field(description="nominal frequency of that mode (rad/s)")
     eigenvalue: Complex = Field(description="eigenvalue of A at the witness (Re = alpha)")
-    beta_mode: ModeName
+    beta_mode: ModeName = Field(description="critical mode reaching beta")
     beta_delta_theta: list[float] = Field(description="witness of beta (rad)")
     status: str = Field(description="IPOPT status of the run that produced alpha")
     extremes: list[ExtremeOut] = Field(description="max and min of Re(lambda_k) for each mode")
@@ -61,8 +63,8 @@ class CertifiedOut(BaseModel):
 class MarginOut(BaseModel):
     bound: float = Field(description="attained margin eps*: largest uniform bound with "
                                      "max(alpha, beta) * horizon <= ln(1 + tolerance) (rad)")
-    horizon: float
-    tolerance: float
+    horizon: float = Field(description="mission horizon T (s), from uncertainty.horizon")
+    tolerance: float = Field(description="radius tolerance tau, from uncertainty.tolerance")
     rate_limit: float = Field(description="ln(1 + tolerance) / horizon (1/s)")
     guaranteed_bound: float | None = Field(
         description="same with alpha_upper in place of alpha (growth certified for "
@@ -72,11 +74,14 @@ class MarginOut(BaseModel):
 
 
 class MarginsResponse(BaseModel):
-    pair: int
+    pair: int = Field(description="index of the feasible pair analysed")
     bound: float | list[float] = Field(description="the eps analysed, as given (rad)")
-    worst_case: WorstCaseOut
-    certified: CertifiedOut
-    margin: MarginOut
+    worst_case: WorstCaseOut = Field(
+        description="worst-case growth and decay rates over the box (IPOPT)")
+    certified: CertifiedOut = Field(
+        description="certified growth bound for time-varying errors (SDP)")
+    margin: MarginOut = Field(
+        description="the largest uniform bound keeping the radius within tolerance")
     sensitivity: list[list[float]] = Field(
         description="agent-major: [dRe(lambda_a)/dtheta_i, dRe(lambda_b)/dtheta_i] per agent")
     most_sensitive_agent: int = Field(description="agent with the largest |sensitivity|")

@@ -24,22 +24,26 @@ class MetricsOut(BaseModel):
 
 
 class ControllerOut(MetricsOut):
-    applicable: Literal[True] = True
+    applicable: Literal[True] = Field(
+        True, description="always true here: the controller could be simulated")
     agent0: MetricsOut = Field(description="the same metrics for agent 0 (the paper's plots)")
 
 
 class NotApplicableOut(BaseModel):
-    applicable: Literal[False] = False
-    reason: str
+    applicable: Literal[False] = Field(
+        False, description="always false here: the controller could not be simulated")
+    reason: str = Field(
+        description="why (e.g. a reference model that is not Hurwitz, naming the agent)")
 
 
 class RunInfo(BaseModel):
-    pair: int
-    t_sim: float
-    dt: float
+    pair: int = Field(description="index of the feasible pair simulated")
+    t_sim: float = Field(description="simulated time (s)")
+    dt: float = Field(description="RK4 step (s)")
     steps: int = Field(description="RK4 steps taken (grid refined at the input switching times)")
-    engine: Literal["compiled", "virtual machine"]
-    seed: int
+    engine: Literal["compiled", "virtual machine"] = Field(
+        description="compiled (CasADi) or its virtual machine")
+    seed: int = Field(description="seed of the held white noise")
     initial_positions: str = Field(description="where x(0) came from")
     tolerance: float = Field(description="uncertainty.tolerance used by `kept`")
     mrac_stable_dt: float | None = Field(
@@ -47,16 +51,20 @@ class RunInfo(BaseModel):
 
 
 class SimulateResponse(BaseModel):
-    controllers: dict[str, ControllerOut | NotApplicableOut]
+    controllers: dict[str, ControllerOut | NotApplicableOut] = Field(
+        description="metrics per controller (dob, isc, mrac, fixed)")
     series: dict[str, list[Any]] | None = Field(
         None, description='{"t": [K+1 times], "reference": [[[x, y, z] per agent] per time], '
                           '<controller>: ...} with --series K')
-    info: RunInfo
+    info: RunInfo = Field(description="how the run was made")
 
 
 class AnalyzeResponse(BaseModel):
-    spectrum: dict[str, Any]
-    margins: dict[str, Any]
-    simulate: SimulateResponse
+    spectrum: dict[str, Any] = Field(
+        description="the `spectrum` task's document (as POST /v1/spectrum returns)")
+    margins: dict[str, Any] = Field(
+        description="the `margins` task's document (as POST /v1/margins returns)")
+    simulate: SimulateResponse = Field(
+        description="the `simulate` task's document (as POST /v1/simulate returns)")
     plots: list[str] | None = Field(None, description="PNG files written (with --plots)")
     report: str | None = Field(None, description="HTML report written (with --html)")

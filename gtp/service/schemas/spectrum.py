@@ -22,26 +22,29 @@ class AnnulusOut(BaseModel):
 
 
 class PairOut(BaseModel):
-    index: int
-    mu_a: Complex
-    mu_b: Complex
+    index: int = Field(description="index of this feasible pair (the design's `pair` selects one)")
+    mu_a: Complex = Field(description="first eigenvalue of -L of the pair")
+    mu_b: Complex = Field(description="second eigenvalue of -L of the pair")
     theta_f: float = Field(description="critical angle (rad), pi/2 - arg(mu_a - mu_b)")
     g_f: float = Field(description="critical gain Re(mu_a e^{i theta_f})")
     omega: list[float] = Field(description="[omega_a, omega_b] = Im(mu_k e^{i theta_f}) (rad/s)")
     mirror_of: int | None = Field(description="index of the conjugate (mirror) design")
-    pattern: PatternOut
+    pattern: PatternOut = Field(
+        description="the steady pattern: frequency ratio, closed or annulus-filling")
     annulus: AnnulusOut | None = Field(None, description="with initial_positions only")
 
 
 class RejectedOut(BaseModel):
-    mu_a: Complex
-    mu_b: Complex
-    reason: str
+    mu_a: Complex = Field(description="first end of the rejected hull edge")
+    mu_b: Complex = Field(description="second end of the rejected hull edge")
+    reason: str = Field(description="why the edge cannot produce a pattern")
 
 
 class SpectrumResponse(BaseModel):
-    n: int
-    dimension: int
+    n: int = Field(description="number of agents")
+    dimension: int = Field(description="2 or 3")
     eigenvalues: list[Complex] = Field(description="eigenvalues of -L")
-    pairs: list[PairOut]
-    rejected: list[RejectedOut]
+    pairs: list[PairOut] = Field(
+        description="feasible (mu_a, mu_b) pairs, clockwise around the hull from 0")
+    rejected: list[RejectedOut] = Field(
+        description="every other hull edge, with the reason it fails")
