@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.responses import FileResponse
 
 from gtp.service.batch.jobs import JobService
 from gtp.service.schemas.jobs import (
@@ -97,7 +97,8 @@ def get_plot(job_id: str, name: str, request: Request, k: int = DesignIndex) -> 
     return FileResponse(path, media_type="image/png")
 
 
-@router.get("/jobs/{job_id}/results/{k}/report.html", response_class=HTMLResponse,
+# FileResponse (no media type of its own), so the error bodies stay documented as JSON.
+@router.get("/jobs/{job_id}/results/{k}/report.html", response_class=FileResponse,
             responses={200: {"content": {"text/html": {}},
                              "description": "the self-contained HTML report"}})
 def get_report(job_id: str, request: Request, k: int = DesignIndex) -> FileResponse:
