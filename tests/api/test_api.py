@@ -14,6 +14,7 @@ import pytest
 import gtp
 import gtp.api
 from gtp.service.cli.main import main
+from tests.analysis.test_sensitivity import random_design
 from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by
 
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
@@ -39,6 +40,20 @@ def test_spectrum_equals_the_cli_for_every_example(
     assert code == 0 and EXAMPLES
     assert gtp.spectrum(gtp.load_design(path)).to_dict() == doc
     assert gtp.spectrum(str(path)).to_dict() == doc
+
+
+@pytest.mark.parametrize(("seed", "n", "dimension"), [(0, 4, 3), (1, 7, 2), (2, 12, 3)])
+def test_spectrum_of_generated_laplacians_equals_the_cli(
+    seed: int, n: int, dimension: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    lap, _ = random_design(seed, n)
+    axis = np.random.default_rng(seed).normal(size=3)
+    path = tmp_path / "generated.json"
+    path.write_text(json.dumps({"graph": {"laplacian": lap.tolist()}, "axis": axis.tolist(),
+                                "dimension": dimension}))
+    code, doc, _ = _cli(capsys, "spectrum", str(path))
+    assert code == 0 and doc["pairs"]
+    assert gtp.spectrum(lap, axis=axis, dimension=dimension).to_dict() == doc
 
 
 @pytest.mark.slow  # two margin runs (IPOPT multi-start + SDP): about 5 s
@@ -72,6 +87,10 @@ def test_a_numpy_laplacian_is_a_design() -> None:
     assert planar.dimension == 2 and len(planar.pairs) == 2
     with pytest.raises(TypeError, match="bare Laplacian"):
         gtp.spectrum(gtp.load_design(PAPER_JSON), dimension=2)
+    with pytest.raises(gtp.InvalidDesign, match=r"^laplacian: must be a square matrix"):
+        gtp.spectrum([[1.0, -1.0], [0.0]])
+    with pytest.raises(gtp.InvalidDesign, match=r"^graph\.laplacian: row 0 sums to 1"):
+        gtp.spectrum(np.eye(3))
 
 
 def test_typed_results() -> None:
@@ -122,6 +141,20 @@ def test_simulation_entries_change_for_one_run(
     assert code == 0 and sim.to_dict() == doc
     with pytest.raises(gtp.InvalidDesign, match=r"simulation\.k_p: needs one value per agent"):
         gtp.simulate(design, t_sim=0.2, k_p=[1.0, 2.0])
+
+
+def test_check_equals_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    design = json.loads(PAPER_JSON.read_text())
+    design["simulation"] = {"t_sim": 0.5, "controllers": ["dob", "fixed"]}
+    design["requirements"] = {"min_feasible_pairs": 3, "controllers_keep_formation": ["dob"]}
+    path = tmp_path / "requirements.json"
+    path.write_text(json.dumps(design))
+    code, doc, _ = _cli(capsys, "check", str(path))
+    assert code == 1
+    report = gtp.check(path)
+    assert report.to_dict() == doc["designs"][0] and not report.passed
+    assert [c.passed for c in report.checks] == [False, True]
+    assert "1 of 2" in repr(report) and "FAILS" in report._repr_html_()
 
 
 def test_options_are_checked_like_the_cli() -> None:
