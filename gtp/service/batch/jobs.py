@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, Literal, cast
 
 from gtp.analysis.errors import GtpError
-from gtp.service.batch.executors import TaskExecutor, make_executor, run_item
+from gtp.service.batch.executors import TaskExecutor, make_executor
 from gtp.service.batch.store import (
     JobRow,
     JobStore,
@@ -109,6 +109,12 @@ def canonical_design(content: Any, source: str, limits: DesignLimits = UNLIMITED
     return canonical_json(validate_design(content, source, limits))
 
 
+def _source(k: int, content: Any) -> str:
+    """How an error names design ``k``: its index, and its ``name`` when it has one."""
+    name = content.get("name") if isinstance(content, dict) else None
+    return f"designs[{k}] ({name})" if isinstance(name, str) else f"designs[{k}]"
+
+
 def _at(epoch: float) -> datetime:
     return datetime.fromtimestamp(epoch, UTC)
 
@@ -123,8 +129,8 @@ def _summary(row: JobRow) -> JobSummary:
 
 
 def _result(row: ResultRow) -> JobResult:
-    return JobResult(design=row.k, task=row.task, status=cast(ItemState, row.status),
-                     result=row.result, error=row.error)
+    return JobResult(design=row.k, label=row.label, task=row.task,
+                     status=cast(ItemState, row.status), result=row.result, error=row.error)
 
 
 @dataclass
@@ -193,7 +199,7 @@ class JobRunner:
             flight.items.append(item)
             return
         try:
-            future = self.executor.submit(run_item, item.task, item.design, self._timeout)
+            future = self.executor.run(item.task, item.design, self._timeout)
         except (RuntimeError, BrokenProcessPool):
             self._recover([item])
             return
@@ -243,7 +249,7 @@ class JobRunner:
         self.executor = self._factory()
 
     def _expire_tasks(self) -> None:
-        """Backstop for tasks the worker could not interrupt (Dask threads, long C calls)."""
+        """Backstop for tasks the executor cannot stop (Dask threads)."""
         # Submission time, not start time: a task may first wait behind window/capacity others.
         limit = self._timeout * self.window / self.executor.capacity + 5.0
         now = time.monotonic()
@@ -319,6 +325,10 @@ class JobService:
             log.info("job runner started (%s executor, capacity %d); %d item(s) resumed",
                      runner.executor.name, runner.executor.capacity, resumed)
 
+    def refuse_new(self) -> None:
+        """From SIGTERM on, new jobs get 503 (the drain itself runs at shutdown)."""
+        self.draining = True
+
     def stop(self) -> None:
         """Drain (SIGTERM): refuse new jobs, re-queue running items in the store, close."""
         self.draining = True
@@ -372,7 +382,7 @@ class JobService:
         items: list[NewItem] = []
         for k, content in enumerate(request.designs):
             try:
-                design: str | None = canonical_design(content, f"designs[{k}]", limits)
+                design: str | None = canonical_design(content, _source(k, content), limits)
                 error = None
             except GtpError as err:
                 design, error = None, str(err)

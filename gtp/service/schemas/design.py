@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import fields
 from functools import cached_property
 from typing import Annotated, Any, Literal, Self
@@ -47,7 +48,7 @@ from gtp.analysis.scenario import (
     check_parameters,
 )
 from gtp.service.design_limits import check_agents, check_steps, limits_in
-from gtp.service.fields import SIMULATION_FIELDS, document_fields
+from gtp.service.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.service.schemas.common import StrictModel
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
@@ -58,11 +59,19 @@ def _invalid(err: InvalidDesign) -> PydanticCustomError:
     return PydanticCustomError("invalid_design", "{message}", {"message": str(err)})
 
 
+def _integer(value: Any) -> Any:
+    """An integer field takes JSON integers and, from Python callers, numpy integers; never a
+    bool, a float or a string (Literal[2, 3] alone would take 2.0)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise PydanticCustomError("int_type", "Input should be a valid integer")
+    return int(value)
+
+
 # Input types (SPEC section 6): an integer is a JSON integer and a number a JSON number, never a
 # string, a bool or (for integers) a float; NaN and infinity are refused by StrictModel. The
 # ranges keep every derived quantity finite (README, "Limits").
 Real = Annotated[float, Strict()]
-Count = Annotated[int, Strict()]
+Count = Annotated[int, BeforeValidator(_integer)]
 Entry = Annotated[float, Strict(), Field(ge=-MAX_WEIGHT, le=MAX_WEIGHT)]
 MAX_COORDINATE = 1e9  # initial positions (m)
 MAX_ANGLE = 1e3  # theta(0) (rad)
@@ -93,27 +102,23 @@ def _one_or_per_agent(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
         raise PydanticCustomError("one_or_per_agent", "{detail}", {"detail": detail}) from None
 
 
-def _integer(value: Any) -> Any:
-    """Literal[2, 3] alone takes 2.0 and True-like values; an integer field takes integers."""
-    if isinstance(value, bool) or not isinstance(value, int):
-        raise PydanticCustomError("int_type", "Input should be a valid integer")
-    return value
-
-
 class EdgeSpec(StrictModel):
     source: Count = Field(alias="from", ge=0, description="agent whose position is sent")
     target: Count = Field(alias="to", ge=0,
                           description="agent that receives it (pursues `from`)")
-    weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT)
+    weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT, description="edge weight a[to][from] >= 0")
 
 
 class GraphSpec(StrictModel):
     """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`). Edge lists stay sparse:
     the dense Laplacian is built only when an analysis needs it."""
 
-    laplacian: list[list[Entry]] | None = None
-    adjacency: list[list[Entry]] | None = None
-    edges: list[EdgeSpec] | None = None
+    laplacian: list[list[Entry]] | None = Field(
+        None, description="Laplacian L = D_in - A, n x n (rows sum to 0, off-diagonal <= 0)")
+    adjacency: list[list[Entry]] | None = Field(
+        None, description="weighted adjacency a[i][j] >= 0: agent i receives agent j's position")
+    edges: list[EdgeSpec] | None = Field(
+        None, description="edge list {from, to, weight} (with `n`)")
     n: Count | None = Field(None, description="number of agents (with `edges`; with a matrix it "
                                               "must equal its size)")
 
@@ -164,16 +169,18 @@ class GraphSpec(StrictModel):
     def sparse(self) -> EdgeList:
         """The `edges` form as a validated sparse edge list."""
         edges = [Edge(e.source, e.target, e.weight) for e in self.edges or []]
-        return edge_list(edges, int(self.n or 0))
+        with document_fields(GRAPH_FIELDS):
+            return edge_list(edges, int(self.n or 0))
 
     @cached_property
     def matrix(self) -> np.ndarray:
         """The Laplacian L = D_in - A, validated (dense: built when an analysis needs it)."""
-        if self.laplacian is not None:
-            return validate_laplacian(_as_matrix(self.laplacian, "graph.laplacian"))
-        if self.adjacency is not None:
-            return laplacian(_as_matrix(self.adjacency, "graph.adjacency"))
-        return self.sparse.laplacian()
+        with document_fields(GRAPH_FIELDS):
+            if self.laplacian is not None:
+                return validate_laplacian(_as_matrix(self.laplacian, "graph.laplacian"))
+            if self.adjacency is not None:
+                return laplacian(_as_matrix(self.adjacency, "graph.adjacency"))
+            return self.sparse.laplacian()
 
 
 def _within_limits(n: int, info: ValidationInfo, field: str) -> None:
@@ -206,10 +213,12 @@ class UncertaintySpec(StrictModel):
 
 
 class RequirementsSpec(StrictModel):
-    min_feasible_pairs: Annotated[Count, Field(ge=0)] | None = None
+    min_feasible_pairs: Annotated[Count, Field(
+        ge=0)] | None = Field(None, description="at least this many feasible pairs")
     min_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="attained margin eps* (rad)")
-    controllers_keep_formation: list[ControllerName] | None = None
+    controllers_keep_formation: list[ControllerName] | None = Field(
+        None, description="these controllers must keep both critical modes")
 
 
 PerAgent = Annotated[Parameter | list[Parameter], WrapValidator(_one_or_per_agent)]
@@ -221,7 +230,9 @@ class SimulationSpec(StrictModel):
 
     t_sim: Real = Field(DEFAULTS.t_sim, gt=0, le=MAX_TIME, description="simulated time (s)")
     dt: Real = Field(DEFAULTS.dt, gt=0, description="RK4 step (s)")
-    controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
+    controllers: list[ControllerName] = Field(
+        default_factory=lambda: list(ALL_CONTROLLERS), description="controllers to compare (the "
+        "reference always runs)")
     max_steps: Count = Field(
         2_000_000, ge=1, le=MAX_STEPS,
         description="refuse runs with t_sim/dt (or t_sim * noise_rate) above this many steps")
@@ -319,17 +330,24 @@ class DesignDocument(StrictModel):
     name: str | None = Field(
         None, max_length=200, description="label of the design in reports, job results and "
         "JUnit (default: the file name)")
-    graph: GraphSpec
-    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = 3
+    graph: GraphSpec = Field(
+        description="the communication digraph: a Laplacian, an adjacency matrix or edges")
+    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = Field(
+        3, description="2 (planar) or 3 (rotation about `axis`)")
     axis: list[Real] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
                              max_length=3, description="rotation axis (normalised); 3-D only")
     pair: Count = Field(0, ge=0, le=2**31 - 1, description="index of the feasible pair to use")
     initial_positions: list[list[Coordinate]] | None = Field(
         None, description="one row of `dimension` coordinates per agent"
     )
-    uncertainty: UncertaintySpec = Field(default_factory=UncertaintySpec)
-    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
-    requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)
+    uncertainty: UncertaintySpec = Field(
+        default_factory=UncertaintySpec, description="gain-angle uncertainty bound and mission "
+        "horizon/tolerance")
+    simulation: SimulationSpec = Field(
+        default_factory=SimulationSpec, description="controller comparison settings (defaults: "
+        "the paper's)")
+    requirements: RequirementsSpec = Field(
+        default_factory=RequirementsSpec, description="what `gtp check` requires of this design")
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
