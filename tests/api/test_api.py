@@ -6,7 +6,7 @@ import doctest
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pytest
@@ -44,7 +44,8 @@ def test_spectrum_equals_the_cli_for_every_example(
 
 @pytest.mark.parametrize(("seed", "n", "dimension"), [(0, 4, 3), (1, 7, 2), (2, 12, 3)])
 def test_spectrum_of_generated_laplacians_equals_the_cli(
-    seed: int, n: int, dimension: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    seed: int, n: int, dimension: Literal[2, 3], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     lap, _ = random_design(seed, n)
     axis = np.random.default_rng(seed).normal(size=3)
