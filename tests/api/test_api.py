@@ -6,7 +6,7 @@ import doctest
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pytest
@@ -44,7 +44,8 @@ def test_spectrum_equals_the_cli_for_every_example(
 
 @pytest.mark.parametrize(("seed", "n", "dimension"), [(0, 4, 3), (1, 7, 2), (2, 12, 3)])
 def test_spectrum_of_generated_laplacians_equals_the_cli(
-    seed: int, n: int, dimension: int, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    seed: int, n: int, dimension: Literal[2, 3], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     lap, _ = random_design(seed, n)
     axis = np.random.default_rng(seed).normal(size=3)
@@ -87,6 +88,10 @@ def test_a_numpy_laplacian_is_a_design() -> None:
     assert planar.dimension == 2 and len(planar.pairs) == 2
     with pytest.raises(TypeError, match="bare Laplacian"):
         gtp.spectrum(gtp.load_design(PAPER_JSON), dimension=2)
+    with pytest.raises(gtp.InvalidDesign, match=r"^laplacian: must be a square matrix"):
+        gtp.spectrum([[1.0, -1.0], [0.0]])
+    with pytest.raises(gtp.InvalidDesign, match=r"^graph\.laplacian: row 0 sums to 1"):
+        gtp.spectrum(np.eye(3))
 
 
 def test_typed_results() -> None:

@@ -15,6 +15,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from gtp.analysis.errors import GtpError, SolverFailure
 from gtp.service.batch.jobs import JobRefused, JobService, RefusalKind
 from gtp.service.errors import describe_errors
+from gtp.service.http.docs import install_docs, operation_id
 from gtp.service.http.limits import install_limits
 from gtp.service.http.observability import install_observability
 from gtp.service.http.results_cache import SYNC_RESULTS
@@ -22,6 +23,7 @@ from gtp.service.http.routes import analysis as analysis_routes
 from gtp.service.http.routes import health as health_routes
 from gtp.service.http.routes import jobs as jobs_routes
 from gtp.service.http.security import BearerAuth
+from gtp.service.http.sync import SyncRunner
 from gtp.service.schemas.errors import JOB_ERRORS, V1_ERRORS
 from gtp.service.settings import Settings
 
@@ -72,12 +74,16 @@ async def _on_refused(_: Request, exc: Exception) -> JSONResponse:
 
 @asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Open the job store, resume interrupted jobs, start the executor; drain on shutdown."""
+    """Open the job store, resume interrupted jobs, start the executors; drain on shutdown
+    (SIGTERM: synchronous requests first, within the drain grace, then the batch items)."""
     jobs: JobService = app.state.jobs
+    sync: SyncRunner = app.state.sync
     await run_in_threadpool(jobs.start)
+    sync.start(on_drain=jobs.refuse_new)
     try:
         yield
     finally:
+        sync.stop()
         await run_in_threadpool(jobs.stop)
 
 
@@ -87,9 +93,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Design and robustness analysis for generalized-topology-pursuit formations",
         version="0.1.0",
         lifespan=_lifespan,
+        docs_url=None, redoc_url=None,  # served from local assets by install_docs
+        generate_unique_id_function=operation_id,
     )
     app.state.settings = settings or Settings()
     app.state.jobs = JobService(app.state.settings)
+    app.state.sync = SyncRunner(app.state.settings)
     SYNC_RESULTS.resize(app.state.settings.sync_cache)
     app.add_exception_handler(RequestValidationError, _on_validation)
     app.add_exception_handler(StarletteHTTPException, _on_http)
@@ -103,6 +112,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     routers = ((analysis_routes.build_router(), V1_ERRORS), (jobs_routes.router, JOB_ERRORS))
     for router, errors in routers:
         app.include_router(router, dependencies=auth, responses=errors)
+    install_docs(app)
     install_limits(app, app.state.settings)
     install_observability(app, app.state.settings)  # last: outermost middleware
     return app
