@@ -197,7 +197,7 @@ def test_a_million_bad_entries_cost_one_error(graph: dict[str, Any], expected: s
 def test_many_problems_are_named_five_at_a_time(client: TestClient) -> None:
     doc = {"graph": {"laplacian": LAP}, **{f"unknown_{k}": k for k in range(7)}}
     detail = client.post("/v1/spectrum", json=doc).json()["detail"]
-    assert detail.count("Extra inputs are not permitted") == 5 and detail.endswith("and 2 more")
+    assert detail.count(": unknown key") == 5 and detail.endswith("; and 2 more")
 
 
 VALID: list[tuple[str, dict[str, Any], Callable[[dict[str, Any]], bool]]] = [
