@@ -6,6 +6,8 @@ import ast
 import json
 import subprocess
 import sys
+import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -53,8 +55,11 @@ def modules_loaded_by(statements: str, modules: tuple[str, ...]) -> tuple[list[s
 
 
 @pytest.fixture(scope="session")
-def image_wheels(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """gtp's wheel built once per run as the Dockerfile's first stage builds it (no deps)."""
+def image_wheels() -> Iterator[Path]:
+    """gtp's wheel built once per run as the Dockerfile's first stage builds it (no deps). In a
+    directory of its own: pytest prunes old session temp dirs, and with several pytest runs on
+    the machine it would delete a session-long one under a long run."""
     from tests.install import build_image_wheels
 
-    return build_image_wheels(tmp_path_factory.mktemp("image"))
+    with tempfile.TemporaryDirectory(prefix="gtp-image-") as tmp:
+        yield build_image_wheels(Path(tmp))
