@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-import gtp.service.http.routes.analysis
+import gtp.service.http.sync
 import gtp.service.schemas.design
 from gtp.analysis.errors import InvalidDesign
 from gtp.service.design_limits import DesignLimits
@@ -125,13 +125,16 @@ def test_too_many_simulation_steps_is_422_naming_simulation_dt(client: TestClien
     assert client.post("/v1/spectrum", json=doc).status_code == 200
 
 
-def test_job_designs_are_held_to_the_same_limits(client: TestClient) -> None:
-    big = {"graph": {"edges": [], "n": 11}}
+@pytest.mark.parametrize(("n", "needle"), [(11, "GTP_MAX_AGENTS"), ("8000", "valid integer"),
+                                           (2500.0, "valid integer")])
+def test_job_designs_are_held_to_the_same_limits(client: TestClient, n: Any, needle: str
+                                                 ) -> None:
+    big = {"graph": {"edges": [], "n": n}}
     r = client.post("/v1/jobs", json={"designs": [big], "tasks": ["spectrum"]})
     assert r.status_code == 202
     results = client.get(f"/v1/jobs/{r.json()['id']}").json()["results"]
     assert [res["status"] for res in results] == ["error"]
-    assert "GTP_MAX_AGENTS" in results[0]["error"]
+    assert results[0]["error"].startswith("designs[0]: graph.n: ") and needle in results[0]["error"]
 
 
 def test_limits_are_passed_explicitly() -> None:
@@ -153,7 +156,7 @@ def test_internal_error_body_has_no_traceback(
     def broken(*_: Any, **__: Any) -> Any:
         raise RuntimeError("secret internal state")
 
-    monkeypatch.setattr(gtp.service.http.routes.analysis, "run_task", broken)
+    monkeypatch.setattr(gtp.service.http.sync, "run_task", broken)
     r = client.post("/v1/spectrum", content=PAPER_JSON.read_bytes(), headers=JSON)
     assert r.status_code == 500
     detail = r.json()["detail"]
