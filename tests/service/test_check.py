@@ -218,3 +218,16 @@ def test_controller_not_applicable_fails_with_the_reason() -> None:
                   [1 / 1.1, 1.1], "within band", "t_sim = 100 s")
     assert not check.passed and check.measured is None
     assert "not applicable: A_ref_2 is not Hurwitz" in check.detail
+
+
+def test_a_named_design_names_its_junit_suite(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    design = _write(tmp_path, "named.json", {**PAPER, "name": "paper, 5 agents",
+                                             "requirements": {"min_feasible_pairs": 1}})
+    junit = tmp_path / "report.xml"
+    code, doc, _ = _check(capsys, design, "--junit", str(junit))
+    assert code == 0 and doc["designs"][0]["name"] == "paper, 5 agents"
+    [suite] = ET.parse(junit).getroot().findall("testsuite")
+    assert suite.get("name") == "paper, 5 agents"
+    assert [(p.get("name"), p.get("value")) for p in suite.iter("property")] == [("file", design)]
+    assert _cases(junit)[(design, "min_feasible_pairs")] is not None
