@@ -211,7 +211,8 @@ def spectrum(design: DesignLike, *, axis: Sequence[float] | None = None,
 
 
 def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
-            pair: int | None = None, axis: Sequence[float] | None = None,
+            pair: int | None = None, sweep: Sequence[float] | None = None,
+            axis: Sequence[float] | None = None,
             dimension: Literal[2, 3] = 3) -> MarginsResult:
     """Worst-case drift, certified bound, robustness margin and sensitivities (SPEC section 4).
 
@@ -224,6 +225,8 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
         ``uncertainty.bound`` of the document (0.01).
     pair : int, optional
         Index of the feasible pair; default the document's ``pair``.
+    sweep : (eps_min, eps_max) or (eps_min, eps_max, k), optional
+        Also alpha, beta and alpha_upper at k (default 9) log-spaced bounds: ``m.sweep``.
     axis, dimension
         For a Laplacian, as in :func:`spectrum`.
 
@@ -248,7 +251,8 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
     (5, 2)
     """
     return MarginsResult(_run("margins", design, axis, dimension,
-                              bound=_plain(bound), pair=pair))
+                              bound=_plain(bound), pair=pair,
+                              sweep=None if sweep is None else [float(x) for x in sweep]))
 
 
 def simulate(design: DesignLike, *, series: int | None = None,

@@ -144,3 +144,25 @@ def test_larger_design_is_certified_by_the_structured_bound(
     assert cert["status"] == "certified" and cert["method"] == "structured"
     assert cert["alpha_upper"] >= doc["worst_case"]["alpha"] > 0 and cert["solves"] == 0
     assert 0 < doc["margin"]["guaranteed_bound"] <= doc["margin"]["bound"]
+
+
+def test_cli_sweep(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["margins", str(PAPER_JSON), "--sweep", "1e-4", "1e-2", "3"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    _check_paper(doc)
+    curve = doc["sweep"]
+    assert [p["bound"] for p in curve] == pytest.approx([1e-4, 1e-3, 1e-2])
+    for p in curve:
+        assert {"bound", "alpha", "beta", "alpha_upper"} == set(p)
+        assert p["alpha_upper"] >= p["alpha"] > 0
+    # the rates grow about linearly in eps: a designer reads eps* off this curve
+    assert curve[2]["alpha"] / curve[0]["alpha"] == pytest.approx(100.0, rel=0.01)
+    assert curve[2]["alpha"] == pytest.approx(doc["worst_case"]["alpha"], rel=1e-9)
+
+
+@pytest.mark.parametrize("extra", [["--sweep", "1e-3"], ["--sweep", "1e-3", "1e-2", "2.5"],
+                                   ["--sweep", "1e-2", "1e-3"], ["--sweep", "0", "1e-2"]])
+def test_cli_sweep_refusals(extra: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["margins", str(PAPER_JSON), *extra]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "sweep" in err and "Traceback" not in err

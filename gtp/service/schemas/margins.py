@@ -71,6 +71,14 @@ class MarginOut(BaseModel):
     guaranteed_reason: str | None = Field(None, description="why guaranteed_bound is null")
 
 
+class SweepPointOut(BaseModel):
+    bound: float = Field(description="uniform bound eps (rad)")
+    alpha: float = Field(description="worst-case growth rate at eps (1/s)")
+    beta: float = Field(description="worst-case decay rate at eps (1/s)")
+    alpha_upper: float | None = Field(
+        description="certified growth bound at eps (1/s); null where nothing was certified")
+
+
 class MarginsResponse(BaseModel):
     pair: int
     bound: float | list[float] = Field(description="the eps analysed, as given (rad)")
@@ -80,3 +88,6 @@ class MarginsResponse(BaseModel):
     sensitivity: list[list[float]] = Field(
         description="agent-major: [dRe(lambda_a)/dtheta_i, dRe(lambda_b)/dtheta_i] per agent")
     most_sensitive_agent: int = Field(description="agent with the largest |sensitivity|")
+    sweep: list[SweepPointOut] | None = Field(
+        None, description="with --sweep EPS_MIN EPS_MAX [K]: alpha, beta and alpha_upper at K "
+                          "log-spaced uniform bounds (the curve eps* is read from); else null")

@@ -166,6 +166,11 @@ TASKS: dict[str, Task] = {
                    nargs="+", metavar="EPS", http=False),
             Option("pair", "--pair", "index of the feasible pair (overrides pair)",
                    annotation=int, value=int, metavar="K", http=False),
+            Option("sweep", "--sweep",
+                   "EPS_MIN EPS_MAX [K]: alpha, beta and alpha_upper at K log-spaced bounds "
+                   "(rad, K = 9 by default)",
+                   annotation=Annotated[list[PositiveFloat], Field(min_length=2, max_length=3)],
+                   value=float, nargs="+", metavar="EPS"),
         ),
         in_analyze=True,
     ),

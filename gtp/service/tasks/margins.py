@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from gtp.analysis.errors import InvalidDesign
+from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import sensitivities
 from gtp.service.schemas.common import Complex
 from gtp.service.schemas.margins import (
@@ -12,11 +13,12 @@ from gtp.service.schemas.margins import (
     ExtremeOut,
     MarginOut,
     MarginsResponse,
+    SweepPointOut,
     WorstCaseOut,
 )
 from gtp.service.tasks.context import DesignContext
 from gtp.solvers.certificate import Certificate, certified_bound
-from gtp.solvers.margin import margin
+from gtp.solvers.margin import margin, sweep
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import WorstCase, per_agent, worst_case
 
@@ -50,9 +52,26 @@ def _certified_out(cert: Certificate, alpha: float) -> CertifiedOut:
     )
 
 
+SWEEP_POINTS = 9  # K when --sweep gives only EPS_MIN EPS_MAX
+MAX_SWEEP_POINTS = 200
+
+
+def _sweep_out(ctx: DesignContext, chosen: Pair, given: list[float], split: ModalSplit
+               ) -> list[SweepPointOut]:
+    """``given`` = [EPS_MIN, EPS_MAX] or [EPS_MIN, EPS_MAX, K]."""
+    count = given[2] if len(given) == 3 else SWEEP_POINTS
+    if count != int(count) or not 1 <= count <= MAX_SWEEP_POINTS:
+        raise InvalidDesign("sweep", f"K must be a whole number in [1, {MAX_SWEEP_POINTS}], "
+                                     f"got {count:g}")
+    points = sweep(ctx.network, chosen, given[0], given[1], int(count), split=split)
+    return [SweepPointOut(bound=p.bound, alpha=p.alpha, beta=p.beta, alpha_upper=p.alpha_upper)
+            for p in points]
+
+
 def run(ctx: DesignContext, bound: float | list[float] | None = None,
-        pair: int | None = None) -> MarginsResponse:
-    """``bound`` overrides ``uncertainty.bound`` and ``pair`` the document's ``pair``."""
+        pair: int | None = None, sweep: list[float] | None = None) -> MarginsResponse:
+    """``bound`` overrides ``uncertainty.bound`` and ``pair`` the document's ``pair``; ``sweep``
+    = [EPS_MIN, EPS_MAX] or [EPS_MIN, EPS_MAX, K] adds the curve at K log-spaced bounds."""
     net, unc = ctx.network, ctx.design.uncertainty
     chosen = ctx.pair(pair)
     given = unc.bound if bound is None else bound
@@ -60,8 +79,9 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
     eps = per_agent(given, net.n, field)
     if not np.all(eps > 0):  # the edge: a user's bound must be positive
         raise InvalidDesign(field, "every bound must be a finite number > 0 (rad)")
-    wc = worst_case(net, chosen, eps)
     split = ModalSplit(net, chosen)
+    curve = _sweep_out(ctx, chosen, sweep, split) if sweep is not None else None
+    wc = worst_case(net, chosen, eps)
     cert = certified_bound(net, chosen, eps, lower=wc.alpha, split=split)
     marg = margin(net, chosen, unc.horizon, unc.tolerance, split=split)
     rates = sensitivities(net.laplacian, chosen, net.axis, net.dimension).rate
@@ -75,4 +95,5 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
                          guaranteed_reason=marg.guaranteed_reason),
         sensitivity=rates.tolist(),
         most_sensitive_agent=int(np.argmax(np.abs(rates).max(axis=1))),
+        sweep=curve,
     )
