@@ -143,14 +143,18 @@ def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
     first = upper(attained)
     if first <= limit:
         return attained, calls, None
-    guess = attained * limit / first if first < UNCERTIFIED else attained / 10.0
-    found, more = _largest(upper, limit, guess, GUARANTEED_REL_TOL,
-                           1.0 + 20.0 * GUARANTEED_REL_TOL)
-    found = min(found, attained)
-    if found <= 0:
-        return None, calls + more, (f"no bound above {MIN_BOUND:g} rad has a certified growth "
-                                    "rate within the limit")
-    return found, calls + more, None
+    # eps* fails, so the root is bracketed from above by it; the linear guess from below
+    hi = attained
+    lo = attained * limit / first if first < UNCERTIFIED else attained / 10.0
+    while upper(lo) > limit:
+        hi, lo = lo, lo / 4.0
+        if lo < MIN_BOUND:
+            return None, calls, (f"no bound above {MIN_BOUND:g} rad has a certified growth "
+                                 "rate within the limit")
+    root = brentq(lambda eps: upper(eps) - limit, lo, hi, xtol=GUARANTEED_REL_TOL * lo,
+                  rtol=GUARANTEED_REL_TOL)
+    found = max(lo, float(root) * (1.0 - GUARANTEED_REL_TOL))
+    return (found if upper(found) <= limit else lo), calls, None  # certified, not interpolated
 
 
 @dataclass(frozen=True)

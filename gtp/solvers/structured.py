@@ -379,10 +379,16 @@ def _value(bounds: _Bounds, k: int, rho: float, gamma_c: float,
     return values[best], float(kappas[best])
 
 
+ALL_NODES_MAX = 64  # up to this many stable modes, also try each as its own node (no block)
+ONE_SPLIT_ABOVE = 200  # above: one block split only (each costs a Schur form, ~n^3)
+
+
 def _slow_counts(stable: int) -> list[int]:
-    """Numbers of stable modes kept as their own nodes: all of them for small designs."""
+    """Numbers of stable modes kept as their own nodes (the rest form the fast block)."""
+    if stable > ONE_SPLIT_ABOVE:
+        return [8]
     counts = {0, 2, 8}
-    if stable <= 64:
+    if stable <= ALL_NODES_MAX:
         counts.add(stable)
     return sorted(c for c in counts if c <= stable)
 

@@ -13,6 +13,14 @@ enters as parameters), so it is built once per n and reused. Starts: the box ver
 sensitivities point to, then seeded random points. Every candidate is polished (clipped to the box,
 near-bound coordinates tried on the bound) and ranked by numpy eigenvalues of the n x n block; the
 winner is re-evaluated with numpy on the full A, the number reported.
+
+Above ``IPOPT_MAX_AGENTS`` the NLP's dense n x n data make IPOPT's KKT factorisations and the
+CasADi graph too costly (n = 50: seconds per solve; n = 1000: out of reach), so the same problem
+is solved by L-BFGS-B on ``Re lambda_k(dtheta)`` itself from the same starts: the eigentriple
+follows the mode by inverse iteration (one LU of the n x n block per evaluation) and the
+analytic gradient is ``d lambda / d dtheta_i = conj(w_i) (dM/d dtheta_i v)_i / (w^H v)``. The
+reported eigenvalue is checked on the full A by its residual ``||A (v (x) r) - lambda v (x) r||``
+(Bauer-Fike) instead of a dn x dn eigendecomposition.
 """
 
 from __future__ import annotations
@@ -24,10 +32,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
+from scipy.optimize import minimize
 
 from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, critical_modes
+from gtp.analysis.rotation import rotation_eigenvector
 from gtp.analysis.sensitivity import (
     Sensitivity,
     circular_block,
@@ -38,6 +48,10 @@ from gtp.solvers.status import SolverStatus
 
 MODES = ("a", "b")
 DEFAULT_STARTS = 2  # random starts per (mode, direction), after the sensitivity vertex
+IPOPT_MAX_AGENTS = 20  # above: L-BFGS-B on the eigenvalue (see the module docstring)
+LARGE_STARTS_MAX_AGENTS = 200  # above: the sensitivity vertex only (one LU costs ~0.1-0.5 s)
+GRADIENT_ITERATIONS = 60
+RESIDUAL_TOL = 1e-8  # relative residual on the full A for a reported eigenvalue
 SNAP_TOL = 1e-6  # relative: an IPOPT coordinate this close to a bound is tried on the bound
 
 _IPOPT_STATUS = {
@@ -243,6 +257,76 @@ def _polished(prob: _Problem, k: int, sign: float, delta: NDArray[np.float64], l
     return best
 
 
+def _eigentriple(prob: _Problem, delta: NDArray[np.float64], guess: complex,
+                 right: NDArray[np.complex128], left: NDArray[np.complex128]
+                 ) -> tuple[complex, NDArray[np.complex128], NDArray[np.complex128]]:
+    """(lambda, v, w) of the block at ``delta`` nearest ``guess``: inverse iteration on both
+    sides with one LU, lambda the two-sided Rayleigh quotient."""
+    m = prob.block(delta)
+    shift = guess + 1e-10 * max(abs(guess), 1.0) * (1 + 1j)  # never exactly singular
+    lu = lu_factor(m - shift * np.eye(prob.n))
+    v, w = right, left
+    for _ in range(3):
+        v = lu_solve(lu, v)
+        v = v / np.linalg.norm(v)
+        w = lu_solve(lu, w, trans=2)
+        w = w / np.linalg.norm(w)
+    return complex(np.vdot(w, m @ v) / np.vdot(w, v)), v, w
+
+
+def _gradient_extreme(prob: _Problem, k: int, direction: str, starts: int,
+                      rng: np.random.Generator) -> Extreme:
+    """L-BFGS-B on ``sign Re lambda_k`` over the box from each start (large designs)."""
+    sign = 1.0 if direction == "max" else -1.0
+    modes = critical_modes(prob.network.laplacian, prob.pair, prob.network.axis,
+                           prob.network.dimension)
+    u0 = prob.u[k]
+    r = rotation_eigenvector(prob.network.axis, prob.network.dimension)
+    y0 = modes.left[k].reshape(prob.n, -1) @ r.conj()  # agent part of y (x) r
+    best: Extreme | None = None
+    bounds = list(zip(-prob.eps, prob.eps, strict=True))
+    for start in _starts(prob, k, sign, starts, rng):
+        state = {"lam": _predicted(prob, k, start), "v": u0, "w": y0}
+
+        def objective(delta: NDArray[np.float64], state: dict[str, Any] = state
+                      ) -> tuple[float, NDArray[np.float64]]:
+            lam, v, w = _eigentriple(prob, delta, state["lam"], state["v"], state["w"])
+            state.update(lam=lam, v=v, w=w)
+            rows = -np.sin(delta) * (prob.m0 @ v) + np.cos(delta) * (prob.n0 @ v)
+            grad = (np.conj(w) * rows / np.vdot(w, v)).real
+            return -sign * lam.real, -sign * grad
+
+        status = SolverStatus.OPTIMAL
+        try:
+            res = minimize(objective, start, jac=True, method="L-BFGS-B", bounds=bounds,
+                           options={"maxiter": GRADIENT_ITERATIONS, "ftol": 1e-15,
+                                    "gtol": 1e-14})
+            delta = np.clip(res.x, -prob.eps, prob.eps)
+            if not res.success:
+                status = SolverStatus.MAX_ITERATIONS if res.nit >= GRADIENT_ITERATIONS \
+                    else SolverStatus.INACCURATE
+        except (np.linalg.LinAlgError, ValueError):
+            delta, status = start, SolverStatus.FAILED
+        for cand in (delta, start):  # never worse than the start
+            lam, _, _ = _eigentriple(prob, cand, _predicted(prob, k, cand), u0, y0)
+            if best is None or sign * lam.real > sign * best.rate:
+                best = Extreme(MODES[k], direction, lam.real, lam, cand, status)
+    assert best is not None
+    return _reported_by_residual(prob, k, best)
+
+
+def _reported_by_residual(prob: _Problem, k: int, best: Extreme) -> Extreme:
+    """The winner's eigenpair checked on the full A: ``A (v (x) r) = lambda (v (x) r)`` up to
+    a relative residual RESIDUAL_TOL, else FAILED (the rate is still the block's eigenvalue)."""
+    lam, v, _ = _eigentriple(prob, best.delta_theta, best.eigenvalue, prob.u[k], prob.u[k])
+    th = prob.pair.theta_f + best.delta_theta
+    a = prob.network.system_matrix(th, gain_for_angle(prob.pair.mu_a, th))
+    x = np.outer(v, rotation_eigenvector(prob.network.axis, prob.network.dimension)).ravel()
+    residual = np.linalg.norm(a @ x - lam * x) / (np.linalg.norm(a, 1) * np.linalg.norm(x))
+    status = best.status if residual <= RESIDUAL_TOL else SolverStatus.FAILED
+    return Extreme(best.mode, best.direction, lam.real, lam, best.delta_theta, status)
+
+
 def _extreme(prob: _Problem, k: int, direction: str, starts: int, rng: np.random.Generator
              ) -> Extreme:
     sign = 1.0 if direction == "max" else -1.0
@@ -281,8 +365,13 @@ def worst_case(
     eps = per_agent(bound, network.n)
     prob = _problem(network, pair, eps)
     rng = np.random.default_rng(seed)
-    extremes = tuple(_extreme(prob, k, direction, starts, rng)
-                     for k in range(2) for direction in ("max", "min"))
+    if network.n <= IPOPT_MAX_AGENTS:
+        extremes = tuple(_extreme(prob, k, direction, starts, rng)
+                         for k in range(2) for direction in ("max", "min"))
+    else:
+        count = starts if network.n <= LARGE_STARTS_MAX_AGENTS else 0
+        extremes = tuple(_gradient_extreme(prob, k, direction, count, rng)
+                         for k in range(2) for direction in ("max", "min"))
     top = max((e for e in extremes if e.direction == "max"), key=lambda e: e.rate)
     low = min((e for e in extremes if e.direction == "min"), key=lambda e: e.rate)
     return WorstCase(
