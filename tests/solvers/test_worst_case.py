@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gtp.analysis.errors import InvalidDesign
-from gtp.analysis.network import Network, gain_for_angle, system_matrix
+from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.spectrum import spectrum
 from gtp.solvers.status import SolverStatus
@@ -21,7 +21,7 @@ PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
 PAPER = Network(PAPER_L, AXIS, 3)
 
 
-def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.ndarray:
+def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:
     """Re(lambda_k) of both critical modes at each row of ``deltas`` (plain numpy on full A),
     following each mode from the nominal eigenvalue along the segment from 0."""
     out = np.empty((len(deltas), 2))
@@ -29,11 +29,14 @@ def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.
         targets = np.array([1j * pair.omega_a, 1j * pair.omega_b])
         for step in np.linspace(0.25, 1.0, 4):  # continuation: the box is small, 4 steps do
             th = pair.theta_f + step * delta
-            ev = np.linalg.eigvals(system_matrix(lap, th, gain_for_angle(pair.mu_a, th), AXIS,
-                                                 dim))
+            ev = np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th)))
             targets = np.array([ev[np.argmin(np.abs(ev - t))] for t in targets])
         out[row] = targets.real
     return out
+
+
+def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.ndarray:
+    return mode_rates_on(Network(lap, AXIS, dim), pair, deltas)
 
 
 def test_paper_design_known_answer() -> None:

@@ -1,0 +1,165 @@
+"""Margins on the seeded corpus (tests/corpus.py): every design answers, the worst case is never
+beaten by a vertex or a sample, the witness reproduces alpha on the full A, the certificate is
+above alpha and no switching adversary dtheta(t) grows faster than it certifies. The fast lane
+takes a few small designs; the slow lane a sparse sample of the whole corpus (the benchmark runs
+all of it)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from scipy.linalg import expm
+
+from gtp.analysis.sensitivity import circular_block, sensitivities
+from gtp.solvers.certificate import Certificate, certified_bound
+from gtp.solvers.worst_case import WorstCase, worst_case
+from tests.corpus import CorpusDesign, corpus, issue_designs
+from tests.solvers.test_worst_case import mode_rates_on
+
+MAX_VERTEX_AGENTS = 12
+
+
+def _checked(design: CorpusDesign, eps: float, samples: int = 200
+             ) -> tuple[WorstCase, Certificate]:
+    net, pair = design.network, design.pair
+    wc = worst_case(net, pair, eps)
+    rng = np.random.default_rng(len(design.name))
+    points = [rng.uniform(-eps, eps, (samples, net.n))]
+    if net.n <= MAX_VERTEX_AGENTS:
+        points.append(np.array(list(itertools.product([-eps, eps], repeat=net.n))))
+    sampled = mode_rates_on(net, pair, np.vstack(points))
+    assert wc.alpha >= sampled.max() - 1e-10 * max(1.0, abs(wc.alpha)), design.name
+    assert wc.beta >= -sampled.min() - 1e-10 * max(1.0, abs(wc.beta)), design.name
+    assert np.all(np.abs(wc.delta_theta) <= eps)
+    k = "ab".index(wc.mode)
+    again = mode_rates_on(net, pair, wc.delta_theta[None, :])[0, k]
+    assert again == pytest.approx(wc.alpha, abs=1e-8), design.name
+    cert = certified_bound(net, pair, eps, lower=wc.alpha)
+    assert cert.alpha_upper is not None, (design.name, cert.reason)
+    assert cert.alpha_upper >= wc.alpha, design.name
+    return wc, cert
+
+
+def _block(design: CorpusDesign, delta: np.ndarray) -> np.ndarray:
+    return circular_block(design.network.laplacian, design.pair.mu_a,
+                          design.pair.theta_f + delta)
+
+
+def _adversaries(design: CorpusDesign, wc: WorstCase, cert: Certificate, eps: float) -> None:
+    """Greedy switching on d/dt z^H P z among worst vertices, and periodic switching between the
+    two modes' worst witnesses: neither beats the certified rate."""
+    assert cert.circular is not None and cert.alpha_upper is not None
+    n, p = design.network.n, cert.lyapunov()
+    rng = np.random.default_rng(3)
+    rates = sensitivities(design.network.laplacian, design.pair, design.network.axis,
+                          design.network.dimension).rate
+    candidates = [e.delta_theta for e in wc.extremes if e.direction == "max"]
+    candidates += [s * np.sign(rates[:, k]) * eps for k in range(2) for s in (1.0, -1.0)]
+    candidates += list(rng.choice([-eps, eps], (12, n)))
+    h = 0.05
+    flows = [expm(_block(design, np.asarray(c)) * h) for c in candidates]
+    z = rng.normal(size=n) + 1j * rng.normal(size=n)
+    for _ in range(1500):
+        nexts = [f @ z for f in flows]
+        values = [float(np.real(x.conj() @ p @ x)) for x in nexts]
+        best = int(np.argmax(values))
+        growth = np.log(values[best] / float(np.real(z.conj() @ p @ z))) / (2.0 * h)
+        assert growth <= cert.circular * (1 + 1e-9) + 1e-12, design.name
+        z = nexts[best] / np.linalg.norm(nexts[best])
+    # periodic switching between the worst vertices of the two modes, long horizon, full norm
+    wa, wb = (next(e.delta_theta for e in wc.extremes if e.mode == m and e.direction == "max")
+              for m in "ab")
+    gap = abs(design.pair.omega_a - design.pair.omega_b)
+    half = max(round(np.pi / max(gap, 1e-3) / h), 1)
+    fa, fb = expm(_block(design, wa) * h), expm(_block(design, wb) * h)
+    z0 = rng.normal(size=n) + 1j * rng.normal(size=n)
+    z, log_norm, steps = z0 / np.linalg.norm(z0), 0.0, 4000
+    for step in range(steps):
+        z = (fa if (step // half) % 2 == 0 else fb) @ z
+        log_norm += np.log(np.linalg.norm(z))
+        z /= np.linalg.norm(z)
+    slack = 0.5 * np.log(np.linalg.cond(p)) / (steps * h)
+    assert log_norm / (steps * h) <= cert.circular + slack, design.name
+
+
+def test_small_designs_of_every_family() -> None:
+    """One design of each of three families (n <= 8) at eps = 1e-3: all checks, adversaries
+    on the first."""
+    picked = [d for d in corpus(40) if d.network.n <= 8][:3]
+    assert len({d.family for d in picked}) == 3
+    for k, design in enumerate(picked):
+        wc, cert = _checked(design, 1e-3)
+        if k == 0:
+            _adversaries(design, wc, cert, 1e-3)
+
+
+def test_issue_family_is_certified_at_every_reported_bound() -> None:
+    """Issue 9's designs (tree + random edges, axis [0.3, -1, 2]) at 1e-4, 1e-3 and 1e-2: the
+    certificate that used to fail ('inaccurate'/'failed', or an error at 1e-4) answers."""
+    design = next(issue_designs(1, low=9, high=9))
+    for eps in (1e-4, 1e-3, 1e-2):
+        _checked(design, eps, samples=50)
+
+
+@pytest.mark.slow
+def test_corpus_sample() -> None:
+    """A sparse sample of the corpus (every 25th design, 3-60 agents, all families, 2-D and
+    3-D) at eps = 1e-3, adversaries on the small ones."""
+    designs = list(itertools.islice(corpus(300), 0, 300, 25))
+    assert {d.family for d in designs} >= {"sparse", "ring", "leader", "near_degenerate"}
+    for design in designs:
+        wc, cert = _checked(design, 1e-3, samples=100)
+        if design.network.n <= 6:
+            _adversaries(design, wc, cert, 1e-3)
+
+
+@pytest.mark.slow
+def test_issue_designs_through_the_margins_task() -> None:
+    """The whole task (worst case, certificate, attained and guaranteed margins) on the issue's
+    designs: never an error; every part certified or a reason."""
+    from gtp.service.schemas.design import DesignDocument
+    from gtp.service.tasks import run_task
+
+    for design in issue_designs(3, low=6, high=12):
+        net = design.network
+        doc = DesignDocument.model_validate({
+            "graph": {"laplacian": net.laplacian.tolist()}, "axis": net.axis.tolist(),
+            "dimension": net.dimension, "pair": design.pair.index,
+            "uncertainty": {"bound": 1e-4}})
+        out = run_task("margins", doc).model_dump(mode="json")
+        assert out["certified"]["status"] == "certified", out["certified"]
+        assert out["margin"]["guaranteed_bound"] is not None, out["margin"]
+        assert 0 < out["margin"]["guaranteed_bound"] <= out["margin"]["bound"]
+
+
+SCRIPT = """
+import json, numpy as np
+from tests.corpus import issue_designs
+from gtp.solvers.worst_case import worst_case
+from gtp.solvers.certificate import certified_bound
+d = next(issue_designs(1, low=10, high=10))
+wc = worst_case(d.network, d.pair, 1e-3)
+c = certified_bound(d.network, d.pair, 1e-3, lower=wc.alpha)
+print(json.dumps([wc.alpha, wc.beta, c.alpha_upper, wc.delta_theta.tolist()]))
+"""
+
+
+@pytest.mark.slow
+def test_same_answer_with_one_and_two_blas_threads() -> None:
+    outs = []
+    for threads in ("1", "2"):
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": threads, "OMP_NUM_THREADS": threads}
+        run = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
+                             check=True, env=env, cwd=os.path.dirname(os.path.dirname(
+                                 os.path.dirname(os.path.abspath(__file__)))))
+        outs.append(json.loads(run.stdout))
+    (a1, b1, u1, w1), (a2, b2, u2, w2) = outs
+    assert a1 == pytest.approx(a2, rel=1e-9) and b1 == pytest.approx(b2, rel=1e-9)
+    assert u1 == pytest.approx(u2, rel=1e-6)
+    np.testing.assert_allclose(w1, w2, atol=1e-9)
