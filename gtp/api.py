@@ -7,9 +7,11 @@ prints: ``result.to_dict()`` is the command's JSON. A design is a :class:`Design
 ``dimension``). A :class:`Design` keeps its spectrum and pairs once computed, so asking it for
 margins after the spectrum does not recompute them.
 
-To add a task's function (e.g. ``gtp.design``): ``return DesignResult(_run("design", design,
-axis, dimension, out=None, ...))`` with its result class in :mod:`gtp.results`, and export it in
-``gtp/__init__.py``.
+To add a task's function (e.g. ``gtp.design``): a function like :func:`margins` whose body is
+``return DesignResult(_run("design", design, axis, dimension, **its_options))``, its result
+class in :mod:`gtp.results` (a :class:`gtp.results.Result` subclass naming the response model,
+with annotations for the attributes worth typing and a ``figure`` for ``plot()``), and both
+names in ``_EXPORTS`` and ``__all__`` of ``gtp/__init__.py``.
 """
 
 from __future__ import annotations
@@ -26,7 +28,13 @@ from pydantic import BaseModel
 
 from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network
-from gtp.results import AnalysisResult, MarginsResult, SimulationResult, SpectrumResult
+from gtp.results import (
+    AnalysisResult,
+    CheckResult,
+    MarginsResult,
+    SimulationResult,
+    SpectrumResult,
+)
 from gtp.service.loading import load_design as _load_path
 from gtp.service.loading import validate_design
 from gtp.service.schemas.design import DesignDocument
@@ -82,6 +90,18 @@ class Design:
         """Index of the feasible pair the document selects."""
         return self.document.pair
 
+    def updated(self, **sections: Any) -> Design:
+        """A copy with some document sections changed, validated again.
+
+        A mapping is merged into the section of that name (``simulation={"t_sim": 10.0}``
+        keeps the section's other entries); ``graph`` and every other value replace it.
+        """
+        doc = self.to_dict()
+        for name, value in sections.items():
+            merge = isinstance(value, Mapping) and isinstance(doc.get(name), dict)
+            doc[name] = {**doc[name], **value} if merge and name != "graph" else value
+        return Design(validate_design(doc), self.source)
+
     def to_dict(self) -> dict[str, Any]:
         """The document as JSON (defaults filled in): what ``POST /v1/<task>`` accepts."""
         data: dict[str, Any] = self.document.model_dump(mode="json", by_alias=True,
@@ -99,6 +119,7 @@ class Design:
         return f"<code>{escape(repr(self))}</code>"
 
 
+AxisLike: TypeAlias = Sequence[float] | NDArray[np.float64]
 DesignLike: TypeAlias = (Design | DesignDocument | Mapping[str, Any] | str | os.PathLike[str]
                          | NDArray[np.float64] | Sequence[Sequence[float]])
 
@@ -140,7 +161,7 @@ def load_design(source: str | os.PathLike[str] | Mapping[str, Any]) -> Design:
     return Design(_load_path(path), source=path)
 
 
-def as_design(design: DesignLike, axis: Sequence[float] | None = None,
+def as_design(design: DesignLike, axis: AxisLike | None = None,
               dimension: Literal[2, 3] = 3) -> Design:
     """Any accepted form of a design as a :class:`Design`; ``axis`` and ``dimension`` describe
     a bare Laplacian (a document carries its own)."""
@@ -153,7 +174,10 @@ def as_design(design: DesignLike, axis: Sequence[float] | None = None,
         if isinstance(design, DesignDocument):
             return Design(design)
         return load_design(design)
-    lap = np.asarray(design, dtype=np.float64)
+    try:
+        lap = np.asarray(design, dtype=np.float64)
+    except (TypeError, ValueError):  # ragged rows, or not numbers
+        raise InvalidDesign("laplacian", "must be a square matrix of numbers") from None
     if lap.ndim != 2:
         raise InvalidDesign("laplacian", f"must be a square matrix, got shape {lap.shape}")
     doc: dict[str, Any] = {"graph": {"laplacian": lap.tolist()}, "dimension": dimension}
@@ -162,15 +186,16 @@ def as_design(design: DesignLike, axis: Sequence[float] | None = None,
     return Design(validate_design(doc))
 
 
-def _run(task: str, design: DesignLike, axis: Sequence[float] | None,
+def _run(task: str, design: DesignLike, axis: AxisLike | None,
          dimension: Literal[2, 3], **options: Any) -> BaseModel:
     """Run a registry task with its options validated as every front end validates them."""
-    checked = {o.name: o.validate(options[o.name], o.name)
-               for o in TASKS[task].options if o.name in options}
+    entry = TASKS[task]
+    checked = entry.runner_options({o.name: o.validate(options[o.name], o.name)
+                                    for o in entry.options if o.name in options})
     return run_task(task, as_design(design, axis, dimension).context, **checked)
 
 
-def spectrum(design: DesignLike, *, axis: Sequence[float] | None = None,
+def spectrum(design: DesignLike, *, axis: AxisLike | None = None,
              dimension: Literal[2, 3] = 3) -> SpectrumResult:
     """Eigenvalues of -L, the feasible pairs with their critical gains, the rejected edges.
 
@@ -212,7 +237,7 @@ def spectrum(design: DesignLike, *, axis: Sequence[float] | None = None,
 
 def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
             pair: int | None = None, sweep: Sequence[float] | None = None,
-            axis: Sequence[float] | None = None,
+            axis: AxisLike | None = None,
             dimension: Literal[2, 3] = 3) -> MarginsResult:
     """Worst-case drift, certified bound, robustness margin and sensitivities (SPEC section 4).
 
@@ -256,8 +281,8 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
 
 
 def simulate(design: DesignLike, *, series: int | None = None,
-             axis: Sequence[float] | None = None,
-             dimension: Literal[2, 3] = 3) -> SimulationResult:
+             axis: AxisLike | None = None, dimension: Literal[2, 3] = 3,
+             **simulation: Any) -> SimulationResult:
     """Simulate DOB, ISC, MRAC and fixed gains against the reference (SPEC section 5).
 
     Parameters
@@ -269,6 +294,9 @@ def simulate(design: DesignLike, *, series: int | None = None,
         Also return every agent's position at ``series + 1`` equally spaced times.
     axis, dimension
         For a Laplacian, as in :func:`spectrum`.
+    **simulation
+        Entries of the document's ``simulation`` section to change for this run (``t_sim``,
+        ``dt``, ``controllers``, ``k_p``, ...: SPEC section 5), checked as the document is.
 
     Returns
     -------
@@ -291,12 +319,17 @@ def simulate(design: DesignLike, *, series: int | None = None,
     True
     >>> sim.series["dob"].shape
     (11, 5, 3)
+    >>> gtp.simulate(doc, t_sim=0.5, controllers=["isc"]).info.t_sim
+    0.5
     """
+    if simulation:
+        design = as_design(design, axis, dimension).updated(simulation=simulation)
+        axis, dimension = None, 3
     return SimulationResult(_run("simulate", design, axis, dimension, series=series))
 
 
 def analyze(design: DesignLike, *, series: int | None = None, plots: str | None = None,
-            html: str | None = None, axis: Sequence[float] | None = None,
+            html: str | None = None, axis: AxisLike | None = None,
             dimension: Literal[2, 3] = 3) -> AnalysisResult:
     """Spectrum, margins and the simulated comparison in one result (``gtp analyze``).
 
@@ -334,6 +367,41 @@ def analyze(design: DesignLike, *, series: int | None = None, plots: str | None 
     """
     return AnalysisResult(_run("analyze", design, axis, dimension, series=series, plots=plots,
                                html=html))
+
+
+def check(design: DesignLike, *, axis: AxisLike | None = None,
+          dimension: Literal[2, 3] = 3) -> CheckResult:
+    """Evaluate the design's ``requirements`` (``gtp check``: SPEC section 6).
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design with a ``requirements`` section (see :func:`load_design`).
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum` (it has no requirements: nothing to check).
+
+    Returns
+    -------
+    CheckResult
+        ``passed``, and ``checks``: per requirement what was measured against what is required
+        (``detail`` is the line ``gtp check`` prints); ``to_dict()`` is the design's entry of
+        ``gtp check``'s JSON.
+
+    Examples
+    --------
+    >>> import gtp
+    >>> a = [[0, 1, 0.5, 0, 0], [0, 0, 1.5, 0, 0], [0, 0, 0, 1.5, 0], [1, 1, 0, 0, 0],
+    ...      [0, 0, 0, 2, 0]]
+    >>> r = gtp.check({"graph": {"adjacency": a}, "requirements": {"min_feasible_pairs": 3}})
+    >>> r
+    CheckResult(passed=False, 0 of 1 requirement(s) hold)
+    >>> r.checks[0].detail
+    'min_feasible_pairs FAILS: measured 2 feasible pair(s), required >= 3'
+    """
+    from gtp.service.checks import check_design
+
+    d = as_design(design, axis, dimension)
+    return CheckResult(check_design(d.document, d.source or "<design>"))
 
 
 def _plain(bound: float | Sequence[float] | None) -> float | list[float] | None:

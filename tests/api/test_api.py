@@ -6,7 +6,7 @@ import doctest
 import json
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import pytest
@@ -14,6 +14,7 @@ import pytest
 import gtp
 import gtp.api
 from gtp.service.cli.main import main
+from tests.analysis.test_sensitivity import random_design
 from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by
 
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
@@ -41,6 +42,22 @@ def test_spectrum_equals_the_cli_for_every_example(
     assert gtp.spectrum(str(path)).to_dict() == doc
 
 
+@pytest.mark.parametrize(("seed", "n", "dimension"), [(0, 4, 3), (1, 7, 2), (2, 12, 3)])
+def test_spectrum_of_generated_laplacians_equals_the_cli(
+    seed: int, n: int, dimension: Literal[2, 3], tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    lap, _ = random_design(seed, n)
+    axis = np.random.default_rng(seed).normal(size=3)
+    path = tmp_path / "generated.json"
+    path.write_text(json.dumps({"graph": {"laplacian": lap.tolist()}, "axis": axis.tolist(),
+                                "dimension": dimension}))
+    code, doc, _ = _cli(capsys, "spectrum", str(path))
+    assert code == 0 and doc["pairs"]
+    assert gtp.spectrum(lap, axis=axis, dimension=dimension).to_dict() == doc
+
+
+@pytest.mark.slow  # two margin runs (IPOPT multi-start + SDP): about 5 s
 def test_margins_equal_the_cli_on_the_paper_design(capsys: pytest.CaptureFixture[str]) -> None:
     code, doc, _ = _cli(capsys, "margins", str(PAPER_JSON), "--bound", "0.02", "--pair", "1")
     assert code == 0
@@ -71,6 +88,10 @@ def test_a_numpy_laplacian_is_a_design() -> None:
     assert planar.dimension == 2 and len(planar.pairs) == 2
     with pytest.raises(TypeError, match="bare Laplacian"):
         gtp.spectrum(gtp.load_design(PAPER_JSON), dimension=2)
+    with pytest.raises(gtp.InvalidDesign, match=r"^laplacian: must be a square matrix"):
+        gtp.spectrum([[1.0, -1.0], [0.0]])
+    with pytest.raises(gtp.InvalidDesign, match=r"^graph\.laplacian: row 0 sums to 1"):
+        gtp.spectrum(np.eye(3))
 
 
 def test_typed_results() -> None:
@@ -105,6 +126,38 @@ def test_load_design_errors_are_the_cli_errors(
     assert code == 2 and err == f"error: {exc.value}\n"
 
 
+def test_simulation_entries_change_for_one_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    design = gtp.load_design(PAPER_JSON)
+    sim = gtp.simulate(design, t_sim=0.2, controllers=["fixed"], k_p=[5.0] * 5)
+    assert sim.info.t_sim == 0.2 and list(sim.controllers) == ["fixed"]
+    assert design.document.simulation.t_sim == 100.0  # the design itself is unchanged
+    changed = json.loads(PAPER_JSON.read_text())
+    changed["simulation"] = {**changed.get("simulation", {}), "t_sim": 0.2, "k_p": [5.0] * 5,
+                             "controllers": ["fixed"]}
+    path = tmp_path / "changed.json"
+    path.write_text(json.dumps(changed))
+    code, doc, _ = _cli(capsys, "simulate", str(path))
+    assert code == 0 and sim.to_dict() == doc
+    with pytest.raises(gtp.InvalidDesign, match=r"simulation\.k_p: needs one value per agent"):
+        gtp.simulate(design, t_sim=0.2, k_p=[1.0, 2.0])
+
+
+def test_check_equals_the_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    design = json.loads(PAPER_JSON.read_text())
+    design["simulation"] = {"t_sim": 0.5, "controllers": ["dob", "fixed"]}
+    design["requirements"] = {"min_feasible_pairs": 3, "controllers_keep_formation": ["dob"]}
+    path = tmp_path / "requirements.json"
+    path.write_text(json.dumps(design))
+    code, doc, _ = _cli(capsys, "check", str(path))
+    assert code == 1
+    report = gtp.check(path)
+    assert report.to_dict() == doc["designs"][0] and not report.passed
+    assert [c.passed for c in report.checks] == [False, True]
+    assert "1 of 2" in repr(report) and "FAILS" in report._repr_html_()
+
+
 def test_options_are_checked_like_the_cli() -> None:
     with pytest.raises(gtp.InvalidDesign, match=r"^bound: "):
         gtp.margins(PAPER_JSON, bound=-0.01)
@@ -134,7 +187,7 @@ def test_analysis_parts_reprs_and_plots() -> None:
     assert "MarginsResult" in a._repr_html_() and "relative_effort" in a._repr_html_()
     fig = a.spectrum.plot()
     assert isinstance(fig, Figure) and len(fig.axes) == 1
-    assert len(fig.axes[0].collections[0].get_offsets()) == 5  # every eigenvalue
+    assert np.shape(fig.axes[0].collections[0].get_offsets()) == (5, 2)  # every eigenvalue
     assert [len(f.axes) for f in (a.margins.plot(), a.simulate.plot(), a.plot())] == [1, 3, 4]
 
 

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, Literal, cast
 
 from gtp.analysis.errors import GtpError
-from gtp.service.batch.executors import TaskExecutor, make_executor, run_item
+from gtp.service.batch.executors import TaskExecutor, make_executor
 from gtp.service.batch.store import (
     JobRow,
     JobStore,
@@ -36,6 +36,7 @@ from gtp.service.batch.store import (
     WorkItem,
 )
 from gtp.service.content import canonical_json, content_key
+from gtp.service.design_limits import UNLIMITED, DesignLimits
 from gtp.service.loading import validate_design
 from gtp.service.schemas.jobs import (
     ItemState,
@@ -103,9 +104,15 @@ class JobRefused(Exception):
         self.retry_after = retry_after
 
 
-def canonical_design(content: Any, source: str) -> str:
-    """Validate raw content and return its :func:`canonical_json`."""
-    return canonical_json(validate_design(content, source))
+def canonical_design(content: Any, source: str, limits: DesignLimits = UNLIMITED) -> str:
+    """Validate raw content (within ``limits``) and return its :func:`canonical_json`."""
+    return canonical_json(validate_design(content, source, limits))
+
+
+def _source(k: int, content: Any) -> str:
+    """How an error names design ``k``: its index, and its ``name`` when it has one."""
+    name = content.get("name") if isinstance(content, dict) else None
+    return f"designs[{k}] ({name})" if isinstance(name, str) else f"designs[{k}]"
 
 
 def _at(epoch: float) -> datetime:
@@ -122,8 +129,8 @@ def _summary(row: JobRow) -> JobSummary:
 
 
 def _result(row: ResultRow) -> JobResult:
-    return JobResult(design=row.k, task=row.task, status=cast(ItemState, row.status),
-                     result=row.result, error=row.error)
+    return JobResult(design=row.k, label=row.label, task=row.task,
+                     status=cast(ItemState, row.status), result=row.result, error=row.error)
 
 
 @dataclass
@@ -192,7 +199,7 @@ class JobRunner:
             flight.items.append(item)
             return
         try:
-            future = self.executor.submit(run_item, item.task, item.design, self._timeout)
+            future = self.executor.run(item.task, item.design, self._timeout)
         except (RuntimeError, BrokenProcessPool):
             self._recover([item])
             return
@@ -242,7 +249,7 @@ class JobRunner:
         self.executor = self._factory()
 
     def _expire_tasks(self) -> None:
-        """Backstop for tasks the worker could not interrupt (Dask threads, long C calls)."""
+        """Backstop for tasks the executor cannot stop (Dask threads)."""
         # Submission time, not start time: a task may first wait behind window/capacity others.
         limit = self._timeout * self.window / self.executor.capacity + 5.0
         now = time.monotonic()
@@ -318,6 +325,10 @@ class JobService:
             log.info("job runner started (%s executor, capacity %d); %d item(s) resumed",
                      runner.executor.name, runner.executor.capacity, resumed)
 
+    def refuse_new(self) -> None:
+        """From SIGTERM on, new jobs get 503 (the drain itself runs at shutdown)."""
+        self.draining = True
+
     def stop(self) -> None:
         """Drain (SIGTERM): refuse new jobs, re-queue running items in the store, close."""
         self.draining = True
@@ -354,7 +365,8 @@ class JobService:
             raise JobRefused("unavailable",
                              f"the job queue is full ({s.max_queued} items); retry later",
                              retry_after=30)
-        canonical, items = self._items(request)
+        limits = DesignLimits(s.max_agents, s.max_sim_steps)
+        canonical, items = self._items(request, limits)
         job_id = uuid.uuid4().hex
         store.create_job(job_id, owner, request.tasks, canonical, items, s.job_wall_time)
         assert self._runner is not None
@@ -364,12 +376,13 @@ class JobService:
         return _summary(row)
 
     @staticmethod
-    def _items(request: JobRequest) -> tuple[list[str | None], list[NewItem]]:
+    def _items(request: JobRequest, limits: DesignLimits
+               ) -> tuple[list[str | None], list[NewItem]]:
         canonical: list[str | None] = []
         items: list[NewItem] = []
         for k, content in enumerate(request.designs):
             try:
-                design: str | None = canonical_design(content, f"designs[{k}]")
+                design: str | None = canonical_design(content, _source(k, content), limits)
                 error = None
             except GtpError as err:
                 design, error = None, str(err)
