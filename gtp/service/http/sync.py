@@ -53,7 +53,7 @@ JSON = "application/json"
 
 def estimate(kind: str, design: DesignDocument, series: int | None) -> tuple[float, str]:
     """An optimistic run time in seconds, and the field that drives it."""
-    n = design.network.n
+    n = design.graph.agents
     if kind == "spectrum":
         return _EIG * n**3, "graph"
     if kind == "margins":
@@ -82,7 +82,7 @@ def _check(settings: Settings, kind: str, design: DesignDocument, series: int | 
     if seconds > settings.sync_timeout:
         raise InvalidDesign(
             where,
-            f"the {kind} analysis of {design.network.n} agents needs about {_round(seconds)} s "
+            f"the {kind} analysis of {design.graph.agents} agents needs about {_round(seconds)} s "
             f"or more, over this server's synchronous deadline of {settings.sync_timeout:g} s "
             "(GTP_SYNC_TIMEOUT); submit it as a batch job: POST /v1/jobs",
         )
@@ -173,7 +173,7 @@ class SyncRunner:
         cached = SYNC_RESULTS.get(key)
         if cached is not None:
             return Response(cached, media_type=JSON)
-        if design.network.n <= task.inline_agents:  # cheaper than any hand-off
+        if design.graph.agents <= task.inline_agents:  # cheaper than any hand-off
             text = run_task(kind, design, **options).model_dump_json(
                 exclude_none=task.exclude_none)
         else:
