@@ -83,6 +83,11 @@ RK4_REAL_STABILITY = 2.785
 MAX_STEPS = 10**8  # simulation.max_steps: the time grid alone is 8 bytes per step
 Coordinate = Annotated[float, Strict(), Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE)]
 Parameter = Annotated[float, Strict(), Field(ge=-MAX_PARAMETER, le=MAX_PARAMETER)]
+Angle = Annotated[float, Strict(), Field(ge=-MAX_ANGLE, le=MAX_ANGLE)]
+# Every list stops at its first bad item: a body of a million bad entries must cost one error,
+# not a million error objects (1.2 GB and 20 s for a 1000 x 1000 matrix of strings).
+FAIL_FAST = Field(fail_fast=True)
+Matrix = Annotated[list[Annotated[list[Entry], FAIL_FAST]], FAIL_FAST]
 
 
 def _one_or_per_agent(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
@@ -107,16 +112,19 @@ class EdgeSpec(StrictModel):
     source: Count = Field(alias="from", ge=0, description="agent whose position is sent")
     target: Count = Field(alias="to", ge=0,
                           description="agent that receives it (pursues `from`)")
-    weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT)
+    weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT, description="edge weight a[to][from] >= 0")
 
 
 class GraphSpec(StrictModel):
     """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`). Edge lists stay sparse:
     the dense Laplacian is built only when an analysis needs it."""
 
-    laplacian: list[list[Entry]] | None = None
-    adjacency: list[list[Entry]] | None = None
-    edges: list[EdgeSpec] | None = None
+    laplacian: Matrix | None = Field(
+        None, description="Laplacian L = D_in - A, n x n (rows sum to 0, off-diagonal <= 0)")
+    adjacency: Matrix | None = Field(
+        None, description="weighted adjacency a[i][j] >= 0: agent i receives agent j's position")
+    edges: Annotated[list[EdgeSpec], FAIL_FAST] | None = Field(
+        None, description="edge list {from, to, weight} (with `n`)")
     n: Count | None = Field(None, description="number of agents (with `edges`; with a matrix it "
                                               "must equal its size)")
 
@@ -200,7 +208,8 @@ Bound = Annotated[float, Strict(), Field(gt=0, lt=math.pi)]
 
 
 class UncertaintySpec(StrictModel):
-    bound: Annotated[Bound | list[Bound], WrapValidator(_one_or_per_agent)] = Field(
+    bound: Annotated[Bound | Annotated[list[Bound], FAIL_FAST],
+                     WrapValidator(_one_or_per_agent)] = Field(
         0.01, description="|dtheta_i| <= bound (rad, in (0, pi)): one value or one per agent"
     )
     horizon: Real = Field(100.0, ge=1e-3, le=MAX_TIME, description="mission horizon T (s)")
@@ -211,13 +220,16 @@ class UncertaintySpec(StrictModel):
 
 
 class RequirementsSpec(StrictModel):
-    min_feasible_pairs: Annotated[Count, Field(ge=0)] | None = None
+    min_feasible_pairs: Annotated[Count, Field(
+        ge=0)] | None = Field(None, description="at least this many feasible pairs")
     min_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="attained margin eps* (rad)")
-    controllers_keep_formation: list[ControllerName] | None = None
+    controllers_keep_formation: Annotated[list[ControllerName], FAIL_FAST] | None = Field(
+        None, description="these controllers must keep both critical modes")
 
 
-PerAgent = Annotated[Parameter | list[Parameter], WrapValidator(_one_or_per_agent)]
+PerAgent = Annotated[Parameter | Annotated[list[Parameter], FAIL_FAST],
+                     WrapValidator(_one_or_per_agent)]
 
 
 class SimulationSpec(StrictModel):
@@ -226,7 +238,9 @@ class SimulationSpec(StrictModel):
 
     t_sim: Real = Field(DEFAULTS.t_sim, gt=0, le=MAX_TIME, description="simulated time (s)")
     dt: Real = Field(DEFAULTS.dt, gt=0, description="RK4 step (s)")
-    controllers: list[ControllerName] = Field(default_factory=lambda: list(ALL_CONTROLLERS))
+    controllers: Annotated[list[ControllerName], FAIL_FAST] = Field(
+        default_factory=lambda: list(ALL_CONTROLLERS), description="controllers to compare (the "
+        "reference always runs)")
     max_steps: Count = Field(
         2_000_000, ge=1, le=MAX_STEPS,
         description="refuse runs with t_sim/dt (or t_sim * noise_rate) above this many steps")
@@ -234,7 +248,7 @@ class SimulationSpec(StrictModel):
         None, description="downsample the trajectories to this many intervals (K + 1 samples)")
     seed: Count = Field(DEFAULTS.seed, ge=0, le=2**64 - 1,
                         description="seed of the held white noise")
-    theta0: list[Annotated[float, Strict(), Field(ge=-MAX_ANGLE, le=MAX_ANGLE)]] | None = Field(
+    theta0: Annotated[list[Angle], FAIL_FAST] | None = Field(
         None, description="theta_i(0) (rad); default theta_f + the paper's offsets, cycled")
     delta: PerAgent | None = Field(None, description="sine amplitude delta_i (rad/s^2)")
     omega: PerAgent | None = Field(None, description="sine frequency omega_i (rad/s)")
@@ -324,18 +338,28 @@ class DesignDocument(StrictModel):
     name: str | None = Field(
         None, max_length=200, description="label of the design in reports, job results and "
         "JUnit (default: the file name)")
-    graph: GraphSpec
-    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = 3
+    graph: GraphSpec = Field(
+        description="the communication digraph: a Laplacian, an adjacency matrix or edges")
+    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = Field(
+        3, description="2 (planar) or 3 (rotation about `axis`)")
     axis: list[Real] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
                              max_length=3, description="rotation axis (normalised); 3-D only")
     pair: Count = Field(0, ge=0, le=2**31 - 1, description="index of the feasible pair to use")
-    initial_positions: list[list[Coordinate]] | None = Field(
+    initial_positions: Annotated[list[Annotated[list[Coordinate], FAIL_FAST]],
+                                 FAIL_FAST] | None = Field(
         None, description="one row of `dimension` coordinates per agent"
     )
-    uncertainty: UncertaintySpec = Field(default_factory=UncertaintySpec)
-    simulation: SimulationSpec = Field(default_factory=SimulationSpec)
-    requirements: RequirementsSpec = Field(default_factory=RequirementsSpec)
-    synthesis: SynthesisSpec = Field(default_factory=SynthesisSpec)
+    uncertainty: UncertaintySpec = Field(
+        default_factory=UncertaintySpec, description="gain-angle uncertainty bound and mission "
+        "horizon/tolerance")
+    simulation: SimulationSpec = Field(
+        default_factory=SimulationSpec, description="controller comparison settings (defaults: "
+        "the paper's)")
+    requirements: RequirementsSpec = Field(
+        default_factory=RequirementsSpec, description="what `gtp check` requires of this design")
+    synthesis: SynthesisSpec = Field(
+        default_factory=SynthesisSpec, description="what `gtp design` keeps while it makes the "
+        "pattern robust (weight synthesis)")
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:

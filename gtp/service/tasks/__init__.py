@@ -172,14 +172,20 @@ TASKS: dict[str, Task] = {
                    nargs="+", metavar="EPS", http=False),
             Option("pair", "--pair", "index of the feasible pair (overrides pair)",
                    annotation=int, value=int, metavar="K", http=False),
+            Option("sweep", "--sweep",
+                   "EPS_MIN EPS_MAX [K]: alpha, beta and alpha_upper at K log-spaced bounds "
+                   "(rad, K = 9 by default)",
+                   annotation=Annotated[list[PositiveFloat], Field(min_length=2, max_length=3)],
+                   value=float, nargs="+", metavar="EPS"),
         ),
-        in_analyze=True,
+        in_analyze=True, table="gtp.service.cli.tables:margins",
     ),
     "simulate": Task(
         "simulate", "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
         runner="gtp.service.tasks.simulate:run",
         response="gtp.service.schemas.simulation:SimulateResponse",
         options=(SERIES,), exclude_none=True, progress=True,
+        table="gtp.service.cli.tables:simulate",
     ),
     "analyze": Task(
         "analyze", "spectrum + margins + simulation in one document (--plots DIR for figures)",
