@@ -399,10 +399,11 @@ def design(design: DesignLike, *, axis: AxisLike | None = None, dimension: Liter
     >>> import gtp
     >>> a = [[0, 1, 0.5, 0, 0], [0, 0, 1.5, 0, 0], [0, 0, 0, 1.5, 0], [1, 1, 0, 0, 0],
     ...      [0, 0, 0, 2, 0]]
-    >>> r = gtp.design({"graph": {"adjacency": a}, "axis": [1, 2, 3]}, starts=1)
+    >>> r = gtp.design({"graph": {"adjacency": a}, "axis": [1, 2, 3]}, seed=0)
     >>> r.status, r.improvement > 3, all(c.holds for c in r.constraints)
     ('optimal', True, True)
-    >>> round(r.after.omega[1] / r.before.omega[1], 6)  # the slow frequency is kept
+    >>> slow = [min(abs(p.omega)) for p in (r.before, r.after)]
+    >>> round(float(slow[1] / slow[0]), 6)  # the time scale is kept
     1.0
     """
     if synthesis:
