@@ -140,7 +140,7 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
     rows, cols = _grid(shown)
     titles = [f"agent {i}" for i in range(shown)]
     plane = make_subplots(rows=rows, cols=cols, subplot_titles=titles,
-                          horizontal_spacing=0.06, vertical_spacing=0.12)
+                          horizontal_spacing=0.09, vertical_spacing=0.12)
     error = make_subplots(rows=rows, cols=cols, subplot_titles=titles, shared_yaxes="all",
                           shared_xaxes="all", horizontal_spacing=0.04, vertical_spacing=0.12)
     ref = positions(traj.states, lay, "reference")
@@ -321,6 +321,16 @@ h2{page-break-after:avoid}section{page-break-inside:auto}}
 """
 
 
+# Charts are laid out for the screen: fit them to the paper's width before printing, and back.
+PRINT_SCRIPT = """
+function gtpResize() {
+  document.querySelectorAll('.js-plotly-plot').forEach(function (p) { Plotly.Plots.resize(p); });
+}
+window.addEventListener('beforeprint', gtpResize);
+window.addEventListener('afterprint', gtpResize);
+"""
+
+
 def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str, Any],
                 curve: MarginCurve, run: SimulationRun) -> str:
     """The whole page as one string (plotly.js inlined once), titled with the design's name."""
@@ -363,7 +373,7 @@ def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str,
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>gtp report: {html.escape(title)}</title><style>{STYLE}</style>"
             f"<script>{get_plotlyjs()}</script></head><body>" + "".join(sections)
-            + "</body></html>")
+            + f"<script>{PRINT_SCRIPT}</script></body></html>")
 
 
 def build_report(ctx: DesignContext, run: SimulationRun, spectrum: dict[str, Any],
