@@ -129,3 +129,32 @@ def test_cli_suggests_too(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
                                 "uncertainty": {"bund": 0.1}}))
     assert main(["spectrum", str(path)]) == 2
     assert "uncertainty.bund: unknown key; did you mean 'bound'?" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_swagger_try_it_out_in_headless_chromium(tmp_path: Path) -> None:
+    """/docs in a real browser: no request leaves the server, and "Try it out" with the shown
+    example (the paper's design) answers 200."""
+    from playwright.sync_api import sync_playwright
+
+    from tests.service.live_server import serve
+    from tests.service.test_report import CHROMIUM_ARGS, ensure_chromium
+
+    executable = ensure_chromium()
+    with serve(tmp_path / "jobs.sqlite3", workers=1) as server, sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1280, "height": 1400})
+        errors: list[str] = []
+        requests: list[str] = []
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("request", lambda r: requests.append(r.url))
+        page.goto(f"{server.url}/docs")
+        page.click("#operations-analysis-post_spectrum .opblock-summary")
+        page.click("text=Try it out")
+        page.click("button.execute")
+        status = page.wait_for_selector(".live-responses-table tbody .response-col_status")
+        assert status is not None and status.inner_text().strip() == "200"
+        browser.close()
+    assert errors == []
+    assert [u for u in requests if not u.startswith(server.url)] == []

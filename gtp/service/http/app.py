@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse, Response
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from gtp import __version__
 from gtp.analysis.errors import GtpError, SolverFailure
 from gtp.service.batch.jobs import JobRefused, JobService, RefusalKind
 from gtp.service.errors import describe_errors
@@ -91,7 +92,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="gtp",
         summary="Design and robustness analysis for generalized-topology-pursuit formations",
-        version="0.1.0",
+        version=__version__,
         lifespan=_lifespan,
         docs_url=None, redoc_url=None,  # served from local assets by install_docs
         generate_unique_id_function=operation_id,

@@ -46,8 +46,10 @@ def example_designs() -> dict[str, dict[str, Any]]:
 
 
 def _examples(values: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    return {name: {"summary": SUMMARIES.get(name, name), "value": value}
-            for name, value in values.items()}
+    """Swagger's dropdown, the paper's design first (the one "Try it out" starts with)."""
+    order = sorted(values, key=lambda name: (name not in SUMMARIES, list(SUMMARIES).index(name)
+                                             if name in SUMMARIES else 0, name))
+    return {name: {"summary": SUMMARIES.get(name, name), "value": values[name]} for name in order}
 
 
 def add_examples(schema: dict[str, Any]) -> None:
