@@ -291,3 +291,14 @@ def test_margins_of_a_huge_axis_are_those_of_its_direction(client: TestClient) -
     unit = client.post("/v1/margins", json=_doc(axis=[1.0, 1.0, 1.0])).json()
     for part, key in (("worst_case", "alpha"), ("margin", "bound")):
         assert huge.json()[part][key] == pytest.approx(unit[part][key], rel=1e-6)
+
+
+@pytest.mark.parametrize("argv", [[], ["spectrum"], ["spectrum", "x.json", "--no-such-flag"],
+                                  ["simulate", "x.json", "--series", "zero"]])
+def test_usage_errors_are_one_line_too(argv: list[str]) -> None:
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert err.getvalue().startswith("error: ") and err.getvalue().count("\n") == 1
+    assert err.getvalue().endswith(" --help`)\n")
