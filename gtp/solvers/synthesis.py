@@ -247,7 +247,7 @@ def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: in
     free = omega_fast - ratio * omega_slow  # held at 0 only when a ratio is asked for
     equalities, inequalities = ca.vertcat(*eq), ca.vertcat(*ineq)
     opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                            "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7,
+                            "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7, "ipopt.mu_strategy": "adaptive",
                             "ipopt.max_iter": MAX_ITERATIONS}
     solver = ca.nlpsol("weights", "ipopt",
                        {"x": x, "p": p, "f": t, "g": ca.vertcat(equalities, inequalities, free)},
@@ -341,12 +341,14 @@ def _initial(edges: EdgeSet, cand: Candidate, k: int
     zs = [left[:, j].conj() / (left[:, j].conj() @ us[i]) for i, j in enumerate(pick)]
     factors = (1j * pair.g_f, pair.omega_a - pair.omega_b + 1j * pair.g_f)
     rates = [np.real(zs[i] * us[i] * factors[i]) for i in range(2)]
+    spread = [float(np.abs(zs[k] * us[1 - k] * factors[1 - k]).sum()) for k in range(2)]
     vs = [_unit(right[:, j]) for j in rivals]
     x0 = np.concatenate([
         cand.weights, *(_parts(vals[j]) for j in pick), np.zeros(4),
         *(_parts(v) for v in us + zs),
         *(np.concatenate([_parts(vals[j]), _parts(v)]) for j, v in zip(rivals, vs, strict=True)),
-        np.abs(np.concatenate(rates)), [max(float(np.abs(r).sum()) for r in rates)],
+        np.abs(np.concatenate(rates)),
+        [max(float(np.abs(r).sum()) for r in rates) + np.sqrt(spread[0] * spread[1])],
     ])
     return x0, np.concatenate([_parts(v) for v in us + [_unit(z) for z in zs] + vs])
 

@@ -121,3 +121,19 @@ def test_http_route_and_its_refusal() -> None:
         good = client.post("/v1/design", json=_paper())
         assert good.status_code == 200
         assert good.json()["improvement"] >= 3.0
+
+
+def test_check_suggest_turns_a_failing_check_into_a_passing_one(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    src, new = tmp_path / "failing.json", tmp_path / "new.json"
+    src.write_text(json.dumps({**_paper(), "requirements": {"min_margin": 0.002}}))
+    assert main(["check", str(src)]) == 1
+    capsys.readouterr()
+    assert main(["check", "--suggest", str(src)]) == 1  # still the check's verdict
+    out, err = capsys.readouterr()
+    suggestion = json.loads(out)["designs"][0]["suggestion"]
+    assert suggestion["passes"] and suggestion["margin"]["bound"] >= 0.002
+    assert f"SUGGEST {src}: weights 1->0: " in err and "passes" in err
+    assert main(["design", str(src), "--out", str(new)]) == 0
+    capsys.readouterr()
+    assert main(["check", str(new)]) == 0
