@@ -176,8 +176,9 @@ def design_figure(r: DesignResult) -> Figure:
     _margin_curve(right, after, eps, "after", "tab:orange", marg_a.bound)
     right.axhline(marg_b.rate_limit, color="black", linewidth=0.8,
                   label=f"rate limit ln(1 + tau) / T = {marg_b.rate_limit:.3g} 1/s")
-    improved = "" if r.improvement is None else f", x{r.improvement:.3g} ({r.improvement_basis})"
+    basis = "guaranteed" if r.improvement_basis == "guaranteed_bound" else "attained"
+    improved = "" if r.improvement is None else f" ({basis} x{r.improvement:.3g})"
     right.set(xlabel="uniform bound eps (rad)", ylabel="rate (1/s)",
-              title=f"Margin curves: eps* {marg_b.bound:.3g} -> {marg_a.bound:.3g} rad{improved}")
+              title=f"Margins: eps* {marg_b.bound:.3g} -> {marg_a.bound:.3g} rad{improved}")
     right.legend(loc="best", fontsize=7)
     return fig
