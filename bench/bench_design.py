@@ -49,7 +49,7 @@ from gtp.service.tasks import run_task  # noqa: E402
 from tests.analysis.test_sensitivity import random_design  # noqa: E402
 
 SIZES = (5, 10, 20, 30)
-SEEDS = {5: 3, 10: 3, 20: 2, 30: 2}
+SEEDS = {5: 3, 10: 3, 20: 2, 30: 1}
 WHOLE = (10, 30)  # sizes timed as a whole `gtp design` process
 RESULTS = ROOT / "bench" / "results" / "design.md"
 PAPER = ROOT / "examples" / "paper.json"

@@ -65,7 +65,7 @@ from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 DEFAULT_STARTS = 4  # IPOPT starts besides the input weights
 SAMPLES = 200  # random weight vectors screened for the starts
 COMPETITORS = 6  # non-critical eigenvalues tracked in the NLP
-ROUNDS = 3  # active-set rounds per start
+ROUNDS = 2  # active-set rounds per start
 MAX_ITERATIONS = 150  # per IPOPT run: a run stopped early still gives a checked candidate
 SMOOTHING = 1e-4  # |.| as sqrt(.^2 + SMOOTHING^2) in the coupling: smooth (and well scaled) at 0
 

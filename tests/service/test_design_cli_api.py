@@ -137,3 +137,26 @@ def test_check_suggest_turns_a_failing_check_into_a_passing_one(
     assert main(["design", str(src), "--out", str(new)]) == 0
     capsys.readouterr()
     assert main(["check", str(new)]) == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("seed", "n", "dim"), [(21, 6, 3), (22, 7, 2)])
+def test_seeded_design_is_never_worse_and_meets_its_constraints(seed: int, n: int,
+                                                                 dim: int) -> None:
+    from gtp.analysis.pattern import feasible_pairs
+    from gtp.analysis.spectrum import spectrum
+    from gtp.analysis.timescale import time_scale
+    from tests.analysis.test_sensitivity import random_design
+
+    lap, pair = random_design(seed, n)
+    doc = {"graph": {"laplacian": lap.tolist()}, "dimension": dim, "pair": pair.index,
+           "synthesis": {"starts": 1}}
+    result = run_task("design", validate_design(doc)).model_dump(mode="json")
+    assert result["improvement"] >= 1.0
+    new = validate_design(result["design"])
+    spec = spectrum(new.network.laplacian)
+    scale = time_scale(spec, feasible_pairs(spec).pair(new.pair))  # re-checked from scratch
+    before = time_scale(spectrum(lap), pair)
+    assert scale.slow_frequency == pytest.approx(before.slow_frequency, rel=1e-6)
+    assert scale.settling >= before.settling * (1 - 1e-6)
+    assert all(c["holds"] for c in result["constraints"])

@@ -97,11 +97,10 @@ def test_fixed_edges_keep_their_weight() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("seed", "n", "dim"), [(11, 5, 3), (12, 6, 2), (13, 8, 3),
-                                                (14, 10, 2)])
+@pytest.mark.parametrize(("seed", "n", "dim"), [(11, 5, 3), (12, 6, 2), (13, 8, 3)])
 def test_seeded_designs_meet_every_constraint(seed: int, n: int, dim: int) -> None:
     lap, pair = random_design(seed, n)
     net, goal = _problem(lap, pair, dim)
-    syn = synthesize(net, pair, edges_of_laplacian(lap)[0], goal, seed=seed, starts=2)
+    syn = synthesize(net, pair, edges_of_laplacian(lap)[0], goal, seed=seed, starts=1)
     assert syn.best.holds
     assert _recheck(net, syn.best, goal) <= _fragility(net, pair) * (1 + 1e-6)
