@@ -160,3 +160,27 @@ def test_seeded_design_is_never_worse_and_meets_its_constraints(seed: int, n: in
     assert scale.slow_frequency == pytest.approx(before.slow_frequency, rel=1e-6)
     assert scale.settling >= before.settling * (1 - 1e-6)
     assert all(c["holds"] for c in result["constraints"])
+
+
+@pytest.mark.slow
+def test_design_job_sweeps_topologies(tmp_path: Path) -> None:
+    import time
+
+    from gtp.service.settings import Settings
+    from tests.analysis.test_sensitivity import random_design
+
+    other = random_design(5, 5)[0].tolist()
+    designs = [_paper(starts=1), {"graph": {"laplacian": other}, "synthesis": {"starts": 1}}]
+    app = create_app(Settings(db=str(tmp_path / "jobs.sqlite3"), workers=1))
+    with TestClient(app) as client:
+        created = client.post("/v1/jobs", json={"designs": designs, "tasks": ["design"]})
+        assert created.status_code == 202
+        job = created.json()["id"]
+        deadline = time.monotonic() + 300
+        while (doc := client.get(f"/v1/jobs/{job}").json())["status"] not in (
+                "succeeded", "failed", "cancelled") and time.monotonic() < deadline:
+            time.sleep(0.2)
+    assert doc["status"] == "succeeded", doc
+    assert [r["task"] for r in doc["results"]] == ["design", "design"]
+    for item in doc["results"]:
+        assert item["result"]["improvement"] >= 1.0
