@@ -101,6 +101,12 @@ def test_one_bad_design_fails_only_itself(client: TestClient,
     ({"designs": []}, "designs: "),
     ({"tasks": ["spectrum"]}, "designs: "),
     ({"designs": [{}], "extra": 1}, "extra: "),
+    ({"designs": [{}], "tasks": ["simulate"], "options": {"simulate": {"series": 0}}},
+     "options.simulate.series: Input should be greater than or equal to 1"),
+    ({"designs": [{}], "options": {"simulate": {"series": 2}}},
+     "options.simulate: 'simulate' is not one of the job's tasks"),
+    ({"designs": [{}], "tasks": ["margins"], "options": {"margins": {"bound": 0.1}}},
+     "options.margins.bound: unknown option of 'margins' (available: none)"),
 ])
 def test_invalid_job_requests_are_422_naming_the_field(client: TestClient, body: dict[str, Any],
                                                        message: str) -> None:
@@ -140,6 +146,21 @@ def test_repeated_designs_are_served_from_the_cache(client: TestClient, tmp_path
     with sqlite3.connect(db) as con:
         assert con.execute("SELECT count(*) FROM cache").fetchone()[0] == cached
     assert [r["result"] for r in again["results"]] == [first["results"][0]["result"]] * 2
+
+
+def test_task_options_reach_the_job_and_its_cache_key(client: TestClient,
+                                                      paper_document: dict[str, Any]) -> None:
+    """``options`` are what the route takes as query parameters: the same answer, and a result
+    of its own in the cache (with and without the option are different answers)."""
+    design = {**paper_document, "simulation": {"t_sim": 0.2, "controllers": ["dob"]}}
+    body = {"designs": [design], "tasks": ["simulate"], "options": {"simulate": {"series": 2}}}
+    response = client.post("/v1/jobs", json=body)
+    assert response.status_code == 202, response.text
+    with_series = _wait(client, response.json()["id"])["results"][0]["result"]
+    sync = client.post("/v1/simulate?series=2", json=design).json()
+    assert with_series["series"] == sync["series"] and len(with_series["series"]["t"]) == 3
+    plain = _wait(client, _submit(client, [design], ["simulate"]))["results"][0]["result"]
+    assert plain.get("series") is None and plain["controllers"] == with_series["controllers"]
 
 
 def test_cancel_stops_queued_work(client: TestClient) -> None:

@@ -30,6 +30,24 @@ def _ok(item: object, text: str = '{"x": 1}') -> Outcome:
     return Outcome(item.job_id, item.k, item.task, item.key, result=text)  # type: ignore[attr-defined]
 
 
+def test_items_keep_their_task_options(store: JobStore) -> None:
+    store.create_job("j1", None, ["simulate"], ['{"k": 0}'],
+                     [NewItem(0, "simulate", "key0", options='{"series":2}')], None)
+    (item,) = store.claim(5)
+    assert item.options == '{"series":2}'
+
+
+def test_a_store_from_before_task_options_is_upgraded(tmp_path: Path) -> None:
+    path = tmp_path / "old.sqlite3"
+    with sqlite3.connect(path) as con:  # the items table as it was without `options`
+        con.execute("CREATE TABLE items (job_id TEXT NOT NULL, k INTEGER NOT NULL, task TEXT NOT"
+                    " NULL, pos INTEGER NOT NULL, key TEXT, status TEXT NOT NULL, error TEXT,"
+                    " PRIMARY KEY (job_id, k, task))")
+    old = JobStore(path)
+    _job(old)
+    assert [item.options for item in old.claim(5)] == [None, None, None]
+
+
 def test_wal_journal_and_schema(tmp_path: Path) -> None:
     JobStore(tmp_path / "a.db").close()
     with sqlite3.connect(tmp_path / "a.db") as con:

@@ -38,17 +38,19 @@ def internal_error(task: str) -> str:
             "the details)")
 
 
-def run_item(task: str, design: str) -> dict[str, Any]:
+def run_item(task: str, design: str, options: str | None = None) -> dict[str, Any]:
     """Run one (design, task): ``{"result": <task document>}`` or ``{"error": <message>}``.
 
-    ``design`` is the canonical JSON text of a design document. Errors never escape: a bad design
-    or a failing solver fails this item only.
+    ``design`` is the canonical JSON text of a design document, ``options`` the JSON text of the
+    task's options (validated when the job was accepted). Errors never escape: a bad design or a
+    failing solver fails this item only.
     """
     from gtp.service.loading import validate_design
     from gtp.service.tasks import run_task
 
     try:
-        doc = run_task(task, validate_design(json.loads(design)))
+        doc = run_task(task, validate_design(json.loads(design)),
+                       **(json.loads(options) if options else {}))
         return {"result": doc.model_dump(mode="json")}
     except GtpError as err:
         return {"error": str(err)}
@@ -89,8 +91,9 @@ class TaskExecutor(ABC):
         """How many items can run at the same time."""
 
     @abstractmethod
-    def run(self, task: str, design: str, timeout: float) -> Future[dict[str, Any]]:
-        """:func:`run_item` ``(task, design)``; cancelling the future stops the item."""
+    def run(self, task: str, design: str, timeout: float, options: str | None = None
+            ) -> Future[dict[str, Any]]:
+        """:func:`run_item` ``(task, design, options)``; cancelling the future stops the item."""
 
     @abstractmethod
     def healthy(self) -> bool:
@@ -114,8 +117,9 @@ class LocalPool(TaskExecutor):
     def capacity(self) -> int:
         return self.workers
 
-    def run(self, task: str, design: str, timeout: float) -> Future[dict[str, Any]]:
-        inner = self._pool.submit(run_item, task, design, timeout=timeout)
+    def run(self, task: str, design: str, timeout: float, options: str | None = None
+            ) -> Future[dict[str, Any]]:
+        inner = self._pool.submit(run_item, task, design, options, timeout=timeout)
         outer: Future[dict[str, Any]] = Future()
 
         def settle(done: Future[dict[str, Any]]) -> None:
@@ -167,8 +171,9 @@ class DaskExecutor(TaskExecutor):
         threads: dict[str, int] = self._client.nthreads()
         return max(1, sum(threads.values()))
 
-    def run(self, task: str, design: str, timeout: float) -> Future[dict[str, Any]]:
-        return self._pool.submit(run_item, task, design)
+    def run(self, task: str, design: str, timeout: float, options: str | None = None
+            ) -> Future[dict[str, Any]]:
+        return self._pool.submit(run_item, task, design, options)
 
     def healthy(self) -> bool:
         try:

@@ -115,6 +115,11 @@ def _source(k: int, content: Any) -> str:
     return f"designs[{k}] ({name})" if isinstance(name, str) else f"designs[{k}]"
 
 
+def _options_json(options: dict[str, Any]) -> str | None:
+    """A task's options as canonical JSON for the store (None when there are none)."""
+    return json.dumps(options, sort_keys=True, separators=(",", ":")) if options else None
+
+
 def _at(epoch: float) -> datetime:
     return datetime.fromtimestamp(epoch, UTC)
 
@@ -199,7 +204,7 @@ class JobRunner:
             flight.items.append(item)
             return
         try:
-            future = self.executor.run(item.task, item.design, self._timeout)
+            future = self.executor.run(item.task, item.design, self._timeout, item.options)
         except (RuntimeError, BrokenProcessPool):
             self._recover([item])
             return
@@ -387,8 +392,12 @@ class JobService:
             except GtpError as err:
                 design, error = None, str(err)
             canonical.append(design)
-            items += [NewItem(k, task, content_key(design, task) if design else None, error)
-                      for task in request.tasks]
+            for task in request.tasks:
+                options = _options_json(request.task_options(task))
+                # Options change the answer: they are part of what the cache key identifies.
+                what = task if options is None else f"{task} {options}"
+                items.append(NewItem(k, task, content_key(design, what) if design else None,
+                                     error, options))
         return canonical, items
 
     def status(self, job_id: str, owner: str | None, results: bool = True) -> JobStatus | None:

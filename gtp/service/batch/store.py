@@ -59,6 +59,7 @@ CREATE TABLE IF NOT EXISTS items (
     key TEXT,
     status TEXT NOT NULL,
     error TEXT,
+    options TEXT,
     PRIMARY KEY (job_id, k, task)
 );
 CREATE INDEX IF NOT EXISTS items_status ON items (status, job_id);
@@ -81,6 +82,7 @@ class NewItem:
     task: str
     key: str | None
     error: str | None = None
+    options: str | None = None  # the task's options as JSON
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,7 @@ class WorkItem:
     task: str
     key: str
     design: str
+    options: str | None = None
 
 
 @dataclass(frozen=True)
@@ -174,9 +177,16 @@ class JobStore:
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.execute("PRAGMA busy_timeout=5000")
             self._db.executescript(_SCHEMA)
+            self._add_missing_columns()
         except sqlite3.Error as err:
             message = f"cannot open the job store {self.path!r}: {err}"
             raise StoreUnavailable("db", message) from None
+
+    def _add_missing_columns(self) -> None:
+        """A store written by an older version lacks ``items.options``: add it (NULL: none)."""
+        columns = {row["name"] for row in self._db.execute("PRAGMA table_info(items)")}
+        if "options" not in columns:
+            self._db.execute("ALTER TABLE items ADD COLUMN options TEXT")
 
     def close(self) -> None:
         with self._lock:
@@ -224,10 +234,10 @@ class JobStore:
                 [(job_id, k, content) for k, content in enumerate(designs)],
             )
             db.executemany(
-                "INSERT INTO items (job_id, k, task, pos, key, status, error)"
-                " VALUES (?, ?, ?, ?, ?, ?, ?)",
+                "INSERT INTO items (job_id, k, task, pos, key, status, error, options)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                 [(job_id, it.k, it.task, pos, it.key, PENDING if it.error is None else ERROR,
-                  it.error) for pos, it in enumerate(items)],
+                  it.error, it.options) for pos, it in enumerate(items)],
             )
 
     def get_job(self, job_id: str, owner: str | None) -> JobRow | None:
@@ -301,7 +311,8 @@ class JobStore:
         now = time.time()
         with self._tx() as db:
             rows = db.execute(
-                "SELECT items.job_id, items.k, items.task, items.key, designs.content"
+                "SELECT items.job_id, items.k, items.task, items.key, items.options,"
+                " designs.content"
                 " FROM items JOIN jobs ON jobs.id = items.job_id"
                 " JOIN designs ON designs.job_id = items.job_id AND designs.k = items.k"
                 " WHERE items.status = ? AND jobs.status IN (?, ?)"
@@ -317,7 +328,8 @@ class JobStore:
                 " WHERE id = ? AND status = ?",
                 [(RUNNING, now, job_id, QUEUED) for job_id in {r["job_id"] for r in rows}],
             )
-        return [WorkItem(r["job_id"], r["k"], r["task"], r["key"], r["content"]) for r in rows]
+        return [WorkItem(r["job_id"], r["k"], r["task"], r["key"], r["content"], r["options"])
+                for r in rows]
 
     def finish(self, outcomes: Sequence[Outcome]) -> int:
         """Record finished items in one transaction; returns how many were newly recorded.

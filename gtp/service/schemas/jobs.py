@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, Field, WithJsonSchema, field_validator
+from pydantic import BaseModel, Field, WithJsonSchema, field_validator, model_validator
 
+from gtp.analysis.errors import InvalidDesign
 from gtp.service.schemas.common import StrictModel
 from gtp.service.tasks import TASKS
 
@@ -29,6 +30,11 @@ class JobRequest(StrictModel):
         default_factory=lambda: ["spectrum"], min_length=1,
         description="analyses to run on every design: " + ", ".join(sorted(TASKS)),
     )
+    options: dict[str, dict[str, Any]] = Field(
+        default_factory=dict,
+        description="per task, the options its POST /v1/<task> route takes as query parameters, "
+        'e.g. {"simulate": {"series": 100}}; they apply to every design of the job',
+    )
 
     @field_validator("tasks")
     @classmethod
@@ -39,6 +45,30 @@ class JobRequest(StrictModel):
         if len(set(tasks)) != len(tasks):
             raise ValueError("each task may be given once")
         return tasks
+
+    @model_validator(mode="after")
+    def _known_options(self) -> Self:
+        """Each option is one the task's REST route takes, checked as the route checks it."""
+        for task, given in self.options.items():
+            if task not in self.tasks:
+                raise ValueError(f"options.{task}: {task!r} is not one of the job's tasks")
+            offered = {o.name: o for o in TASKS[task].http_options}
+            for name, value in given.items():
+                if name not in offered:
+                    available = ", ".join(offered) or "none"
+                    raise ValueError(f"options.{task}.{name}: unknown option of {task!r} "
+                                     f"(available: {available})")
+                try:
+                    offered[name].validate(value, f"options.{task}.{name}")
+                except InvalidDesign as err:
+                    raise ValueError(str(err)) from None
+        return self
+
+    def task_options(self, task: str) -> dict[str, Any]:
+        """The options of ``task`` as its runner takes them (validated, not-given left out)."""
+        offered = {o.name: o for o in TASKS[task].http_options}
+        return {name: offered[name].validate(value, name)
+                for name, value in self.options.get(task, {}).items() if value is not None}
 
 
 class Progress(BaseModel):

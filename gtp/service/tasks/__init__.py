@@ -3,10 +3,10 @@
 :data:`TASKS` maps a task's name to its :class:`Task` entry. From the entries alone
 ``gtp.service.cli.main`` builds ``gtp NAME FILE [options]``, ``gtp.service.http.routes.analysis``
 builds ``POST /v1/NAME`` (options as query parameters), the batch jobs accept ``NAME`` in
-``"tasks"``, ``analyze`` runs the tasks marked ``in_analyze`` and the Python API (``gtp.api``) runs
-the same runners, so every front end gives the same answer. Runners, response models and table
-formatters are named by ``"module:attribute"`` and imported on first use: building the CLI parser
-imports no solver.
+``"tasks"`` (options in ``"options"``), ``analyze`` runs the tasks marked ``in_analyze`` and the
+Python API (``gtp.api``) runs the same runners, so every front end gives the same answer.
+Runners, response models and table formatters are named by ``"module:attribute"`` and imported
+on first use: building the CLI parser imports no solver.
 
 How to add a task (e.g. ``design``): three pieces, nothing else to register.
 
@@ -39,9 +39,8 @@ the task's ``options`` and the keyword in its runner::
 ``annotation`` validates the value from every front end (CLI: ``error: --sweep: ...``, exit 2;
 REST: 422 naming the query parameter; Python: InvalidDesign from ``gtp.margins(..., sweep=...)``
 once the keyword is added to that function in ``gtp/api.py``).
-Batch jobs run each task with the document alone (a job item is (design, task), keyed by their
-content), so an option a job must honour also needs a document field the runner falls back to
-(as ``--series`` falls back to ``simulation.series``).
+Batch jobs take the same REST options per task (``"options": {"simulate": {"series": 100}}``
+in ``POST /v1/jobs``, checked the same way, part of the result's cache key).
 
 ``http=False`` keeps an option on the command line only (the document already carries it, or
 it is about local files); ``runner=False`` keeps it out of the runner's keywords
