@@ -106,7 +106,7 @@ def test_one_bad_design_fails_only_itself(client: TestClient,
     ({"designs": [{}], "options": {"simulate": {"series": 2}}},
      "options.simulate: 'simulate' is not one of the job's tasks"),
     ({"designs": [{}], "tasks": ["margins"], "options": {"margins": {"bound": 0.1}}},
-     "options.margins.bound: unknown option of 'margins' (available: none)"),
+     "options.margins.bound: unknown option of 'margins' (available: sweep)"),
 ])
 def test_invalid_job_requests_are_422_naming_the_field(client: TestClient, body: dict[str, Any],
                                                        message: str) -> None:
