@@ -175,22 +175,23 @@ class Server:
 CONFIGS = ((1, 0), (2, 0), (2, 256))
 
 
-def bench_load(repeats: int, duration: float) -> list[dict[str, Any]]:
+def bench_load(repeats: int, duration: float, configs: tuple[tuple[int, int], ...] = CONFIGS,
+               connections: tuple[int, ...] = (16, 64)) -> list[dict[str, Any]]:
     rows = []
-    for http_workers, cache in CONFIGS:
+    for http_workers, cache in configs:
         with tempfile.TemporaryDirectory() as tmp:
             server = Server(http_workers, Path(tmp) / "bench.sqlite3", cache)
             try:
                 _load(server.url + "/v1/spectrum", "POST", PAPER, 16, 2)  # warm-up
                 for path, method, body in (("/healthz", "GET", None),
                                            ("/v1/spectrum", "POST", PAPER)):
-                    for connections in (16, 64):
-                        runs = [_load(server.url + path, method, body, connections, duration)
+                    for conns in connections:
+                        runs = [_load(server.url + path, method, body, conns, duration)
                                 for _ in range(repeats)]
                         rows.append({
                             "processes": http_workers, "cache": cache,
                             "route": f"{method} {path}",
-                            "connections": connections,
+                            "connections": conns,
                             "rps": statistics.median(r.rps for r in runs),
                             "p50": statistics.median(r.p50_ms for r in runs),
                             "p99": statistics.median(r.p99_ms for r in runs),
@@ -339,6 +340,10 @@ def main() -> None:
     parser.add_argument("--designs", type=int, default=1000)
     parser.add_argument("--scaling-repeats", type=int, default=1,
                         help="repeats of each batch run (1000 designs x margins take minutes)")
+    parser.add_argument("--config", action="append", metavar="PROCESSES,CACHE",
+                        help="only these (uvicorn processes, GTP_SYNC_CACHE) pairs, e.g. 2,0")
+    parser.add_argument("--connections", type=int, action="append",
+                        help="only these connection counts (default 16 and 64)")
     parser.add_argument("--no-write", action="store_true")
     parser.add_argument("--skip-load", action="store_true")
     parser.add_argument("--skip-scaling", action="store_true")
@@ -354,7 +359,10 @@ def main() -> None:
         print(json.dumps(asyncio.run(_httpx_load(url, method, content, int(connections),
                                                  float(duration)))))
         return
-    load = [] if args.skip_load else bench_load(args.repeats, args.duration)
+    pairs = [c.split(",") for c in args.config or ()]
+    configs = tuple((int(p), int(c)) for p, c in pairs) or CONFIGS
+    connections = tuple(args.connections or (16, 64))
+    load = [] if args.skip_load else bench_load(args.repeats, args.duration, configs, connections)
     if args.skip_scaling:
         print(report_load(load, args))
         return
