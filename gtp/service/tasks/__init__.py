@@ -200,6 +200,15 @@ TASKS: dict[str, Task] = {
         ),
         exclude_none=True, progress=True,
     ),
+    "design": Task(
+        "design", "edge weights that make the pattern most robust at the same time scale",
+        runner="gtp.service.tasks.design:run",
+        response="gtp.service.schemas.synthesis:DesignResponse",
+        options=(Option("out", "--out", "also write the design document with the new weights "
+                                        "to NEW.json", metavar="NEW.json", http=False,
+                        runner=False),),
+        cli_finish="gtp.service.cli.design:write_out",
+    ),
 }
 
 
