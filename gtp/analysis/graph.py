@@ -151,19 +151,30 @@ def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 Digraph = NDArray[np.float64] | EdgeList  # a dense Laplacian or a sparse edge list
+# Above this many edges the spanning-tree check uses scipy's compiled graph routines: importing
+# them (~0.2 s) is then cheaper than the pure-Python search (a dense n = 1600 graph took 7 s).
+COMPILED_EDGES = 20_000
+
+
+def _edges(graph: Digraph) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:
+    """Edges ``from -> to`` as (speakers, listeners, n): agent i listens to j (L_ij < 0) gives
+    j -> i; zero weights and self-loops are no edges."""
+    if isinstance(graph, EdgeList):
+        real = (graph.weight > 0) & (graph.source != graph.target)
+        return graph.source[real], graph.target[real], graph.n
+    listeners, speakers = np.nonzero(graph < 0)
+    return speakers.astype(np.int64), listeners.astype(np.int64), graph.shape[0]
 
 
 def _successors(graph: Digraph) -> list[list[int]]:
-    """Adjacency lists of edges ``from -> to``: agent i listens to j (L_ij < 0) gives j -> i."""
-    if isinstance(graph, EdgeList):
-        real = (graph.weight > 0) & (graph.source != graph.target)
-        listeners, speakers = graph.target[real], graph.source[real]
-        n = graph.n
-    else:
-        listeners, speakers = np.nonzero(graph < 0)
-        n = graph.shape[0]
+    return _successor_lists(*_edges(graph))
+
+
+def _successor_lists(speakers: NDArray[np.int64], listeners: NDArray[np.int64], n: int
+                     ) -> list[list[int]]:
+    """Adjacency lists of edges ``from -> to``."""
     succ: list[list[int]] = [[] for _ in range(n)]
-    for i, j in zip(listeners.tolist(), speakers.tolist(), strict=True):
+    for j, i in zip(speakers.tolist(), listeners.tolist(), strict=True):
         succ[j].append(i)
     return succ
 
@@ -238,8 +249,10 @@ def unreachable_agents(graph: Digraph) -> tuple[int, list[int]]:
     A directed spanning tree exists exactly when the condensation has one source component;
     otherwise the report comes from the source component that reaches most agents.
     """
-    succ = _successors(graph)
-    n = len(succ)
+    speakers, listeners, n = _edges(graph)
+    if speakers.size > COMPILED_EDGES:
+        return _unreachable_compiled(speakers, listeners, n)
+    succ = _successor_lists(speakers, listeners, n)
     label = [0] * n
     components = _tarjan(succ)
     for k, comp in enumerate(components):
@@ -250,6 +263,28 @@ def unreachable_agents(graph: Digraph) -> tuple[int, list[int]]:
     reach = {root: _reach(succ, root) for root in roots}
     root = max(roots, key=lambda r: (sum(reach[r]), -r))
     return root, [i for i in range(n) if not reach[root][i]]
+
+
+def _unreachable_compiled(speakers: NDArray[np.int64], listeners: NDArray[np.int64], n: int
+                          ) -> tuple[int, list[int]]:
+    """:func:`unreachable_agents` for large graphs, with scipy's strongly connected components
+    and breadth-first search (same answer; the candidate roots are the 50 smallest)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components
+
+    g = csr_matrix((np.ones(speakers.size, dtype=np.int8), (speakers, listeners)), shape=(n, n))
+    _, label = connected_components(g, directed=True, connection="strong")
+    fed = np.zeros(label.max() + 1, dtype=bool)
+    cross = label[speakers] != label[listeners]
+    fed[label[listeners[cross]]] = True
+    first = np.full(fed.size, n)
+    np.minimum.at(first, label, np.arange(n))
+    reach = {int(r): breadth_first_order(g, int(r), directed=True, return_predecessors=False)
+             for r in np.sort(first[~fed])[:50]}
+    root = max(reach, key=lambda r: (reach[r].size, -r))
+    reached = np.zeros(n, dtype=bool)
+    reached[reach[root]] = True
+    return root, np.flatnonzero(~reached).tolist()
 
 
 def require_spanning_tree(graph: Digraph) -> None:

@@ -3,9 +3,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import gtp.analysis.graph
 from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.graph import (
+    MAX_DENSE_AGENTS,
+    Digraph,
     Edge,
+    EdgeList,
+    edge_list,
     laplacian,
     laplacian_from_edges,
     require_spanning_tree,
@@ -85,3 +90,28 @@ def test_strongly_connected_components() -> None:
              Edge(4, 3, 1)]
     comps = strongly_connected_components(laplacian_from_edges(edges, 5))
     assert sorted(c.tolist() for c in comps) == [[0, 1], [2], [3, 4]]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_compiled_spanning_tree_search_agrees_with_tarjan(seed: int,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """Large graphs go through scipy's routines: the same root and unreachable agents as the
+    pure-Python search, on seeded random digraphs with and without a spanning tree."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(3, 60))
+    density = float(rng.choice([0.02, 0.05, 0.2, 0.6]))
+    a = (rng.random((n, n)) < density) * rng.uniform(0.1, 2.0, (n, n))
+    graphs: list[Digraph] = [laplacian(a), edge_list([Edge(int(j), int(i), float(a[i, j]))
+                                       for i, j in zip(*np.nonzero(a), strict=True)], n)]
+    for graph in graphs:
+        python = unreachable_agents(graph)
+        monkeypatch.setattr(gtp.analysis.graph, "COMPILED_EDGES", -1)
+        assert unreachable_agents(graph) == python
+        monkeypatch.undo()
+
+
+def test_dense_budget_is_checked_before_allocating() -> None:
+    with pytest.raises(InvalidDesign, match=r"^n: 8193 agents need a 0\.5 GiB dense"):
+        EdgeList(MAX_DENSE_AGENTS + 1, *(np.zeros(0, dtype=np.int64),) * 2,
+                 np.zeros(0)).laplacian()
+    assert MAX_DENSE_AGENTS == 8192
