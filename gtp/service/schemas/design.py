@@ -50,6 +50,7 @@ from gtp.analysis.scenario import (
 from gtp.service.design_limits import check_agents, check_steps, limits_in
 from gtp.service.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.service.schemas.common import StrictModel
+from gtp.service.schemas.synthesis import SynthesisSpec
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
 ALL_CONTROLLERS: tuple[ControllerName, ...] = ("dob", "isc", "mrac", "fixed")
@@ -356,6 +357,9 @@ class DesignDocument(StrictModel):
         "the paper's)")
     requirements: RequirementsSpec = Field(
         default_factory=RequirementsSpec, description="what `gtp check` requires of this design")
+    synthesis: SynthesisSpec = Field(
+        default_factory=SynthesisSpec, description="what `gtp design` keeps while it makes the "
+        "pattern robust (weight synthesis)")
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:

@@ -1,0 +1,25 @@
+"""`gtp design FILE [--out NEW.json]` (a registry task): ``--out`` also writes the new design
+document on its own, ready for `gtp check` or `gtp analyze`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from gtp.analysis.errors import InvalidDesign
+from gtp.service.schemas.synthesis import DesignResponse
+
+
+def write_out(result: DesignResponse, options: dict[str, Any]) -> None:
+    if options.get("out"):
+        write_document(options["out"], result.design)
+
+
+def write_document(path: str, document: dict[str, Any]) -> None:
+    target = Path(path)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        target.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+    except OSError as err:
+        raise InvalidDesign("--out", f"cannot write {path} ({err.strerror or err})") from None
