@@ -247,8 +247,8 @@ def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: in
     free = omega_fast - ratio * omega_slow  # held at 0 only when a ratio is asked for
     equalities, inequalities = ca.vertcat(*eq), ca.vertcat(*ineq)
     opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                            "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7, "ipopt.mu_strategy": "adaptive",
-                            "ipopt.max_iter": MAX_ITERATIONS}
+                            "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7,
+                            "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": MAX_ITERATIONS}
     solver = ca.nlpsol("weights", "ipopt",
                        {"x": x, "p": p, "f": t, "g": ca.vertcat(equalities, inequalities, free)},
                        opts)
