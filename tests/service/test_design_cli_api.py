@@ -81,7 +81,7 @@ def test_edges_form_keeps_zero_weight_edges_allowed() -> None:
     edges = [{"from": s, "to": t, "weight": w} for s, t, w in
              ((1, 0, 1.0), (2, 0, 0.5), (2, 1, 1.5), (3, 2, 1.5), (0, 3, 1.0), (1, 3, 1.0),
               (3, 4, 2.0), (4, 2, 0.0))]
-    doc = {"graph": {"edges": edges, "n": 5}, "axis": [1, 2, 3], "synthesis": FAST}
+    doc = {"graph": {"edges": edges, "n": 5}, "axis": [1, 2, 3], "synthesis": {"starts": 2}}
     result = run_task("design", validate_design(doc)).model_dump(mode="json")
     out = result["design"]["graph"]["edges"]
     assert [(e["from"], e["to"]) for e in out] == [(e["from"], e["to"]) for e in edges]
@@ -90,7 +90,7 @@ def test_edges_form_keeps_zero_weight_edges_allowed() -> None:
 
 
 def test_infeasible_ratio_is_a_status_not_an_error() -> None:
-    result = run_task("design", validate_design(_paper(ratio=[1000, 1])))
+    result = run_task("design", validate_design(_paper(ratio=[1000, 1], starts=0)))
     doc = result.model_dump(mode="json")
     assert doc["status"] == "infeasible" and "closest" in doc["reason"]
     assert next(c for c in doc["constraints"] if c["name"] == "ratio")["required"] == 1000.0
@@ -113,6 +113,7 @@ def test_bad_synthesis_blocks_name_the_field(tmp_path: Path, capsys: pytest.Capt
     assert err.startswith("error: ") and message in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_http_route_and_its_refusal() -> None:
     with TestClient(create_app()) as client:
         bad = client.post("/v1/design", json=_paper(fixed=[[0, 4]]))
@@ -123,6 +124,7 @@ def test_http_route_and_its_refusal() -> None:
         assert good.json()["improvement"] >= 3.0
 
 
+@pytest.mark.slow
 def test_check_suggest_turns_a_failing_check_into_a_passing_one(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     src, new = tmp_path / "failing.json", tmp_path / "new.json"
