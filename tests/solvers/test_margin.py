@@ -64,3 +64,39 @@ def test_two_dimensional_design() -> None:
     assert m.bound == pytest.approx(margin(PAPER, PAPER_PAIR, 100.0, 0.1,
                                            guaranteed=False).bound, rel=1e-6)
     assert np.isfinite(m.bound)
+
+
+def test_no_certifiable_bound_is_a_reason_not_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 9's crash: when no eps could be certified, the search reached eps = 0 and the next
+    worst case rejected it as if the user had typed it. Now: guaranteed_bound None + reason."""
+    import gtp.solvers.structured as structured
+
+    def nothing(*args: object, **kwargs: object) -> object:
+        raise np.linalg.LinAlgError("singular modal basis")
+
+    monkeypatch.setattr(structured, "structured_bound", nothing)
+    monkeypatch.setattr("gtp.solvers.certificate.structured_bound", nothing)
+    m = margin(PAPER, PAPER_PAIR, 100.0, 0.1)
+    assert m.bound == pytest.approx(7.4e-4, rel=0.01)
+    assert m.guaranteed_bound is None and m.guaranteed_reason is not None
+    assert "certified" in m.guaranteed_reason
+
+
+def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 9's second message ('no common Lyapunov matrix certifies this box') threw the worst
+    case away with the certificate; now the margins task answers with certified.status failed."""
+    from gtp.service.loading import load_design
+    from gtp.service.tasks import run_task
+    from tests.conftest import PAPER_JSON
+
+    def nothing(*args: object, **kwargs: object) -> object:
+        raise np.linalg.LinAlgError("no positive Lyapunov solution")
+
+    monkeypatch.setattr("gtp.solvers.certificate.structured_bound", nothing)
+    monkeypatch.setattr("gtp.solvers.certificate.sdp_bound", lambda *a, **k: None)
+    doc = run_task("margins", load_design(str(PAPER_JSON))).model_dump(mode="json")
+    assert doc["worst_case"]["alpha"] == pytest.approx(0.0129454, abs=1e-6)
+    cert = doc["certified"]
+    assert cert["status"] == "failed" and cert["alpha_upper"] is None and cert["gap"] is None
+    assert "structured bound unavailable" in cert["reason"] and "SDP" in cert["reason"]
+    assert doc["margin"]["guaranteed_bound"] is None and doc["margin"]["guaranteed_reason"]
