@@ -1,24 +1,28 @@
-"""Benchmark of the robustness margins: worst case (CasADi/IPOPT), certificate (cvxpy/Clarabel)
-and a sampling baseline (box vertices + random points + Nelder-Mead), for n in {5, 10, 20, 50}.
+"""Benchmark of the robustness margins on the seeded corpus (tests/corpus.py) and at scale.
 
-    .venv/bin/python bench/bench_margins.py            # everything, writes bench/results/margins.md
-    .venv/bin/python bench/bench_margins.py --one 10   # one size, JSON on stdout
+    .venv/bin/python bench/bench_margins.py                 # everything -> bench/results/margins.md
+    .venv/bin/python bench/bench_margins.py --corpus 300    # corpus statistics only (JSON lines)
+    .venv/bin/python bench/bench_margins.py --scaling       # whole-process times only
 
-Each size runs in its own process under ``/usr/bin/time -v`` (peak RSS of that process). Times are
-medians over repetitions after one cold call (which includes building the NLP / compiling the SDP).
+Corpus: for each design, the attained and guaranteed margins (T = 100 s, tau = 0.1), then the
+worst case and the certificate at eps = eps* and at eps = 1e-2: success (exit-0 answer, status
+certified), gap alpha_upper / alpha, guaranteed / attained margin. Scaling: the whole
+`gtp margins FILE` process (imports, worst case, certificate, both margins) on one seeded
+digraph per size under ``/usr/bin/time -v`` (wall time, peak RSS), fitted exponent of time in n.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
 import json
 import math
 import os
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+import traceback
 from pathlib import Path
 from typing import Any
 
@@ -27,196 +31,224 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from gtp.analysis.pattern import Pair, feasible_pairs  # noqa: E402
-from gtp.analysis.rotation import unit_axis  # noqa: E402
-from gtp.analysis.sensitivity import circular_block, sensitivities  # noqa: E402
-from gtp.analysis.spectrum import spectrum  # noqa: E402
-from tests.analysis.test_sensitivity import random_design  # noqa: E402
-from tests.conftest import PAPER_L  # noqa: E402
+from tests.corpus import CorpusDesign, corpus, large  # noqa: E402
 
-SIZES = (5, 10, 20, 50)
-EPS = 0.01
-AXIS = unit_axis([1.0, 2.0, 3.0])
-# Certificate sizes attempted, with repetitions (the SDP cost grows like (4n)^6, see the notes).
-CERT_REPS = {5: 5, 10: 3, 20: 0}
-WC_REPS = {5: 7, 10: 5, 20: 5, 50: 3}
+SIZES = (5, 10, 20, 50, 100, 200, 500, 1000)
+HORIZON, TOLERANCE = 100.0, 0.1
+WIDE = 1e-2
 NOTES = "## README notes"
-MAX_VERTICES = 1024  # the baseline enumerates all 2^n vertices up to n = 10, samples beyond
+TARGETS = {10: 3.0, 100: 10.0, 1000: 120.0}  # issue 9: whole process, seconds
 
 
-def design(n: int) -> tuple[np.ndarray, Pair]:
-    """The paper's design for n = 5, otherwise the tests' seeded random weighted digraph
-    (Hamiltonian cycle plus 30 % random edges) with a feasible pair."""
-    if n == 5:
-        return PAPER_L, feasible_pairs(spectrum(PAPER_L)).pair(0)
-    return random_design(n, n)
-
-
-def _timed(fn: Any, reps: int) -> tuple[float, float, Any]:
-    """(cold seconds, median warm seconds, last result)."""
-    start = time.perf_counter()
-    result = fn()
-    cold = time.perf_counter() - start
-    warm = []
-    for _ in range(reps):
-        start = time.perf_counter()
-        result = fn()
-        warm.append(time.perf_counter() - start)
-    return cold, statistics.median(warm) if warm else math.nan, result
-
-
-def baseline(lap: np.ndarray, pair: Pair) -> dict[str, float]:
-    """Sampling: all (or MAX_VERTICES random) vertices, 500 random points, then Nelder-Mead
-    (bounded) from the best sample, on max_k Re(lambda_k) of the n x n block with modes
-    followed from the first-order prediction."""
-    from scipy.optimize import minimize
-
-    n = lap.shape[0]
-    sens = sensitivities(lap, pair, AXIS, 3).eigenvalue
-    nominal = np.array([1j * pair.omega_a, 1j * pair.omega_b])
-    evals = 0
-
-    def rate(delta: np.ndarray) -> float:
-        nonlocal evals
-        evals += 1
-        ev = np.linalg.eigvals(circular_block(lap, pair.mu_a, pair.theta_f + delta))
-        pred = nominal + sens.T @ delta
-        return max(float(ev[np.argmin(np.abs(ev - p))].real) for p in pred)
-
-    rng = np.random.default_rng(0)
-    start = time.perf_counter()
-    if 2 ** n <= MAX_VERTICES:
-        vertices = np.array(list(itertools.product([-EPS, EPS], repeat=n)))
-    else:
-        vertices = rng.choice([-EPS, EPS], (MAX_VERTICES, n))
-    points = np.vstack([vertices, rng.uniform(-EPS, EPS, (500, n))])
-    values = [rate(p) for p in points]
-    sampled = max(values)
-    x0 = points[int(np.argmax(values))]
-    res = minimize(lambda d: -rate(np.clip(d, -EPS, EPS)), x0, method="Nelder-Mead",
-                   bounds=[(-EPS, EPS)] * n,
-                   options={"maxfev": 100 * n, "xatol": 1e-12, "fatol": 1e-15})
-    return {"baseline_s": time.perf_counter() - start, "baseline_sampled": sampled,
-            "baseline_value": max(sampled, -float(res.fun)), "baseline_evals": evals}
-
-
-def one(n: int) -> dict[str, Any]:
-    from gtp.analysis.network import Network
+def _one_design(design: CorpusDesign) -> dict[str, Any]:
     from gtp.solvers.certificate import certified_bound
     from gtp.solvers.margin import margin
+    from gtp.solvers.structured import ModalSplit
     from gtp.solvers.worst_case import worst_case
 
-    lap, pair = design(n)
-    net = Network(lap, AXIS, 3)
-    out: dict[str, Any] = {"n": n}
-    cold, warm, wc = _timed(lambda: worst_case(net, pair, EPS), WC_REPS[n])
-    out.update(wc_cold_s=cold, wc_s=warm, alpha=wc.alpha, wc_status=wc.status.value)
-    if n in CERT_REPS:
-        cold, warm, cert = _timed(lambda: certified_bound(net, pair, EPS, lower=wc.alpha),
-                                  CERT_REPS[n])
-        out.update(cert_cold_s=cold, cert_s=warm, alpha_upper=cert.alpha_upper,
-                   gap=cert.alpha_upper / wc.alpha, sdp_solves=cert.solves,
-                   cert_status=cert.method,
-                   lmi_lower_gap=cert.sdp.lower / wc.alpha if cert.sdp else None)
-        if n == 5:
-            cold, warm, marg = _timed(lambda: margin(net, pair, 100.0, 0.1), 3)
-            out.update(margin_cold_s=cold, margin_s=warm, margin=marg.bound,
-                       guaranteed_margin=marg.guaranteed_bound)
-    out.update(baseline(lap, pair))
-    return out
+    net, pair = design.network, design.pair
+    row: dict[str, Any] = {"name": design.name, "family": design.family, "n": net.n,
+                           "dimension": net.dimension}
+    start = time.perf_counter()
+    try:
+        split = ModalSplit(net, pair)
+        m = margin(net, pair, HORIZON, TOLERANCE, split=split)
+        row.update(eps_star=m.bound, guaranteed=m.guaranteed_bound,
+                   guaranteed_reason=m.guaranteed_reason)
+        for tag, eps in (("star", m.bound), ("wide", WIDE)):
+            if not eps > 0:
+                continue
+            wc = worst_case(net, pair, eps)
+            cert = certified_bound(net, pair, eps, lower=wc.alpha, split=split)
+            row[f"alpha_{tag}"] = wc.alpha
+            row[f"upper_{tag}"] = cert.alpha_upper
+            row[f"method_{tag}"] = cert.method
+            row[f"reason_{tag}"] = cert.reason
+    except Exception as err:
+        row["error"] = f"{type(err).__name__}: {err}"
+        row["traceback"] = traceback.format_exc(limit=3)
+    row["seconds"] = time.perf_counter() - start
+    return row
 
 
-def _measured(cmd: list[str], env: dict[str, str] | None = None) -> tuple[str, float, int]:
-    """Run under /usr/bin/time -v: (stdout, wall seconds, peak RSS in KB)."""
+def run_corpus(count: int) -> list[dict[str, Any]]:
+    rows = []
+    for design in list(corpus(count)) + list(large((200,))):
+        row = _one_design(design)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
+def _design_file(n: int, folder: Path) -> Path:
+    """The paper's design for n = 5, else a seeded sparse digraph (edge list), eps = 1e-3."""
+    if n == 5:
+        return ROOT / "examples" / "paper.json"
+    design = next(large((n,), seed=1))
+    lap = design.network.laplacian
+    rows, cols = np.nonzero(lap)
+    edges = [{"from": int(j), "to": int(i), "weight": float(-lap[i, j])}
+             for i, j in zip(rows, cols, strict=True) if i != j]
+    doc = {"graph": {"edges": edges, "n": n}, "axis": design.network.axis.tolist(),
+           "dimension": 3, "pair": design.pair.index,
+           "uncertainty": {"bound": 1e-3, "horizon": HORIZON, "tolerance": TOLERANCE}}
+    path = folder / f"n{n}.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def _measured(cmd: list[str], env: dict[str, str]) -> tuple[str, float, int, int]:
+    """Run under /usr/bin/time -v: (stdout, wall seconds, peak RSS in KB, exit code)."""
     run = subprocess.run(["/usr/bin/time", "-v", *cmd], capture_output=True, text=True,
-                         check=True, env=env, cwd=ROOT)
+                         env=env, cwd=ROOT)
     rss = next(int(line.split(":")[1]) for line in run.stderr.splitlines()
                if "Maximum resident set size" in line)
     wall = next(line.split("): ")[1] for line in run.stderr.splitlines()
                 if "Elapsed (wall clock)" in line)
-    mins, secs = wall.split(":")[-2:]
-    return run.stdout, 60 * float(mins) + float(secs), rss
+    parts = [float(p) for p in wall.split(":")]
+    seconds = sum(p * 60 ** k for k, p in enumerate(reversed(parts)))
+    return run.stdout, seconds, rss, run.returncode
 
 
-def _process_times(env_extra: dict[str, str], reps: int = 5) -> tuple[float, int]:
-    env = {**os.environ, **env_extra}
-    cmd = [str(ROOT / ".venv/bin/gtp"), "margins", "examples/paper.json"]
-    runs = [_measured(cmd, env) for _ in range(reps)]
-    return statistics.median(r[1] for r in runs), max(r[2] for r in runs)
+def run_scaling(sizes: tuple[int, ...]) -> list[dict[str, Any]]:
+    rows = []
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    with tempfile.TemporaryDirectory() as tmp:
+        for n in sizes:
+            path = _design_file(n, Path(tmp))
+            out, wall, rss, code = _measured([str(ROOT / ".venv/bin/gtp"), "margins",
+                                              str(path)], env)
+            row: dict[str, Any] = {"n": n, "wall_s": wall, "rss_mb": rss / 1024, "exit": code}
+            if code == 0:
+                doc = json.loads(out)
+                row.update(alpha=doc["worst_case"]["alpha"],
+                           alpha_upper=doc["certified"]["alpha_upper"],
+                           gap=doc["certified"]["gap"], method=doc["certified"]["method"],
+                           eps_star=doc["margin"]["bound"],
+                           guaranteed=doc["margin"]["guaranteed_bound"])
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    return rows
+
+
+def _pct(values: list[float], q: float) -> float:
+    return float(np.percentile(values, q)) if values else math.nan
 
 
 def _f(x: Any, fmt: str = ".3g") -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
 
 
-def report(rows: list[dict[str, Any]], process: dict[str, tuple[float, int]]) -> str:
-    paper = rows[0]
+def report(rows: list[dict[str, Any]], scaling: list[dict[str, Any]], load: str) -> str:
+    ok = [r for r in rows if "error" not in r]
     lines = [
         "# Robustness margins benchmark (`bench/bench_margins.py`)",
         "",
-        f"eps = {EPS} rad on every agent, 3-D, axis [1, 2, 3]. n = 5 is the paper's design 0, "
-        "the others seeded random digraphs (Hamiltonian cycle + 30 % random edges). "
-        "Times are medians of warm repetitions (cold = first call in the process, including "
-        "the NLP build / SDP compilation); RSS is the peak of that size's own process "
-        "(`/usr/bin/time -v`). 2 shared cores, other jobs running: numbers are noisy.",
+        f"Load while running: `{load}` (2 cores shared by 8 engineers: times are noisy; BLAS "
+        "single-threaded, see the notes).",
         "",
-        "| n | worst case (s) | cold (s) | alpha | baseline (s) | baseline value | "
-        "baseline / alpha | certificate (s) | cold (s) | SDPs | alpha_upper | gap | "
-        "peak RSS (MB) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for r in rows:
-        lines.append(
-            f"| {r['n']} | {_f(r['wc_s'])} | {_f(r['wc_cold_s'])} | {r['alpha']:.7g} | "
-            f"{_f(r['baseline_s'])} | {r['baseline_value']:.7g} | "
-            f"{r['baseline_value'] / r['alpha']:.6f} | {_f(r.get('cert_s'))} | "
-            f"{_f(r.get('cert_cold_s'))} | {r.get('sdp_solves', '-')} | "
-            f"{_f(r.get('alpha_upper'), '.5g')} | "
-            f"{_f(r.get('gap'), '.3f')} | {r['rss_kb'] / 1024:.0f} |")
-    lines += [
+        f"## Corpus ({len(rows)} designs: `tests/corpus.py`, n = 3-60 plus one n = 200)",
         "",
-        "Speed-up of the worst case over the sampling baseline (same process, same design): "
-        + ", ".join(f"n = {r['n']}: {r['baseline_s'] / r['wc_s']:.1f}x" for r in rows) + ".",
+        "T = 100 s, tau = 0.1. eps* = attained margin; the certificate at eps* and at "
+        "eps = 1e-2.",
         "",
-        "Whole process `gtp margins examples/paper.json` (median of 5, includes imports of "
-        "casadi and cvxpy, the NLP build and the SDP compilation):",
-        "",
-        "| environment | wall (s) | peak RSS (MB) |",
+        "| quantity | at eps* | at 1e-2 |",
         "|---|---|---|",
     ]
-    for name, (wall, rss) in process.items():
-        lines.append(f"| {name} | {wall:.2f} | {rss / 1024:.0f} |")
+    for label, fn in (("answers (no error)", None), ("status certified", "upper"),
+                      ("gap median", "median"), ("gap 95th percentile", "p95"),
+                      ("gap max", "max")):
+        cells = []
+        for tag in ("star", "wide"):
+            done = [r for r in ok if f"alpha_{tag}" in r]
+            cert = [r for r in done if r.get(f"upper_{tag}") is not None]
+            gaps = [r[f"upper_{tag}"] / r[f"alpha_{tag}"] for r in cert
+                    if r[f"alpha_{tag}"] > 0]
+            if fn is None:
+                cells.append(f"{len(done)} / {len(rows)}")
+            elif fn == "upper":
+                share = 100 * len(cert) / max(len(done), 1)
+                cells.append(f"{len(cert)} / {len(done)} ({share:.1f} %)")
+            elif fn == "median":
+                cells.append(_f(_pct(gaps, 50), ".3f"))
+            elif fn == "p95":
+                cells.append(_f(_pct(gaps, 95), ".3f"))
+            else:
+                cells.append(_f(max(gaps, default=math.nan), ".3g"))
+        lines.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    ratios = [r["guaranteed"] / r["eps_star"] for r in ok
+              if r.get("guaranteed") is not None and r.get("eps_star", 0) > 0]
     lines += [
         "",
-        f"Paper design, in process: margins (attained + guaranteed) {_f(paper['margin_s'])} s "
-        f"warm, {_f(paper['margin_cold_s'])} s cold; eps* = {paper['margin']:.4g} rad, "
-        f"guaranteed {paper['guaranteed_margin']:.4g} rad. The LMI itself is infeasible up to "
-        f"{paper['lmi_lower_gap']:.4f} alpha (the rest of the gap is the bisection tolerance "
-        "and the cos-term checked a posteriori).",
+        f"Guaranteed / attained margin: median {_f(_pct(ratios, 50), '.3f')}, 5th percentile "
+        f"{_f(_pct(ratios, 5), '.3f')}, min {_f(min(ratios, default=math.nan), '.3f')} "
+        f"({len(ratios)} designs with a guaranteed margin). Errors: "
+        f"{len(rows) - len(ok)}.",
         "",
+        "By family (gap at eps*: median / max; time per design: median):",
+        "",
+        "| family | designs | gap median | gap max | s / design |",
+        "|---|---|---|---|---|",
     ]
+    for family in sorted({r["family"] for r in rows}):
+        fam = [r for r in ok if r["family"] == family]
+        gaps = [r["upper_star"] / r["alpha_star"] for r in fam
+                if r.get("upper_star") is not None and r.get("alpha_star", 0) > 0]
+        lines.append(f"| {family} | {len(fam)} | {_f(_pct(gaps, 50), '.3f')} | "
+                     f"{_f(max(gaps, default=math.nan), '.3g')} | "
+                     f"{_f(statistics.median([r['seconds'] for r in fam]) if fam else None)} |")
+    lines += [
+        "",
+        "## Whole `gtp margins FILE` process against n",
+        "",
+        "One seeded sparse digraph per size (n = 5: the paper's design 0), eps = 1e-3, "
+        "`OPENBLAS_NUM_THREADS=1`, `/usr/bin/time -v`:",
+        "",
+        "| n | wall (s) | target (s) | peak RSS (MB) | exit | alpha | gap | method | eps* | "
+        "guaranteed / eps* |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in scaling:
+        ratio = (r["guaranteed"] / r["eps_star"] if r.get("guaranteed") and r.get("eps_star")
+                 else None)
+        lines.append(
+            f"| {r['n']} | {r['wall_s']:.1f} | {TARGETS.get(r['n'], '-')} | "
+            f"{r['rss_mb']:.0f} | {r['exit']} | {_f(r.get('alpha'), '.4g')} | "
+            f"{_f(r.get('gap'), '.3f')} | {r.get('method', '-')} | "
+            f"{_f(r.get('eps_star'), '.3g')} | {_f(ratio, '.3f')} |")
+    big = [r for r in scaling if r["n"] >= 50 and r["exit"] == 0]
+    if len(big) >= 2:
+        slope = np.polyfit(np.log([r["n"] for r in big]), np.log([r["wall_s"] for r in big]), 1)
+        lines += ["", f"Fitted exponent of wall time in n (n >= 50): {slope[0]:.2f}."]
+    lines.append("")
     return "\n".join(lines)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--one", type=int, default=None, help="run one size, JSON on stdout")
+    parser.add_argument("--corpus", type=int, default=None, help="corpus statistics only")
+    parser.add_argument("--scaling", action="store_true", help="process times only")
+    parser.add_argument("--count", type=int, default=300, help="corpus designs (default 300)")
+    parser.add_argument("--report", nargs=3, metavar=("CORPUS", "SCALING", "LOAD"),
+                        help="write the results from saved JSON lines of --corpus / --scaling")
     args = parser.parse_args()
-    if args.one is not None:
-        json.dump(one(args.one), sys.stdout)
+    if args.report is not None:
+        corpus_rows, scaling_rows = ([json.loads(line) for line in Path(f).read_text().splitlines()
+                                      if line.startswith("{")] for f in args.report[:2])
+        return _write(report(corpus_rows, scaling_rows, args.report[2]))
+    if args.corpus is not None:
+        run_corpus(args.corpus)
         return 0
-    rows = []
-    for n in SIZES:
-        stdout, _, rss = _measured([sys.executable, __file__, "--one", str(n)])
-        row = json.loads(stdout)
-        row["rss_kb"] = rss
-        rows.append(row)
-        print(json.dumps(row), flush=True)
-    process = {"default (OpenBLAS threads = cores)": _process_times({}),
-               "OPENBLAS_NUM_THREADS=1": _process_times({"OPENBLAS_NUM_THREADS": "1"})}
+    if args.scaling:
+        run_scaling(SIZES)
+        return 0
+    load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    scaling = run_scaling(SIZES)
+    return _write(report(run_corpus(args.count), scaling, load))
+
+
+def _write(text: str) -> int:
     out = ROOT / "bench" / "results" / "margins.md"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    text = report(rows, process)
     if out.exists() and NOTES in out.read_text():  # keep the hand-written notes
         text += "\n" + NOTES + out.read_text().split(NOTES, 1)[1]
     out.write_text(text)

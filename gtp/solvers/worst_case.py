@@ -145,6 +145,7 @@ class _Problem:
     n0: NDArray[np.complex128]
     lam0: NDArray[np.complex128]  # nominal i omega_a, i omega_b
     u: NDArray[np.complex128]  # (2, n) nominal right vectors of M
+    y: NDArray[np.complex128]  # (2, n) nominal left vectors of M
     sens: Sensitivity
 
     @property
@@ -169,6 +170,7 @@ def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem
         network=network, pair=pair, eps=eps,
         m0=circular_block(lap, pair.mu_a, th), n0=circular_block_derivative(lap, pair.mu_a, th),
         lam0=modes.eigenvalues, u=modes.agent_right,
+        y=modes.left.reshape(2, network.n, dim) @ rotation_eigenvector(axis, dim).conj(),
         sens=sensitivities(lap, pair, axis, dim),
     )
 
@@ -184,11 +186,18 @@ def _starts(prob: _Problem, k: int, sign: float, count: int, rng: np.random.Gene
     return [vertex] + [rng.uniform(-prob.eps, prob.eps) for _ in range(count)]
 
 
-def _evaluate(prob: _Problem, k: int, delta: NDArray[np.float64], guess: complex
-              ) -> tuple[float, complex]:
+CONTINUATION_STEPS = (0.25, 0.5, 0.75, 1.0)
+
+
+def _evaluate(prob: _Problem, k: int, delta: NDArray[np.float64]) -> tuple[float, complex]:
     """Rate of mode k at ``delta`` from the n x n block (same eigenvalues as A, a fraction of the
-    cost: candidates are ranked with it), following the eigenvalue closest to ``guess``."""
-    lam = _nearest(np.linalg.eigvals(prob.block(delta)), guess)
+    cost: candidates are ranked with it), following mode k from its nominal eigenvalue along
+    the segment t delta. IPOPT's own eigenvalue (``guess``) can belong to another mode: its
+    normalisation u_k^H v = 1 does not pin the mode at large eps (one n = 30 design at
+    eps = 0.01 reported a decay of 0.48 where mode b itself grows at 0.14)."""
+    lam = complex(prob.lam0[k])
+    for t in CONTINUATION_STEPS:
+        lam = _nearest(np.linalg.eigvals(prob.block(t * delta)), lam)
     return lam.real, lam
 
 
@@ -250,7 +259,7 @@ def _polished(prob: _Problem, k: int, sign: float, delta: NDArray[np.float64], l
                        np.sign(clipped) * prob.eps, clipped)
     best: tuple[float, complex, NDArray[np.float64]] | None = None
     for cand in (clipped, snapped):
-        rate, value = _evaluate(prob, k, cand, lam)
+        rate, value = _evaluate(prob, k, cand)
         if best is None or sign * rate > sign * best[0]:
             best = (rate, value, cand)
     assert best is not None
@@ -278,11 +287,7 @@ def _gradient_extreme(prob: _Problem, k: int, direction: str, starts: int,
                       rng: np.random.Generator) -> Extreme:
     """L-BFGS-B on ``sign Re lambda_k`` over the box from each start (large designs)."""
     sign = 1.0 if direction == "max" else -1.0
-    modes = critical_modes(prob.network.laplacian, prob.pair, prob.network.axis,
-                           prob.network.dimension)
-    u0 = prob.u[k]
-    r = rotation_eigenvector(prob.network.axis, prob.network.dimension)
-    y0 = modes.left[k].reshape(prob.n, -1) @ r.conj()  # agent part of y (x) r
+    u0, y0 = prob.u[k], prob.y[k]
     best: Extreme | None = None
     bounds = list(zip(-prob.eps, prob.eps, strict=True))
     for start in _starts(prob, k, sign, starts, rng):
@@ -342,7 +347,7 @@ def _extreme(prob: _Problem, k: int, direction: str, starts: int, rng: np.random
             if np.all(np.isfinite(delta)) and np.isfinite(lam):
                 candidates.append(_polished(prob, k, sign, delta, lam))
         # The start itself is a candidate too: the answer is never worse than the vertex.
-        candidates.append((*_evaluate(prob, k, start, _predicted(prob, k, start)), start))
+        candidates.append((*_evaluate(prob, k, start), start))
         for rate, lam_c, delta_c in candidates:
             if best is None or sign * rate > sign * best.rate:
                 best = Extreme(MODES[k], direction, rate, lam_c, delta_c, status)
