@@ -251,7 +251,7 @@ def _solve_from(prob: _Problem, k: int, sign: float, start: NDArray[np.float64]
     return x[:n], complex(x[3 * n], x[3 * n + 1]), status
 
 
-def _polished(prob: _Problem, k: int, sign: float, delta: NDArray[np.float64], lam: complex
+def _polished(prob: _Problem, k: int, sign: float, delta: NDArray[np.float64]
               ) -> tuple[float, complex, NDArray[np.float64]]:
     """Clip to the box, also try coordinates near a bound on the bound; keep the better one."""
     clipped = np.clip(delta, -prob.eps, prob.eps)
@@ -345,7 +345,7 @@ def _extreme(prob: _Problem, k: int, direction: str, starts: int, rng: np.random
             pass
         else:
             if np.all(np.isfinite(delta)) and np.isfinite(lam):
-                candidates.append(_polished(prob, k, sign, delta, lam))
+                candidates.append(_polished(prob, k, sign, delta))
         # The start itself is a candidate too: the answer is never worse than the vertex.
         candidates.append((*_evaluate(prob, k, start), start))
         for rate, lam_c, delta_c in candidates:
