@@ -225,7 +225,12 @@ def main() -> int:
         return 0
     load_before = os.getloadavg()
     pap = paper()
-    rows = [one(n, k) for n in SIZES for k in range(SEEDS[n])]
+    print(json.dumps(pap), flush=True)
+    rows = []
+    for n in SIZES:
+        for k in range(SEEDS[n]):
+            rows.append(one(n, k))
+            print(json.dumps(rows[-1]), flush=True)
     whole = [whole_process(n) for n in WHOLE]
     load_after = os.getloadavg()
     load = " / ".join(", ".join(f"{x:.1f}" for x in la) for la in (load_before, load_after))
