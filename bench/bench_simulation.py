@@ -4,7 +4,8 @@ whole runs, the container path (no compiler) and `gtp check` at n = 100.
 1. Reference loop, compiled in this run with ``gcc -O2``: classical RK4 of the nominal dynamics
    ``p_i' = -g_f p_i - R(theta_f) (L p)_i`` over a CSR L (the same design, n and dt), its time per
    step from the slope between two horizons (start-up cancels), and its final state checked
-   against ``expm(A(theta_f) t) x(0)`` so the loop is honest.
+   against ``expm(A(theta_f) t) x(0)`` (scipy's ``expm_multiply`` on the sparse A) so the loop
+   is honest.
 2. Ours: whole ``gtp simulate`` processes (4 controllers + the reference, warm cache) at two
    horizons; per controller-step = (CPU time difference) / (4 x step difference). Once with the
    normal PATH and once with PATH reduced to the venv (no gcc/cc, CC unset): the container's case.
@@ -28,6 +29,7 @@ Writes bench/results/simulation.md (between the markers; the prose around it is 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import shutil
@@ -37,12 +39,13 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
-from scipy.sparse import csr_matrix
+from scipy.sparse import csr_matrix, identity, kron
+from scipy.sparse.linalg import expm_multiply
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -60,8 +63,9 @@ TIME_BIN, TIME_MARK = "/usr/bin/time", "@rusage"
 SIZES = (5, 20, 100, 1000)
 CONTROLLERS = 4
 DT = 1e-3
-# Two horizons (s) per n: long enough that the difference dominates the noise, short at n = 1000.
-HORIZONS = {5: (10.0, 60.0), 20: (5.0, 30.0), 100: (2.0, 12.0), 1000: (0.5, 3.0)}
+# Two horizons (s) per n: the loop's CPU difference must dominate the noise of the fixed costs
+# (at n = 1000 the spectrum and critical modes take seconds per process).
+HORIZONS = {5: (10.0, 60.0), 20: (5.0, 30.0), 100: (2.0, 12.0), 1000: (1.0, 6.0)}
 C_STEPS = {5: (20_000, 220_000), 20: (10_000, 110_000), 100: (2_000, 22_000),
            1000: (500, 5_500)}
 
@@ -154,6 +158,7 @@ def median(runs: list[Proc]) -> Proc:
                 max(r.peak_mib for r in runs), runs[-1].stdout)
 
 
+@cache
 def cycle_design(n: int) -> dict[str, Any]:
     """Directed cycle (agent i pursues i + 1) with a chord 0 <- n/2 (breaks the symmetry)."""
     edges = [{"from": (i + 1) % n, "to": i} for i in range(n)] + [
@@ -167,14 +172,22 @@ def cycle_design(n: int) -> dict[str, Any]:
 
 
 def design(n: int, t_sim: float, **extra: Any) -> dict[str, Any]:
-    doc: dict[str, Any] = json.loads(PAPER.read_text()) if n == 5 else cycle_design(n)
+    doc: dict[str, Any] = json.loads(PAPER.read_text()) if n == 5 else copy.deepcopy(
+        cycle_design(n))
     doc.pop("requirements", None)
     doc["simulation"] = {"t_sim": t_sim, "dt": DT, **extra}
     return doc
 
 
 def nominal(doc: dict[str, Any]) -> tuple[csr_matrix, np.ndarray, float, np.ndarray]:
-    """CSR L, R(theta_f), g_f and x(0) (component-major) of the design's chosen pair."""
+    """CSR L, R(theta_f), g_f and x(0) (component-major) of the design's chosen pair (the
+    spectrum of a 1000-cycle takes seconds: computed once per design)."""
+    return _nominal(json.dumps(doc, sort_keys=True))
+
+
+@cache
+def _nominal(text: str) -> tuple[csr_matrix, np.ndarray, float, np.ndarray]:
+    doc = json.loads(text)
     if "laplacian" in doc["graph"]:
         lap = np.array(doc["graph"]["laplacian"], dtype=float)
     else:
@@ -204,9 +217,9 @@ def c_reference(binary: Path, doc: dict[str, Any], n: int) -> tuple[float, float
     t1, _ = c_loop(binary, doc, s1)
     t2, x = c_loop(binary, doc, s2)
     lap, rot, g, x0 = nominal(doc)
-    a = -g * np.eye(3 * n) - np.kron(lap.toarray(), rot)  # agent-major
+    a = -g * identity(3 * n) - kron(lap, rot)  # agent-major, sparse
     agent_major = x0.reshape(3, n).T.reshape(-1)
-    exact = expm(a * s2 * DT) @ agent_major
+    exact = expm_multiply(a * (s2 * DT), agent_major)
     err = np.abs(x.reshape(3, n).T.reshape(-1) - exact).max() / np.abs(exact).max()
     return (t2 - t1) / (s2 - s1), float(err)
 
@@ -275,6 +288,7 @@ def main() -> None:
         cold = simulate(tiny, cold_env, work, "tiny")
         cold_bare = simulate(tiny, {**bare, "XDG_CACHE_HOME": str(work / "cold-bare")}, work,
                              "tiny")
+        simulate(tiny, warm, work, "tiny")  # fills the warm cache (shared by `bare`)
         warm_tiny = median([simulate(tiny, warm, work, "tiny") for _ in range(args.repeats)])
         warm_bare = median([simulate(tiny, bare, work, "tiny") for _ in range(args.repeats)])
         lines += [f"### Start-up: `gtp simulate` of the paper design, 10 steps ({load()})", ""]

@@ -22,6 +22,7 @@ from gtp.analysis.rotation import rotations
 from gtp.analysis.simulation import Layout
 
 MODE_FLOOR = 1e-12  # a reference mode amplitude below this (relative) is "not excited"
+JUMP_CHUNK = 1 << 16  # (switch, agent) pairs per batch of the jump variation (memory ~ 1 MiB x d^2)
 
 
 @dataclass(frozen=True)
@@ -65,11 +66,15 @@ def angle_jump_variation(dist: Disturbance, theta0: NDArray[np.float64],
         return np.zeros(dist.n)
     gaps = np.diff(np.concatenate([[0.0], switches, [dist.t_sim]]))
     tau = min(1e-6, 0.25 * float(gaps.min()))
-    left = theta0 + dist(switches - tau) / k_p
-    right = theta0 + dist(switches + tau) / k_p
-    jump = gain_matrices(right, mu_a, lii, axis, dimension) - gain_matrices(
-        left, mu_a, lii, axis, dimension)
-    norms: NDArray[np.float64] = np.sqrt((jump**2).sum(axis=(-2, -1))).sum(axis=0)
+    norms = np.zeros(dist.n)
+    step = max(1, JUMP_CHUNK // dist.n)  # switches x agents x d x d per chunk, not all at once
+    for start in range(0, switches.size, step):
+        times = switches[start:start + step]
+        left = theta0 + dist(times - tau) / k_p
+        right = theta0 + dist(times + tau) / k_p
+        jump = gain_matrices(right, mu_a, lii, axis, dimension) - gain_matrices(
+            left, mu_a, lii, axis, dimension)
+        norms += np.sqrt((jump**2).sum(axis=(-2, -1))).sum(axis=0)
     return norms
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gtp.analysis import metrics
 from gtp.analysis.disturbance import Disturbance
 from gtp.analysis.metrics import (
     angle_jump_variation,
@@ -95,3 +96,18 @@ def test_controller_metrics_from_a_state() -> None:
     assert m.overall.theta_error_final == pytest.approx(0.01)
     assert m.overall.mode_amplitude_ratio == pytest.approx((1.05, 1.05))
     assert m.overall.kept
+
+
+def test_angle_jump_variation_in_batches_equals_all_at_once(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Batched over switching times (memory stays bounded at large n) with the same sum."""
+    rng = np.random.default_rng(3)
+    n = 7
+    dist = Disturbance(rng.uniform(0, 0.1, n), rng.uniform(5, 20, n), rng.uniform(0.5, 2.5, n),
+                       rng.uniform(-0.2, 0.2, n), 0.02, 20.0, 3, 3.0)
+    theta0, k_p, lii = rng.uniform(2.9, 3.2, n), np.full(n, 10.0), rng.uniform(1, 2, n)
+    whole = angle_jump_variation(dist, theta0, k_p, MU_A, lii, AXIS, 3)
+    monkeypatch.setattr(metrics, "JUMP_CHUNK", 2 * n)  # two switches per batch
+    batched = angle_jump_variation(dist, theta0, k_p, MU_A, lii, AXIS, 3)
+    assert dist.switch_times().size > 10
+    assert np.allclose(batched, whole, rtol=1e-13, atol=0)
