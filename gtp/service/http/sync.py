@@ -132,14 +132,17 @@ class SyncRunner:
         loop = asyncio.get_running_loop()
         previous = signal.getsignal(signal.SIGTERM)
 
+        def restore() -> None:
+            signal.signal(signal.SIGTERM, previous)
+
         def on_sigterm(signum: int, frame: FrameType | None) -> None:
             loop.call_soon_threadsafe(self._begin_drain, loop)
             on_drain()
             if callable(previous):
                 previous(signum, frame)
-
-        def restore() -> None:
-            signal.signal(signal.SIGTERM, previous)
+            elif previous is signal.SIG_DFL:  # no server handler: what SIGTERM did before
+                restore()
+                signal.raise_signal(signum)
 
         signal.signal(signal.SIGTERM, on_sigterm)
         self._restore = restore
