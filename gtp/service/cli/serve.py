@@ -46,18 +46,19 @@ def main(args: argparse.Namespace) -> int:
         raise InvalidDesign("--http-workers", "must be at least 1")
     # Fail here with a clear message rather than in the middle of the server's start-up.
     JobStore(settings.db).close()
+    # The app logs each request itself (observability.py), so uvicorn's access log is off.
     # The app drains synchronous requests within the grace itself (503 to each); uvicorn's own
     # timeout is only the backstop for a request stuck elsewhere.
     grace = math.ceil(settings.drain_grace + _BACKSTOP)
     if args.http_workers == 1:
         uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
-                    log_level="info", timeout_graceful_shutdown=grace)
+                    log_level="info", timeout_graceful_shutdown=grace, access_log=False)
         return 0
     # Several processes need an import string; they read the same settings from the environment.
     os.environ.update({f"GTP_{k.upper()}": str(v) for k, v in given.items()})
     uvicorn.run("gtp.service.cli.serve:worker_app", factory=True, workers=args.http_workers,
                 host=settings.host, port=settings.port, log_level="info",
-                timeout_graceful_shutdown=grace)
+                timeout_graceful_shutdown=grace, access_log=False)
     return 0
 
 
