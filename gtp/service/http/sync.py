@@ -53,7 +53,7 @@ JSON = "application/json"
 
 def estimate(kind: str, design: DesignDocument, series: int | None) -> tuple[float, str]:
     """An optimistic run time in seconds, and the field that drives it."""
-    n = design.network.n
+    n = design.graph.agents
     if kind == "spectrum":
         return _EIG * n**3, "graph"
     if kind == "margins":
@@ -82,7 +82,7 @@ def _check(settings: Settings, kind: str, design: DesignDocument, series: int | 
     if seconds > settings.sync_timeout:
         raise InvalidDesign(
             where,
-            f"the {kind} analysis of {design.network.n} agents needs about {_round(seconds)} s "
+            f"the {kind} analysis of {design.graph.agents} agents needs about {_round(seconds)} s "
             f"or more, over this server's synchronous deadline of {settings.sync_timeout:g} s "
             "(GTP_SYNC_TIMEOUT); submit it as a batch job: POST /v1/jobs",
         )
@@ -132,14 +132,17 @@ class SyncRunner:
         loop = asyncio.get_running_loop()
         previous = signal.getsignal(signal.SIGTERM)
 
+        def restore() -> None:
+            signal.signal(signal.SIGTERM, previous)
+
         def on_sigterm(signum: int, frame: FrameType | None) -> None:
             loop.call_soon_threadsafe(self._begin_drain, loop)
             on_drain()
             if callable(previous):
                 previous(signum, frame)
-
-        def restore() -> None:
-            signal.signal(signal.SIGTERM, previous)
+            elif previous is signal.SIG_DFL:  # no server handler: what SIGTERM did before
+                restore()
+                signal.raise_signal(signum)
 
         signal.signal(signal.SIGTERM, on_sigterm)
         self._restore = restore
@@ -173,7 +176,7 @@ class SyncRunner:
         cached = SYNC_RESULTS.get(key)
         if cached is not None:
             return Response(cached, media_type=JSON)
-        if design.network.n <= task.inline_agents:  # cheaper than any hand-off
+        if design.graph.agents <= task.inline_agents:  # cheaper than any hand-off
             text = run_task(kind, design, **options).model_dump_json(
                 exclude_none=task.exclude_none)
         else:

@@ -3,10 +3,10 @@
 :data:`TASKS` maps a task's name to its :class:`Task` entry. From the entries alone
 ``gtp.service.cli.main`` builds ``gtp NAME FILE [options]``, ``gtp.service.http.routes.analysis``
 builds ``POST /v1/NAME`` (options as query parameters), the batch jobs accept ``NAME`` in
-``"tasks"``, ``analyze`` runs the tasks marked ``in_analyze`` and the Python API (``gtp.api``) runs
-the same runners, so every front end gives the same answer. Runners, response models and table
-formatters are named by ``"module:attribute"`` and imported on first use: building the CLI parser
-imports no solver.
+``"tasks"`` (options in ``"options"``), ``analyze`` runs the tasks marked ``in_analyze`` and the
+Python API (``gtp.api``) runs the same runners, so every front end gives the same answer.
+Runners, response models and table formatters are named by ``"module:attribute"`` and imported
+on first use: building the CLI parser imports no solver.
 
 How to add a task (e.g. ``design``): three pieces, nothing else to register.
 
@@ -39,9 +39,8 @@ the task's ``options`` and the keyword in its runner::
 ``annotation`` validates the value from every front end (CLI: ``error: --sweep: ...``, exit 2;
 REST: 422 naming the query parameter; Python: InvalidDesign from ``gtp.margins(..., sweep=...)``
 once the keyword is added to that function in ``gtp/api.py``).
-Batch jobs run each task with the document alone (a job item is (design, task), keyed by their
-content), so an option a job must honour also needs a document field the runner falls back to
-(as ``--series`` falls back to ``simulation.series``).
+Batch jobs take the same REST options per task (``"options": {"simulate": {"series": 100}}``
+in ``POST /v1/jobs``, checked the same way, part of the result's cache key).
 
 ``http=False`` keeps an option on the command line only (the document already carries it, or
 it is about local files); ``runner=False`` keeps it out of the runner's keywords
@@ -172,6 +171,11 @@ TASKS: dict[str, Task] = {
                    nargs="+", metavar="EPS", http=False),
             Option("pair", "--pair", "index of the feasible pair (overrides pair)",
                    annotation=int, value=int, metavar="K", http=False),
+            Option("sweep", "--sweep",
+                   "EPS_MIN EPS_MAX [K]: alpha, beta and alpha_upper at K log-spaced bounds "
+                   "(rad, K = 9 by default)",
+                   annotation=Annotated[list[PositiveFloat], Field(min_length=2, max_length=3)],
+                   value=float, nargs="+", metavar="EPS"),
         ),
         in_analyze=True, table="gtp.service.cli.tables:margins",
     ),
@@ -194,6 +198,15 @@ TASKS: dict[str, Task] = {
             SERIES,
         ),
         exclude_none=True, progress=True,
+    ),
+    "design": Task(
+        "design", "edge weights that make the pattern most robust at the same time scale",
+        runner="gtp.service.tasks.design:run",
+        response="gtp.service.schemas.synthesis:DesignResponse",
+        options=(Option("out", "--out", "also write the design document with the new weights "
+                                        "to NEW.json", metavar="NEW.json", http=False,
+                        runner=False),),
+        cli_finish="gtp.service.cli.design:write_out",
     ),
 }
 
