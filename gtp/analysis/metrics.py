@@ -22,7 +22,7 @@ from gtp.analysis.rotation import rotations
 from gtp.analysis.simulation import Layout
 
 MODE_FLOOR = 1e-12  # a reference mode amplitude below this (relative) is "not excited"
-JUMP_CHUNK = 1 << 16  # (switch, agent) pairs per batch of the jump variation (memory ~ 1 MiB x d^2)
+JUMP_CHUNK = 1 << 16  # (switch, agent) pairs per batch of the jump variation
 
 
 @dataclass(frozen=True)
@@ -60,21 +60,29 @@ def angle_jump_variation(dist: Disturbance, theta0: NDArray[np.float64],
                          k_p: NDArray[np.float64], mu_a: complex, lii: NDArray[np.float64],
                          axis: NDArray[np.float64], dimension: int) -> NDArray[np.float64]:
     """Per agent ``sum ||A_i(theta_u(t+)) - A_i(theta_u(t-))||_F`` over the switching times of
-    ``theta_u = theta(0) + d(t) / k_p`` (the steps and held noise are discontinuous)."""
+    ``theta_u = theta(0) + d(t) / k_p`` (the steps and held noise are discontinuous).
+
+    With ``R = I + sin K + (1 - cos) K^2`` the jump is ``a I + b K + c K^2`` (``a = -dg``,
+    ``b = -L_ii d(sin)``, ``c = L_ii d(cos)``); for a unit axis ``||K||^2 = ||K^2||^2 = 2``,
+    ``tr K^2 = -2`` and K is orthogonal to I and K^2, so its norm is
+    ``sqrt((d - 2) a^2 + 2 b^2 + 2 (c - a)^2)`` whatever the (unit) ``axis``: no matrices per
+    switch and agent."""
     switches = dist.switch_times()
     if switches.size == 0:
         return np.zeros(dist.n)
     gaps = np.diff(np.concatenate([[0.0], switches, [dist.t_sim]]))
     tau = min(1e-6, 0.25 * float(gaps.min()))
     norms = np.zeros(dist.n)
-    step = max(1, JUMP_CHUNK // dist.n)  # switches x agents x d x d per chunk, not all at once
+    step = max(1, JUMP_CHUNK // dist.n)  # (switch, agent) pairs per batch: memory stays O(n)
     for start in range(0, switches.size, step):
         times = switches[start:start + step]
         left = theta0 + dist(times - tau) / k_p
         right = theta0 + dist(times + tau) / k_p
-        jump = gain_matrices(right, mu_a, lii, axis, dimension) - gain_matrices(
-            left, mu_a, lii, axis, dimension)
-        norms += np.sqrt((jump**2).sum(axis=(-2, -1))).sum(axis=0)
+        d_sin = np.sin(right) - np.sin(left)
+        d_cos = np.cos(right) - np.cos(left)
+        a = -(mu_a.real * d_cos - mu_a.imag * d_sin)  # -dg, g = Re(mu_a e^{i theta})
+        b, c = -lii * d_sin, lii * d_cos
+        norms += np.sqrt((dimension - 2) * a * a + 2 * b * b + 2 * (c - a) ** 2).sum(axis=0)
     return norms
 
 

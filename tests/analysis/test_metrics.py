@@ -46,6 +46,10 @@ def test_angle_jump_variation_of_one_step() -> None:
     expected = np.linalg.norm((-g(3.04) * np.eye(3) - 1.5 * rotation(3.04, AXIS, 3))
                               - (-g(3.0) * np.eye(3) - 1.5 * rotation(3.0, AXIS, 3)))
     assert jumps[0] == pytest.approx(expected, rel=1e-9)
+    planar = angle_jump_variation(dist, theta0, k_p, MU_A, lii, AXIS, 2)
+    expected = np.linalg.norm((-g(3.04) * np.eye(2) - 1.5 * rotation(3.04, AXIS, 2))
+                              - (-g(3.0) * np.eye(2) - 1.5 * rotation(3.0, AXIS, 2)))
+    assert planar[0] == pytest.approx(expected, rel=1e-9)
 
 
 def test_mode_ratios_and_kept_band() -> None:
