@@ -97,8 +97,9 @@ def _design_file(n: int, folder: Path) -> Path:
     return path
 
 
-def _measured(cmd: list[str], env: dict[str, str]) -> tuple[str, float, int, int]:
-    """Run under /usr/bin/time -v: (stdout, wall seconds, peak RSS in KB, exit code)."""
+def _measured(cmd: list[str], env: dict[str, str]) -> tuple[str, float, float, int, int]:
+    """Run under /usr/bin/time -v: (stdout, wall seconds, CPU seconds, peak RSS in KB, exit
+    code). CPU (user + system) is what a loaded machine inflates least."""
     run = subprocess.run(["/usr/bin/time", "-v", *cmd], capture_output=True, text=True,
                          env=env, cwd=ROOT)
     rss = next(int(line.split(":")[1]) for line in run.stderr.splitlines()
@@ -107,7 +108,9 @@ def _measured(cmd: list[str], env: dict[str, str]) -> tuple[str, float, int, int
                 if "Elapsed (wall clock)" in line)
     parts = [float(p) for p in wall.split(":")]
     seconds = sum(p * 60 ** k for k, p in enumerate(reversed(parts)))
-    return run.stdout, seconds, rss, run.returncode
+    cpu = sum(float(line.split(":")[1]) for line in run.stderr.splitlines()
+              if "User time (seconds)" in line or "System time (seconds)" in line)
+    return run.stdout, seconds, cpu, rss, run.returncode
 
 
 def run_scaling(sizes: tuple[int, ...]) -> list[dict[str, Any]]:
@@ -116,9 +119,10 @@ def run_scaling(sizes: tuple[int, ...]) -> list[dict[str, Any]]:
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
             path = _design_file(n, Path(tmp))
-            out, wall, rss, code = _measured([str(ROOT / ".venv/bin/gtp"), "margins",
-                                              str(path)], env)
-            row: dict[str, Any] = {"n": n, "wall_s": wall, "rss_mb": rss / 1024, "exit": code}
+            out, wall, cpu, rss, code = _measured([str(ROOT / ".venv/bin/gtp"), "margins",
+                                                   str(path)], env)
+            row: dict[str, Any] = {"n": n, "wall_s": wall, "cpu_s": cpu, "rss_mb": rss / 1024,
+                                   "exit": code}
             if code == 0:
                 doc = json.loads(out)
                 row.update(alpha=doc["worst_case"]["alpha"],
@@ -204,22 +208,24 @@ def report(rows: list[dict[str, Any]], scaling: list[dict[str, Any]], load: str)
         "One seeded sparse digraph per size (n = 5: the paper's design 0), eps = 1e-3, "
         "`OPENBLAS_NUM_THREADS=1`, `/usr/bin/time -v`:",
         "",
-        "| n | wall (s) | target (s) | peak RSS (MB) | exit | alpha | gap | method | eps* | "
-        "guaranteed / eps* |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| n | wall (s) | CPU (s) | target (s) | peak RSS (MB) | exit | alpha | gap | method | "
+        "eps* | guaranteed / eps* |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in scaling:
         ratio = (r["guaranteed"] / r["eps_star"] if r.get("guaranteed") and r.get("eps_star")
                  else None)
         lines.append(
-            f"| {r['n']} | {r['wall_s']:.1f} | {TARGETS.get(r['n'], '-')} | "
+            f"| {r['n']} | {r['wall_s']:.1f} | {_f(r.get('cpu_s'), '.1f')} | "
+            f"{TARGETS.get(r['n'], '-')} | "
             f"{r['rss_mb']:.0f} | {r['exit']} | {_f(r.get('alpha'), '.4g')} | "
             f"{_f(r.get('gap'), '.3f')} | {r.get('method', '-')} | "
             f"{_f(r.get('eps_star'), '.3g')} | {_f(ratio, '.3f')} |")
-    big = [r for r in scaling if r["n"] >= 50 and r["exit"] == 0]
-    if len(big) >= 2:
-        slope = np.polyfit(np.log([r["n"] for r in big]), np.log([r["wall_s"] for r in big]), 1)
-        lines += ["", f"Fitted exponent of wall time in n (n >= 50): {slope[0]:.2f}."]
+    for key, label in (("wall_s", "wall"), ("cpu_s", "CPU")):
+        big = [r for r in scaling if r["n"] >= 100 and r["exit"] == 0 and r.get(key)]
+        if len(big) >= 2:
+            slope = np.polyfit(np.log([r["n"] for r in big]), np.log([r[key] for r in big]), 1)
+            lines += ["", f"Fitted exponent of {label} time in n (n >= 100): {slope[0]:.2f}."]
     lines.append("")
     return "\n".join(lines)
 
@@ -227,7 +233,8 @@ def report(rows: list[dict[str, Any]], scaling: list[dict[str, Any]], load: str)
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--corpus", type=int, default=None, help="corpus statistics only")
-    parser.add_argument("--scaling", action="store_true", help="process times only")
+    parser.add_argument("--scaling", type=int, nargs="*", default=None, metavar="N",
+                        help="process times only (default sizes: 5 ... 1000)")
     parser.add_argument("--count", type=int, default=300, help="corpus designs (default 300)")
     parser.add_argument("--report", nargs=3, metavar=("CORPUS", "SCALING", "LOAD"),
                         help="write the results from saved JSON lines of --corpus / --scaling")
@@ -239,8 +246,8 @@ def main() -> int:
     if args.corpus is not None:
         run_corpus(args.corpus)
         return 0
-    if args.scaling:
-        run_scaling(SIZES)
+    if args.scaling is not None:
+        run_scaling(tuple(args.scaling) or SIZES)
         return 0
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     scaling = run_scaling(SIZES)

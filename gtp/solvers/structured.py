@@ -46,7 +46,7 @@ from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 
 SPHERE_COARSE = 400  # grid points on the Bloch sphere during the rho search
 SPHERE_FINE = 4000  # grid points for the reported bound
-RHO_GRID = np.logspace(-3.0, 3.0, 25)
+RHO_GRID = np.logspace(-3.0, 3.0, 13)
 RHO_REFINE = 9  # points of the local refinement around the best grid rho
 WEIGHT_RANGE = 1e6  # per-mode weights d_j are kept within [1/WEIGHT_RANGE, WEIGHT_RANGE]
 ROUNDING = 1e-10  # relative margin added to the reported bound (floating-point error)
@@ -71,12 +71,17 @@ def arc_gain(p: NDArray[np.float64], q: NDArray[np.float64], eps: NDArray[np.flo
              ) -> NDArray[np.float64]:
     """``max_{|d| <= eps} (cos d - 1) p + sin d q`` elementwise: ``R cos(d - phi) - p`` with
     ``(p, q) = R (cos phi, sin phi)`` peaks at d = phi when ``|phi| <= eps``, else at
-    d = sign(q) eps."""
-    r = np.hypot(p, q)
-    inside = np.abs(np.arctan2(q, p)) <= eps
-    interior = q * q / np.maximum(r + p, 1e-300)  # R - p without cancellation (p > 0 there)
-    edge = (np.cos(eps) - 1.0) * p + np.sin(eps) * np.abs(q)
-    return np.where(inside, interior, edge)
+    d = sign(q) eps. ``eps`` broadcasts against p and q (per agent: its trigonometry once)."""
+    aq = np.abs(q)
+    value: NDArray[np.float64] = (np.cos(eps) - 1.0) * p + np.sin(eps) * aq
+    if np.all(eps < math.pi / 2):  # |phi| <= eps  <=>  p > 0 and |q| <= p tan(eps)
+        inside = (p > 0) & (aq <= p * np.tan(eps))
+    else:
+        inside = np.abs(np.arctan2(q, p)) <= eps
+    if inside.any():
+        pi, qi = p[inside], q[inside]
+        value[inside] = qi * qi / (np.hypot(pi, qi) + pi)  # R - p without cancellation
+    return value
 
 
 def _bloch(h: NDArray[np.complex128]) -> NDArray[np.float64]:
@@ -366,7 +371,7 @@ class _Bounds:
         return out
 
 
-KAPPA_GRID = np.logspace(-6.0, 6.0, 25)
+KAPPA_GRID = np.logspace(-6.0, 6.0, 13)
 
 
 def _value(bounds: _Bounds, k: int, rho: float, gamma_c: float,

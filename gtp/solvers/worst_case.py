@@ -25,6 +25,7 @@ reported eigenvalue is checked on the full A by its residual ``||A (v (x) r) - l
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -162,17 +163,26 @@ class _Problem:
         return np.linalg.eigvals(a).astype(np.complex128)
 
 
+# The eps-independent part of the last problem: a margin search solves the same design at
+# several eps, and at n = 300 the critical modes and sensitivities (8 inverses) cost ~0.8 s.
+_LAST: list[tuple[Network, Pair, _Problem]] = []
+
+
 def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem:
+    if _LAST and _LAST[0][0] is network and _LAST[0][1] is pair:
+        return dataclasses.replace(_LAST[0][2], eps=eps)
     lap, axis, dim = network.laplacian, network.axis, network.dimension
     th = np.full(network.n, pair.theta_f)
     modes = critical_modes(lap, pair, axis, dim)
-    return _Problem(
+    prob = _Problem(
         network=network, pair=pair, eps=eps,
         m0=circular_block(lap, pair.mu_a, th), n0=circular_block_derivative(lap, pair.mu_a, th),
         lam0=modes.eigenvalues, u=modes.agent_right,
         y=modes.left.reshape(2, network.n, dim) @ rotation_eigenvector(axis, dim).conj(),
         sens=sensitivities(lap, pair, axis, dim),
     )
+    _LAST[:] = [(network, pair, prob)]
+    return prob
 
 
 def _nearest(values: NDArray[np.complexfloating[Any, Any]], target: complex) -> complex:

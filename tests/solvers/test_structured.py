@@ -1,0 +1,58 @@
+"""Pieces of the structured certificate: the per-agent arc maximum, the polytope around the Bloch
+sphere, and the Lyapunov inequality of the matrix it reports."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.linalg import eigh
+from scipy.spatial import ConvexHull
+
+from gtp.analysis.sensitivity import circular_block
+from gtp.solvers.structured import (
+    ModalSplit,
+    arc_gain,
+    circumscribed_vertices,
+    lyapunov_matrix,
+    structured_bound,
+)
+from tests.corpus import corpus
+
+
+@pytest.mark.parametrize("eps", [1e-6, 1e-3, 0.3, 1.2, 2.5])
+def test_arc_gain_is_the_maximum_over_the_arc(eps: float) -> None:
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=(200, 20))
+    q = rng.normal(size=(200, 20)) * rng.choice([1.0, 1e-5], (200, 20))
+    e = np.full((1, 20), eps)
+    grid = np.linspace(-1.0, 1.0, 4001)[:, None, None] * e
+    brute = ((np.cos(grid) - 1.0) * p + np.sin(grid) * q).max(axis=0)
+    value = arc_gain(p, q, e)
+    assert np.all(value >= brute - 1e-15)  # never below a sampled value: it is the maximum
+    assert np.allclose(value, brute, atol=2e-6 * eps * np.abs(q).max() + 1e-15)
+
+
+def test_the_polytope_contains_the_sphere() -> None:
+    vertices = circumscribed_vertices(400)
+    hull = ConvexHull(vertices)
+    rng = np.random.default_rng(1)
+    points = rng.normal(size=(20000, 3))
+    points /= np.linalg.norm(points, axis=1, keepdims=True)
+    # every unit vector is inside every facet's half-space n . x + c <= 0
+    assert (points @ hull.equations[:, :3].T + hull.equations[:, 3]).max() <= 0.0
+    assert np.linalg.norm(vertices, axis=1).max() < 1.03  # and the polytope is tight
+
+
+def test_lyapunov_inequality_at_vertices_and_samples() -> None:
+    design = next(d for d in corpus(20) if 6 <= d.network.n <= 9)
+    split = ModalSplit(design.network, design.pair)
+    eps = np.full(design.network.n, 2e-3)
+    found = structured_bound(split, eps)
+    p = lyapunov_matrix(split, found)
+    rng = np.random.default_rng(2)
+    lap, pair = design.network.laplacian, design.pair
+    for k in range(300):
+        delta = rng.choice([-1.0, 1.0], eps.size) * eps if k % 2 else rng.uniform(-eps, eps)
+        m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
+        assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= found.circular
+    assert found.critical <= found.circular
