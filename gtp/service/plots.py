@@ -85,6 +85,7 @@ def _spectrum(ctx: DesignContext, run: SimulationRun) -> Figure:
         mid = (rej.mu_a + rej.mu_b) / 2
         ax1.annotate(str(k + 1), (mid.real, mid.imag), fontsize=8, color="dimgrey",
                      xytext=(3, 3), textcoords="offset points")
+    others = [p.index for p in pairs.pairs if p.index not in (pair.index, pair.mirror_of)]
     for p in pairs.pairs:
         if p.index == pair.index:
             style = {"color": "tab:red", "linewidth": 3.0, "label": f"chosen pair {p.index}: "
@@ -93,7 +94,9 @@ def _spectrum(ctx: DesignContext, run: SimulationRun) -> Figure:
             style = {"color": "tab:purple", "linewidth": 2.0, "linestyle": "--",
                      "label": f"mirror (pair {p.index})"}
         else:
-            style = {"color": "tab:green", "linewidth": 1.6, "label": f"feasible pair {p.index}"}
+            # one legend entry for all the other pairs
+            label = f"other feasible pairs ({len(others)})" if p.index == others[0] else None
+            style = {"color": "tab:green", "linewidth": 1.6, "label": label}
         _edge(ax1, p.mu_a, p.mu_b, **style)
     ax1.scatter(mu.real, mu.imag, color="tab:blue", zorder=3, s=30,
                 label=r"$\mu_i$ (eigenvalues of $-L$)")

@@ -54,7 +54,7 @@ class MarginCurve:
 
 
 def margin_curve(ctx: DesignContext, eps_star: float, points: int = CURVE_POINTS) -> MarginCurve:
-    """The curve a designer reads eps* from: bounds from eps*/30 to 30 eps* (within 1e-6..1)."""
+    """The curve a designer reads eps* from: bounds from eps*/10 to 10 eps* (within 1e-6..1)."""
     from gtp.solvers.margin import sweep
 
     low, high = max(eps_star / 10.0, 1e-6), min(eps_star * 10.0, 1.0)
@@ -97,6 +97,7 @@ def spectrum_figure(spectrum: dict[str, Any], chosen: int) -> Any:
         fig.add_trace(_edge(go, a, b, "rejected hull edge",
                             f"rejected: {_fmt(a)} → {_fmt(b)}<br>{rej['reason']}",
                             {"color": "#7f7f7f", "dash": "dot", "width": 2}, k == 0))
+    others = [p["index"] for p in pairs if p["index"] not in (chosen, mirror)]
     for p in pairs:
         a, b = _c(p["mu_a"]), _c(p["mu_b"])
         if p["index"] == chosen:
@@ -105,11 +106,12 @@ def spectrum_figure(spectrum: dict[str, Any], chosen: int) -> Any:
             name, style = f"mirror (pair {mirror})", {"color": "#9467bd", "width": 3,
                                                       "dash": "dash"}
         else:
-            name, style = f"feasible pair {p['index']}", {"color": "#2ca02c", "width": 2}
+            name, style = "other feasible pairs", {"color": "#2ca02c", "width": 2}
         hover = (f"pair {p['index']}: μ_a = {_fmt(a)}, μ_b = {_fmt(b)}<br>"
                  f"θ_f = {p['theta_f']:.7g} rad, g_f = {p['g_f']:.7g} 1/s<br>"
                  f"ω = {p['omega'][0]:.7g}, {p['omega'][1]:.7g} rad/s")
-        fig.add_trace(_edge(go, a, b, name, hover, style, True))
+        first = p["index"] not in others or p["index"] == others[0]  # one legend entry each
+        fig.add_trace(_edge(go, a, b, name, hover, style, first))
     mu = np.array([_c(z) for z in spectrum["eigenvalues"]])
     fig.add_trace(go.Scatter(x=mu.real, y=mu.imag, mode="markers", name="μ_i (eigenvalues of −L)",
                              marker={"size": 10, "color": "#1f77b4", "line": {"width": 1}},
