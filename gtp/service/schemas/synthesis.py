@@ -87,22 +87,25 @@ class DesignPoint(BaseModel):
 
 
 class ConstraintOut(BaseModel):
-    name: str
-    value: float | list[float]
-    required: float | list[float]
-    holds: bool
+    name: str = Field(description="the constraint: feasible_pair, omega_slow, settling, "
+                                  "separation, ratio or weights")
+    value: float | list[float] = Field(description="what the synthesized design attains")
+    required: float | list[float] = Field(description="what the mission requires")
+    holds: bool = Field(description="value meets required")
 
 
 class DesignResponse(BaseModel):
     design: dict[str, Any] = Field(description="the input document with the new weights")
-    before: DesignPoint
-    after: DesignPoint
+    before: DesignPoint = Field(
+        description="the input design's pair, frequencies, settling and margins")
+    after: DesignPoint = Field(description="the same for the synthesized weights")
     improvement: float | None = Field(
         description="eps*_after / eps*_before (guaranteed margins when both exist, else "
                     "attained; null when the input's is 0)")
-    improvement_basis: Literal["guaranteed_bound", "bound"]
+    improvement_basis: Literal["guaranteed_bound", "bound"] = Field(
+        description="which margin the improvement compares: guaranteed_bound or bound")
     status: str = Field(description="optimal, inaccurate, max_iterations, infeasible or failed")
-    reason: str
+    reason: str = Field(description="why the synthesis ended with this status")
     constraints: list[ConstraintOut] = Field(description="each requirement, measured on the "
                                                          "output by the spectrum analysis")
     solves: int = Field(description="IPOPT runs")
