@@ -9,6 +9,8 @@ WORKDIR /src
 ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 COPY pyproject.toml README.md constraints.txt ./
 COPY gtp ./gtp
+# gtp/examples links here: the design files are the API's request examples (in the wheel).
+COPY examples ./examples
 RUN pip wheel --wheel-dir /wheels --constraint constraints.txt '.[server]' \
     && cp constraints.txt /wheels/
 

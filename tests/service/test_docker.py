@@ -7,6 +7,7 @@ import json
 import os
 import re
 import shlex
+import shutil
 import signal
 import socket
 import subprocess
@@ -81,7 +82,10 @@ def test_image_install_steps_in_fresh_venv(image_wheels: Path, tmp_path: Path) -
     venv = tmp_path / "venv"
     fresh_venv(venv, dependency_overlay(tmp_path / "deps"))
     [install] = [r for r in args(runtime, "RUN") if "pip install" in r]
-    install = install.replace("/tmp/wheels", str(image_wheels)).replace(
+    # A copy: the install step ends with `rm -rf /tmp/wheels`, and the session's wheels are shared.
+    wheels = tmp_path / "wheels"
+    shutil.copytree(image_wheels, wheels)
+    install = install.replace("/tmp/wheels", str(wheels)).replace(
         "pip install", f"{pip_into(venv)} install")
     run(install)
 
