@@ -81,7 +81,7 @@ def test_edges_form_keeps_zero_weight_edges_allowed() -> None:
     edges = [{"from": s, "to": t, "weight": w} for s, t, w in
              ((1, 0, 1.0), (2, 0, 0.5), (2, 1, 1.5), (3, 2, 1.5), (0, 3, 1.0), (1, 3, 1.0),
               (3, 4, 2.0), (4, 2, 0.0))]
-    doc = {"graph": {"edges": edges, "n": 5}, "axis": [1, 2, 3], "synthesis": FAST}
+    doc = {"graph": {"edges": edges, "n": 5}, "axis": [1, 2, 3], "synthesis": {"starts": 2}}
     result = run_task("design", validate_design(doc)).model_dump(mode="json")
     out = result["design"]["graph"]["edges"]
     assert [(e["from"], e["to"]) for e in out] == [(e["from"], e["to"]) for e in edges]
@@ -90,7 +90,7 @@ def test_edges_form_keeps_zero_weight_edges_allowed() -> None:
 
 
 def test_infeasible_ratio_is_a_status_not_an_error() -> None:
-    result = run_task("design", validate_design(_paper(ratio=[1000, 1])))
+    result = run_task("design", validate_design(_paper(ratio=[1000, 1], starts=0)))
     doc = result.model_dump(mode="json")
     assert doc["status"] == "infeasible" and "closest" in doc["reason"]
     assert next(c for c in doc["constraints"] if c["name"] == "ratio")["required"] == 1000.0
@@ -113,6 +113,7 @@ def test_bad_synthesis_blocks_name_the_field(tmp_path: Path, capsys: pytest.Capt
     assert err.startswith("error: ") and message in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_http_route_and_its_refusal() -> None:
     with TestClient(create_app()) as client:
         bad = client.post("/v1/design", json=_paper(fixed=[[0, 4]]))
@@ -121,3 +122,67 @@ def test_http_route_and_its_refusal() -> None:
         good = client.post("/v1/design", json=_paper())
         assert good.status_code == 200
         assert good.json()["improvement"] >= 3.0
+
+
+@pytest.mark.slow
+def test_check_suggest_turns_a_failing_check_into_a_passing_one(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    src, new = tmp_path / "failing.json", tmp_path / "new.json"
+    src.write_text(json.dumps({**_paper(), "requirements": {"min_margin": 0.002}}))
+    assert main(["check", str(src)]) == 1
+    capsys.readouterr()
+    assert main(["check", "--suggest", str(src)]) == 1  # still the check's verdict
+    out, err = capsys.readouterr()
+    suggestion = json.loads(out)["designs"][0]["suggestion"]
+    assert suggestion["passes"] and suggestion["margin"]["bound"] >= 0.002
+    assert f"SUGGEST {src}: weights 1->0: " in err and "passes" in err
+    assert main(["design", str(src), "--out", str(new)]) == 0
+    capsys.readouterr()
+    assert main(["check", str(new)]) == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("seed", "n", "dim"), [(21, 6, 3), (22, 7, 2)])
+def test_seeded_design_is_never_worse_and_meets_its_constraints(seed: int, n: int,
+                                                                 dim: int) -> None:
+    from gtp.analysis.pattern import feasible_pairs
+    from gtp.analysis.spectrum import spectrum
+    from gtp.analysis.timescale import time_scale
+    from tests.analysis.test_sensitivity import random_design
+
+    lap, pair = random_design(seed, n)
+    doc = {"graph": {"laplacian": lap.tolist()}, "dimension": dim, "pair": pair.index,
+           "synthesis": {"starts": 1}}
+    result = run_task("design", validate_design(doc)).model_dump(mode="json")
+    assert result["improvement"] >= 1.0
+    new = validate_design(result["design"])
+    spec = spectrum(new.network.laplacian)
+    scale = time_scale(spec, feasible_pairs(spec).pair(new.pair))  # re-checked from scratch
+    before = time_scale(spectrum(lap), pair)
+    assert scale.slow_frequency == pytest.approx(before.slow_frequency, rel=1e-6)
+    assert scale.settling >= before.settling * (1 - 1e-6)
+    assert all(c["holds"] for c in result["constraints"])
+
+
+@pytest.mark.slow
+def test_design_job_sweeps_topologies(tmp_path: Path) -> None:
+    import time
+
+    from gtp.service.settings import Settings
+    from tests.analysis.test_sensitivity import random_design
+
+    other = random_design(5, 5)[0].tolist()
+    designs = [_paper(starts=1), {"graph": {"laplacian": other}, "synthesis": {"starts": 1}}]
+    app = create_app(Settings(db=str(tmp_path / "jobs.sqlite3"), workers=1))
+    with TestClient(app) as client:
+        created = client.post("/v1/jobs", json={"designs": designs, "tasks": ["design"]})
+        assert created.status_code == 202
+        job = created.json()["id"]
+        deadline = time.monotonic() + 300
+        while (doc := client.get(f"/v1/jobs/{job}").json())["status"] not in (
+                "succeeded", "failed", "cancelled") and time.monotonic() < deadline:
+            time.sleep(0.2)
+    assert doc["status"] == "succeeded", doc
+    assert [r["task"] for r in doc["results"]] == ["design", "design"]
+    for item in doc["results"]:
+        assert item["result"]["improvement"] >= 1.0
