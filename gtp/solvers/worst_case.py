@@ -169,8 +169,9 @@ _LAST: list[tuple[Network, Pair, _Problem]] = []
 
 
 def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem:
-    if _LAST and _LAST[0][0] is network and _LAST[0][1] is pair:
-        return dataclasses.replace(_LAST[0][2], eps=eps)
+    last = _LAST[0] if _LAST else None  # one read: other threads may replace the entry
+    if last is not None and last[0] is network and last[1] is pair:
+        return dataclasses.replace(last[2], eps=eps)
     lap, axis, dim = network.laplacian, network.axis, network.dimension
     th = np.full(network.n, pair.theta_f)
     modes = critical_modes(lap, pair, axis, dim)
@@ -181,7 +182,7 @@ def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem
         y=modes.left.reshape(2, network.n, dim) @ rotation_eigenvector(axis, dim).conj(),
         sens=sensitivities(lap, pair, axis, dim),
     )
-    _LAST[:] = [(network, pair, prob)]
+    _LAST[:] = [(network, pair, prob)]  # a slice assignment: atomic under the GIL
     return prob
 
 
