@@ -303,7 +303,7 @@ class MarginsResult(Result):
 
     def __repr__(self) -> str:
         wc, cert = self.worst_case, self.certified
-        upper = "skipped" if cert.alpha_upper is None else f"{cert.alpha_upper:.5g}"
+        upper = cert.status if cert.alpha_upper is None else f"{cert.alpha_upper:.5g}"
         return (f"MarginsResult(pair={self.pair}, bound={_short(self.bound)}, "
                 f"alpha={wc.alpha:.5g}, beta={wc.beta:.5g}, alpha_upper={upper}, "
                 f"margin={self.margin.bound:.5g})")
