@@ -56,9 +56,9 @@ def modules_loaded_by(statements: str, modules: tuple[str, ...]) -> tuple[list[s
 
 @pytest.fixture(scope="session")
 def image_wheels() -> Iterator[Path]:
-    """gtp's wheel built once per run as the Dockerfile's first stage builds it (no deps). In a
-    directory of its own: pytest prunes old session temp dirs, and with several pytest runs on
-    the machine it would delete a session-long one under a long run."""
+    """gtp's wheel built once per run as the Dockerfile's first stage builds it (no deps). Shared
+    by the tests: one that runs a command deleting its wheelhouse (the image's install step
+    does) must run it on a copy."""
     from tests.install import build_image_wheels
 
     with tempfile.TemporaryDirectory(prefix="gtp-image-") as tmp:

@@ -75,6 +75,7 @@ def build_image_wheels(target: Path) -> Path:
     [wheel_cmd] = [r for r in args(build, "RUN") if "pip wheel" in r]
     run(wheel_cmd.replace("/wheels", str(wheels))
         .replace("pip wheel", f"{sys.executable} -m pip wheel --no-deps"), cwd=context)
+    assert len(list(wheels.glob("gtp-*.whl"))) == 1, "stage 1 builds one gtp wheel"
     return wheels
 
 
