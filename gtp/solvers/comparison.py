@@ -9,13 +9,13 @@ against the reference, with the trajectory for figures.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gtp.analysis.disturbance import Disturbance
-from gtp.analysis.errors import SolverFailure
+from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import ControllerMetrics, angle_jump_variation, controller_metrics
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, critical_modes
@@ -49,18 +49,48 @@ def simulate_comparison(net: Network, pair: Pair, params: SimulationParameters,
     ``segments`` + 1 equally spaced times; metrics of each controller against the reference.
 
     ``x0`` (n x dimension) defaults as :func:`gtp.analysis.scenario.initial_positions` says.
-    SolverFailure when the state stops being finite.
+    A controller whose state stops being finite is reported in ``not_applicable`` (the others
+    are simulated again without it); InvalidDesign naming ``dt`` when the reference does.
     """
     sc = assemble(net, pair, params, x0)
-    lay = layout(sc.controllers, net.n, net.dimension)
     grid = time_grid(params.t_sim, params.dt, sc.disturbance.switch_times(), segments)
-    traj = simulate(sc.model, sc.controllers, sc.disturbance, grid,
-                    initial_state(sc.model, lay, sc.x0), progress)
-    if not np.all(np.isfinite(traj.states)):
+    controllers, diverged = sc.controllers, dict[str, str]()
+    while True:
+        lay = layout(controllers, net.n, net.dimension)
+        traj = simulate(sc.model, controllers, sc.disturbance, grid,
+                        initial_state(sc.model, lay, sc.x0), progress)
+        bad = _diverged(traj)
+        if not bad:
+            break
         last = float(traj.times[-1])
-        raise SolverFailure("simulation", f"the state became non-finite before t = {last:g} s")
+        if "reference" in bad:
+            raise InvalidDesign("dt", _unstable_step(net, pair, params.dt, last))
+        # The systems are independent, so the others are simulated again without it: a
+        # controller that blows up is that controller's result, not a failed run.
+        for system in bad:
+            diverged[system] = (f"diverged: its state became non-finite before t = {last:g} s "
+                                "(a gain or rate too large for this dt; try a smaller dt)")
+        controllers = tuple(c for c in controllers if c not in bad)
+    sc = replace(sc, controllers=controllers, not_applicable=sc.not_applicable | diverged)
     return SimulationRun(pair, sc.model, sc.disturbance, traj, _metrics(net, pair, sc, traj),
                          sc.not_applicable, sc.positions_source, sc.stable_dt)
+
+
+def _diverged(traj: Trajectory) -> tuple[str, ...]:
+    """Systems whose part of the final state is not finite (the integrator stops there)."""
+    final, lay = traj.final, traj.layout
+    return tuple(system for system in lay.systems
+                 if not all(np.all(np.isfinite(final[sl]))
+                            for (owner, _), sl in lay.slices.items() if owner == system))
+
+
+def _unstable_step(net: Network, pair: Pair, dt: float, last: float) -> str:
+    """Why the reference (the nominal pattern, marginally stable) cannot diverge but for RK4."""
+    # Gershgorin: every |mu_i| <= 2 max_i L_ii, and A's eigenvalues are mu_i e^{i theta} - g_f.
+    fastest = 2.0 * float(np.max(np.diag(net.laplacian))) + abs(pair.g_f)
+    return (f"the reference trajectory diverged before t = {last:g} s: RK4 with dt = {dt:g} s "
+            f"is unstable for this network (rates up to about {fastest:.3g} 1/s); "
+            f"use dt <= {2.5 / fastest:.3g} s")
 
 
 def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory

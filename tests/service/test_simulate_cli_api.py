@@ -183,3 +183,26 @@ def test_paper_scenario_conclusions() -> None:
     assert first["info"]["steps"] == 100_000
     again = run_task("simulate", validate_design(doc)).model_dump()
     assert again == first  # same seed -> identical output
+
+
+def test_diverging_controller_is_its_result_not_a_failed_run(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # An adaptation gain far too stiff for dt: MRAC blows up within about 1.4 s.
+    doc = _design(controllers=["dob", "mrac"], gamma_p=1e6, t_sim=3.0)
+    assert main(["simulate", _write(tmp_path, doc)]) == 0
+    out = json.loads(capsys.readouterr().out)["controllers"]
+    assert out["mrac"]["applicable"] is False and "diverged" in out["mrac"]["reason"]
+    # The systems are independent: DOB's numbers are those of a run without MRAC.
+    assert main(["simulate", _write(tmp_path, _design(controllers=["dob"], t_sim=3.0))]) == 0
+    alone = json.loads(capsys.readouterr().out)["controllers"]["dob"]
+    assert out["dob"] == alone
+
+
+def test_reference_diverging_names_the_step(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    doc = _design(controllers=["dob"])
+    doc["graph"]["laplacian"] = [[1000.0 * v for v in row] for row in doc["graph"]["laplacian"]]
+    assert main(["simulate", _write(tmp_path, doc)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: simulation.dt: the reference trajectory diverged")
+    assert "\n" not in err
