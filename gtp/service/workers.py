@@ -19,6 +19,7 @@ parent) ends, and the forkserver itself watches its own parent (``gtp serve``), 
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import logging
 import multiprocessing
@@ -152,7 +153,9 @@ class _Slot:
     def kill(self) -> None:
         if self.process is not None and self.process.is_alive():
             assert self.process.pid is not None
-            os.kill(self.process.pid, signal.SIGKILL)
+            # It may end between is_alive() and the signal (seen on shutdown under load).
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.process.pid, signal.SIGKILL)
 
     def stop(self) -> None:
         """Kill and reap (also when the process already ended)."""
