@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 import gtp
+from gtp.solvers.certificate import REL_TOL
 from tests.conftest import PAPER_JSON, ROOT
 from tests.install import (
     base_distributions,
@@ -72,8 +73,11 @@ def test_plain_install_computes_without_the_extras(image_wheels: Path, tmp_path:
     here = gtp.margins(PAPER_JSON).to_dict()
     assert probe["margins"]["worst_case"]["alpha"] == pytest.approx(here["worst_case"]["alpha"],
                                                                     rel=1e-6)
-    assert probe["margins"]["certified"]["alpha_upper"] == pytest.approx(
-        here["certified"]["alpha_upper"], rel=1e-4)
+    # The certificate is a bisection that stops within REL_TOL; two runs stopped at different
+    # points of the bracket once (5e-4 apart, under heavy load). Both are valid upper bounds.
+    upper = probe["margins"]["certified"]["alpha_upper"]
+    assert upper == pytest.approx(here["certified"]["alpha_upper"], rel=REL_TOL)
+    assert upper >= probe["margins"]["worst_case"]["alpha"]
 
     version = run([str(bin_ / "gtp"), "--version"], cwd=tmp_path).stdout
     assert version.strip() == f"gtp {gtp.__version__}"
