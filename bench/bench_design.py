@@ -46,6 +46,7 @@ from gtp.analysis.timescale import (  # noqa: E402
 from gtp.analysis.weights import EdgeSet, edges_of_laplacian  # noqa: E402
 from gtp.service.loading import validate_design  # noqa: E402
 from gtp.service.tasks import run_task  # noqa: E402
+from gtp.service.tasks.context import DesignContext  # noqa: E402
 from tests.analysis.test_sensitivity import random_design  # noqa: E402
 
 SIZES = (5, 10, 20, 30)
@@ -128,6 +129,8 @@ def one(n: int, k: int) -> dict[str, Any]:
     rw, rpair, rfrag, drawn = random_search(net, pair, edges, goal, timed["synthesis"], seed=k)
     basis = result["improvement_basis"]
     before = _eps(result["before"]["margin"], basis)
+    new = validate_design(result["design"])
+    new_ctx = DesignContext(new)
     rdoc = dict(_document(edges.laplacian(rw)), pair=rpair)
     rmargin = run_task("margins", validate_design(rdoc)).model_dump(mode="json")["margin"]
     return {
@@ -136,7 +139,7 @@ def one(n: int, k: int) -> dict[str, Any]:
         "improvement": result["improvement"], "basis": basis,
         "random_improvement": _eps(rmargin, basis) / before if before > 0 else None,
         "fragility_before": _fragility(net, pair),
-        "fragility_after": result["after"]["sensitivity"],
+        "fragility_after": _fragility(new.network, new_ctx.pair()),
         "random_fragility": rfrag, "random_samples": drawn,
         "kept_input": result["after"]["weights"] == result["before"]["weights"],
         "wall": wall, "cpu": cpu, "synthesis_wall": timed["synthesis"],
