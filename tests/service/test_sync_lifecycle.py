@@ -25,9 +25,10 @@ from tests.service.live_server import (
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
 
-# A simulation the up-front estimate lets through (optimistic: ~0.7 s) that really takes many
-# seconds: 30 agents x 4 controllers x 10 000 RK4 steps.
-LONG = {**ring_design(30), "simulation": {"t_sim": 10.0}}
+# A simulation the up-front estimate lets through (optimistic: ~2.3 s) that really takes many
+# more: 30 agents x 4 controllers x 30 000 RK4 steps (~4 s with the numba engine on a quiet
+# machine) and a 10 000-sample series (~4.5 M positions to build and encode: ~6 s more).
+LONG = {**ring_design(30), "simulation": {"t_sim": 30.0, "series": 10_000}}
 # CPU-seconds of the whole server (every process) over a 3 s window. Idle it uses ~0.02; one
 # running analysis uses up to 3, and still ~0.3 when it gets a tenth of a core on a busy machine.
 IDLE_CPU = 0.25
