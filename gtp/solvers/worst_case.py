@@ -45,7 +45,7 @@ from gtp.analysis.sensitivity import (
     circular_block_derivative,
     sensitivities,
 )
-from gtp.solvers.status import SolverStatus
+from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 
 MODES = ("a", "b")
 DEFAULT_STARTS = 2  # random starts per (mode, direction), after the sensitivity vertex
@@ -54,13 +54,6 @@ LARGE_STARTS_MAX_AGENTS = 200  # above: the sensitivity vertex only (one LU cost
 GRADIENT_ITERATIONS = 60
 RESIDUAL_TOL = 1e-8  # relative residual on the full A for a reported eigenvalue
 SNAP_TOL = 1e-6  # relative: an IPOPT coordinate this close to a bound is tried on the bound
-
-_IPOPT_STATUS = {
-    "Solve_Succeeded": SolverStatus.OPTIMAL,
-    "Solved_To_Acceptable_Level": SolverStatus.INACCURATE,
-    "Maximum_Iterations_Exceeded": SolverStatus.MAX_ITERATIONS,
-    "Infeasible_Problem_Detected": SolverStatus.INFEASIBLE,
-}
 
 
 @dataclass(frozen=True)
@@ -257,7 +250,7 @@ def _solve_from(prob: _Problem, k: int, sign: float, start: NDArray[np.float64]
     solver = _eigenpair_nlp(n)
     sol = solver(x0=x0, p=params, lbx=np.concatenate([-prob.eps, -inf]),
                  ubx=np.concatenate([prob.eps, inf]), lbg=0.0, ubg=0.0)
-    status = _IPOPT_STATUS.get(solver.stats()["return_status"], SolverStatus.FAILED)
+    status = IPOPT_STATUS.get(solver.stats()["return_status"], SolverStatus.FAILED)
     x = np.asarray(sol["x"], dtype=np.float64).ravel()
     return x[:n], complex(x[3 * n], x[3 * n + 1]), status
 
