@@ -30,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-import gtp.service.tasks.design as design_task  # noqa: E402
+import gtp.core.tasks.design as design_task  # noqa: E402
 from bench.timing import run_once  # noqa: E402
 from gtp.analysis.network import Network  # noqa: E402
 from gtp.analysis.pattern import Pair, feasible_pairs, wrap_angle  # noqa: E402
@@ -44,9 +44,9 @@ from gtp.analysis.timescale import (  # noqa: E402
     time_scale,
 )
 from gtp.analysis.weights import EdgeSet, edges_of_laplacian  # noqa: E402
-from gtp.service.loading import validate_design  # noqa: E402
-from gtp.service.tasks import run_task  # noqa: E402
-from gtp.service.tasks.context import DesignContext  # noqa: E402
+from gtp.core.loading import validate_design  # noqa: E402
+from gtp.core.tasks import run_task  # noqa: E402
+from gtp.core.tasks.context import DesignContext  # noqa: E402
 from tests.analysis.test_sensitivity import random_design  # noqa: E402
 
 SIZES = (5, 10, 20, 30)

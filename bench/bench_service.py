@@ -217,9 +217,9 @@ def batch_designs(count: int, offset: int = 0) -> list[dict[str, Any]]:
 def run_batch(workers: int, designs: int) -> dict[str, Any]:
     """One measured batch in this process (called under /usr/bin/time -v)."""
     sys.path.insert(0, str(ROOT))
+    from gtp.core.tasks import TASKS
     from gtp.service.batch.jobs import JobService
     from gtp.service.settings import Settings
-    from gtp.service.tasks import TASKS
 
     tasks = [t for t in ("spectrum", "margins") if t in TASKS]
     with tempfile.TemporaryDirectory() as tmp:

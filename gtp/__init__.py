@@ -22,13 +22,6 @@ from typing import TYPE_CHECKING, Any
 __version__ = "0.2.0"
 
 if TYPE_CHECKING:
-    from gtp.analysis.errors import (
-        GtpError,
-        InfeasibleRequest,
-        InvalidDesign,
-        NotApplicable,
-        SolverFailure,
-    )
     from gtp.api import (
         Design,
         analyze,
@@ -38,6 +31,13 @@ if TYPE_CHECKING:
         margins,
         simulate,
         spectrum,
+    )
+    from gtp.errors import (
+        GtpError,
+        InfeasibleRequest,
+        InvalidDesign,
+        NotApplicable,
+        SolverFailure,
     )
     from gtp.results import (
         AnalysisResult,
@@ -55,7 +55,7 @@ _EXPORTS = {
     **dict.fromkeys(("SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult",
                      "CheckResult", "DesignResult"), "gtp.results"),
     **dict.fromkeys(("GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable",
-                     "SolverFailure"), "gtp.analysis.errors"),
+                     "SolverFailure"), "gtp.errors"),
 }
 __all__ = [  # noqa: RUF022 (grouped as above, not sorted)
     "__version__",

@@ -1,6 +1,6 @@
 """The Python API (SPEC section 8): load a design, then spectrum, margins, simulate, analyze.
 
-Every function runs the same task of the registry (:data:`gtp.service.tasks.TASKS`) as the
+Every function runs the same task of the registry (:data:`gtp.core.tasks.TASKS`) as the
 ``gtp`` command and the ``POST /v1/<task>`` route, so a notebook gets the answers the CLI
 prints: ``result.to_dict()`` is the command's JSON. A design is a :class:`Design` (from
 :func:`load_design`), a design document as a dict, a path, or a numpy Laplacian (with ``axis`` and
@@ -26,8 +26,13 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network
+from gtp.core.loading import load_design as _load_path
+from gtp.core.loading import validate_design
+from gtp.core.schemas.design import DesignDocument
+from gtp.core.tasks import TASKS, run_task
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import InvalidDesign
 from gtp.results import (
     AnalysisResult,
     CheckResult,
@@ -36,11 +41,6 @@ from gtp.results import (
     SimulationResult,
     SpectrumResult,
 )
-from gtp.service.loading import load_design as _load_path
-from gtp.service.loading import validate_design
-from gtp.service.schemas.design import DesignDocument
-from gtp.service.tasks import TASKS, run_task
-from gtp.service.tasks.context import DesignContext
 
 
 class Design:
@@ -154,7 +154,7 @@ def load_design(source: str | os.PathLike[str] | Mapping[str, Any]) -> Design:
     ...                  "dimension": 4})
     Traceback (most recent call last):
     ...
-    gtp.analysis.errors.InvalidDesign: dimension: Input should be 2 or 3
+    gtp.errors.InvalidDesign: dimension: Input should be 2 or 3
     """
     if isinstance(source, Mapping):
         return Design(validate_design(dict(source)))
@@ -441,7 +441,7 @@ def check(design: DesignLike, *, axis: AxisLike | None = None,
     >>> r.checks[0].detail
     'min_feasible_pairs FAILS: measured 2 feasible pair(s), required >= 3'
     """
-    from gtp.service.checks import check_design
+    from gtp.core.requirements import check_design
 
     d = as_design(design, axis, dimension)
     return CheckResult(check_design(d.document, d.source or "<design>"))

@@ -19,15 +19,15 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel
 
-from gtp.service.schemas.common import Complex
-from gtp.service.schemas.margins import (
+from gtp.core.schemas.common import Complex
+from gtp.core.schemas.margins import (
     CertifiedOut,
     ExtremeOut,
     MarginOut,
     MarginsResponse,
     WorstCaseOut,
 )
-from gtp.service.schemas.simulation import (
+from gtp.core.schemas.simulation import (
     AnalyzeResponse,
     ControllerOut,
     MetricsOut,
@@ -35,20 +35,20 @@ from gtp.service.schemas.simulation import (
     RunInfo,
     SimulateResponse,
 )
-from gtp.service.schemas.spectrum import (
+from gtp.core.schemas.spectrum import (
     AnnulusOut,
     PairOut,
     PatternOut,
     RejectedOut,
     SpectrumResponse,
 )
-from gtp.service.schemas.synthesis import ConstraintOut, DesignPoint, DesignResponse
+from gtp.core.schemas.synthesis import ConstraintOut, DesignPoint, DesignResponse
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from gtp.api import Design
-    from gtp.service.checks import Check, DesignReport
+    from gtp.core.requirements import Check, DesignReport
 
 _VIEWS: dict[type[BaseModel], type[Result]] = {}
 
@@ -106,7 +106,7 @@ class Result:
 
     model: ClassVar[type[BaseModel] | None] = None
     exclude_none: ClassVar[bool] = False  # the command drops null keys (simulate, analyze)
-    figure: ClassVar[str | None] = None  # the function of gtp.plotting drawing it
+    figure: ClassVar[str | None] = None  # the function of gtp.figures.plot drawing it
 
     def __init__(self, document: BaseModel) -> None:
         self._document = document
@@ -153,7 +153,7 @@ class Result:
         """A matplotlib Figure of the result (needs matplotlib: the ``plots`` extra)."""
         if self.figure is None:
             raise TypeError(f"{type(self).__name__} has no figure; plot the whole result")
-        from gtp import plotting
+        from gtp.figures import plot as plotting
 
         fig: Figure = getattr(plotting, self.figure)(self)
         return fig

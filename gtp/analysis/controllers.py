@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import solve_continuous_lyapunov
 
-from gtp.analysis.errors import InvalidDesign, NotApplicable
 from gtp.analysis.rotation import rotation
+from gtp.errors import InvalidDesign, NotApplicable
 
 Vec = Any  # a length-n numpy array or a CasADi column
 HURWITZ_TOL = 1e-9  # relative: A_ref eigenvalues closer than this to the axis are not Hurwitz

@@ -15,7 +15,7 @@ from functools import cached_property
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import InvalidDesign
+from gtp.errors import InvalidDesign
 
 
 @dataclass(frozen=True)

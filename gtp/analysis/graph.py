@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import InvalidDesign
+from gtp.errors import InvalidDesign
 
 MIN_AGENTS = 3
 ROW_SUM_TOL = 1e-9

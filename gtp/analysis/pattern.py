@@ -21,9 +21,9 @@ from fractions import Fraction
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import InfeasibleRequest, InvalidDesign
 from gtp.analysis.rotation import rotation_eigenvector
 from gtp.analysis.spectrum import REPEAT_TOL, Spectrum
+from gtp.errors import InfeasibleRequest, InvalidDesign
 
 COLLINEAR_TOL = 1e-8  # relative to the spectral radius
 FREQUENCY_TOL = 1e-8

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import InvalidDesign
+from gtp.errors import InvalidDesign
 
 
 def unit_axis(axis: NDArray[np.float64] | list[float]) -> NDArray[np.float64]:

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gtp.analysis.disturbance import Disturbance
-from gtp.analysis.errors import InvalidDesign, NotApplicable
+from gtp.errors import InvalidDesign, NotApplicable
 
 if TYPE_CHECKING:  # the step model pulls in scipy: imported when a run is assembled
     from gtp.analysis.controllers import MracParams

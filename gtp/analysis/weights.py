@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import InvalidDesign
+from gtp.errors import InvalidDesign
 
 
 @dataclass(frozen=True)

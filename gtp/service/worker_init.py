@@ -12,11 +12,11 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from gtp.service.tasks import TASKS
+from gtp.core.tasks import TASKS
 from gtp.service.workers import watch_parent
 
 watch_parent()
 for _task in TASKS.values():
     for _reference in (_task.runner, _task.response):
         import_module(_reference.partition(":")[0])
-import_module("gtp.service.loading")
+import_module("gtp.core.loading")

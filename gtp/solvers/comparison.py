@@ -15,12 +15,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gtp.analysis.disturbance import Disturbance
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import ControllerMetrics, angle_jump_variation, controller_metrics
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.scenario import Scenario, SimulationParameters, assemble
 from gtp.analysis.simulation import ModelParams, initial_state, layout, time_grid
+from gtp.errors import InvalidDesign
 from gtp.solvers.integrator import Trajectory, simulate
 
 DEFAULT_SEGMENTS = 50  # progress granularity when no series is asked for

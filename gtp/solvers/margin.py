@@ -22,10 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import sensitivities
+from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import DEFAULT_STARTS, worst_case

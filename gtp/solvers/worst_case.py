@@ -35,7 +35,6 @@ from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import minimize
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.rotation import rotation_eigenvector
@@ -45,6 +44,7 @@ from gtp.analysis.sensitivity import (
     circular_block_derivative,
     sensitivities,
 )
+from gtp.errors import InvalidDesign
 from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 
 MODES = ("a", "b")

@@ -19,12 +19,12 @@ from gtp.analysis.controllers import (
     mrac_stable_dt,
     pd_law,
 )
-from gtp.analysis.errors import InvalidDesign, NotApplicable
 from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.spectrum import spectrum
-from gtp.service.loading import validate_design
-from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import run_simulation
+from gtp.core.loading import validate_design
+from gtp.core.tasks.context import DesignContext
+from gtp.core.tasks.simulate import run_simulation
+from gtp.errors import InvalidDesign, NotApplicable
 from gtp.solvers.comparison import SimulationRun
 from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, PAPER_X0
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gtp.analysis.disturbance import Disturbance
-from gtp.analysis.errors import InvalidDesign
+from gtp.errors import InvalidDesign
 
 
 def _dist(seed: int = 0, noise_std: float = 0.01, t_sim: float = 10.0) -> Disturbance:

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 import gtp.analysis.graph
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.graph import (
     MAX_DENSE_AGENTS,
     Digraph,
@@ -18,6 +17,7 @@ from gtp.analysis.graph import (
     unreachable_agents,
     validate_laplacian,
 )
+from gtp.errors import InvalidDesign
 
 
 def test_laplacian_is_in_degree_minus_adjacency() -> None:

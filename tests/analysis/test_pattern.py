@@ -10,7 +10,6 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from gtp.analysis.errors import InfeasibleRequest
 from gtp.analysis.network import system_matrix
 from gtp.analysis.pattern import (
     Pair,
@@ -22,6 +21,7 @@ from gtp.analysis.pattern import (
     wrap_angle,
 )
 from gtp.analysis.spectrum import spectrum
+from gtp.errors import InfeasibleRequest
 from tests.analysis.test_spectrum import cycle_laplacian
 from tests.conftest import PAPER_AXIS, PAPER_X0
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.scenario import (
@@ -22,7 +21,8 @@ from gtp.analysis.scenario import (
 )
 from gtp.analysis.simulation import CONTROLLERS as STEP_MODEL_CONTROLLERS
 from gtp.analysis.spectrum import spectrum
-from gtp.service.fields import SIMULATION_FIELDS, document_field
+from gtp.core.fields import SIMULATION_FIELDS, document_field
+from gtp.errors import InvalidDesign
 from gtp.solvers.comparison import simulate_comparison
 from tests.analysis.test_sensitivity import random_design
 from tests.conftest import PAPER_AXIS, PAPER_L

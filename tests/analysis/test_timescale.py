@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.graph import Edge, laplacian_from_edges
 from gtp.analysis.network import gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, critical_modes, feasible_pairs
@@ -21,6 +20,7 @@ from gtp.analysis.timescale import (
     violation,
 )
 from gtp.analysis.weights import edge_set, edges_of_laplacian
+from gtp.errors import InvalidDesign
 from tests.analysis.test_sensitivity import random_design
 from tests.conftest import PAPER_AXIS, PAPER_L
 

@@ -212,7 +212,7 @@ def test_ci_examples_run_gtp_check_on_the_examples(name: str) -> None:
 
 
 def test_controller_not_applicable_fails_with_the_reason() -> None:
-    from gtp.service.checks import _kept
+    from gtp.core.requirements import _kept
 
     check = _kept("mrac", {"applicable": False, "reason": "A_ref_2 is not Hurwitz"},
                   [1 / 1.1, 1.1], "within band", "t_sim = 100 s")

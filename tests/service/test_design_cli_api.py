@@ -10,10 +10,10 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from gtp.core.loading import validate_design
+from gtp.core.tasks import run_task
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from gtp.service.loading import validate_design
-from gtp.service.tasks import run_task
 from tests.conftest import PAPER_JSON
 
 FAST = {"seed": 0}  # the default starts

@@ -7,11 +7,11 @@ from typing import Any
 
 import pytest
 
-from gtp.analysis.errors import GtpError
+from gtp.core.loading import validate_design
+from gtp.core.tasks import run_task
+from gtp.errors import GtpError
 from gtp.service.batch.executors import DaskExecutor, LocalPool, make_executor, run_item
 from gtp.service.batch.jobs import canonical_design
-from gtp.service.loading import validate_design
-from gtp.service.tasks import run_task
 from tests.service.live_server import free_port, ring_design
 
 
@@ -39,7 +39,7 @@ def test_run_item_contains_bugs_without_showing_internals(
     def broken(*_: Any, **__: Any) -> Any:
         raise RuntimeError("kaboom")
 
-    monkeypatch.setattr("gtp.service.tasks.run_task", broken)
+    monkeypatch.setattr("gtp.core.tasks.run_task", broken)
     out = run_item("spectrum", canonical_design(paper_document, "d"))
     error = out["error"]
     assert error.startswith("internal error while running task 'spectrum' (reference ")

@@ -18,11 +18,11 @@ import pytest
 from fastapi.testclient import TestClient
 
 import gtp.service.cli.tasks
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.rotation import unit_axis
+from gtp.core.loading import MAX_NESTING, json_nesting, load_design, validate_design
+from gtp.errors import InvalidDesign
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from gtp.service.loading import MAX_NESTING, json_nesting, load_design, validate_design
 from gtp.service.settings import Settings
 from tests.conftest import PAPER_JSON
 

@@ -14,10 +14,10 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
+from gtp.core.loading import validate_design
+from gtp.core.tasks import run_task
 from gtp.service.http.app import create_app
-from gtp.service.loading import validate_design
 from gtp.service.settings import Settings
-from gtp.service.tasks import run_task
 from tests.service.live_server import ring_design, serve, wait_job
 
 TERMINAL = ("succeeded", "failed", "cancelled")

@@ -14,12 +14,12 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+import gtp.core.schemas.design
 import gtp.service.http.sync
-import gtp.service.schemas.design
-from gtp.analysis.errors import InvalidDesign
-from gtp.service.design_limits import DesignLimits
+from gtp.core.limits import DesignLimits
+from gtp.core.loading import validate_design
+from gtp.errors import InvalidDesign
 from gtp.service.http.app import create_app
-from gtp.service.loading import validate_design
 from gtp.service.settings import Settings
 from tests.conftest import PAPER_JSON
 
@@ -97,7 +97,7 @@ def test_too_many_agents_is_422_naming_the_field_before_any_work(
     client: TestClient, graph: dict[str, Any], field: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     for builder in ("laplacian", "edge_list", "validate_laplacian"):
-        monkeypatch.setattr(gtp.service.schemas.design, builder, _never)
+        monkeypatch.setattr(gtp.core.schemas.design, builder, _never)
     r = client.post("/v1/spectrum", json={"graph": graph})
     assert r.status_code == 422
     assert r.json() == {"detail": f"{field}: 11 agents exceed this server's limit of 10 "

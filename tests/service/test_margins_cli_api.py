@@ -123,7 +123,7 @@ def test_whole_process_and_light_imports() -> None:
     run = subprocess.run([sys.executable, "-m", "gtp", "margins", str(PAPER_JSON)],
                          capture_output=True, text=True, check=True)
     _check_paper(json.loads(run.stdout))
-    loaded, _ = modules_loaded_by("import gtp.service.cli.main, gtp.service.tasks.margins",
+    loaded, _ = modules_loaded_by("import gtp.service.cli.main, gtp.core.tasks.margins",
                                   ("casadi", "cvxpy"))
     assert loaded == []
 

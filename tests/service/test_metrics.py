@@ -14,8 +14,8 @@ from fastapi.testclient import TestClient
 from prometheus_client.parser import text_string_to_metric_families
 
 import gtp.service.batch.jobs
-from gtp.analysis.errors import SolverFailure
-from gtp.service import tasks
+from gtp.core import tasks
+from gtp.errors import SolverFailure
 from gtp.service.http.app import create_app
 from gtp.service.http.observability import JsonFormatter, job_context, observe_task
 from gtp.service.settings import Settings
@@ -86,7 +86,7 @@ def test_task_durations_by_kind(client: TestClient) -> None:
 def test_run_task_reports_to_observers(monkeypatch: pytest.MonkeyPatch) -> None:
     seen: list[tuple[str, float, BaseException | None]] = []
     monkeypatch.setattr(tasks, "TASK_OBSERVERS", [lambda *a: seen.append(a)])
-    from gtp.service.loading import validate_design
+    from gtp.core.loading import validate_design
 
     tasks.run_task("spectrum", validate_design(CYCLE4))
     assert [(k, e) for k, _, e in seen] == [("spectrum", None)] and seen[0][1] > 0

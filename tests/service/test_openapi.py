@@ -13,9 +13,9 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from gtp.core.loading import validate_design
 from gtp.service.http.app import create_app
 from gtp.service.http.docs import example_designs
-from gtp.service.loading import validate_design
 from gtp.service.schemas.jobs import JobRequest
 from gtp.service.settings import Settings
 from tests.conftest import ROOT

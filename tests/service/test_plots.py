@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from gtp.analysis.metrics import gain_matrices
+from gtp.core.loading import validate_design
+from gtp.core.tasks.context import DesignContext
+from gtp.core.tasks.simulate import run_simulation
 from gtp.service.cli.main import main
-from gtp.service.loading import validate_design
-from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import run_simulation
 from tests.conftest import PAPER_JSON
 
 FIGURES = ["fig02_05_spectrum.png", "fig05_reference_patterns.png", "fig07_agent0_pattern.png",
@@ -52,7 +52,7 @@ def test_plots_directory_that_cannot_be_created(tmp_path: Path,
 
 def test_agent0_gain_matrix_series() -> None:
     """Fig. 9's data: A_0(theta_0(t)) for DOB; for MRAC A_0(theta_u(t)) + dK_p (dK_p(0) = 0)."""
-    from gtp.service.plots import agent0_gain_matrix
+    from gtp.figures.paper import agent0_gain_matrix
 
     doc = json.loads(PAPER_JSON.read_text())
     doc["simulation"] = {"t_sim": 0.5, "dt": 1e-3, "controllers": ["dob", "mrac"]}
@@ -77,7 +77,7 @@ def _labels(ax: Any) -> list[str]:
 def test_figures_draw_every_series() -> None:
     """The spectrum draws the whole hull (chosen pair, mirror, each rejected edge); every
     controller has its line in every overlay and error panel, MRAC its own effort panel."""
-    from gtp.service.plots import build_figures
+    from gtp.figures.paper import build_figures
 
     doc = json.loads(PAPER_JSON.read_text())
     doc["simulation"] = {"t_sim": 0.5, "dt": 1e-3}

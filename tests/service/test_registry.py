@@ -13,19 +13,19 @@ from fastapi.testclient import TestClient
 from pydantic import Field
 
 from gtp import __version__
-from gtp.analysis.errors import SolverFailure
+from gtp.core.schemas.spectrum import SpectrumResponse
+from gtp.core.tasks import TASKS, Option, Task
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import SolverFailure
 from gtp.service.cli.main import build_parser, main
 from gtp.service.http.app import create_app
 from gtp.service.schemas.jobs import JobRequest
-from gtp.service.schemas.spectrum import SpectrumResponse
-from gtp.service.tasks import TASKS, Option, Task
-from gtp.service.tasks.context import DesignContext
 from tests.conftest import PAPER_JSON
 
 
 def run_toy(ctx: DesignContext, scale: int | None = None) -> SpectrumResponse:
     """A task answering the spectrum with n multiplied by ``scale`` (to see the option arrive)."""
-    from gtp.service.tasks.spectrum import run
+    from gtp.core.tasks.spectrum import run
 
     doc = run(ctx)
     return doc.model_copy(update={"n": doc.n * (scale or 1)})
@@ -33,7 +33,7 @@ def run_toy(ctx: DesignContext, scale: int | None = None) -> SpectrumResponse:
 
 TOY = Task(
     "toy", "a test task", runner=f"{__name__}:run_toy",
-    response="gtp.service.schemas.spectrum:SpectrumResponse",
+    response="gtp.core.schemas.spectrum:SpectrumResponse",
     options=(Option("scale", "--scale", "multiply n", annotation=Annotated[int, Field(ge=1)],
                     value=int, metavar="K"),),
 )

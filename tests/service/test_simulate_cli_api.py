@@ -9,11 +9,11 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
+from gtp.core.loading import validate_design
+from gtp.core.tasks import TASKS, run_task
+from gtp.core.tasks.context import DesignContext
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from gtp.service.loading import validate_design
-from gtp.service.tasks import TASKS, run_task
-from gtp.service.tasks.context import DesignContext
 from tests.conftest import PAPER_JSON, modules_loaded_by
 
 METRIC_KEYS = {"control_effort", "relative_effort", "gain_variation", "max_error", "rms_error",
@@ -141,7 +141,7 @@ def test_api_simulate_and_analyze() -> None:
 
 
 def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> None:
-    import gtp.service.tasks.context as context
+    import gtp.core.tasks.context as context
 
     calls: list[int] = []
     real = context.spectrum  # type: ignore[attr-defined]  # the name the module looks up

@@ -10,14 +10,14 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-from gtp.analysis.errors import InvalidDesign
+from gtp.core.loading import validate_design
+from gtp.core.schemas.spectrum import SpectrumResponse
+from gtp.core.tasks import TASKS, Task
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import InvalidDesign
 from gtp.service.http.app import create_app
 from gtp.service.http.sync import estimate
-from gtp.service.loading import validate_design
-from gtp.service.schemas.spectrum import SpectrumResponse
 from gtp.service.settings import Settings
-from gtp.service.tasks import TASKS, Task
-from gtp.service.tasks.context import DesignContext
 from tests.service.live_server import ring_design
 
 
@@ -33,7 +33,7 @@ def run_buggy(ctx: DesignContext) -> SpectrumResponse:
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     for name in ("invalid", "buggy"):
         TASKS[name] = Task(name, "a test task", runner=f"{__name__}:run_{name}",
-                           response="gtp.service.schemas.spectrum:SpectrumResponse")
+                           response="gtp.core.schemas.spectrum:SpectrumResponse")
     settings = Settings(db=str(tmp_path_factory.mktemp("sync") / "jobs.sqlite3"), workers=1,
                         sync_workers=1, max_series=100)
     try:

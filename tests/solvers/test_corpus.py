@@ -123,8 +123,8 @@ def test_corpus_sample() -> None:
 def test_issue_designs_through_the_margins_task() -> None:
     """The whole task (worst case, certificate, attained and guaranteed margins) on the issue's
     designs: never an error; every part certified or a reason."""
-    from gtp.service.schemas.design import DesignDocument
-    from gtp.service.tasks import run_task
+    from gtp.core.schemas.design import DesignDocument
+    from gtp.core.tasks import run_task
 
     for design in issue_designs(3, low=6, high=12):
         net = design.network

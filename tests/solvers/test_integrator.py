@@ -17,9 +17,9 @@ from gtp.analysis.simulation import (
     rhs,
     time_grid,
 )
-from gtp.service.loading import validate_design
-from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import run_simulation
+from gtp.core.loading import validate_design
+from gtp.core.tasks.context import DesignContext
+from gtp.core.tasks.simulate import run_simulation
 from gtp.solvers.comparison import SimulationRun
 from gtp.solvers.integrator import simulate
 from gtp.solvers.status import SolverStatus

@@ -8,10 +8,10 @@ import re
 import numpy as np
 import pytest
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.spectrum import spectrum
+from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.margin import margin
 from gtp.solvers.worst_case import worst_case
@@ -85,8 +85,8 @@ def test_no_certifiable_bound_is_a_reason_not_an_error(monkeypatch: pytest.Monke
 def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 9's second message ('no common Lyapunov matrix certifies this box') threw the worst
     case away with the certificate; now the margins task answers with certified.status failed."""
-    from gtp.service.loading import load_design
-    from gtp.service.tasks import run_task
+    from gtp.core.loading import load_design
+    from gtp.core.tasks import run_task
     from tests.conftest import PAPER_JSON
 
     def nothing(*args: object, **kwargs: object) -> object:

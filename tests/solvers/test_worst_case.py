@@ -8,10 +8,10 @@ import itertools
 import numpy as np
 import pytest
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.spectrum import spectrum
+from gtp.errors import InvalidDesign
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.worst_case import _eigenpair_nlp, worst_case
 from tests.analysis.test_sensitivity import AXIS, random_design

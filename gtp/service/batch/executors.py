@@ -20,11 +20,11 @@ from concurrent.futures import Executor, Future, InvalidStateError
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Any
 
-from gtp.analysis.errors import GtpError
+from gtp.errors import GtpError
 from gtp.service.workers import WorkerDied, WorkerPool, WorkerTimeout
 
 if TYPE_CHECKING:
-    from gtp.service.tasks import Task
+    from gtp.core.tasks import Task
 
 log = logging.getLogger("gtp.jobs")
 
@@ -45,8 +45,8 @@ def run_item(task: str, design: str, options: str | None = None) -> dict[str, An
     task's options (validated when the job was accepted). Errors never escape: a bad design or a
     failing solver fails this item only.
     """
-    from gtp.service.loading import validate_design
-    from gtp.service.tasks import run_task
+    from gtp.core.loading import validate_design
+    from gtp.core.tasks import run_task
 
     try:
         doc = run_task(task, validate_design(json.loads(design)),
@@ -66,8 +66,8 @@ def run_document(task: Task, design: str, options: dict[str, Any]) -> tuple[str,
     The registry entry travels with the call, so a task registered after the workers started
     runs too. Domain errors travel as fields because ``GtpError``'s two-argument constructor
     does not survive pickling."""
-    from gtp.service.loading import validate_design
-    from gtp.service.tasks.context import DesignContext
+    from gtp.core.loading import validate_design
+    from gtp.core.tasks.context import DesignContext
 
     try:
         doc = task.run(DesignContext(validate_design(json.loads(design))), **options)

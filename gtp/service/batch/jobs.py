@@ -24,7 +24,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal, cast
 
-from gtp.analysis.errors import GtpError
+from gtp.core.content import canonical_json, content_key
+from gtp.core.limits import UNLIMITED, DesignLimits
+from gtp.core.loading import validate_design
+from gtp.errors import GtpError
 from gtp.service.batch.executors import TaskExecutor, make_executor
 from gtp.service.batch.store import (
     JobRow,
@@ -35,9 +38,6 @@ from gtp.service.batch.store import (
     StoreUnavailable,
     WorkItem,
 )
-from gtp.service.content import canonical_json, content_key
-from gtp.service.design_limits import UNLIMITED, DesignLimits
-from gtp.service.loading import validate_design
 from gtp.service.schemas.jobs import (
     ItemState,
     JobPage,
@@ -63,10 +63,10 @@ _MANIFEST = "plots.json"
 
 def render_plots(design: str, directory: Path) -> list[str]:
     """Write an analyze item's figures (the simulation helper's ``write_figures``) atomically."""
-    from gtp.service import plots as figures  # matplotlib only when figures are asked for
-    from gtp.service.tasks.analyze import PLOT_SEGMENTS
-    from gtp.service.tasks.context import DesignContext
-    from gtp.service.tasks.simulate import run_simulation
+    from gtp.core.tasks.analyze import PLOT_SEGMENTS
+    from gtp.core.tasks.context import DesignContext
+    from gtp.core.tasks.simulate import run_simulation
+    from gtp.figures import paper as figures  # matplotlib only when figures are asked for
 
     ctx = DesignContext(validate_design(json.loads(design)))
     scratch = directory.with_name(f"{directory.name}.tmp-{uuid.uuid4().hex}")
@@ -78,9 +78,9 @@ def render_plots(design: str, directory: Path) -> list[str]:
 
 def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
     """Write an analyze item's HTML report (its stored spectrum and margins, re-simulated)."""
-    from gtp.service import report
-    from gtp.service.tasks.context import DesignContext
-    from gtp.service.tasks.simulate import run_simulation
+    from gtp.core.tasks.context import DesignContext
+    from gtp.core.tasks.simulate import run_simulation
+    from gtp.figures import report
 
     ctx = DesignContext(validate_design(json.loads(design)))
     run = run_simulation(ctx, report.REPORT_SEGMENTS)

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from gtp.analysis.errors import GtpError
+from gtp.errors import GtpError
 
 # Item states; a finished item is done (result in cache), error (message) or cancelled.
 PENDING, RUNNING, DONE, ERROR, CANCELLED = "pending", "running", "done", "error", "cancelled"

@@ -15,12 +15,12 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gtp.analysis.errors import InvalidDesign
+from gtp.errors import InvalidDesign
 from gtp.service.cli.output import emit_json
 
 if TYPE_CHECKING:
-    from gtp.service.checks import DesignReport
-    from gtp.service.schemas.design import DesignDocument
+    from gtp.core.requirements import DesignReport
+    from gtp.core.schemas.design import DesignDocument
 
 EXIT_OK, EXIT_FAILED, EXIT_INVALID = 0, 1, 2
 
@@ -38,8 +38,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from gtp.service.checks import CheckRun, DesignReport, check_design, junit_xml, markdown
-    from gtp.service.loading import load_design
+    from gtp.core.loading import load_design
+    from gtp.core.requirements import CheckRun, DesignReport, check_design, junit_xml, markdown
 
     reports, designs = [], {}
     for source in args.files:
@@ -89,7 +89,7 @@ def _fails_margin(report: DesignReport) -> bool:
 
 def suggest(design: DesignDocument, report: DesignReport) -> dict[str, Any]:
     """`gtp design` on a design failing min_margin: the weights and whether they pass."""
-    from gtp.service.tasks import run_task
+    from gtp.core.tasks import run_task
 
     required = next(c.required for c in report.checks if c.requirement == "min_margin")
     result = run_task("design", design).model_dump(mode="json")

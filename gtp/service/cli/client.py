@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from gtp.analysis.errors import GtpError
+from gtp.errors import GtpError
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gtp.analysis.errors import InvalidDesign
-from gtp.service.schemas.synthesis import DesignResponse
+from gtp.core.schemas.synthesis import DesignResponse
+from gtp.errors import InvalidDesign
 
 
 def write_out(result: DesignResponse, options: dict[str, Any]) -> None:

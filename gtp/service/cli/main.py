@@ -3,7 +3,7 @@
 
 Exit codes: 0 success, 2 invalid input, 1 a `gtp check` requirement failed, 3 no answer for a
 valid input (a solver failed: ``SolverFailure``; or an internal error).
-Every analysis task of the registry (``gtp.service.tasks.TASKS``) is a subcommand built by
+Every analysis task of the registry (``gtp.core.tasks.TASKS``) is a subcommand built by
 ``gtp.service.cli.tasks``; the other commands live in ``gtp.service.cli.<name>``. Each imports its
 heavy dependencies lazily.
 """
@@ -19,9 +19,9 @@ from importlib import import_module
 from typing import NoReturn
 
 from gtp import __version__
-from gtp.analysis.errors import GtpError, SolverFailure
+from gtp.core.tasks import TASKS
+from gtp.errors import GtpError, SolverFailure
 from gtp.service.cli import tasks as task_commands
-from gtp.service.tasks import TASKS
 
 # Commands that are not analysis tasks (those come from TASKS).
 COMMANDS: dict[str, str] = {

@@ -31,9 +31,9 @@ def main(args: argparse.Namespace) -> int:
     import uvicorn
     from pydantic import ValidationError
 
-    from gtp.analysis.errors import InvalidDesign
+    from gtp.core.validation import describe_validation_error
+    from gtp.errors import InvalidDesign
     from gtp.service.batch.store import JobStore
-    from gtp.service.errors import describe_validation_error
     from gtp.service.http.app import create_app
     from gtp.service.settings import Settings
 

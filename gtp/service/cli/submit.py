@@ -8,10 +8,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from gtp.analysis.errors import GtpError
+from gtp.core.loading import read_document
+from gtp.errors import GtpError
 from gtp.service.cli.client import add_connection_args, connect, request_json
 from gtp.service.cli.output import emit_json
-from gtp.service.loading import read_document
 
 _TERMINAL = ("succeeded", "failed", "cancelled")
 

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from gtp.service.schemas.common import Complex
-from gtp.service.schemas.margins import MarginsResponse
-from gtp.service.schemas.simulation import NotApplicableOut, SimulateResponse
-from gtp.service.schemas.spectrum import SpectrumResponse
+from gtp.core.schemas.common import Complex
+from gtp.core.schemas.margins import MarginsResponse
+from gtp.core.schemas.simulation import NotApplicableOut, SimulateResponse
+from gtp.core.schemas.spectrum import SpectrumResponse
 
 
 def _c(z: Complex) -> str:

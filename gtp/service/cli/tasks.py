@@ -1,4 +1,4 @@
-"""`gtp TASK FILE [options]` for every task of the registry (:data:`gtp.service.tasks.TASKS`).
+"""`gtp TASK FILE [options]` for every task of the registry (:data:`gtp.core.tasks.TASKS`).
 
 Options come from the task's entry; ``--format json|table`` when it has a table rendering.
 """
@@ -11,9 +11,9 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from gtp.core.loading import load_design
+from gtp.core.tasks import Task, resolve, run_task
 from gtp.service.cli.output import emit_json, progress_bar
-from gtp.service.loading import load_design
-from gtp.service.tasks import Task, resolve, run_task
 
 
 def configure(parser: argparse.ArgumentParser, task: Task) -> None:

@@ -13,9 +13,9 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from gtp import __version__
-from gtp.analysis.errors import GtpError, SolverFailure
+from gtp.core.validation import describe_errors
+from gtp.errors import GtpError, SolverFailure
 from gtp.service.batch.jobs import JobRefused, JobService, RefusalKind
-from gtp.service.errors import describe_errors
 from gtp.service.http.docs import install_docs, operation_id
 from gtp.service.http.limits import install_limits
 from gtp.service.http.observability import install_observability

@@ -21,8 +21,8 @@ from pydantic import ValidationError, ValidatorFunctionWrapHandler, WrapValidato
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from gtp.service.design_limits import DesignLimits, validation_context
-from gtp.service.schemas.design import DesignDocument
+from gtp.core.limits import DesignLimits, validation_context
+from gtp.core.schemas.design import DesignDocument
 
 if TYPE_CHECKING:
     from fastapi import FastAPI

@@ -42,9 +42,9 @@ from prometheus_client.process_collector import ProcessCollector
 from starlette.routing import BaseRoute, Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from gtp.analysis.errors import GtpError, SolverFailure
+from gtp.core.tasks import TASK_OBSERVERS
+from gtp.errors import GtpError, SolverFailure
 from gtp.service.settings import Settings
-from gtp.service.tasks import TASK_OBSERVERS
 
 log = logging.getLogger("gtp.http")
 
@@ -100,7 +100,7 @@ def job_context(job_id: str) -> Iterator[None]:
 
 
 def observe_task(kind: str, seconds: float, error: BaseException | None) -> None:
-    """Record one task run (hooked into ``gtp.service.tasks.run_task``)."""
+    """Record one task run (hooked into ``gtp.core.tasks.run_task``)."""
     TASK_DURATION.labels(kind).observe(seconds)
     if error is None:
         outcome = "ok"

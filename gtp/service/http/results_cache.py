@@ -13,8 +13,8 @@ import threading
 from collections import OrderedDict
 from typing import Any
 
-from gtp.service.content import canonical_json, content_key
-from gtp.service.schemas.design import DesignDocument
+from gtp.core.content import canonical_json, content_key
+from gtp.core.schemas.design import DesignDocument
 
 
 class ResultCache:

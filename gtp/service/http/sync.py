@@ -28,14 +28,14 @@ from fastapi import Request, Response
 from fastapi.responses import JSONResponse
 from starlette.types import Receive
 
-from gtp.analysis import errors
-from gtp.analysis.errors import GtpError, InvalidDesign
+from gtp import errors
+from gtp.core.content import canonical_json
+from gtp.core.schemas.design import DesignDocument
+from gtp.core.tasks import TASK_OBSERVERS, Task, run_task
+from gtp.errors import GtpError, InvalidDesign
 from gtp.service.batch.executors import run_document
-from gtp.service.content import canonical_json
 from gtp.service.http.results_cache import SYNC_RESULTS
-from gtp.service.schemas.design import DesignDocument
 from gtp.service.settings import Settings
-from gtp.service.tasks import TASK_OBSERVERS, Task, run_task
 from gtp.service.workers import WorkerAborted, WorkerPool
 
 # Optimistic unit costs (seconds), from the fastest measurements in bench/ on this code:

@@ -1,1 +1,0 @@
-"""Pydantic schemas, one module per resource."""

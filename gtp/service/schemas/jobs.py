@@ -7,9 +7,10 @@ from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, Field, WithJsonSchema, field_validator, model_validator
 
-from gtp.analysis.errors import InvalidDesign
-from gtp.service.schemas.common import StrictModel
-from gtp.service.tasks import TASKS
+from gtp.core.schemas.common import StrictModel
+from gtp.core.tasks import TASKS
+from gtp.core.validation import register_key_root
+from gtp.errors import InvalidDesign
 
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 ItemState = Literal["pending", "running", "done", "error", "cancelled"]
@@ -119,3 +120,6 @@ class PlotLink(BaseModel):
 class JobPlots(BaseModel):
     design: int = Field(description="index of the design in the job (from 0)")
     plots: list[PlotLink] = Field(description="every figure of the design, with its URL")
+
+
+register_key_root(JobRequest)

@@ -1,6 +1,6 @@
 """Synchronous analyses: POST a design document, get the same JSON the CLI prints.
 
-One route per task of the registry (``gtp.service.tasks.TASKS``): ``POST /v1/<task>`` with the
+One route per task of the registry (``gtp.core.tasks.TASKS``): ``POST /v1/<task>`` with the
 task's REST options as query parameters. Each route hands the validated design to the app's
 :class:`gtp.service.http.sync.SyncRunner`, the one place every synchronous task goes through: it
 decides inline vs worker (a design within the task's ``inline_agents`` is answered on the event
@@ -18,10 +18,10 @@ from typing import Any
 
 from fastapi import APIRouter, Query, Request, Response
 
+from gtp.core.schemas.design import DesignDocument
+from gtp.core.tasks import TASKS, Task, resolve
 from gtp.service.http.limits import Design
 from gtp.service.http.sync import SyncRunner
-from gtp.service.schemas.design import DesignDocument
-from gtp.service.tasks import TASKS, Task, resolve
 
 
 def _endpoint(task: Task) -> Callable[..., Awaitable[Response]]:

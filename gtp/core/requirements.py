@@ -22,10 +22,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from gtp.analysis.errors import GtpError, InvalidDesign
-from gtp.service.schemas.design import ControllerName, DesignDocument
-from gtp.service.tasks import run_task
-from gtp.service.tasks.context import DesignContext
+from gtp.core.schemas.design import ControllerName, DesignDocument
+from gtp.core.tasks import run_task
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import GtpError, InvalidDesign
 
 Measured = int | float | list[float] | None
 

@@ -7,8 +7,8 @@ from typing import Annotated, Any, Literal, Self
 from pydantic import BaseModel, Field, PositiveFloat, model_serializer, model_validator
 from pydantic_core import PydanticCustomError
 
-from gtp.service.schemas.common import StrictModel
-from gtp.service.schemas.margins import MarginOut
+from gtp.core.schemas.common import StrictModel
+from gtp.core.schemas.margins import MarginOut
 
 MAX_STARTS = 64
 

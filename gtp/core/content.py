@@ -14,12 +14,12 @@ from functools import lru_cache
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-from gtp.service.schemas.design import DesignDocument
+from gtp.core.schemas.design import DesignDocument
 
 # gtp's own package root (never a same-named folder elsewhere on sys.path).
 _ROOT = Path(__file__).resolve().parents[1]
 # Source trees whose change can change a task's result; the routes and CLI cannot.
-_RESULT_CODE = ("analysis", "solvers", "service/tasks", "service/schemas")
+_RESULT_CODE = ("analysis", "solvers", "core", "errors.py")
 
 
 @lru_cache(maxsize=1)
@@ -27,7 +27,8 @@ def code_version() -> str:
     """Package version plus a hash of every source file that can influence a result."""
     digest = hashlib.sha256()
     for tree in _RESULT_CODE:
-        for path in sorted((_ROOT / tree).rglob("*.py")):
+        files = [_ROOT / tree] if tree.endswith(".py") else sorted((_ROOT / tree).rglob("*.py"))
+        for path in files:
             digest.update(str(path.relative_to(_ROOT)).encode())
             digest.update(path.read_bytes())
     try:

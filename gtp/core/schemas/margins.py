@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
-from gtp.service.schemas.common import Complex
+from gtp.core.schemas.common import Complex
 
 ModeName = Literal["a", "b"]
 

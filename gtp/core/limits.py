@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from gtp.analysis.errors import InvalidDesign
+from gtp.errors import InvalidDesign
 
 _KEY = "gtp_design_limits"
 

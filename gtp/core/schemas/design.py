@@ -22,7 +22,6 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.graph import (
     MAX_DENSE_BYTES,
     MAX_WEIGHT,
@@ -47,10 +46,11 @@ from gtp.analysis.scenario import (
     SimulationParameters,
     check_parameters,
 )
-from gtp.service.design_limits import check_agents, check_steps, limits_in
-from gtp.service.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
-from gtp.service.schemas.common import StrictModel
-from gtp.service.schemas.synthesis import SynthesisSpec
+from gtp.core.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
+from gtp.core.limits import check_agents, check_steps, limits_in
+from gtp.core.schemas.common import StrictModel
+from gtp.core.schemas.synthesis import SynthesisSpec
+from gtp.errors import InvalidDesign
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
 ALL_CONTROLLERS: tuple[ControllerName, ...] = ("dob", "isc", "mrac", "fixed")

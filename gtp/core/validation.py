@@ -31,15 +31,26 @@ def _model_of(annotation: Any) -> type[BaseModel] | None:
     return next((m for arg in get_args(annotation) if (m := _model_of(arg)) is not None), None)
 
 
+# Documents whose keys "did you mean" suggests from; an adapter adds its own request models
+# (the job request) so that the core never imports them.
+KEY_ROOTS: list[type[BaseModel]] = []
+
+
+def register_key_root(model: type[BaseModel]) -> None:
+    """Let unknown-key messages suggest the keys of ``model`` (a request document) too."""
+    if model not in KEY_ROOTS:
+        KEY_ROOTS.append(model)
+
+
 def _keys_at(loc: Sequence[int | str]) -> list[list[str]]:
     """The keys accepted where ``loc`` points (its parent model's fields), walking from the design
-    document and from the job request: one list per root the path exists in."""
-    from gtp.service.schemas.design import DesignDocument
-    from gtp.service.schemas.jobs import JobRequest
+    document and from each registered request model: one list per root the path exists in."""
+    from gtp.core.schemas.design import DesignDocument
 
     parts = [p for p in loc[:-1] if isinstance(p, str) and p not in _TRANSPORT_LOCS]
     found = []
-    for root in (DesignDocument, JobRequest):
+    roots: list[type[BaseModel]] = [DesignDocument, *KEY_ROOTS]
+    for root in roots:
         model: type[BaseModel] | None = root
         for part in parts:
             assert model is not None

@@ -12,14 +12,14 @@ How to add a task (e.g. ``design``): three pieces, nothing else to register.
 
 1. Its maths in ``gtp/analysis/`` or ``gtp/solvers/`` (numpy in, frozen dataclasses out).
 2. Its response model (pydantic) in ``gtp/service/schemas/<name>.py`` and its runner
-   ``run(ctx: DesignContext, **options) -> model`` in ``gtp/service/tasks/<name>.py`` (the runner
+   ``run(ctx: DesignContext, **options) -> model`` in ``gtp/core/tasks/<name>.py`` (the runner
    turns the maths' dataclasses into the model; no maths there).
 3. One entry in :data:`TASKS`::
 
        "design": Task(
            "design", "synthesise edge weights that maximise the robustness margin",
-           runner="gtp.service.tasks.design:run",
-           response="gtp.service.schemas.synthesis:DesignResponse",
+           runner="gtp.core.tasks.design:run",
+           response="gtp.core.schemas.synthesis:DesignResponse",
            options=(Option("out", "--out", "also write the new design document to NEW.json",
                            metavar="NEW.json", http=False, runner=False),),
            cli_finish="gtp.service.cli.design:write_out",
@@ -60,9 +60,9 @@ from typing import Annotated, Any
 
 from pydantic import AfterValidator, BaseModel, Field, PositiveFloat, TypeAdapter, ValidationError
 
-from gtp.analysis.errors import InvalidDesign
-from gtp.service.schemas.design import DesignDocument
-from gtp.service.tasks.context import DesignContext
+from gtp.core.schemas.design import DesignDocument
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import InvalidDesign
 
 
 def resolve(reference: str) -> Any:
@@ -101,7 +101,7 @@ class Option:
         try:
             return self.adapter.validate_python(value)
         except ValidationError as err:
-            from gtp.service.errors import describe_validation_error
+            from gtp.core.validation import describe_validation_error
 
             raise InvalidDesign(where, describe_validation_error(err)) from None
 
@@ -154,14 +154,14 @@ SERIES = Option(
 TASKS: dict[str, Task] = {
     "spectrum": Task(
         "spectrum", "eigenvalues of -L, feasible pairs, critical gains and patterns",
-        runner="gtp.service.tasks.spectrum:run",
-        response="gtp.service.schemas.spectrum:SpectrumResponse",
+        runner="gtp.core.tasks.spectrum:run",
+        response="gtp.core.schemas.spectrum:SpectrumResponse",
         in_analyze=True, table="gtp.service.cli.tables:spectrum", inline_agents=32,
     ),
     "margins": Task(
         "margins", "worst-case drift, certified bound, robustness margin and sensitivities",
-        runner="gtp.service.tasks.margins:run",
-        response="gtp.service.schemas.margins:MarginsResponse",
+        runner="gtp.core.tasks.margins:run",
+        response="gtp.core.schemas.margins:MarginsResponse",
         options=(
             Option("bound", "--bound",
                    "|dtheta_i| <= EPS (rad): one value or one per agent "
@@ -181,15 +181,15 @@ TASKS: dict[str, Task] = {
     ),
     "simulate": Task(
         "simulate", "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
-        runner="gtp.service.tasks.simulate:run",
-        response="gtp.service.schemas.simulation:SimulateResponse",
+        runner="gtp.core.tasks.simulate:run",
+        response="gtp.core.schemas.simulation:SimulateResponse",
         options=(SERIES,), exclude_none=True, progress=True,
         table="gtp.service.cli.tables:simulate",
     ),
     "analyze": Task(
         "analyze", "spectrum + margins + simulation in one document (--plots DIR for figures)",
-        runner="gtp.service.tasks.analyze:run",
-        response="gtp.service.schemas.simulation:AnalyzeResponse",
+        runner="gtp.core.tasks.analyze:run",
+        response="gtp.core.schemas.simulation:AnalyzeResponse",
         options=(
             Option("plots", "--plots", "write the paper's figures as PNG files into DIR",
                    metavar="DIR", http=False),
@@ -201,8 +201,8 @@ TASKS: dict[str, Task] = {
     ),
     "design": Task(
         "design", "edge weights that make the pattern most robust at the same time scale",
-        runner="gtp.service.tasks.design:run",
-        response="gtp.service.schemas.synthesis:DesignResponse",
+        runner="gtp.core.tasks.design:run",
+        response="gtp.core.schemas.synthesis:DesignResponse",
         options=(Option("out", "--out", "also write the design document with the new weights "
                                         "to NEW.json", metavar="NEW.json", http=False,
                         runner=False),),

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gtp.service import report  # light: plotly is imported only when a report is drawn
-from gtp.service.report import REPORT_SEGMENTS
-from gtp.service.schemas.simulation import AnalyzeResponse
-from gtp.service.tasks import TASKS, run_task
-from gtp.service.tasks.context import DesignContext
-from gtp.service.tasks.simulate import response, run_simulation
+from gtp.core.schemas.simulation import AnalyzeResponse
+from gtp.core.tasks import TASKS, run_task
+from gtp.core.tasks.context import DesignContext
+from gtp.core.tasks.simulate import response, run_simulation
+from gtp.figures import report  # light: plotly is imported only when a report is drawn
+from gtp.figures.report import REPORT_SEGMENTS
 from gtp.solvers.comparison import DEFAULT_SEGMENTS, Progress
 
 PLOT_SEGMENTS = 2000  # samples of the figures' time axes when no --series is given
@@ -18,14 +18,14 @@ PLOT_SEGMENTS = 2000  # samples of the figures' time axes when no --series is gi
 
 def run(ctx: DesignContext, plots: str | None = None, series: int | None = None,
         progress: Progress | None = None, html: str | None = None) -> AnalyzeResponse:
-    """``html``: also write the report (:mod:`gtp.service.report`) to that path."""
+    """``html``: also write the report (:mod:`gtp.figures.report`) to that path."""
     parts = {name: run_task(name, ctx).model_dump(mode="json")
              for name, task in TASKS.items() if task.in_analyze}
     k = series if series is not None else ctx.design.simulation.series
     segments = k or max(PLOT_SEGMENTS if plots else DEFAULT_SEGMENTS,
                         REPORT_SEGMENTS if html else DEFAULT_SEGMENTS)
     if plots is not None:
-        from gtp.service import plots as figures  # matplotlib only when figures are asked for
+        from gtp.figures import paper as figures  # matplotlib only when figures are asked for
 
         figures.prepare_directory(Path(plots))
     if html is not None:

@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from pydantic import ValidationError
 
-from gtp.analysis.errors import InvalidDesign
-from gtp.service.design_limits import UNLIMITED, DesignLimits, validation_context
-from gtp.service.errors import describe_validation_error
-from gtp.service.schemas.design import DesignDocument
+from gtp.core.limits import UNLIMITED, DesignLimits, validation_context
+from gtp.core.schemas.design import DesignDocument
+from gtp.core.validation import describe_validation_error
+from gtp.errors import InvalidDesign
 
 if TYPE_CHECKING:
     import yaml

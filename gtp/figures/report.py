@@ -19,12 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import positions
 from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.rotation import pattern_plane
-from gtp.service.schemas.design import DesignDocument
-from gtp.service.tasks.context import DesignContext
+from gtp.core.schemas.design import DesignDocument
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import InvalidDesign
 from gtp.solvers.comparison import SimulationRun
 
 REPORT_SEGMENTS = 1000  # trajectory samples in the report (positions move at |omega| ~ 1 rad/s)
@@ -352,7 +352,7 @@ def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str,
     info = run.trajectory
     sim_note = (f"t_sim = {info.times[-1]:g} s, {info.steps} RK4 steps, positions sampled at "
                 f"{info.times.size} times; initial positions: {html.escape(run.positions_source)}")
-    from gtp.service.tasks.simulate import response  # the same metrics `gtp simulate` prints
+    from gtp.core.tasks.simulate import response  # the same metrics `gtp simulate` prints
 
     controllers = response(ctx, run, with_series=False).model_dump(mode="json")["controllers"]
     sections = [
@@ -387,8 +387,8 @@ def build_report(ctx: DesignContext, run: SimulationRun, spectrum: dict[str, Any
 def report_html(design: DesignDocument | DesignContext) -> str:
     """The report of one design as HTML text, computing everything it shows (the Python API's
     entry point)."""
-    from gtp.service.tasks import run_task
-    from gtp.service.tasks.simulate import run_simulation
+    from gtp.core.tasks import run_task
+    from gtp.core.tasks.simulate import run_simulation
 
     ctx = design if isinstance(design, DesignContext) else DesignContext(design)
     spectrum = run_task("spectrum", ctx).model_dump(mode="json")

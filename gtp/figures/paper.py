@@ -18,10 +18,10 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.metrics import gain_matrices, positions
 from gtp.analysis.rotation import pattern_plane
-from gtp.service.tasks.context import DesignContext
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import InvalidDesign
 from gtp.solvers.comparison import SimulationRun, gain_angles
 
 STYLE: dict[str, dict[str, Any]] = {

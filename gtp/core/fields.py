@@ -13,8 +13,8 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import fields
 
-from gtp.analysis.errors import GtpError
 from gtp.analysis.scenario import SimulationParameters
+from gtp.errors import GtpError
 
 # The graph builders' parameters (gtp.analysis.graph) in the document.
 GRAPH_FIELDS = {"laplacian": "graph.laplacian", "adjacency": "graph.adjacency",

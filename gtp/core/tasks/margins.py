@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from gtp.analysis.errors import InvalidDesign
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import sensitivities
-from gtp.service.schemas.common import Complex
-from gtp.service.schemas.margins import (
+from gtp.core.schemas.common import Complex
+from gtp.core.schemas.margins import (
     CertifiedOut,
     ExtremeOut,
     MarginOut,
@@ -16,7 +15,8 @@ from gtp.service.schemas.margins import (
     SweepPointOut,
     WorstCaseOut,
 )
-from gtp.service.tasks.context import DesignContext
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.margin import margin, sweep
 from gtp.solvers.structured import ModalSplit

@@ -6,15 +6,15 @@ from typing import Any
 
 from gtp.analysis.metrics import Metrics, relative_efforts
 from gtp.analysis.simulation import CONTROLLERS
-from gtp.service.fields import SIMULATION_FIELDS, document_fields
-from gtp.service.schemas.simulation import (
+from gtp.core.fields import SIMULATION_FIELDS, document_fields
+from gtp.core.schemas.simulation import (
     ControllerOut,
     MetricsOut,
     NotApplicableOut,
     RunInfo,
     SimulateResponse,
 )
-from gtp.service.tasks.context import DesignContext
+from gtp.core.tasks.context import DesignContext
 from gtp.solvers.comparison import DEFAULT_SEGMENTS, Progress, SimulationRun, simulate_comparison
 
 

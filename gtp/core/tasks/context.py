@@ -8,7 +8,7 @@ from functools import cached_property
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, PairAnalysis, feasible_pairs
 from gtp.analysis.spectrum import Spectrum, spectrum
-from gtp.service.schemas.design import DesignDocument
+from gtp.core.schemas.design import DesignDocument
 
 
 @dataclass

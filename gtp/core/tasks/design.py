@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.errors import GtpError, InvalidDesign
 from gtp.analysis.timescale import (
     Targets,
     TimeScale,
@@ -24,18 +23,19 @@ from gtp.analysis.timescale import (
     time_scale,
 )
 from gtp.analysis.weights import EdgeSet, edge_set, edges_of_laplacian
-from gtp.service.loading import validate_design
-from gtp.service.schemas.design import DesignDocument, GraphSpec
-from gtp.service.schemas.margins import MarginsResponse
-from gtp.service.schemas.synthesis import (
+from gtp.core.loading import validate_design
+from gtp.core.schemas.design import DesignDocument, GraphSpec
+from gtp.core.schemas.margins import MarginsResponse
+from gtp.core.schemas.synthesis import (
     ConstraintOut,
     DesignPoint,
     DesignResponse,
     EdgeWeight,
     SynthesisSpec,
 )
-from gtp.service.tasks import run_task
-from gtp.service.tasks.context import DesignContext
+from gtp.core.tasks import run_task
+from gtp.core.tasks.context import DesignContext
+from gtp.errors import GtpError, InvalidDesign
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.synthesis import Candidate, synthesize
 

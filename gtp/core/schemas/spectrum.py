@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pydantic import BaseModel, Field
 
-from gtp.service.schemas.common import Complex
+from gtp.core.schemas.common import Complex
 
 
 class PatternOut(BaseModel):

@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 from gtp.analysis.pattern import Pair, annulus_radii, critical_modes, describe_pattern
-from gtp.service.schemas.common import Complex
-from gtp.service.schemas.spectrum import (
+from gtp.core.schemas.common import Complex
+from gtp.core.schemas.spectrum import (
     AnnulusOut,
     PairOut,
     PatternOut,
     RejectedOut,
     SpectrumResponse,
 )
-from gtp.service.tasks.context import DesignContext
+from gtp.core.tasks.context import DesignContext
 
 
 def _annulus(ctx: DesignContext, pair: Pair) -> AnnulusOut | None:
