@@ -1,0 +1,183 @@
+"""Every mode of the perturbed formation and the pattern-loss criterion (SPEC section 4).
+
+With per-agent angles ``theta_i = theta_f + d_i`` and gains ``g_i = Re(mu_a e^{i theta_i})``
+(paper eq. 16b) the dn x dn system ``A(theta_f + d)`` splits exactly (every R(theta_i) shares the
+rotation axis and the eigenvector r) into
+
+- the plane block ``M(d) = -diag(g_i) - diag(e^{i (theta_f + d_i)}) L`` on ``C^n (x) r`` (complex
+  n x n; its conjugate is the block on ``C^n (x) conj r``, same real parts);
+- in 3-D the axis block ``-diag(g_i) - L`` (real n x n, the motion along the axis).
+
+The spectrum of A is the union of the blocks' spectra, so every mode's rate costs two n x n
+eigenvalue problems instead of one dn x dn one. At d = 0 the plane block is
+``M0 = -g_f I - e^{i theta_f} L``: the eigenvectors V of L, eigenvalues ``mu_k e^{i theta_f} - g_f``
+(the critical pair ``i omega_a, i omega_b`` among them, the others decaying), and the axis block
+has eigenvalues ``mu_k - g_f``.
+
+The pattern survives a constant d when, over the mission horizon T with radius tolerance tau,
+no mode grows faster than ``ln(1 + tau) / T`` and neither critical mode decays faster than that:
+
+    ``lost(d)  <=>  max(abscissa(d), decay(d)) > ln(1 + tau) / T``,
+
+``abscissa`` the largest real part over ALL eigenvalues (both blocks), ``decay`` the larger of
+``-Re lambda_a(d)``, ``-Re lambda_b(d)`` with the critical modes followed by continuation from
+their nominal eigenvalues (nearest eigenvalue along ``t d``, t in ``steps``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.network import Network, gain_for_angle
+from gtp.analysis.pattern import Pair
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+
+CONTINUATION_STEPS = (0.25, 0.5, 0.75, 1.0)
+
+
+def rate_limit(horizon: float, tolerance: float) -> float:
+    """``ln(1 + tau) / T``: the largest growth or decay rate that keeps the radius within
+    ``[1/(1+tau), 1+tau]`` over the horizon T (SPEC section 4)."""
+    return math.log1p(tolerance) / horizon
+
+
+def plane_blocks(network: Network, pair: Pair, deltas: NDArray[np.float64]
+                 ) -> NDArray[np.complex128]:
+    """``M(d)`` for each row d of ``deltas`` (shape (..., n) -> (..., n, n)), built as
+    ``diag(cos d) M0 + diag(sin d) N0`` (exact: row i of M depends on d_i alone)."""
+    lap, n = network.laplacian, network.n
+    th = np.full(n, pair.theta_f)
+    m0 = circular_block(lap, pair.mu_a, th)
+    n0 = circular_block_derivative(lap, pair.mu_a, th)
+    d = np.asarray(deltas, dtype=np.float64)
+    out: NDArray[np.complex128] = np.cos(d)[..., :, None] * m0 + np.sin(d)[..., :, None] * n0
+    return out
+
+
+def axis_blocks(network: Network, pair: Pair, deltas: NDArray[np.float64]
+                ) -> NDArray[np.float64]:
+    """``-diag(g_i) - L`` for each row d of ``deltas`` (3-D only: the motion along the axis)."""
+    d = np.asarray(deltas, dtype=np.float64)
+    gains = gain_for_angle(pair.mu_a, pair.theta_f + d)
+    out: NDArray[np.float64] = np.broadcast_to(-network.laplacian, d.shape + d.shape[-1:]).copy()
+    idx = np.arange(network.n)
+    out[..., idx, idx] -= gains
+    return out
+
+
+@dataclass(frozen=True)
+class ModeRates:
+    """At each row d of the input: ``abscissa`` = largest real part over every eigenvalue of
+    A(theta_f + d) (both blocks), ``top`` = that eigenvalue, ``critical`` = the eigenvalues of the
+    modes a and b followed by continuation (shape (m, 2)); ``decay = -min Re(critical)``."""
+
+    abscissa: NDArray[np.float64]
+    top: NDArray[np.complex128]
+    critical: NDArray[np.complex128]
+
+    @property
+    def decay(self) -> NDArray[np.float64]:
+        out: NDArray[np.float64] = -self.critical.real.min(axis=1)
+        return out
+
+    def worst(self) -> NDArray[np.float64]:
+        """``max(abscissa, decay)``: the rate compared with ``ln(1 + tau) / T``."""
+        out: NDArray[np.float64] = np.maximum(self.abscissa, self.decay)
+        return out
+
+    def lost(self, limit: float) -> NDArray[np.bool_]:
+        """Pattern lost: some mode grows or a critical mode decays faster than ``limit``."""
+        out: NDArray[np.bool_] = self.worst() > limit
+        return out
+
+
+def _nearest(values: NDArray[np.complex128], targets: NDArray[np.complex128]
+             ) -> NDArray[np.complex128]:
+    """Per row: the eigenvalue in ``values`` (m, n) nearest each target in ``targets`` (m, k)."""
+    idx = np.argmin(np.abs(values[:, None, :] - targets[:, :, None]), axis=2)
+    out: NDArray[np.complex128] = np.take_along_axis(values, idx, axis=1)
+    return out
+
+
+def mode_rates(network: Network, pair: Pair, deltas: NDArray[np.float64],
+               steps: tuple[float, ...] = CONTINUATION_STEPS) -> ModeRates:
+    """Every mode's rate at each row of ``deltas`` (m, n) (vectorised numpy eigenvalues of the
+    two n x n blocks; the critical modes followed along ``t d`` for t in ``steps``)."""
+    d = np.atleast_2d(np.asarray(deltas, dtype=np.float64))
+    nominal = np.array([1j * pair.omega_a, 1j * pair.omega_b], dtype=np.complex128)
+    targets = np.broadcast_to(nominal, (len(d), 2)).copy()
+    plane = np.empty((len(d), network.n), dtype=np.complex128)
+    for t in steps:
+        plane = np.linalg.eigvals(plane_blocks(network, pair, t * d)).astype(np.complex128)
+        targets = _nearest(plane, targets)
+    if steps[-1] != 1.0:
+        plane = np.linalg.eigvals(plane_blocks(network, pair, d)).astype(np.complex128)
+    values = plane
+    if network.dimension == 3:
+        values = np.concatenate(
+            [plane, np.linalg.eigvals(axis_blocks(network, pair, d)).astype(np.complex128)],
+            axis=1)
+    top_idx = np.argmax(values.real, axis=1)
+    top = values[np.arange(len(d)), top_idx]
+    return ModeRates(abscissa=top.real.copy(), top=top, critical=targets)
+
+
+def pattern_lost(network: Network, pair: Pair, deltas: NDArray[np.float64], horizon: float,
+                 tolerance: float) -> NDArray[np.bool_]:
+    """For each constant error d (rows of ``deltas``): is the pattern lost over the horizon?
+    (some mode grows or a critical mode decays faster than ``ln(1 + tau) / T``)."""
+    return mode_rates(network, pair, deltas).lost(rate_limit(horizon, tolerance))
+
+
+@dataclass(frozen=True)
+class NominalModes:
+    """The nominal modes of both blocks and their first-order sensitivities.
+
+    ``eigenvalues[j]`` (plane: ``mu_j e^{i theta_f} - g_f``, then in 3-D the axis block's
+    ``mu_j - g_f``), ``block[j]`` = "plane" or "axis", ``right[:, j]`` / ``left[j, :]`` the
+    eigenvectors (``left @ right = I`` per block), ``sensitivity[i, j] = d lambda_j / d theta_i``
+    (``left[j, i] (dB/d theta_i right[:, j])_i``: only row i of a block depends on theta_i),
+    ``critical`` the indices of modes a and b."""
+
+    eigenvalues: NDArray[np.complex128]
+    block: tuple[str, ...]
+    right: NDArray[np.complex128]
+    left: NDArray[np.complex128]
+    sensitivity: NDArray[np.complex128]
+    critical: tuple[int, int]
+
+    def reach(self, eps: NDArray[np.float64]) -> NDArray[np.float64]:
+        """First-order predicted largest real part of each mode over the box ``|d_i| <= eps_i``:
+        ``Re lambda_j + sum_i |Re d lambda_j / d theta_i| eps_i``."""
+        out: NDArray[np.float64] = self.eigenvalues.real + np.abs(self.sensitivity.real).T @ eps
+        return out
+
+
+def nominal_modes(network: Network, pair: Pair) -> NominalModes:
+    """Eigenvectors of L give both blocks' nominal modes (O(n^3) once)."""
+    lap, n = network.laplacian, network.n
+    th = np.full(n, pair.theta_f)
+    n0 = circular_block_derivative(lap, pair.mu_a, th)
+    mu, v = np.linalg.eig(-lap.astype(np.complex128))
+    v = v.astype(np.complex128)
+    w = np.linalg.inv(v)
+    plane = mu * np.exp(1j * pair.theta_f) - pair.g_f
+    sens_plane = w.T * (n0 @ v)  # [i, j] = W[j, i] (N0 V)[i, j]
+    a = int(np.argmin(np.abs(plane - 1j * pair.omega_a)))
+    rest = np.abs(plane - 1j * pair.omega_b)
+    rest[a] = np.inf
+    b = int(np.argmin(rest))
+    if network.dimension == 2:
+        return NominalModes(plane.astype(np.complex128), ("plane",) * n, v, w,
+                            sens_plane.astype(np.complex128), (a, b))
+    # axis block: d/d theta_i of -g_i = Im(mu_a e^{i theta_i}) = omega_a at theta_f
+    sens_axis = pair.omega_a * w.T * v
+    return NominalModes(
+        np.concatenate([plane, mu - pair.g_f]).astype(np.complex128),
+        ("plane",) * n + ("axis",) * n,
+        np.concatenate([v, v], axis=1), np.concatenate([w, w], axis=0),
+        np.concatenate([sens_plane, sens_axis], axis=1).astype(np.complex128), (a, b))

@@ -1,0 +1,80 @@
+"""Every mode from the two n x n blocks: the same spectrum as the full dn x dn A, the critical
+modes followed like a continuation on the full A, and the loss criterion at the rate limit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from gtp.analysis.modes import mode_rates, nominal_modes, pattern_lost, rate_limit
+from gtp.analysis.network import Network, gain_for_angle
+from gtp.analysis.pattern import feasible_pairs
+from gtp.analysis.sensitivity import sensitivities
+from gtp.analysis.spectrum import spectrum
+from tests.analysis.test_sensitivity import AXIS
+from tests.conftest import PAPER_L
+from tests.corpus import corpus
+
+PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+
+
+def _full_eigenvalues(net: Network, pair: object, delta: np.ndarray) -> np.ndarray:
+    th = pair.theta_f + delta  # type: ignore[attr-defined]
+    a = net.system_matrix(th, gain_for_angle(pair.mu_a, th))  # type: ignore[attr-defined]
+    return np.linalg.eigvals(a)
+
+
+@pytest.mark.parametrize("design", list(corpus(7)), ids=lambda d: d.name)
+def test_blocks_give_the_full_spectrum(design: object) -> None:
+    net, pair = design.network, design.pair  # type: ignore[attr-defined]
+    rng = np.random.default_rng(1)
+    deltas = rng.uniform(-0.05, 0.05, (4, net.n))
+    rates = mode_rates(net, pair, deltas)
+    for row, delta in enumerate(deltas):
+        full = _full_eigenvalues(net, pair, delta)
+        assert rates.abscissa[row] == pytest.approx(full.real.max(), abs=1e-11)
+        for value in rates.critical[row]:  # each followed critical mode is an eigenvalue of A
+            assert np.abs(full - value).min() <= 1e-9 * max(1.0, abs(value))
+    nominal = nominal_modes(net, pair)
+    sens = sensitivities(net.laplacian, pair, net.axis, net.dimension)
+    np.testing.assert_allclose(nominal.sensitivity[:, list(nominal.critical)], sens.eigenvalue,
+                               atol=1e-9 * max(1.0, float(np.abs(sens.eigenvalue).max())))
+
+
+def test_sensitivities_of_every_mode_by_finite_differences() -> None:
+    net = Network(PAPER_L, AXIS, 3)
+    nominal = nominal_modes(net, PAPER_PAIR)
+    h = 1e-7
+    for i in range(net.n):
+        step = np.zeros(net.n)
+        step[i] = h
+        ev = _full_eigenvalues(net, PAPER_PAIR, step)
+        for j, lam in enumerate(nominal.eigenvalues):
+            moved = ev[np.argmin(np.abs(ev - (lam + h * nominal.sensitivity[i, j])))]
+            assert (moved - lam) / h == pytest.approx(nominal.sensitivity[i, j], abs=1e-5)
+
+
+def test_paper_design_alpha_and_criterion() -> None:
+    """SPEC worked example: at the witness [eps]*4 + free, alpha = 0.0129454 (mode b); the
+    pattern is kept at d = 0 and lost at the witness for T = 100 s, tau = 0.1."""
+    net = Network(PAPER_L, AXIS, 3)
+    witness = np.array([[0.01, 0.01, 0.01, 0.01, 0.0], [0.0] * 5])
+    rates = mode_rates(net, PAPER_PAIR, witness)
+    assert rates.abscissa[0] == pytest.approx(0.0129454, abs=1e-6)
+    assert rates.critical[0, 1].real == pytest.approx(rates.abscissa[0], abs=1e-12)
+    assert rates.abscissa[1] == pytest.approx(0.0, abs=1e-12)
+    assert rate_limit(100.0, 0.1) == pytest.approx(math.log(1.1) / 100.0)
+    lost = pattern_lost(net, PAPER_PAIR, witness, 100.0, 0.1)
+    assert lost.tolist() == [True, False]
+
+
+def test_a_third_mode_counts() -> None:
+    """A mode that is not critical but grows fastest is the abscissa, not the pair's rate."""
+    net = Network(PAPER_L, AXIS, 2)
+    rng = np.random.default_rng(5)
+    deltas = rng.uniform(-1.0, 1.0, (200, net.n))
+    rates = mode_rates(net, PAPER_PAIR, deltas)
+    assert np.all(rates.abscissa >= rates.critical.real.max(axis=1) - 1e-12)
+    assert np.any(rates.abscissa > rates.critical.real.max(axis=1) + 1e-6)
