@@ -31,6 +31,7 @@ from gtp.core.schemas.simulation import (
     AnalyzeResponse,
     ControllerOut,
     MetricsOut,
+    ModeSeriesOut,
     NotApplicableOut,
     RunInfo,
     SimulateResponse,
@@ -395,6 +396,11 @@ class MetricsResult(Result):
     radius_ratio: float
     mode_amplitude_ratio: list[float | None] | NDArray[np.float64]
     kept: bool
+    drift: float | None
+    drift_limit: float
+    transient_end: float | None
+    rescale: list[float | None] | NDArray[np.float64]
+    holds: bool
 
 
 class ControllerResult(MetricsResult):
@@ -413,6 +419,16 @@ class RunInfoResult(Result):
     model = RunInfo
 
 
+class ModeSeriesResult(Result):
+    """ln r_k(t) of every controller (the samples behind ``drift``)."""
+
+    model = ModeSeriesOut
+    t: NDArray[np.float64]
+    window_start: float
+    log_ratio: dict[str, NDArray[np.float64]]
+    slopes: dict[str, NDArray[np.float64]]
+
+
 class SimulationResult(Result):
     """Metrics of every controller against the reference (and the series, when asked for)."""
 
@@ -421,6 +437,7 @@ class SimulationResult(Result):
     figure = "simulation_figure"  # paths against the reference (with series), metrics
     controllers: dict[str, ControllerResult | NotApplicableResult]
     series: dict[str, NDArray[np.float64]] | None
+    modes: ModeSeriesResult | None
     info: RunInfoResult
 
     def __repr__(self) -> str:
@@ -428,14 +445,15 @@ class SimulationResult(Result):
         for name, c in self.controllers.items():
             if isinstance(c, ControllerResult):
                 parts.append(f"{name}: {'kept' if c.kept else 'lost'}, "
+                             f"{'holds' if c.holds else 'drifts'}, "
                              f"effort {c.relative_effort:.3g}, error {c.max_error:.3g}")
             else:
                 parts.append(f"{name}: not applicable")
         return "SimulationResult(" + "; ".join(parts) + ")"
 
     def _repr_html_(self) -> str:
-        keys = ("kept", "relative_effort", "control_effort", "max_error", "rms_error",
-                "radius_ratio")
+        keys = ("kept", "holds", "drift", "relative_effort", "control_effort", "max_error",
+                "rms_error", "radius_ratio")
         head = "<th>controller</th>" + "".join(f"<th>{k}</th>" for k in keys)
         rows = ""
         for name, c in self.controllers.items():

@@ -6,6 +6,13 @@ variation of each agent's own gain matrix; the jumps of an uncorrected angle at 
 noise switches are added here), ``rms_error = sqrt(int sum_i |p_i - p_ref_i|^2 / (n t_sim))``,
 ``radius_ratio = sqrt(int_last20% sum |p_i|^2 / int_last20% sum |p_ref_i|^2)`` and the critical
 modes' amplitude ratios ``|w_k^H x(t_sim)| / |w_k^H x_ref(t_sim)|``.
+
+From the mode amplitudes sampled during the same run (:func:`mode_drift`): the ``drift`` (1/s),
+the largest |least-squares slope| of ``ln r_k(t)`` over the last half of the run, the ``rescale``
+``r_k`` where the angle transient ends, and ``holds``: ``drift * T <= ln(1 + tol)`` for the mission
+horizon T (the margin's criterion of SPEC section 4 applied to the measured rate). ``kept`` is the
+paper's end-state test: a one-time rescaling in the transient fails it although the pattern then
+stays; ``holds`` fails only a pattern that keeps changing.
 """
 
 from __future__ import annotations
@@ -23,6 +30,28 @@ from gtp.analysis.simulation import Layout
 
 MODE_FLOOR = 1e-12  # a reference mode amplitude below this (relative) is "not excited"
 JUMP_CHUNK = 1 << 16  # (switch, agent) pairs per batch of the jump variation
+DRIFT_WINDOW = 0.5  # the drift is the slope over the last half of the run
+# The transient ends when every agent's angle error has settled within SETTLE_FRACTION of the
+# largest initial one (the classic 2 % settling time), never tighter than SETTLE_FLOOR rad.
+SETTLE_FRACTION = 0.02
+SETTLE_FLOOR = 1e-6
+TINY = 1e-300  # amplitude floor before the logarithm (a mode that collapsed to 0)
+
+
+@dataclass(frozen=True)
+class ModeDrift:
+    """The critical modes over time (:func:`mode_drift`): ``log_ratio`` (T, 2) is
+    ``ln r_k(t)`` at ``times`` (NaN for a mode the reference does not excite)."""
+
+    times: NDArray[np.float64]
+    log_ratio: NDArray[np.float64]
+    drift: float | None  # 1/s: max_k |slope of ln r_k| over the last half; None: no mode
+    slopes: tuple[float | None, float | None]  # the signed slopes per mode
+    window_start: float  # where the slope's window begins (s)
+    transient_end: float | None  # None: the angle errors never settled within the band
+    rescale: tuple[float | None, float | None]  # r_k at transient_end
+    holds: bool  # drift * horizon <= ln(1 + tolerance)
+    limit: float  # ln(1 + tolerance) / horizon (1/s): the largest drift that holds
 
 
 @dataclass(frozen=True)
@@ -37,6 +66,7 @@ class Metrics:
     radius_ratio: float
     mode_amplitude_ratio: tuple[float | None, float | None]
     kept: bool
+    drift: ModeDrift | None = None
 
 
 @dataclass(frozen=True)
@@ -97,6 +127,85 @@ def mode_ratios(left: NDArray[np.complex128], x: NDArray[np.float64],
     return ratios[0], ratios[1]
 
 
+def log_ratios(modes: NDArray[np.complex128], ref_modes: NDArray[np.complex128],
+               x_ref_norm: float) -> NDArray[np.float64]:
+    """``ln r_k(t) = ln |w_k^H x(t)| - ln |w_k^H x_ref(t)|`` from sampled projections (T, 2);
+    NaN where the reference does not excite mode k (as :func:`mode_ratios`)."""
+    num, den = np.abs(modes), np.abs(ref_modes)
+    excited = np.all(den > MODE_FLOOR * max(1.0, x_ref_norm), axis=0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        out = np.log(np.maximum(num, TINY)) - np.log(np.maximum(den, TINY))
+    out[:, ~excited] = np.nan
+    return np.asarray(out, dtype=np.float64)
+
+
+def settle_time(times: NDArray[np.float64], angle_error: NDArray[np.float64]) -> float | None:
+    """The first sample time after which ``angle_error`` (largest |theta_i - theta_f| per sample)
+    stays within ``max(SETTLE_FRACTION * angle_error[0], SETTLE_FLOOR)``; None if it never does."""
+    band = max(SETTLE_FRACTION * float(angle_error[0]), SETTLE_FLOOR)
+    outside = np.flatnonzero(angle_error > band)
+    if outside.size == 0:
+        return float(times[0])
+    last = int(outside[-1])
+    return float(times[last + 1]) if last + 1 < times.size else None
+
+
+def pd_settle_time(times: NDArray[np.float64], k_p: NDArray[np.float64],
+                   k_v: NDArray[np.float64]) -> float | None:
+    """:func:`settle_time` of the nominal PD loop ``e'' = -k_p e - k_v e'`` from ``e(0) = 1``,
+    ``e'(0) = 0`` (the transient an uncorrected angle ``theta(0) + d / k_p`` presumes over), the
+    slowest agent: ``e(t) = (s2 e^{s1 t} - s1 e^{s2 t}) / (s2 - s1)`` for the roots s1, s2 of
+    ``s^2 + k_v s + k_p`` (``(1 - s t) e^{s t}`` for a double root)."""
+    worst: float | None = float(times[0])
+    for kp, kv in set(zip(np.asarray(k_p).tolist(), np.asarray(k_v).tolist(), strict=True)):
+        root = np.sqrt(complex(kv * kv - 4.0 * kp))
+        s1, s2 = (-kv + root) / 2.0, (-kv - root) / 2.0
+        if abs(s1 - s2) <= 1e-9 * max(1.0, abs(s1)):
+            e = (1.0 - s1 * times) * np.exp(s1 * times)
+        else:
+            e = (s2 * np.exp(s1 * times) - s1 * np.exp(s2 * times)) / (s2 - s1)
+        end = settle_time(times, np.abs(e))
+        if end is None:
+            return None
+        worst = max(worst or 0.0, end)
+    return worst
+
+
+def slope(times: NDArray[np.float64], values: NDArray[np.float64]) -> float:
+    """Least-squares slope of ``values`` against ``times``."""
+    centred = times - times.mean()
+    return float(centred @ (values - values.mean()) / (centred @ centred))
+
+
+def mode_drift(times: NDArray[np.float64], log_ratio: NDArray[np.float64],
+               transient_end: float | None, horizon: float, tolerance: float) -> ModeDrift:
+    """``drift`` = the largest |least-squares slope| of ``ln r_k(t)`` over the last
+    DRIFT_WINDOW of the run (both critical modes), ``rescale`` = r_k at ``transient_end``,
+    ``holds`` = ``drift * horizon <= ln(1 + tolerance)``. A state that stopped being finite
+    drifts without bound (infinite drift)."""
+    start = times[0] + (1.0 - DRIFT_WINDOW) * (times[-1] - times[0])
+    window = times >= start
+    slopes: list[float | None] = []
+    for k in range(log_ratio.shape[1]):
+        values = log_ratio[window, k]
+        if np.all(np.isnan(log_ratio[:, k])):
+            slopes.append(None)
+        elif not np.all(np.isfinite(values)) or window.sum() < 2:
+            slopes.append(math.inf)
+        else:
+            slopes.append(slope(times[window], values))
+    known = [abs(s) for s in slopes if s is not None]
+    drift = max(known) if known else None
+    rescale: tuple[float | None, float | None] = (None, None)
+    if transient_end is not None:
+        at = min(int(np.searchsorted(times, transient_end)), times.size - 1)
+        values = [math.exp(v) if np.isfinite(v) else None for v in log_ratio[at]]
+        rescale = (values[0], values[1])
+    limit = math.log1p(tolerance) / horizon
+    return ModeDrift(times, log_ratio, drift, (slopes[0], slopes[1]), float(start),
+                     transient_end, rescale, drift is not None and drift <= limit, limit)
+
+
 def is_kept(ratios: tuple[float | None, float | None], tolerance: float) -> bool:
     """Both critical modes keep their amplitude within ``[1/(1+tol), 1+tol]``."""
     lo, hi = 1.0 / (1.0 + tolerance), 1.0 + tolerance
@@ -115,10 +224,11 @@ def positions(x: NDArray[np.float64], lay: Layout, system: str) -> NDArray[np.fl
 def controller_metrics(
     final: NDArray[np.float64], lay: Layout, system: str, t_sim: float,
     theta_final: NDArray[np.float64], theta_f: float, jumps: NDArray[np.float64],
-    left: NDArray[np.complex128], tolerance: float,
+    left: NDArray[np.complex128], tolerance: float, drift: ModeDrift | None = None,
 ) -> ControllerMetrics:
     """Metrics of ``system`` from the final state; ``theta_final`` is the gain angle each agent
-    uses at t_sim, ``jumps`` the per-agent jump variation (zeros for continuous angles)."""
+    uses at t_sim, ``jumps`` the per-agent jump variation (zeros for continuous angles),
+    ``drift`` the mode drift of the same run (the whole formation's: agent 0 shares it)."""
     def block(name: str, sys: str = system) -> NDArray[np.float64]:
         return final[lay.slices[(sys, name)]]
 
@@ -140,14 +250,14 @@ def controller_metrics(
         max_error=float(max_err.max()), rms_error=math.sqrt(float(err2.sum()) / (n * t_sim)),
         theta_error_final=float(theta_err.max()),
         radius_ratio=ratio(float(win2.sum()), float(ref_win2.sum())),
-        mode_amplitude_ratio=ratios, kept=kept,
+        mode_amplitude_ratio=ratios, kept=kept, drift=drift,
     )
     agent0 = Metrics(
         control_effort=float(effort[0]), gain_variation=float(gv[0]),
         max_error=float(max_err[0]), rms_error=math.sqrt(float(err2[0]) / t_sim),
         theta_error_final=float(theta_err[0]),
         radius_ratio=ratio(float(win2[0]), float(ref_win2[0])),
-        mode_amplitude_ratio=ratios, kept=kept,
+        mode_amplitude_ratio=ratios, kept=kept, drift=drift,
     )
     return ControllerMetrics(overall, agent0)
 

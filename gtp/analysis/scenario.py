@@ -60,7 +60,8 @@ class SimulationParameters:
     """Inputs of one simulated comparison; the defaults are the paper's (SPEC section 5).
 
     ``step_times`` are in % of ``t_sim``; ``theta0`` None means theta_f plus the paper's offsets;
-    ``phi`` None is the pure sign law of ISC; ``tolerance`` is the band of ``kept``.
+    ``phi`` None is the pure sign law of ISC; ``tolerance`` is the band of ``kept``, and with
+    the mission ``horizon`` (s) the drift limit of ``holds``: ``ln(1 + tolerance) / horizon``.
     """
 
     t_sim: float = 100.0
@@ -85,6 +86,7 @@ class SimulationParameters:
     gamma_v: PerAgent | None = None
     normalized: bool = True
     tolerance: float = 0.1
+    horizon: float = 100.0
 
 
 DEFAULTS = SimulationParameters()

@@ -1,13 +1,18 @@
 """Evaluating a design's ``requirements`` (SPEC section 6) for ``gtp check``, plus the JUnit XML
 and markdown reports CI systems show.
 
-Each requirement becomes one :class:`Check` (``controllers_keep_formation`` one per controller):
+Each requirement becomes one :class:`Check` (the two controller requirements one per controller):
 - ``min_feasible_pairs``: number of feasible (mu_a, mu_b) pairs >= the minimum.
 - ``min_margin``: the attained margin eps* (``margins`` task, ``margin.bound``: the largest uniform
   bound with max(alpha, beta) T <= ln(1 + tau) for the design's horizon T and tolerance tau)
   >= the minimum.
 - ``controllers_keep_formation``: the controller keeps both critical modes (``simulate`` task,
-  ``controllers.<name>.kept``: mode amplitude ratios within [1/(1+tau), 1+tau]).
+  ``controllers.<name>.kept``: mode amplitude ratios within [1/(1+tau), 1+tau] at t_sim).
+- ``controllers_hold_formation``: the controller holds the pattern (``controllers.<name>.holds``:
+  the modes' drift, the largest |slope| of ln r_k(t) over the last half of the run, times the
+  horizon T within ln(1 + tau); a one-time rescaling during the transient is allowed).
+Both come from one simulation of the controllers either names; a failed check's detail says by
+how much it missed.
 
 A requirement that cannot be evaluated because the design has no answer for it (no feasible pair
 at the chosen index, MRAC not applicable, a solver failure) fails: CI must not pass a design whose
@@ -16,6 +21,7 @@ property could not be shown. Invalid input is not a failure but an error (``Inva
 
 from __future__ import annotations
 
+import math
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
@@ -28,6 +34,8 @@ from gtp.core.tasks.context import DesignContext
 from gtp.errors import GtpError, InvalidDesign
 
 Measured = int | float | list[float] | None
+# (requirement, a controller's metrics, required value, required text, context) -> the check
+Judge = Callable[[str, dict[str, Any], Any, str, str], "Check"]
 
 
 @dataclass(frozen=True)
@@ -115,8 +123,9 @@ def check_design(design: DesignDocument, source: str) -> DesignReport:
             checks.append(_timed(lambda: _feasible_pairs(ctx, req.min_feasible_pairs or 0)))
         if req.min_margin is not None:
             checks.append(_timed(lambda: _margin(ctx, float(req.min_margin or 0.0))))
-        if req.controllers_keep_formation:
-            checks += _keeps_formation(design, list(dict.fromkeys(req.controllers_keep_formation)))
+        if req.controllers_keep_formation or req.controllers_hold_formation:
+            checks += _formation(design, list(dict.fromkeys(req.controllers_keep_formation or [])),
+                                 list(dict.fromkeys(req.controllers_hold_formation or [])))
     except InvalidDesign as err:
         return DesignReport(source, error=f"{source}: {err}", seconds=time.perf_counter() - start,
                             label=design.name)
@@ -163,39 +172,82 @@ def _margin(ctx: DesignContext, minimum: float) -> Check:
                  f"attained margin eps* = {attained:.4g} rad", required_text, context)
 
 
-def _keeps_formation(design: DesignDocument, names: list[ControllerName]) -> list[Check]:
-    """One simulation of just the controllers the requirement names, one check per controller."""
-    tol = design.uncertainty.tolerance
+def _formation(design: DesignDocument, keep: list[ControllerName],
+               hold: list[ControllerName]) -> list[Check]:
+    """One simulation of just the controllers the two requirements name; one check per
+    (requirement, controller)."""
+    unc = design.uncertainty
+    tol = unc.tolerance
     band = [1.0 / (1.0 + tol), 1.0 + tol]
-    required_text = f"both mode amplitude ratios within [{band[0]:.4g}, {band[1]:.4g}]"
+    limit = math.log1p(tol) / unc.horizon
+    keep_text = f"both mode amplitude ratios within [{band[0]:.4g}, {band[1]:.4g}]"
+    hold_text = (f"mode drift <= ln(1 + {tol:g}) / T = {limit:.4g} 1/s "
+                 f"(T = {unc.horizon:g} s)")
     context = f"t_sim = {design.simulation.t_sim:g} s, tolerance {tol:g}"
+    names = list(dict.fromkeys([*keep, *hold]))
+    wanted: list[tuple[str, str, Any, str, Judge]] = [
+        (_keep_name(n), n, band, keep_text, _kept) for n in keep] + [
+        (_hold_name(n), n, limit, hold_text, _holds) for n in hold]
     # Frozen models: copy with just the named controllers (the others would only cost time).
     simulation = design.simulation.model_copy(update={"controllers": names})
     start = time.perf_counter()
     try:
         doc = run_task("simulate", design.model_copy(update={"simulation": simulation}))
     except GtpError as err:
-        seconds = time.perf_counter() - start
-        return [_with_time(_unavailable(_keep_name(n), band, required_text, err, context),
-                           seconds / len(names)) for n in names]
-    seconds = (time.perf_counter() - start) / len(names)
+        seconds = (time.perf_counter() - start) / len(wanted)
+        return [_with_time(_unavailable(req, required, text, err, context), seconds)
+                for req, _, required, text, _ in wanted]
+    seconds = (time.perf_counter() - start) / len(wanted)
     controllers = doc.model_dump(mode="json")["controllers"]
-    return [_with_time(_kept(n, controllers[n], band, required_text, context), seconds)
-            for n in names]
+    return [_with_time(judge(req, controllers[n], required, text, context), seconds)
+            for req, n, required, text, judge in wanted]
 
 
 def _keep_name(controller: str) -> str:
     return f"controllers_keep_formation[{controller}]"
 
 
-def _kept(name: str, metrics: dict[str, Any], band: list[float], required_text: str,
+def _hold_name(controller: str) -> str:
+    return f"controllers_hold_formation[{controller}]"
+
+
+def _not_applicable(requirement: str, metrics: dict[str, Any], required: Any,
+                    required_text: str, context: str) -> Check:
+    return Check(requirement, False, None, required,
+                 f"nothing (not applicable: {metrics.get('reason')})", required_text, context)
+
+
+def _kept(requirement: str, metrics: dict[str, Any], band: list[float], required_text: str,
           context: str) -> Check:
     if metrics.get("applicable") is False:  # e.g. MRAC with a non-Hurwitz reference model
-        return Check(_keep_name(name), False, None, band,
-                     f"nothing (not applicable: {metrics.get('reason')})", required_text, context)
-    ratios = [float(r) for r in metrics["mode_amplitude_ratio"]]
+        return _not_applicable(requirement, metrics, band, required_text, context)
+    ratios = [math.nan if r is None else float(r) for r in metrics["mode_amplitude_ratio"]]
     shown = f"mode amplitude ratios r_a = {ratios[0]:.4g}, r_b = {ratios[1]:.4g}"
-    return Check(_keep_name(name), bool(metrics["kept"]), ratios, band, shown, required_text,
+    if not metrics["kept"]:
+        # How far outside the band, as a factor: ln r beyond ln(1 + tol).
+        worst = max(abs(math.log(r)) if r > 0 else math.inf for r in ratios)
+        shown += (f", {math.exp(worst - math.log(band[1])):.4g}x beyond the band"
+                  if math.isfinite(worst) else ", a mode not excited or collapsed")
+        if metrics.get("holds"):
+            shown += " (the pattern holds: a one-time rescaling, see controllers_hold_formation)"
+    return Check(requirement, bool(metrics["kept"]), ratios, band, shown, required_text, context)
+
+
+def _holds(requirement: str, metrics: dict[str, Any], limit: float, required_text: str,
+           context: str) -> Check:
+    if metrics.get("applicable") is False:
+        return _not_applicable(requirement, metrics, limit, required_text, context)
+    drift = metrics["drift"]
+    if drift is None:
+        return Check(requirement, False, None, limit, "nothing (no critical mode excited)",
+                     required_text, context)
+    shown = f"mode drift {drift:.4g} 1/s"
+    if not metrics["holds"]:
+        shown += f", {drift / limit:.4g}x the limit"
+    reason = metrics.get("holds_reason")
+    if reason:
+        shown += f" ({reason})"
+    return Check(requirement, bool(metrics["holds"]), float(drift), limit, shown, required_text,
                  context)
 
 

@@ -15,7 +15,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gtp.analysis.disturbance import Disturbance
-from gtp.analysis.metrics import ControllerMetrics, angle_jump_variation, controller_metrics
+from gtp.analysis.metrics import (
+    ControllerMetrics,
+    ModeDrift,
+    angle_jump_variation,
+    controller_metrics,
+    log_ratios,
+    mode_drift,
+    pd_settle_time,
+    settle_time,
+)
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.scenario import Scenario, SimulationParameters, assemble
@@ -24,6 +33,9 @@ from gtp.errors import InvalidDesign
 from gtp.solvers.integrator import Trajectory, simulate
 
 DEFAULT_SEGMENTS = 50  # progress granularity when no series is asked for
+# Samples of the critical modes per run for the drift (about 200 in its window: the slope of a
+# straight line through them is far more precise than the limits it is compared with).
+DRIFT_SAMPLES = 400
 Progress = Callable[[int, int], None]
 
 
@@ -54,11 +66,12 @@ def simulate_comparison(net: Network, pair: Pair, params: SimulationParameters,
     """
     sc = assemble(net, pair, params, x0)
     grid = time_grid(params.t_sim, params.dt, sc.disturbance.switch_times(), segments)
+    left = critical_modes(net.laplacian, pair, net.axis, net.dimension).left
     controllers, diverged = sc.controllers, dict[str, str]()
     while True:
         lay = layout(controllers, net.n, net.dimension)
         traj = simulate(sc.model, controllers, sc.disturbance, grid,
-                        initial_state(sc.model, lay, sc.x0), progress)
+                        initial_state(sc.model, lay, sc.x0), progress, left, DRIFT_SAMPLES)
         bad = _diverged(traj)
         if not bad:
             break
@@ -72,8 +85,9 @@ def simulate_comparison(net: Network, pair: Pair, params: SimulationParameters,
                                 "(a gain or rate too large for this dt; try a smaller dt)")
         controllers = tuple(c for c in controllers if c not in bad)
     sc = replace(sc, controllers=controllers, not_applicable=sc.not_applicable | diverged)
-    return SimulationRun(pair, sc.model, sc.disturbance, traj, _metrics(net, pair, sc, traj),
-                         sc.not_applicable, sc.positions_source, sc.stable_dt)
+    return SimulationRun(pair, sc.model, sc.disturbance, traj,
+                         _metrics(net, pair, sc, traj, left), sc.not_applicable,
+                         sc.positions_source, sc.stable_dt)
 
 
 def _diverged(traj: Trajectory) -> tuple[str, ...]:
@@ -93,10 +107,32 @@ def _unstable_step(net: Network, pair: Pair, dt: float, last: float) -> str:
             f"use dt <= {2.5 / fastest:.3g} s")
 
 
-def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory
-             ) -> dict[str, ControllerMetrics]:
+def _drifts(sc: Scenario, traj: Trajectory) -> dict[str, ModeDrift]:
+    """The mode drift of every controller from the samples of the same run; the transient ends
+    when the angle errors settle (:func:`gtp.analysis.metrics.settle_time`): measured on the
+    angle state of DOB and ISC, the nominal PD loop's for the uncorrected angles of fixed gains
+    and MRAC (their model theta(0) + d / k_p is what that loop leaves once settled)."""
+    samples = traj.samples
+    assert samples is not None  # simulate_comparison always samples
+    prm, times = sc.model, samples.times
+    ref = samples.modes["reference"]
+    x_ref_norm = float(np.linalg.norm(sc.x0))
+    pd_end = pd_settle_time(times, np.asarray(prm.k_p), np.asarray(prm.k_v))
+    out = {}
+    for system in sc.controllers:
+        if system in samples.angle_error:
+            end = settle_time(times, samples.angle_error[system])
+        else:
+            end = pd_end
+        out[system] = mode_drift(times, log_ratios(samples.modes[system], ref, x_ref_norm), end,
+                                 sc.params.horizon, sc.params.tolerance)
+    return out
+
+
+def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory,
+             left: NDArray[np.complex128]) -> dict[str, ControllerMetrics]:
     prm, dist = sc.model, sc.disturbance
-    left = critical_modes(net.laplacian, pair, net.axis, net.dimension).left
+    drifts = _drifts(sc, traj)
     t_end = np.array([traj.times[-1]])
     out = {}
     for system in sc.controllers:
@@ -109,7 +145,7 @@ def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory
             theta_end = traj.final[traj.layout.slices[(system, "theta")]]
         out[system] = controller_metrics(traj.final, traj.layout, system, float(traj.times[-1]),
                                          theta_end, pair.theta_f, jumps, left,
-                                         sc.params.tolerance)
+                                         sc.params.tolerance, drifts[system])
     return out
 
 

@@ -15,6 +15,7 @@ switching times are grid points) and hands the whole segment to the compiled loo
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -41,8 +42,21 @@ _COLUMNS = {"p": kernel.P, "theta": kernel.OWN1, "p_ref": kernel.OWN1, "omega": 
 
 
 @dataclass(frozen=True)
+class Samples:
+    """What the same run recorded at ``times`` (finer than the segments): per system the
+    projections ``w_k^H p(t)`` of its positions on the probe rows (the critical modes' left
+    eigenvectors, agent-major as :func:`gtp.analysis.pattern.critical_modes` gives them), shape
+    (T, k), and per system with an angle state the largest ``|theta_i(t) - theta_f|``, (T,)."""
+
+    times: NDArray[np.float64]
+    modes: dict[str, NDArray[np.complex128]]
+    angle_error: dict[str, NDArray[np.float64]]
+
+
+@dataclass(frozen=True)
 class Trajectory:
-    """States at the segment ends ``times`` (column k is the state at ``times[k]``)."""
+    """States at the segment ends ``times`` (column k is the state at ``times[k]``) and the
+    finer ``samples`` of the critical modes taken during the same integration."""
 
     layout: Layout
     times: NDArray[np.float64]
@@ -50,10 +64,38 @@ class Trajectory:
     status: SolverStatus
     steps: int
     compiled: bool  # native code (always, since the numba engine)
+    samples: Samples | None = None
 
     @property
     def final(self) -> NDArray[np.float64]:
         return self.states[:, -1]
+
+
+class _Sampler:
+    """Records :class:`Samples` from the state after each chunk of RK4 intervals."""
+
+    def __init__(self, probe: NDArray[np.complex128], lay: Layout, theta_f: float) -> None:
+        n, d = lay.n, lay.dimension
+        # Positions are stored component-major (d, n); the probe rows are agent-major (n, d).
+        self.rows = np.ascontiguousarray(
+            probe.reshape(-1, n, d).transpose(0, 2, 1).reshape(-1, d * n).conj())
+        self.lay, self.theta_f = lay, theta_f
+        self.times: list[float] = []
+        self.modes: dict[str, list[NDArray[np.complex128]]] = {s: [] for s in lay.systems}
+        self.angles: dict[str, list[float]] = {
+            s: [] for s in lay.systems if (s, "theta") in lay.slices}
+
+    def record(self, t: float, x: NDArray[np.float64]) -> None:
+        self.times.append(t)
+        for system, out in self.modes.items():
+            out.append(self.rows @ x[self.lay.slices[(system, "p")]])
+        for system, errs in self.angles.items():
+            err = np.angle(np.exp(1j * (x[self.lay.slices[(system, "theta")]] - self.theta_f)))
+            errs.append(float(np.max(np.abs(err))))
+
+    def result(self) -> Samples:
+        return Samples(np.array(self.times), {s: np.array(v) for s, v in self.modes.items()},
+                       {s: np.array(v) for s, v in self.angles.items()})
 
 
 def _blocks(lay: Layout) -> NDArray[np.int64]:
@@ -102,21 +144,37 @@ def simulate(
     segments: list[Segment],
     initial: NDArray[np.float64],
     progress: Callable[[int, int], None] | None = None,
+    probe: NDArray[np.complex128] | None = None,
+    samples: int = 0,
 ) -> Trajectory:
     """Integrate every system from ``initial`` over the given segments (see
-    :func:`gtp.analysis.simulation.time_grid`); returns the state at ``0`` and each segment end."""
+    :func:`gtp.analysis.simulation.time_grid`); returns the state at ``0`` and each segment end.
+
+    With ``probe`` (rows of length n d, agent-major) the same integration also records
+    :class:`Samples` at about ``samples`` + 1 times (each segment cut into equal chunks of
+    intervals): O(rows n d) per sample, nothing stored but the projections."""
     lay = layout(controllers, int(np.asarray(prm.lii).size), prm.dimension)
     args = kernel_arguments(prm, lay)
     window_start = (1.0 - WINDOW_FRACTION) * disturbance.t_sim
     x = np.array(initial, dtype=np.float64)
     states, times = [x.copy()], [0.0]
     status = SolverStatus.OPTIMAL
+    sampler = None if probe is None else _Sampler(probe, lay, float(prm.theta_f))
+    chunks = max(1, -(-samples // max(len(segments), 1))) if sampler else 1
+    if sampler:
+        sampler.record(0.0, x)
     for k, seg in enumerate(segments):
         mid = seg.t0 + 0.5 * seg.h
         d_pc = np.ascontiguousarray(disturbance.piecewise(mid))
         window = (mid >= window_start).astype(np.float64)
-        kernel.integrate(x, np.ascontiguousarray(seg.t0, dtype=np.float64),
-                         np.ascontiguousarray(seg.h, dtype=np.float64), d_pc, window, *args)
+        t0 = np.ascontiguousarray(seg.t0, dtype=np.float64)
+        h = np.ascontiguousarray(seg.h, dtype=np.float64)
+        cuts = np.linspace(0, t0.size, chunks + 1).round().astype(int)
+        for a, b in itertools.pairwise(cuts):
+            if b > a:
+                kernel.integrate(x, t0[a:b], h[a:b], d_pc[a:b], window[a:b], *args)
+                if sampler and h[a:b].any():
+                    sampler.record(float(t0[b - 1] + h[b - 1]), x)
         states.append(x.copy())
         times.append(float(seg.t0[-1] + seg.h[-1]))
         if not np.all(np.isfinite(x)):
@@ -125,4 +183,5 @@ def simulate(
         if progress is not None:
             progress(k + 1, len(segments))
     steps = int(sum(np.count_nonzero(s.h) for s in segments))
-    return Trajectory(lay, np.array(times), np.array(states).T, status, steps, True)
+    return Trajectory(lay, np.array(times), np.array(states).T, status, steps, True,
+                      sampler.result() if sampler else None)

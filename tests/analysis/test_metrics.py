@@ -115,3 +115,43 @@ def test_angle_jump_variation_in_batches_equals_all_at_once(
     batched = angle_jump_variation(dist, theta0, k_p, MU_A, lii, AXIS, 3)
     assert dist.switch_times().size > 10
     assert np.allclose(batched, whole, rtol=1e-13, atol=0)
+
+
+def test_mode_drift_recovers_a_known_slope_and_the_rescale() -> None:
+    """ln r_a = 0.3 (a rescaling) then a slope of 2e-3 1/s; ln r_b flat: drift = 2e-3, rescale
+    e^0.3 at the transient end, holds only when 2e-3 T <= ln(1 + tol)."""
+    times = np.linspace(0.0, 100.0, 401)
+    log_ratio = np.stack([0.3 + 2e-3 * times, np.full_like(times, -0.1)], axis=1)
+    d = metrics.mode_drift(times, log_ratio, 5.0, horizon=100.0, tolerance=0.1)
+    assert d.drift == pytest.approx(2e-3, rel=1e-9)
+    assert d.slopes[1] == pytest.approx(0.0, abs=1e-12)
+    assert d.rescale[0] == pytest.approx(np.exp(0.3 + 2e-3 * 5.0))
+    assert d.rescale[1] == pytest.approx(np.exp(-0.1))
+    assert d.window_start == pytest.approx(50.0)
+    assert not d.holds and d.limit == pytest.approx(np.log(1.1) / 100.0)
+    assert metrics.mode_drift(times, log_ratio, 5.0, horizon=10.0, tolerance=0.1).holds
+
+
+def test_mode_drift_without_an_excited_mode_does_not_hold() -> None:
+    times = np.linspace(0.0, 10.0, 11)
+    d = metrics.mode_drift(times, np.full((11, 2), np.nan), None, 10.0, 0.1)
+    assert d.drift is None and not d.holds and d.rescale == (None, None)
+
+
+def test_settle_time_is_the_last_exit_from_the_two_percent_band() -> None:
+    times = np.arange(6.0)
+    assert metrics.settle_time(times, np.array([1.0, 0.5, 0.01, 0.03, 0.01, 0.0])) == 4.0
+    assert metrics.settle_time(times, np.array([1.0, 0.5, 0.3, 0.2, 0.1, 0.05])) is None
+
+
+def test_pd_settle_time_matches_the_integrated_loop() -> None:
+    """e'' = -k_p e - k_v e' from e = 1 integrated with scipy: the same 2 % settling time."""
+    from scipy.integrate import solve_ivp
+
+    times = np.linspace(0.0, 10.0, 2001)
+    for k_p, k_v in ((10.0, 10.0), (25.0, 2.0), (4.0, 4.0)):
+        sol = solve_ivp(lambda _, y, kp=k_p, kv=k_v: [y[1], -kp * y[0] - kv * y[1]],
+                        (0.0, 10.0), [1.0, 0.0], t_eval=times, rtol=1e-10, atol=1e-12)
+        expected = metrics.settle_time(times, np.abs(sol.y[0]))
+        got = metrics.pd_settle_time(times, np.array([k_p]), np.array([k_v]))
+        assert got == pytest.approx(expected)

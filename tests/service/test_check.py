@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from gtp.service.cli.main import main
@@ -231,3 +232,27 @@ def test_a_named_design_names_its_junit_suite(tmp_path: Path,
     assert suite.get("name") == "paper, 5 agents"
     assert [(p.get("name"), p.get("value")) for p in suite.iter("property")] == [("file", design)]
     assert _cases(junit)[(design, "min_feasible_pairs")] is not None
+
+
+def test_hold_and_keep_are_judged_apart_with_the_shortfall(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """One simulation for both requirements; DOB holds the pattern (drift far under
+    ln(1.1)/100), fixed gains drift (and say how many times the limit); the keep check of fixed
+    gains says how far outside the band it ended."""
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 20.0, "dt": 2e-3, "controllers": ["dob"]}
+    doc["requirements"] = {"controllers_keep_formation": ["fixed"],
+                           "controllers_hold_formation": ["dob", "fixed"]}
+    code, out, err = _check(capsys, _write(tmp_path, "hold.json", doc))
+    assert code == 1
+    checks = {c["requirement"]: c for c in out["designs"][0]["checks"]}
+    assert list(checks) == ["controllers_keep_formation[fixed]",
+                            "controllers_hold_formation[dob]", "controllers_hold_formation[fixed]"]
+    dob = checks["controllers_hold_formation[dob]"]
+    fixed = checks["controllers_hold_formation[fixed]"]
+    limit = pytest.approx(np.log(1.1) / 100.0)
+    assert dob["passed"] and dob["measured"] < 1e-5 and dob["required"] == limit
+    assert not fixed["passed"] and fixed["measured"] > 5e-3
+    assert f"{fixed['measured'] / fixed['required']:.4g}x the limit" in fixed["detail"]
+    assert "beyond the band" in checks["controllers_keep_formation[fixed]"]["detail"]
+    assert err.count("FAIL ") == 2

@@ -165,3 +165,35 @@ def test_progress_is_reported_per_segment() -> None:
     simulate(run.params, ("dob",), run.disturbance, segments, x_init, progress=lambda *a:
              seen.append(a))
     assert seen == [(1, 4), (2, 4), (3, 4), (4, 4)]
+
+
+def test_mode_samples_come_from_the_same_integration() -> None:
+    """Sampling cuts the segments into chunks without changing a bit of the states; the samples
+    are w_k^H p(t) of that run (the last one is the final state's projection) and the angle
+    errors of the systems with an angle state."""
+    run = _run(1, t_sim=2.0, dt=1e-3, controllers=["dob", "fixed"])
+    segments = time_grid(2.0, 1e-3, run.disturbance.switch_times(), 4)
+    x_init = run.trajectory.states[:, 0]
+    plain = simulate(run.params, ("dob", "fixed"), run.disturbance, segments, x_init)
+    probe = np.array([[1.0 + 2.0j] * 15, np.arange(15.0) + 0j])
+    sampled = simulate(run.params, ("dob", "fixed"), run.disturbance, segments, x_init,
+                       probe=probe, samples=40)
+    assert np.array_equal(plain.states, sampled.states) and plain.samples is None
+    samples = sampled.samples
+    assert samples is not None and samples.times.size == 41
+    assert samples.times[0] == 0.0 and samples.times[-1] == pytest.approx(2.0)
+    assert np.all(np.diff(samples.times) > 0)
+    lay = sampled.layout
+    for system in ("reference", "dob", "fixed"):
+        p = sampled.final[lay.slices[(system, "p")]].reshape(3, 5).T.reshape(-1)  # agent-major
+        assert np.allclose(samples.modes[system][-1], probe.conj() @ p, rtol=1e-13)
+    assert set(samples.angle_error) == {"dob"}
+    theta = sampled.final[lay.slices[("dob", "theta")]]
+    assert samples.angle_error["dob"][-1] == pytest.approx(
+        np.max(np.abs(theta - run.params.theta_f)))
+    # The metrics' ln r_k(t) ends at the end-state ratios `kept` is judged on.
+    for system in ("dob", "fixed"):
+        m = run.metrics[system].overall
+        assert m.drift is not None
+        assert np.allclose(np.exp(m.drift.log_ratio[-1]), np.array(m.mode_amplitude_ratio, float),
+                           rtol=1e-9)

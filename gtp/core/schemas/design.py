@@ -225,7 +225,10 @@ class RequirementsSpec(StrictModel):
     min_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="attained margin eps* (rad)")
     controllers_keep_formation: Annotated[list[ControllerName], FAIL_FAST] | None = Field(
-        None, description="these controllers must keep both critical modes")
+        None, description="these controllers must keep both critical modes at t_sim (`kept`)")
+    controllers_hold_formation: Annotated[list[ControllerName], FAIL_FAST] | None = Field(
+        None, description="these controllers must hold the pattern: mode drift * horizon <= "
+        "ln(1 + tolerance) (`holds`; a one-time rescaling in the transient is allowed)")
 
 
 PerAgent = Annotated[Parameter | Annotated[list[Parameter], FAIL_FAST],
@@ -321,12 +324,14 @@ class SimulationSpec(StrictModel):
                 f"the memory budget of {MAX_DENSE_BYTES // 2**20} MiB: lower noise_rate",
             )
 
-    def parameters(self, tolerance: float) -> SimulationParameters:
-        """This section as the maths layer's parameters (the paper's defaults live there)."""
+    def parameters(self, tolerance: float, horizon: float = DEFAULTS.horizon
+                   ) -> SimulationParameters:
+        """This section as the maths layer's parameters (the paper's defaults live there);
+        ``tolerance`` and ``horizon`` come from the document's uncertainty section."""
         given = {f.name: getattr(self, f.name) for f in fields(SimulationParameters)
-                 if f.name != "tolerance"}
+                 if f.name not in ("tolerance", "horizon")}
         given["controllers"] = tuple(self.controllers)
-        return SimulationParameters(**given, tolerance=tolerance)
+        return SimulationParameters(**given, tolerance=tolerance, horizon=horizon)
 
     def check_agents(self, n: int) -> None:
         """Every per-agent entry resolves for n agents (InvalidDesign naming the field)."""

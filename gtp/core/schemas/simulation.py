@@ -20,7 +20,20 @@ class MetricsOut(BaseModel):
         description="RMS distance from the origin over the last 20 %, over the reference's")
     mode_amplitude_ratio: list[float | None] = Field(
         description="[r_a, r_b] = |w_k^H x(t_sim)| / |w_k^H x_ref(t_sim)| (null: not excited)")
-    kept: bool = Field(description="both mode ratios within [1/(1+tol), 1+tol]")
+    kept: bool = Field(description="both mode ratios within [1/(1+tol), 1+tol] at t_sim (the "
+                       "paper's end-state test: a one-time rescaling fails it)")
+    drift: float | None = Field(
+        description="1/s: the largest |least-squares slope| of ln r_k(t) over the last half of "
+                    "the run, both critical modes (null: no mode excited)")
+    drift_limit: float = Field(
+        description="ln(1 + tolerance) / horizon (1/s): the largest drift that holds")
+    transient_end: float | None = Field(
+        description="s: when every angle error has settled within 2 % of the largest initial "
+                    "one (null: never)")
+    rescale: list[float | None] = Field(
+        description="[r_a, r_b] at transient_end: the one-time rescaling of the transient")
+    holds: bool = Field(
+        description="drift * horizon <= ln(1 + tolerance): the pattern stops changing")
 
 
 class ControllerOut(MetricsOut):
@@ -45,9 +58,19 @@ class RunInfo(BaseModel):
         description="compiled (CasADi) or its virtual machine")
     seed: int = Field(description="seed of the held white noise")
     initial_positions: str = Field(description="where x(0) came from")
-    tolerance: float = Field(description="uncertainty.tolerance used by `kept`")
+    tolerance: float = Field(description="uncertainty.tolerance used by `kept` and `holds`")
+    horizon: float = Field(description="uncertainty.horizon used by `holds` (s)")
     mrac_stable_dt: float | None = Field(
         None, description="largest stable RK4 step of the MRAC loop at x(0) (s)")
+
+
+class ModeSeriesOut(BaseModel):
+    t: list[float] = Field(description="sample times (s) of the critical modes, same run")
+    window_start: float = Field(description="where the drift's least-squares window begins (s)")
+    log_ratio: dict[str, list[list[float | None]]] = Field(
+        description="per controller [ln r_a, ln r_b] per sample (null: mode not excited)")
+    slopes: dict[str, list[float | None]] = Field(
+        description="per controller the signed slopes of ln r_a, ln r_b over the window (1/s)")
 
 
 class SimulateResponse(BaseModel):
@@ -56,6 +79,8 @@ class SimulateResponse(BaseModel):
     series: dict[str, list[Any]] | None = Field(
         None, description='{"t": [K+1 times], "reference": [[[x, y, z] per agent] per time], '
                           '<controller>: ...} with --series K')
+    modes: ModeSeriesOut | None = Field(
+        None, description="ln r_k(t) of every controller behind `drift` (with --series K)")
     info: RunInfo = Field(description="how the run was made")
 
 

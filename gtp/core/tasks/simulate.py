@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from gtp.analysis.metrics import Metrics, relative_efforts
 from gtp.analysis.simulation import CONTROLLERS
 from gtp.core.fields import SIMULATION_FIELDS, document_fields
 from gtp.core.schemas.simulation import (
     ControllerOut,
     MetricsOut,
+    ModeSeriesOut,
     NotApplicableOut,
     RunInfo,
     SimulateResponse,
@@ -23,18 +26,23 @@ def run_simulation(ctx: DesignContext, segments: int, progress: Progress | None 
     """The design's comparison (:func:`gtp.solvers.comparison.simulate_comparison`) over
     ``segments`` output segments; errors name the document's fields."""
     design = ctx.design
-    params = design.simulation.parameters(design.uncertainty.tolerance)
+    params = design.simulation.parameters(design.uncertainty.tolerance,
+                                           design.uncertainty.horizon)
     with document_fields(SIMULATION_FIELDS):
         return simulate_comparison(ctx.network, ctx.pair(), params, design.positions(),
                                    segments, progress)
 
 
 def _metrics_out(m: Metrics, relative: float) -> MetricsOut:
+    drift = m.drift
+    assert drift is not None  # simulate_comparison measures it for every controller
     return MetricsOut(
         control_effort=m.control_effort, relative_effort=relative,
         gain_variation=m.gain_variation, max_error=m.max_error, rms_error=m.rms_error,
         theta_error_final=m.theta_error_final, radius_ratio=m.radius_ratio,
         mode_amplitude_ratio=list(m.mode_amplitude_ratio), kept=m.kept,
+        drift=drift.drift, drift_limit=drift.limit, transient_end=drift.transient_end,
+        rescale=list(drift.rescale), holds=drift.holds,
     )
 
 
@@ -46,6 +54,20 @@ def _series(run: SimulationRun) -> dict[str, list[Any]]:
         block = traj.states[lay.slices[(system, "p")]]  # (d n, T), component-major
         out[system] = block.reshape(d, n, -1).transpose(2, 1, 0).tolist()
     return out
+
+
+def _modes(run: SimulationRun) -> ModeSeriesOut:
+    drifts = {name: m.overall.drift for name, m in run.metrics.items()}
+    first = next(iter(drifts.values()), None)
+    times = first.times if first is not None else np.zeros(0)
+
+    def nulls(values: Any) -> list[Any]:
+        return [[None if np.isnan(v) else float(v) for v in row] for row in values]
+
+    return ModeSeriesOut(
+        t=times.tolist(), window_start=first.window_start if first is not None else 0.0,
+        log_ratio={k: nulls(d.log_ratio) for k, d in drifts.items() if d is not None},
+        slopes={k: list(d.slopes) for k, d in drifts.items() if d is not None})
 
 
 def response(ctx: DesignContext, run: SimulationRun, with_series: bool) -> SimulateResponse:
@@ -66,10 +88,11 @@ def response(ctx: DesignContext, run: SimulationRun, with_series: bool) -> Simul
         pair=run.pair.index, t_sim=sim.t_sim, dt=sim.dt, steps=run.trajectory.steps,
         engine="compiled" if run.trajectory.compiled else "virtual machine", seed=sim.seed,
         initial_positions=run.positions_source, tolerance=ctx.design.uncertainty.tolerance,
+        horizon=ctx.design.uncertainty.horizon,
         mrac_stable_dt=run.stable_dt,
     )
     return SimulateResponse(controllers=results, series=_series(run) if with_series else None,
-                            info=info)
+                            modes=_modes(run) if with_series else None, info=info)
 
 
 def run(ctx: DesignContext, series: int | None = None, progress: Progress | None = None
