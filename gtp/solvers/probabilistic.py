@@ -1,0 +1,259 @@
+"""Probabilistic margin (SPEC section 11): the loss probability under random gain errors, its
+degradation curve and ``eps_q``, by seeded sampling of the mode blocks.
+
+Each sample ``dtheta`` is one n x n complex eigenvalue problem of the plane block
+``M(dtheta) = diag(cos dtheta) M0 + diag(sin dtheta) N0`` (plus the real axis block
+``-diag(g_i) - L`` in 3-D), solved in stacks by numpy's batched ``eigvals``. A sample is *lost*
+when some mode grows, or a critical mode decays, faster than ``ln(1 + tau) / T`` (the all-mode
+criterion of the margins).
+
+Reproducibility: the N samples are cut into chunks of ``CHUNK`` (fixed by N alone); chunk j draws
+its unit samples from child j of ``numpy.random.SeedSequence(seed).spawn(chunks)``. A chunk's loss
+counts depend only on (design, seed, j), and the totals are sums of integers, so any ``map`` (the
+builtin, a process pool, a Dask executor) gives identical results whatever ran which chunk.
+
+The unit samples of a chunk are reused at every eps (the bound, the degradation grid and the
+second pass that pins eps_q between two grid points): two passes over the chunks in all.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from functools import partial
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gtp.analysis.network import Network
+from gtp.analysis.pattern import Pair
+from gtp.analysis.probabilistic import (
+    Distribution,
+    chernoff_samples,
+    clopper_pearson,
+    degradation_grid,
+    probabilistic_margin,
+    refinement,
+    unit_samples,
+)
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.errors import InvalidDesign
+
+CHUNK = 1024  # samples per chunk: fixes the random streams, never the worker count
+BATCH_ELEMENTS = 1 << 21  # complex entries per stacked eigvals call (~32 MB): bounds memory
+GRID_POINTS = 17  # degradation curve: log-spaced eps ...
+GRID_SPAN = 32.0  # ... from eps*/2 up to GRID_SPAN * eps* (or the bound)
+REFINE_POINTS = 6  # second pass between eps_q and the next grid point (~4 % resolution)
+MAX_SAMPLES = 10_000_000
+DEFAULT_ACCURACY = 0.01  # Chernoff accuracy when no sample count is given
+DEFAULT_CONFIDENCE = 0.99
+DEFAULT_RISK = 0.01
+
+Mapper = Callable[..., Iterable[Any]]  # map(function, iterable) -> results in order
+
+
+# --- LOCAL STAND-IN for H2's all-mode criterion in gtp/analysis (issue 18); replaced by it -------
+CLUSTER_RATIO = 2.0  # nearest eigenvalue ambiguous when the second is within this factor
+CONTINUATION_STEPS = 16
+
+
+def _all_mode_rates_standin(lap: NDArray[np.float64], pair: Pair, dimension: int,
+                            deltas: NDArray[np.float64]
+                            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per row of ``deltas`` (S, n): alpha = the largest real part over every mode of the plane
+    block (and the axis block in 3-D), beta = the largest decay rate ``-Re`` of the two critical
+    modes, followed from ``i omega_a``, ``i omega_b`` (nearest eigenvalue; by continuation along
+    ``t * dtheta`` where the nearest is ambiguous)."""
+    th = np.full(lap.shape[0], pair.theta_f)
+    m0 = circular_block(lap, pair.mu_a, th)
+    n0 = circular_block_derivative(lap, pair.mu_a, th)
+
+    def plane(d: NDArray[np.float64]) -> NDArray[np.complex128]:
+        return np.asarray(np.linalg.eigvals(np.cos(d)[:, :, None] * m0
+                                            + np.sin(d)[:, :, None] * n0))
+
+    eig = plane(deltas)
+    alpha = eig.real.max(axis=1)
+    if dimension == 3:
+        c0 = pair.mu_a * np.exp(1j * pair.theta_f)  # g_i = Re(c0 e^{i d_i})
+        axis = -lap[None, :, :] - np.einsum("si,ij->sij", c0.real * np.cos(deltas)
+                                            - c0.imag * np.sin(deltas), np.eye(lap.shape[0]))
+        alpha = np.maximum(alpha, np.linalg.eigvals(axis).real.max(axis=1))
+    beta = np.full(deltas.shape[0], -np.inf)
+    for omega in (pair.omega_a, pair.omega_b):
+        dist = np.abs(eig - 1j * omega)
+        order = np.argsort(dist, axis=1)
+        rows = np.arange(eig.shape[0])
+        near, second = dist[rows, order[:, 0]], dist[rows, order[:, 1]]
+        lam = eig[rows, order[:, 0]]
+        unclear = np.flatnonzero(second < CLUSTER_RATIO * near)
+        if unclear.size:
+            tracked = np.full(unclear.size, 1j * omega)
+            for t in np.linspace(0.0, 1.0, CONTINUATION_STEPS + 1)[1:]:
+                step = plane(t * deltas[unclear])
+                pick = np.argmin(np.abs(step - tracked[:, None]), axis=1)
+                tracked = step[np.arange(unclear.size), pick]
+            lam[unclear] = tracked
+        beta = np.maximum(beta, -lam.real)
+    return alpha, beta
+# --- end of the local stand-in -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LossModel:
+    """Everything a chunk needs (picklable: it travels to process and Dask workers)."""
+
+    laplacian: NDArray[np.float64]
+    dimension: int
+    pair: Pair
+    rate_limit: float
+    distribution: Distribution
+    seed: int
+    samples: int
+
+    @property
+    def n(self) -> int:
+        return int(self.laplacian.shape[0])
+
+    @property
+    def chunks(self) -> int:
+        return math.ceil(self.samples / CHUNK)
+
+    def chunk_size(self, chunk: int) -> int:
+        return min(CHUNK, self.samples - chunk * CHUNK)
+
+    def lost(self, deltas: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Which rows of ``deltas`` (S, n) lose the pattern."""
+        alpha, beta = _all_mode_rates_standin(self.laplacian, self.pair, self.dimension, deltas)
+        return np.asarray(np.maximum(alpha, beta) > self.rate_limit)
+
+
+def chunk_units(model: LossModel, chunk: int) -> NDArray[np.float64]:
+    """Chunk ``chunk``'s unit samples, from its own child of the seed's SeedSequence: the same
+    stream as ``SeedSequence(seed).spawn(chunks)[chunk]``, built without the other children."""
+    child = np.random.SeedSequence(model.seed, spawn_key=(chunk,))
+    return unit_samples(np.random.default_rng(child), model.chunk_size(chunk), model.n,
+                        model.distribution)
+
+
+def chunk_losses(model: LossModel, points: NDArray[np.float64], chunk: int) -> NDArray[np.int64]:
+    """Losses among chunk ``chunk``'s samples at each spread in ``points`` (P, n): the errors
+    at point p are ``points[p] * u`` (per-agent spreads, a uniform eps is a constant row)."""
+    units = chunk_units(model, chunk)
+    per_batch = max(1, BATCH_ELEMENTS // (model.n * model.n * units.shape[0]))
+    counts = np.empty(points.shape[0], dtype=np.int64)
+    for start in range(0, points.shape[0], per_batch):
+        block = points[start:start + per_batch]
+        deltas = (block[:, None, :] * units[None, :, :]).reshape(-1, model.n)
+        lost = model.lost(deltas).reshape(block.shape[0], units.shape[0])
+        counts[start:start + block.shape[0]] = lost.sum(axis=1)
+    return counts
+
+
+def total_losses(model: LossModel, points: NDArray[np.float64], map: Mapper = map
+                 ) -> NDArray[np.int64]:
+    """Losses among all N samples at each spread of ``points``, the chunks run through ``map``."""
+    counts: Iterator[NDArray[np.int64]] = iter(
+        map(partial(chunk_losses, model, points), range(model.chunks)))
+    return np.asarray(sum(counts, np.zeros(points.shape[0], dtype=np.int64)))
+
+
+@dataclass(frozen=True)
+class CurvePoint:
+    """Loss probability at uniform spread ``eps``: estimate with its Clopper-Pearson interval."""
+
+    eps: float
+    losses: int
+    estimate: float
+    lower: float
+    upper: float
+
+
+@dataclass(frozen=True)
+class Probabilistic:
+    """``loss`` at the bound (per-agent spreads), the degradation ``curve`` at uniform eps, the
+    probabilistic margin ``eps_q`` (None with ``eps_q_reason``) and the worst-case ``eps_star``."""
+
+    bound: tuple[float, ...]
+    distribution: Distribution
+    samples: int
+    confidence: float
+    seed: int
+    risk: float
+    rate_limit: float
+    loss: CurvePoint
+    eps_q: float | None
+    eps_q_reason: str | None
+    eps_star: float
+    curve: tuple[CurvePoint, ...]
+
+
+def sample_count(samples: int | None, accuracy: float, confidence: float) -> int:
+    """The given N, or the Chernoff count for ``accuracy`` at ``confidence``; within limits."""
+    count = chernoff_samples(accuracy, confidence) if samples is None else samples
+    if not 1 <= count <= MAX_SAMPLES:
+        field = "samples" if samples is not None else "accuracy"
+        raise InvalidDesign(field, f"needs between 1 and {MAX_SAMPLES} samples, got {count}")
+    return count
+
+
+def _points(model: LossModel, eps: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.repeat(np.asarray(eps, dtype=np.float64)[:, None], model.n, axis=1)
+
+
+def probabilistic(
+    network: Network,
+    pair: Pair,
+    bound: NDArray[np.float64],
+    horizon: float,
+    tolerance: float,
+    eps_star: float,
+    *,
+    samples: int,
+    confidence: float = DEFAULT_CONFIDENCE,
+    risk: float = DEFAULT_RISK,
+    seed: int = 0,
+    distribution: Distribution = "uniform",
+    map: Mapper = map,
+) -> Probabilistic:
+    """Loss probability at ``bound`` (per agent) from ``samples`` seeded draws, the degradation
+    curve around ``eps_star`` (the attained worst-case margin, from :mod:`gtp.solvers.margin`)
+    and ``eps_q``. ``map`` runs the chunks (builtin map, an executor's map, Dask's)."""
+    if not horizon > 0 or not tolerance > 0:
+        raise InvalidDesign("uncertainty", "horizon and tolerance must be > 0")
+    model = LossModel(network.laplacian, network.dimension, pair, math.log1p(tolerance) / horizon,
+                      distribution, seed, samples)
+    grid = degradation_grid(eps_star, float(bound.max()), GRID_POINTS, GRID_SPAN)
+    if eps_star > 0:  # on the curve itself: inside the attained worst case nothing is lost
+        grid = np.unique(np.append(grid, eps_star))
+    first = total_losses(model, np.vstack([bound[None, :], _points(model, grid)]), map)
+    at_bound, on_grid = int(first[0]), first[1:]
+    upper = clopper_pearson(on_grid, samples, confidence).upper
+    finer = refinement(grid, upper, risk, REFINE_POINTS)
+    eps = np.concatenate([grid, finer])
+    losses = np.concatenate([on_grid, total_losses(model, _points(model, finer), map)
+                             if finer.size else np.empty(0, dtype=np.int64)])
+    order = np.argsort(eps)
+    eps, losses = eps[order], losses[order]
+    band = clopper_pearson(losses, samples, confidence)
+    curve = tuple(CurvePoint(float(e), int(k), float(p), float(lo), float(hi)) for e, k, p, lo, hi
+                  in zip(eps, losses, band.estimate, band.lower, band.upper, strict=True))
+    eps_q = probabilistic_margin(eps, band.upper, risk)
+    reason = None if eps_q is not None else _no_margin_reason(samples, confidence, risk,
+                                                              float(eps[0]))
+    point = clopper_pearson(at_bound, samples, confidence)
+    loss = CurvePoint(float(bound.max()), at_bound, float(point.estimate), float(point.lower),
+                      float(point.upper))
+    return Probabilistic(tuple(bound.tolist()), distribution, samples, confidence, seed, risk,
+                         model.rate_limit, loss, eps_q, reason, eps_star, curve)
+
+
+def _no_margin_reason(samples: int, confidence: float, risk: float, smallest: float) -> str:
+    floor = float(clopper_pearson(0, samples, confidence).upper)
+    if floor > risk:
+        return (f"{samples} samples cannot show a loss probability <= {risk:g} at confidence "
+                f"{confidence:g} (with no loss the upper bound is {floor:.3g}); "
+                f"give at least {math.ceil(math.log(2 / (1 - confidence)) / risk)} samples")
+    return f"the upper confidence bound exceeds {risk:g} already at eps = {smallest:.3g} rad"
