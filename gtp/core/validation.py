@@ -13,6 +13,12 @@ _TRANSPORT_LOCS = {"body", "query", "path"}
 MAX_SHOWN = 5  # problems named in one message
 
 
+def clip(text: str, limit: int = 80) -> str:
+    """User text as echoed in a message: at most ``limit`` characters, marked when cut (an
+    unknown key of 2 MB must not become a 2 MB error line)."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 def field_path(loc: Sequence[int | str]) -> str:
     """('graph', 'laplacian', 2, 3) -> 'graph.laplacian[2][3]'."""
     out = ""

@@ -16,14 +16,18 @@ import os
 import traceback
 import uuid
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from concurrent.futures import Executor, Future, InvalidStateError
 from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Any
 
+from gtp.core.limits import DesignLimits
 from gtp.errors import GtpError
+from gtp.service.cost import SyncCaps, check_cost
 from gtp.service.workers import WorkerDied, WorkerPool, WorkerTimeout
 
 if TYPE_CHECKING:
+    from gtp.core.schemas.design import DesignDocument
     from gtp.core.tasks import Task
 
 log = logging.getLogger("gtp.jobs")
@@ -67,10 +71,28 @@ def run_document(task: Task, design: str, options: dict[str, Any]) -> tuple[str,
     runs too. Domain errors travel as fields because ``GtpError``'s two-argument constructor
     does not survive pickling."""
     from gtp.core.loading import validate_design
+
+    return _replying(task, lambda: validate_design(json.loads(design)), options, None)
+
+
+def run_body(task: Task, raw: bytes, options: dict[str, Any], limits: DesignLimits,
+             caps: SyncCaps) -> tuple[str, ...]:
+    """:func:`run_document` for a large request body: parsed, validated within the server's
+    ``limits`` and checked against its ``caps`` here, so the HTTP event loop never does it."""
+    from gtp.service.http.body import design_from_body
+
+    return _replying(task, lambda: design_from_body(raw, limits), options, caps)
+
+
+def _replying(task: Task, design: Callable[[], DesignDocument], options: dict[str, Any],
+              caps: SyncCaps | None) -> tuple[str, ...]:
     from gtp.core.tasks.context import DesignContext
 
     try:
-        doc = task.run(DesignContext(validate_design(json.loads(design))), **options)
+        document = design()
+        if caps is not None:
+            check_cost(caps, task.name, document, options)
+        doc = task.run(DesignContext(document), **options)
         return "ok", doc.model_dump_json(exclude_none=task.exclude_none)
     except GtpError as err:
         return "domain", err.__class__.__name__, err.field, err.message

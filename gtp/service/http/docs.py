@@ -67,6 +67,21 @@ def add_examples(schema: dict[str, Any]) -> None:
         body["application/json"]["examples"] = _examples(values)
 
 
+def add_body_schemas(schema: dict[str, Any]) -> None:
+    """The components of the bodies the routes read themselves (http/body.py): FastAPI only
+    documents the bodies it parses."""
+    from pydantic.json_schema import models_json_schema
+
+    from gtp.core.schemas.design import DesignDocument
+    from gtp.service.schemas.jobs import JobRequest
+
+    _, top = models_json_schema([(DesignDocument, "validation"), (JobRequest, "validation")],
+                                ref_template="#/components/schemas/{model}")
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    for name, definition in top.get("$defs", {}).items():
+        components.setdefault(name, definition)
+
+
 def install_docs(app: FastAPI) -> None:
     """Serve /docs and /redoc from local assets and add the examples to /openapi.json. The app
     must be created with ``docs_url=None, redoc_url=None``."""
@@ -79,6 +94,7 @@ def install_docs(app: FastAPI) -> None:
         if app.openapi_schema is None:
             schema = get_openapi(title=app.title, version=app.version, summary=app.summary,
                                  description=app.description, routes=app.routes)
+            add_body_schemas(schema)
             add_examples(schema)
             app.openapi_schema = schema
         return app.openapi_schema

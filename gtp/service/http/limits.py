@@ -6,23 +6,23 @@
 - Design size: agents per design (``max_agents``) and simulation steps (``max_sim_steps``) are
   checked by the design schema's validators, before the Laplacian is even built, so a refusal is
   a 422 naming the field. Routes take their design through :data:`Design`, which validates the
-  body with the server's caps as pydantic's validation context (FastAPI's own body validation
-  has no context); outside the server (the CLI, batch workers) there is no cap.
+  body with the server's caps as pydantic's validation context (a large body: in a worker, with
+  the same caps); outside the server (the CLI, batch workers) there is no cap.
 """
 
 from __future__ import annotations
 
 import json
-from typing import TYPE_CHECKING, Annotated, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Annotated
 
-from fastapi import Body, Depends, Request
-from fastapi.exceptions import RequestValidationError
-from pydantic import ValidationError, ValidatorFunctionWrapHandler, WrapValidator
+from fastapi import Depends, Request
 from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from gtp.core.limits import DesignLimits, validation_context
+from gtp.core.limits import DesignLimits
 from gtp.core.schemas.design import DesignDocument
+from gtp.service.http.body import INLINE_BODY_BYTES, design_from_body, document_body, read_body
 
 if TYPE_CHECKING:
     from fastapi import FastAPI
@@ -40,29 +40,29 @@ class BodyTooLarge(HTTPException):
         )
 
 
-def _as_parsed(value: Any, _: ValidatorFunctionWrapHandler) -> Any:
-    return value
+@dataclass(frozen=True)
+class DesignInput:
+    """A route's design: validated here (a small body) or the raw body, which the synchronous
+    runner parses, validates and analyses in a worker process (see http/body.py)."""
+
+    document: DesignDocument | None
+    raw: bytes
+    limits: DesignLimits
 
 
-async def _validated_design(
-    request: Request,
-    # Documented as the design document ($ref DesignDocument), parsed as JSON by FastAPI but
-    # not validated by it: validated below, with the server's caps.
-    body: Annotated[DesignDocument, WrapValidator(_as_parsed), Body()],
-) -> DesignDocument:
+async def _design_input(request: Request) -> DesignInput:
     """The request body as a design, validated with this server's caps (a 422 otherwise)."""
-    try:
-        return DesignDocument.model_validate(body, context=request.app.state.design_context)
-    except ValidationError as exc:
-        raise RequestValidationError(_in_body(exc.errors(include_url=False))) from None
+    limits: DesignLimits = request.app.state.design_limits
+    raw = await read_body(request)
+    if len(raw) > INLINE_BODY_BYTES:
+        return DesignInput(None, raw, limits)
+    return DesignInput(design_from_body(raw, limits), raw, limits)
 
 
-def _in_body(errors: list[Any]) -> list[Any]:
-    return [{**e, "loc": ("body", *e["loc"])} for e in errors]
-
-
-# A route's design parameter: ``design: Design``.
-Design = Annotated[DesignDocument, Depends(_validated_design)]
+# A route's design parameter: ``design: Design`` (with ``openapi_extra=DESIGN_BODY``).
+Design = Annotated[DesignInput, Depends(_design_input)]
+DESIGN_BODY = document_body("#/components/schemas/DesignDocument",
+                            "the design document (SPEC section 6), as JSON")
 
 
 class LimitsMiddleware:
@@ -132,5 +132,4 @@ async def _send_error(send: Send, error: HTTPException) -> None:
 
 def install_limits(app: FastAPI, settings: Settings) -> None:
     app.add_middleware(LimitsMiddleware, max_body_bytes=settings.max_body_bytes)
-    app.state.design_context = validation_context(
-        DesignLimits(settings.max_agents, settings.max_sim_steps))
+    app.state.design_limits = DesignLimits(settings.max_agents, settings.max_sim_steps)

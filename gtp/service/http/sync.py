@@ -8,15 +8,16 @@
   grace is over, the worker is killed, which frees its CPU and memory at once, and replaced.
   The client gets 503 naming the deadline and pointing to ``POST /v1/jobs``.
 - **Hopeless requests are refused before they start** (422 naming the field that makes them
-  expensive): :func:`estimate` is an *optimistic* cost from n, the simulation steps and the
-  series size (the fastest rates measured on this code), so only a request that cannot finish
-  within the deadline even on a fast, idle machine is refused; the rest are tried.
+  expensive): :func:`gtp.service.cost.estimate` is an *optimistic* cost, so only a request that
+  cannot finish within the deadline even on a fast, idle machine is refused; the rest are tried.
+- **A large body is parsed, validated, checked and analysed in the worker** (see http/body.py):
+  the event loop only collects its bytes. Its answer is not cached (the cache key is the
+  validated document's hash, which only the worker has).
 """
 
 from __future__ import annotations
 
 import asyncio
-import math
 import signal
 import threading
 import time
@@ -30,66 +31,16 @@ from starlette.types import Receive
 
 from gtp import errors
 from gtp.core.content import canonical_json
-from gtp.core.schemas.design import DesignDocument
 from gtp.core.tasks import TASK_OBSERVERS, Task, run_task
-from gtp.errors import GtpError, InvalidDesign
-from gtp.service.batch.executors import run_document
+from gtp.errors import GtpError
+from gtp.service.batch.executors import run_body, run_document
+from gtp.service.cost import SyncCaps, check_cost
+from gtp.service.http.limits import DesignInput
 from gtp.service.http.results_cache import SYNC_RESULTS
 from gtp.service.settings import Settings
 from gtp.service.workers import WorkerAborted, WorkerPool
 
-# Optimistic unit costs (seconds), from the fastest measurements in bench/ on this code:
-# a dense eigen-decomposition ~5e-10 n^3 (n = 1200: 0.94 s), the worst case's 12 IPOPT solves
-# ~3.3e-5 n^3 (n = 50: 4.1 s), the SDP certificate ~8 s at n = 10 growing like n^6, one RK4 step
-# ~900 n operations per simulated system at 0.5 ns each (compiled), ~50 ns per series value.
-_EIG = 2.5e-10
-_WORST_CASE = 8e-6
-_CERTIFICATE = 2.0
-_STEP_OP = 0.5e-9
-_SERIES_VALUE = 5e-8
-
 JSON = "application/json"
-
-
-def estimate(kind: str, design: DesignDocument, series: int | None) -> tuple[float, str]:
-    """An optimistic run time in seconds, and the field that drives it."""
-    n = design.graph.agents
-    if kind == "spectrum":
-        return _EIG * n**3, "graph"
-    if kind == "margins":
-        certificate = _CERTIFICATE * (n / 10) ** 6 if n <= 12 else 0.0
-        return _EIG * n**3 + _WORST_CASE * n**3 + certificate, "graph"
-    if kind in ("simulate", "analyze"):
-        sim = design.simulation
-        systems = len(sim.controllers) + 1  # and the reference
-        steps = sim.t_sim / sim.dt
-        k = series if series is not None else sim.series
-        values = (k + 1) * n * design.dimension * systems if k else 0
-        seconds = steps * 900 * n * systems * _STEP_OP + values * _SERIES_VALUE
-        if kind == "analyze":
-            seconds += estimate("margins", design, None)[0]
-        return seconds, "simulation"
-    return 0.0, "graph"  # a task without a cost model: only the deadline applies
-
-
-def _check(settings: Settings, kind: str, design: DesignDocument, series: int | None) -> None:
-    """422 for a series above the cap or a request that cannot finish within the deadline."""
-    for where, value in (("series", series), ("simulation.series", design.simulation.series)):
-        if value is not None and value > settings.max_series:
-            raise InvalidDesign(where, f"{value} samples exceed this server's limit of "
-                                       f"{settings.max_series} (GTP_MAX_SERIES)")
-    seconds, where = estimate(kind, design, series)
-    if seconds > settings.sync_timeout:
-        raise InvalidDesign(
-            where,
-            f"the {kind} analysis of {design.graph.agents} agents needs about {_round(seconds)} s "
-            f"or more, over this server's synchronous deadline of {settings.sync_timeout:g} s "
-            "(GTP_SYNC_TIMEOUT); submit it as a batch job: POST /v1/jobs",
-        )
-
-
-def _round(seconds: float) -> str:
-    return f"{seconds:.2g}" if seconds < 100 else f"{10 ** int(math.log10(seconds)):g}"
 
 
 async def _disconnected(receive: Receive) -> None:
@@ -109,6 +60,7 @@ class SyncRunner:
 
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
+        self.caps = SyncCaps(settings.max_series, settings.sync_timeout)
         self._pool: WorkerPool | None = None
         self._lock = threading.Lock()
         self._draining = False
@@ -164,14 +116,18 @@ class SyncRunner:
         if pool is not None:
             pool.shutdown()
 
-    async def run(self, request: Request, task: Task, design: DesignDocument,
+    async def run(self, request: Request, task: Task, given: DesignInput,
                   options: dict[str, Any]) -> Response:
         """The task's JSON (from the cache, inline or from a worker) or the refusal."""
         started = time.monotonic()
         if self._draining:
             return _error(503, "the server is shutting down; retry shortly", retry_after=5)
-        kind = task.name
-        _check(self.settings, kind, design, options.get("series"))
+        kind, design = task.name, given.document
+        if design is None:  # a large body: everything in the worker
+            call = (run_body, task, given.raw, options, given.limits, self.caps)
+            reply = await self._in_worker(request, task, call, started)
+            return reply if isinstance(reply, Response) else Response(reply, media_type=JSON)
+        check_cost(self.caps, kind, design, options)
         key = SYNC_RESULTS.key(kind, design, options)
         cached = SYNC_RESULTS.get(key)
         if cached is not None:
@@ -180,17 +136,18 @@ class SyncRunner:
             text = run_task(kind, design, **options).model_dump_json(
                 exclude_none=task.exclude_none)
         else:
-            reply = await self._in_worker(request, task, design, options, started)
+            call = (run_document, task, canonical_json(design), options)
+            reply = await self._in_worker(request, task, call, started)
             if isinstance(reply, Response):
                 return reply
             text = reply
         SYNC_RESULTS.put(key, text)
         return Response(text, media_type=JSON)
 
-    async def _in_worker(self, request: Request, task: Task, design: DesignDocument,
-                         options: dict[str, Any], started: float) -> str | Response:
+    async def _in_worker(self, request: Request, task: Task, call: tuple[Any, ...],
+                         started: float) -> str | Response:
         kind, deadline = task.name, self.settings.sync_timeout
-        future = self.pool.submit(run_document, task, canonical_json(design), options)
+        future = self.pool.submit(*call)
         result = asyncio.wrap_future(future)
         gone = asyncio.ensure_future(_disconnected(request.receive))
         stop = asyncio.ensure_future(self._stop.wait()) if self._stop else None

@@ -18,22 +18,22 @@ from typing import Any
 
 from fastapi import APIRouter, Query, Request, Response
 
-from gtp.core.schemas.design import DesignDocument
 from gtp.core.tasks import TASKS, Task, resolve
-from gtp.service.http.limits import Design
+from gtp.service.http.limits import DESIGN_BODY, Design, DesignInput
 from gtp.service.http.sync import SyncRunner
 
 
 def _endpoint(task: Task) -> Callable[..., Awaitable[Response]]:
     """``POST /v1/<task>``: the design as body, the task's REST options as query parameters."""
 
-    async def endpoint(request: Request, design: DesignDocument, **options: Any) -> Response:
+    async def endpoint(request: Request, design: DesignInput, **options: Any) -> Response:
         runner: SyncRunner = request.app.state.sync
         return await runner.run(request, task, design, options)
 
     # FastAPI reads the parameters from the signature: declare each option as a query parameter.
     raw = inspect.Parameter("request", inspect.Parameter.KEYWORD_ONLY, annotation=Request)
-    # Design: the body validated with this server's caps (see http/limits.py).
+    # Design: the body validated with this server's caps (see http/limits.py), read after the
+    # router's auth dependency (documented by openapi_extra, see http/body.py).
     body = inspect.Parameter("design", inspect.Parameter.KEYWORD_ONLY, annotation=Design)
     queries = [
         inspect.Parameter(o.name, inspect.Parameter.KEYWORD_ONLY,
@@ -53,5 +53,6 @@ def build_router() -> APIRouter:
         router.add_api_route(
             f"/{task.name}", _endpoint(task), methods=["POST"],
             response_model=resolve(task.response), response_model_exclude_none=task.exclude_none,
+            openapi_extra=DESIGN_BODY,
         )
     return router

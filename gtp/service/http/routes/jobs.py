@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Path, Query, Request, Response
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Response
+from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse
+from pydantic import ValidationError
 
 from gtp.service.batch.jobs import JobService
+from gtp.service.http.body import document_body, parse_json, read_body
 from gtp.service.schemas.jobs import (
     JobPage,
     JobPlots,
@@ -35,12 +40,29 @@ def _not_found(job_id: str) -> HTTPException:
     return HTTPException(status_code=404, detail=f"job {job_id!r} not found")
 
 
+async def _raw_body(request: Request) -> bytes:
+    """The body's bytes, read after the router's auth dependency (see http/body.py)."""
+    return await read_body(request)
+
+
+def _job_request(raw: bytes) -> JobRequest:
+    try:
+        return JobRequest.model_validate(parse_json(raw))
+    except ValidationError as exc:
+        raise RequestValidationError(
+            [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]) from None
+
+
 @router.post("/jobs", status_code=202, response_model=JobSummary,
              responses={413: {"description": "too many designs"},
-                        503: {"description": "queue full or shutting down"}})
-def submit_job(body: JobRequest, request: Request, response: Response) -> JobSummary:
+                        503: {"description": "queue full or shutting down"}},
+             openapi_extra=document_body("#/components/schemas/JobRequest",
+                                         "the designs, the tasks and their options"))
+def submit_job(raw: Annotated[bytes, Depends(_raw_body)], request: Request,
+               response: Response) -> JobSummary:
     """Store the job (durably, before answering) and queue one item per (design, task)."""
-    job = jobs(request).submit(body, principal(request))
+    # A plain def: parsed and validated in a thread, not on the event loop.
+    job = jobs(request).submit(_job_request(raw), principal(request))
     response.headers["Location"] = f"/v1/jobs/{job.id}"
     return job
 

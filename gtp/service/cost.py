@@ -1,0 +1,91 @@
+"""What a synchronous analysis may cost, checked before it runs (no web framework here: the
+HTTP process and the workers that validate large bodies both import it).
+
+:func:`estimate` is an *optimistic* cost from n, the simulation steps, the series size and the
+sweep size (the fastest rates measured on this code), so only a request that cannot finish
+within the deadline even on a fast, idle machine is refused; the rest are tried.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from gtp.errors import InvalidDesign
+
+if TYPE_CHECKING:
+    from gtp.core.schemas.design import DesignDocument
+
+# Optimistic unit costs (seconds), from the fastest measurements in bench/ on this code:
+# a dense eigen-decomposition ~5e-10 n^3 (n = 1200: 0.94 s), the worst case's 12 IPOPT solves
+# ~3.3e-5 n^3 (n = 50: 4.1 s), the SDP certificate ~8 s at n = 10 growing like n^6, one RK4 step
+# ~900 n operations per simulated system at 0.5 ns each (compiled), ~50 ns per series value.
+_EIG = 2.5e-10
+_WORST_CASE = 8e-6
+_CERTIFICATE = 2.0
+_STEP_OP = 0.5e-9
+_SERIES_VALUE = 5e-8
+DEFAULT_SWEEP = 9  # --sweep EPS_MIN EPS_MAX without K (gtp.core.tasks.margins)
+
+
+@dataclass(frozen=True)
+class SyncCaps:
+    """The caps a synchronous request is checked against (picklable, for the workers)."""
+
+    max_series: int
+    deadline: float
+
+
+def sweep_points(sweep: list[float] | None) -> int:
+    """Bounds a margins sweep evaluates (each one a worst case and a certificate)."""
+    if not sweep:
+        return 0
+    return int(sweep[2]) if len(sweep) == 3 else DEFAULT_SWEEP
+
+
+def estimate(kind: str, design: DesignDocument, options: dict[str, Any]) -> tuple[float, str]:
+    """An optimistic run time in seconds, and the field that drives it."""
+    n = design.graph.agents
+    if kind == "spectrum":
+        return _EIG * n**3, "graph"
+    if kind == "margins":
+        certificate = _CERTIFICATE * (n / 10) ** 6 if n <= 12 else 0.0
+        runs = 1 + sweep_points(options.get("sweep"))
+        seconds = _EIG * n**3 + runs * (_WORST_CASE * n**3 + certificate)
+        return seconds, "sweep" if runs > 1 else "graph"
+    if kind in ("simulate", "analyze"):
+        sim = design.simulation
+        systems = len(sim.controllers) + 1  # and the reference
+        steps = sim.t_sim / sim.dt
+        series = options.get("series")
+        k = series if series is not None else sim.series
+        values = (k + 1) * n * design.dimension * systems if k else 0
+        seconds = steps * 900 * n * systems * _STEP_OP + values * _SERIES_VALUE
+        if kind == "analyze":
+            seconds += estimate("margins", design, {})[0]
+        return seconds, "simulation"
+    return 0.0, "graph"  # a task without a cost model: only the deadline applies
+
+
+def check_cost(caps: SyncCaps, kind: str, design: DesignDocument,
+               options: dict[str, Any]) -> None:
+    """InvalidDesign for a series above the cap or a request that cannot finish within the
+    deadline."""
+    series = options.get("series")
+    for where, value in (("series", series), ("simulation.series", design.simulation.series)):
+        if value is not None and value > caps.max_series:
+            raise InvalidDesign(where, f"{value} samples exceed this server's limit of "
+                                       f"{caps.max_series} (GTP_MAX_SERIES)")
+    seconds, where = estimate(kind, design, options)
+    if seconds > caps.deadline:
+        raise InvalidDesign(
+            where,
+            f"the {kind} analysis of {design.graph.agents} agents needs about {_round(seconds)} s "
+            f"or more, over this server's synchronous deadline of {caps.deadline:g} s "
+            "(GTP_SYNC_TIMEOUT); submit it as a batch job: POST /v1/jobs",
+        )
+
+
+def _round(seconds: float) -> str:
+    return f"{seconds:.2g}" if seconds < 100 else f"{10 ** int(math.log10(seconds)):g}"
