@@ -26,7 +26,9 @@ _WORST_CASE = 8e-6
 _CERTIFICATE = 2.0
 _STEP_OP = 0.5e-9
 _SERIES_VALUE = 5e-8
-DEFAULT_SWEEP = 9  # --sweep EPS_MIN EPS_MAX without K (gtp.core.tasks.margins)
+# A sweep point is a worst case and a certificate of its own: at least 0.15 s even at n = 5
+# (measured 0.24 CPU-s per point on the paper design), whatever the n^3 terms say.
+_SWEEP_POINT = 0.15
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,11 @@ def sweep_points(sweep: list[float] | None) -> int:
     """Bounds a margins sweep evaluates (each one a worst case and a certificate)."""
     if not sweep:
         return 0
-    return int(sweep[2]) if len(sweep) == 3 else DEFAULT_SWEEP
+    if len(sweep) == 3:
+        return int(sweep[2])
+    from gtp.core.tasks.margins import SWEEP_POINTS
+
+    return SWEEP_POINTS
 
 
 def estimate(kind: str, design: DesignDocument, options: dict[str, Any]) -> tuple[float, str]:
@@ -51,9 +57,10 @@ def estimate(kind: str, design: DesignDocument, options: dict[str, Any]) -> tupl
         return _EIG * n**3, "graph"
     if kind == "margins":
         certificate = _CERTIFICATE * (n / 10) ** 6 if n <= 12 else 0.0
-        runs = 1 + sweep_points(options.get("sweep"))
-        seconds = _EIG * n**3 + runs * (_WORST_CASE * n**3 + certificate)
-        return seconds, "sweep" if runs > 1 else "graph"
+        one = _WORST_CASE * n**3 + certificate
+        points = sweep_points(options.get("sweep"))
+        seconds = _EIG * n**3 + one + points * max(one, _SWEEP_POINT)
+        return seconds, "sweep" if points else "graph"
     if kind in ("simulate", "analyze"):
         sim = design.simulation
         systems = len(sim.controllers) + 1  # and the reference

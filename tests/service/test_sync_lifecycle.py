@@ -74,6 +74,7 @@ def test_deadline_and_disconnect_stop_the_work(tmp_path: Path) -> None:
         time.sleep(0.5)
         assert _cpu_over(session) < IDLE_CPU
         assert '"status": 499' in server.output()
+        assert "never retrieved" not in server.output()  # each abort logged that once
 
         # The pool still answers, and hopeless requests are refused before they start.
         assert client.post("/v1/spectrum", json=ring_design(40)).status_code == 200

@@ -15,8 +15,8 @@ from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.tasks import TASKS, Task
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
+from gtp.service.cost import estimate
 from gtp.service.http.app import create_app
-from gtp.service.http.sync import estimate
 from gtp.service.settings import Settings
 from tests.service.live_server import ring_design
 
@@ -46,15 +46,30 @@ def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
 def test_the_paper_design_is_never_refused(paper_document: dict[str, Any]) -> None:
     design = validate_design(paper_document)
     for kind in ("spectrum", "margins", "simulate", "analyze"):
-        assert estimate(kind, design, None)[0] < 30
+        assert estimate(kind, design, {})[0] < 30
 
 
 def test_the_estimate_grows_with_agents_steps_and_series() -> None:
     small, big = validate_design(ring_design(20)), validate_design(ring_design(200))
     longer = validate_design({**ring_design(20), "simulation": {"t_sim": 1000.0}})
-    assert estimate("margins", big, None)[0] > 100 * estimate("margins", small, None)[0]
-    assert estimate("simulate", longer, None)[0] > 9 * estimate("simulate", small, None)[0]
-    assert estimate("simulate", small, 10_000)[0] > estimate("simulate", small, None)[0]
+    assert estimate("margins", big, {})[0] > 100 * estimate("margins", small, {})[0]
+    assert estimate("simulate", longer, {})[0] > 9 * estimate("simulate", small, {})[0]
+    assert estimate("simulate", small, {"series": 10_000})[0] > estimate("simulate", small, {})[0]
+
+
+def test_the_estimate_counts_the_sweep(paper_document: dict[str, Any]) -> None:
+    """K sweep points are K more worst cases and certificates (the estimate ignored them)."""
+    design = validate_design(paper_document)
+    alone = estimate("margins", design, {})[0]
+    assert estimate("margins", design, {"sweep": [0.001, 0.1]})[0] > 9 * alone
+    assert estimate("margins", design, {"sweep": [0.001, 0.1, 200]}) [0] > 30
+
+
+def test_a_hopeless_sweep_is_refused_at_once(client: TestClient,
+                                             paper_document: dict[str, Any]) -> None:
+    r = client.post("/v1/margins", params={"sweep": [0.001, 0.1, 200]}, json=paper_document)
+    assert r.status_code == 422
+    assert r.json()["detail"].startswith("sweep: the margins analysis of 5 agents needs about ")
 
 
 @pytest.mark.parametrize(("path", "doc", "where"), [

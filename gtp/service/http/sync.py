@@ -22,6 +22,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from types import FrameType
 from typing import Any
 
@@ -124,7 +125,7 @@ class SyncRunner:
             return _error(503, "the server is shutting down; retry shortly", retry_after=5)
         kind, design = task.name, given.document
         if design is None:  # a large body: everything in the worker
-            call = (run_body, task, given.raw, options, given.limits, self.caps)
+            call: tuple[Any, ...] = (run_body, task, given.raw, options, given.limits, self.caps)
             reply = await self._in_worker(request, task, call, started)
             return reply if isinstance(reply, Response) else Response(reply, media_type=JSON)
         check_cost(self.caps, kind, design, options)
@@ -144,6 +145,12 @@ class SyncRunner:
         SYNC_RESULTS.put(key, text)
         return Response(text, media_type=JSON)
 
+    def _abandon(self, future: Future[Any], waiter: asyncio.Future[Any]) -> None:
+        """Stop the call; its outcome (WorkerAborted) is nobody's, so the waiter is cancelled:
+        an unread exception would be logged as "Future exception was never retrieved"."""
+        waiter.cancel()
+        self.pool.abort(future)
+
     async def _in_worker(self, request: Request, task: Task, call: tuple[Any, ...],
                          started: float) -> str | Response:
         kind, deadline = task.name, self.settings.sync_timeout
@@ -156,7 +163,7 @@ class SyncRunner:
             done, _ = await asyncio.wait(watched, return_when=asyncio.FIRST_COMPLETED,
                                          timeout=max(0.0, deadline - (time.monotonic() - started)))
         except asyncio.CancelledError:  # uvicorn's own shutdown timeout: stop the work too
-            self.pool.abort(future)
+            self._abandon(future, result)
             raise
         finally:
             for waiter in (gone, stop):
@@ -164,7 +171,7 @@ class SyncRunner:
                     waiter.cancel()
         seconds = time.monotonic() - started
         if result not in done:
-            self.pool.abort(future)
+            self._abandon(future, result)
             _observe(kind, seconds, TimeoutError())
             if gone in done:
                 return Response(status_code=499)  # nobody is listening; logged as such
