@@ -22,6 +22,7 @@ property could not be shown. Invalid input is not a failure but an error (``Inva
 from __future__ import annotations
 
 import math
+import re
 import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
@@ -254,6 +255,15 @@ def _holds(requirement: str, metrics: dict[str, Any], limit: float, required_tex
 # --- reports ---------------------------------------------------------------------------------
 
 
+# Characters XML 1.0 cannot hold at all, even escaped: written as \\x.. / \\u.... escapes. A
+# design's name cannot hold them (it is validated), but a file name or an echoed key can.
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def _xml_text(text: str) -> str:
+    return _NOT_XML.sub(lambda m: repr(m.group())[1:-1], text)
+
+
 def junit_xml(run: CheckRun) -> bytes:
     """JUnit XML: a testsuite per design file, a testcase per requirement; failures carry the
     measured and the required value, invalid designs are errors."""
@@ -282,6 +292,10 @@ def junit_xml(run: CheckRun) -> bytes:
                 failure.text = (f"measured: {check.measured_text}\n"
                                 f"required: {check.required_text}\n"
                                 + (f"context: {check.context}\n" if check.context else ""))
+    for element in root.iter():
+        element.attrib = {k: _xml_text(v) for k, v in element.attrib.items()}
+        if element.text:
+            element.text = _xml_text(element.text)
     ET.indent(root)
     body: bytes = ET.tostring(root, encoding="utf-8", xml_declaration=True)
     return body
@@ -316,14 +330,14 @@ def markdown(run: CheckRun) -> str:
              "|---|---|---|---|---|"]
     for r in run.reports:
         if r.error is not None:
-            lines.append(f"| `{_cell(r.source)}` | (design) | invalid input | | ⚠️ error |")
+            lines.append(f"| {_code(r.source)} | (design) | invalid input | | ⚠️ error |")
         lines += [
-            f"| `{_cell(r.source)}` | {_cell(k.requirement)} | {_cell(k.measured_text)} | "
+            f"| {_code(r.source)} | {_cell(k.requirement)} | {_cell(k.measured_text)} | "
             f"{_cell(k.required_text)} | {'✅ pass' if k.passed else '❌ **fail**'} |"
             for k in r.checks
         ]
-    problems = [f"- `{_cell(r.source)}`: {r.error}" for r in run.reports if r.error]
-    problems += [f"- `{_cell(r.source)}`: {k.detail}"
+    problems = [f"- {_code(r.source)}: {_cell(r.error)}" for r in run.reports if r.error]
+    problems += [f"- {_code(r.source)}: {_cell(k.detail)}"
                  for r in run.reports for k in r.checks if not k.passed]
     if problems:
         lines += ["", "**Details**", "", *problems]
@@ -331,4 +345,15 @@ def markdown(run: CheckRun) -> str:
 
 
 def _cell(text: str) -> str:
-    return text.replace("|", "\\|").replace("\n", " ")
+    """Plain text in a table cell or a list item: one line, its pipes escaped, no raw HTML."""
+    one_line = " ".join(_xml_text(text).split())
+    return one_line.replace("|", "\\|").replace("<", "&lt;")
+
+
+def _code(text: str) -> str:
+    """``text`` as a code span: fenced by more backticks than it holds, pipes escaped (GFM
+    reads a table row's pipes before code spans)."""
+    one_line = " ".join(_xml_text(text).split())
+    fence = "`" * (max((len(run) for run in re.findall("`+", one_line)), default=0) + 1)
+    pad = " " if one_line.startswith("`") or one_line.endswith("`") else ""
+    return f"{fence}{pad}{one_line.replace('|', chr(92) + '|')}{pad}{fence}"

@@ -14,9 +14,12 @@ MAX_SHOWN = 5  # problems named in one message
 
 
 def clip(text: str, limit: int = 80) -> str:
-    """User text as echoed in a message: at most ``limit`` characters, marked when cut (an
-    unknown key of 2 MB must not become a 2 MB error line)."""
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    """User text as echoed in a message: control characters escaped (``\\x07``), at most
+    ``limit`` characters, marked when cut (an unknown key of 2 MB must not become a 2 MB line)."""
+    from gtp.core.schemas.common import CONTROL_CHARACTER
+
+    shown = text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+    return CONTROL_CHARACTER.sub(lambda m: repr(m.group())[1:-1], shown)
 
 
 def field_path(loc: Sequence[int | str]) -> str:
@@ -26,7 +29,7 @@ def field_path(loc: Sequence[int | str]) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         elif part not in _TRANSPORT_LOCS or out:
-            out += f".{part}" if out else str(part)
+            out += f".{clip(part)}" if out else clip(str(part))
     return out
 
 
@@ -73,7 +76,9 @@ def _unknown_key(loc: Sequence[int | str]) -> str:
     """``unknown key; did you mean 'simulation'?`` (difflib), or the keys accepted there."""
     candidates = _keys_at(loc)
     for keys in candidates:
-        close = get_close_matches(str(loc[-1]), keys, n=1, cutoff=0.6)
+        # A key longer than any field name cannot be close to one (and difflib is quadratic).
+        close = get_close_matches(str(loc[-1]), keys, n=1, cutoff=0.6) \
+            if len(str(loc[-1])) <= 80 else []
         if close:
             return f"unknown key; did you mean {close[0]!r}?"
     if not candidates:

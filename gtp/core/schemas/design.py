@@ -48,7 +48,7 @@ from gtp.analysis.scenario import (
 )
 from gtp.core.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.core.limits import check_agents, check_steps, limits_in
-from gtp.core.schemas.common import StrictModel
+from gtp.core.schemas.common import StrictModel, Text
 from gtp.core.schemas.synthesis import SynthesisSpec
 from gtp.errors import InvalidDesign
 
@@ -340,7 +340,7 @@ class SimulationSpec(StrictModel):
 
 
 class DesignDocument(StrictModel):
-    name: str | None = Field(
+    name: Text | None = Field(
         None, max_length=200, description="label of the design in reports, job results and "
         "JUnit (default: the file name)")
     graph: GraphSpec = Field(

@@ -7,9 +7,9 @@ from typing import Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, Field, WithJsonSchema, field_validator, model_validator
 
-from gtp.core.schemas.common import StrictModel
+from gtp.core.schemas.common import StrictModel, Text
 from gtp.core.tasks import TASKS
-from gtp.core.validation import register_key_root
+from gtp.core.validation import clip, register_key_root
 from gtp.errors import InvalidDesign
 
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
@@ -27,11 +27,11 @@ class JobRequest(StrictModel):
         description="design documents (the same as POST /v1/spectrum takes); each is validated "
         "on its own, so an invalid design fails only its own results",
     )
-    tasks: list[str] = Field(
+    tasks: list[Text] = Field(
         default_factory=lambda: ["spectrum"], min_length=1,
         description="analyses to run on every design: " + ", ".join(sorted(TASKS)),
     )
-    options: dict[str, dict[str, Any]] = Field(
+    options: dict[Text, dict[Text, Any]] = Field(
         default_factory=dict,
         description="per task, the options its POST /v1/<task> route takes as query parameters, "
         'e.g. {"simulate": {"series": 100}}; they apply to every design of the job',
@@ -42,7 +42,8 @@ class JobRequest(StrictModel):
     def _known_tasks(cls, tasks: list[str]) -> list[str]:
         unknown = [t for t in tasks if t not in TASKS]
         if unknown:
-            raise ValueError(f"unknown task {unknown[0]!r}; available: {', '.join(sorted(TASKS))}")
+            raise ValueError(f"unknown task {clip(unknown[0])!r}; available: "
+                             f"{', '.join(sorted(TASKS))}")
         if len(set(tasks)) != len(tasks):
             raise ValueError("each task may be given once")
         return tasks
@@ -52,12 +53,13 @@ class JobRequest(StrictModel):
         """Each option is one the task's REST route takes, checked as the route checks it."""
         for task, given in self.options.items():
             if task not in self.tasks:
-                raise ValueError(f"options.{task}: {task!r} is not one of the job's tasks")
+                raise ValueError(f"options.{clip(task)}: {clip(task)!r} is not one of the job's "
+                                 "tasks")
             offered = {o.name: o for o in TASKS[task].http_options}
             for name, value in given.items():
                 if name not in offered:
                     available = ", ".join(offered) or "none"
-                    raise ValueError(f"options.{task}.{name}: unknown option of {task!r} "
+                    raise ValueError(f"options.{task}.{clip(name)}: unknown option of {task!r} "
                                      f"(available: {available})")
                 try:
                     offered[name].validate(value, f"options.{task}.{name}")
@@ -91,7 +93,7 @@ class JobSummary(BaseModel):
     id: str = Field(description="job id (32 hex digits)")
     status: JobState = Field(description="queued, running, succeeded, failed or cancelled")
     progress: Progress = Field(description="finished and total (design, task) items")
-    tasks: list[str] = Field(description="tasks run on every design")
+    tasks: list[Text] = Field(description="tasks run on every design")
     created: datetime = Field(description="when the job was stored (UTC)")
     started: datetime | None = Field(None, description="when its first item started (UTC)")
     finished: datetime | None = Field(None, description="when its last item ended (UTC)")
