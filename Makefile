@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 CONSTRAINTS := constraints.txt
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml $(CONSTRAINTS) | cksum | cut -d' ' -f1)
 
-.PHONY: serve test test-fast lint typecheck bench lock clean
+.PHONY: serve test test-fast lint typecheck docs bench lock clean
 
 $(STAMP): pyproject.toml $(CONSTRAINTS)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,12 +20,18 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 serve: $(STAMP)
 	$(BIN)/gtp serve $(if $(PORT),--port $(PORT)) $(if $(HOST),--host $(HOST))
 
+# The pytest suite builds the documentation too (tests/test_docs.py, as `make docs` does).
 test: $(STAMP) lint typecheck
 	$(BIN)/python -m pytest -q
 
 # The quick loop: everything but the tests marked slow (installs, servers, long solves).
 test-fast: $(STAMP) lint typecheck
 	$(BIN)/python -m pytest -q -m "not slow"
+
+# The documentation site, offline, warnings as errors; the tutorial notebook runs at every build.
+# Open docs/_build/html/index.html.
+docs: $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -q -b html docs docs/_build/html
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
@@ -50,4 +56,4 @@ lock:
 	mv "$$tmp/constraints.txt" $(CONSTRAINTS); rm -rf build  # pip's in-tree build of gtp
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache docs/_build docs/generated

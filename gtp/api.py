@@ -16,11 +16,12 @@ names in ``_EXPORTS`` and ``__all__`` of ``gtp/__init__.py``.
 
 from __future__ import annotations
 
+import errno
 import os
 from collections.abc import Mapping, Sequence
 from functools import cached_property
 from html import escape
-from typing import Any, Literal, TypeAlias
+from typing import TYPE_CHECKING, Any, Literal, TypeAlias
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,6 +42,11 @@ from gtp.results import (
     SimulationResult,
     SpectrumResult,
 )
+
+if TYPE_CHECKING:
+    from control import StateSpace
+
+AxisLike: TypeAlias = Sequence[float] | NDArray[np.float64]
 
 
 class Design:
@@ -109,6 +115,135 @@ class Design:
                                                         exclude_none=True)
         return data
 
+    @classmethod
+    def from_laplacian(cls, laplacian: NDArray[np.float64] | Sequence[Sequence[float]], *,
+                       axis: AxisLike | None = None, dimension: Literal[2, 3] = 3) -> Design:
+        """A design made of a Laplacian alone (every other section at its default).
+
+        Parameters
+        ----------
+        laplacian : array_like, shape (n, n)
+            L = D_in - A: rows sum to 0, off-diagonal entries <= 0.
+        axis : sequence of 3 floats, optional
+            The rotation axis (default [0, 0, 1]; ignored in 2-D).
+        dimension : {2, 3}
+            The space the agents move in.
+
+        Returns
+        -------
+        Design
+
+        Raises
+        ------
+        gtp.InvalidDesign
+            Naming ``laplacian`` (or the field) and the problem.
+
+        Examples
+        --------
+        >>> import gtp
+        >>> gtp.Design.from_laplacian([[1, -1, 0], [0, 1, -1], [-1, 0, 1]], axis=[1, 2, 3])
+        Design(n=3, dimension=3, 3 edges, axis=[0.2673, 0.5345, 0.8018], pair=0)
+        """
+        try:
+            lap = np.asarray(laplacian, dtype=np.float64)
+        except (TypeError, ValueError):  # ragged rows, or not numbers
+            raise InvalidDesign("laplacian", "must be a square matrix of numbers") from None
+        if lap.ndim != 2:
+            raise InvalidDesign("laplacian", f"must be a square matrix, got shape {lap.shape}")
+        doc: dict[str, Any] = {"graph": {"laplacian": lap.tolist()}, "dimension": dimension}
+        if axis is not None:
+            doc["axis"] = [float(a) for a in axis]
+        return cls(validate_design(doc))
+
+    def system_matrix(self, delta_theta: float | AxisLike = 0.0, *,
+                      pair: int | None = None) -> NDArray[np.float64]:
+        """The closed loop's matrix ``A(theta_f + dtheta)`` (paper eq. 16, SPEC section 4).
+
+        ``x' = A x`` with x the agents' stacked positions: agent i turns its neighbours'
+        relative positions by ``theta_i = theta_f + dtheta_i`` and damps its own with
+        ``g_i = Re(mu_a e^{i theta_i})``; block (i, j) is ``-g_i delta_ij I - L_ij R(theta_i)``.
+        At ``dtheta = 0`` it has the four imaginary-axis eigenvalues of the pattern.
+
+        Parameters
+        ----------
+        delta_theta : float or sequence of n floats
+            The gain-angle errors (rad), one for every agent or one per agent.
+        pair : int, optional
+            The feasible pair whose (theta_f, mu_a) are used; default the document's ``pair``.
+
+        Returns
+        -------
+        numpy.ndarray, shape (n * dimension, n * dimension)
+
+        Raises
+        ------
+        gtp.InfeasibleRequest
+            The design has no such feasible pair.
+        gtp.InvalidDesign
+            ``delta_theta`` is neither a number nor n numbers.
+
+        Examples
+        --------
+        >>> import numpy as np, gtp
+        >>> d = gtp.load_design("examples/paper.json")
+        >>> a = d.system_matrix()
+        >>> a.shape
+        (15, 15)
+        >>> lam = np.linalg.eigvals(a)
+        >>> np.sort(np.abs(lam.imag[np.abs(lam.real) < 1e-9])).round(7).tolist()
+        [0.1427785, 0.1427785, 1.151784, 1.151784]
+
+        Every agent's angle 0.01 rad too large (the worst case's witness, nearly):
+
+        >>> round(float(np.linalg.eigvals(d.system_matrix(0.01)).real.max()), 7)
+        0.0129454
+        """
+        chosen = self.context.pair(pair)
+        dtheta = np.asarray(delta_theta, dtype=np.float64)
+        if dtheta.ndim == 0:
+            dtheta = np.full(self.n, float(dtheta))
+        if dtheta.shape != (self.n,) or not np.all(np.isfinite(dtheta)):
+            raise InvalidDesign("delta_theta", f"must be one finite number or {self.n} "
+                                               f"(one per agent), got shape {dtheta.shape}")
+        return self.network.uncertain_system_matrix(chosen.mu_a, chosen.theta_f, dtheta)
+
+    def state_space(self, delta_theta: float | AxisLike = 0.0, *,
+                    pair: int | None = None) -> StateSpace:
+        """:meth:`system_matrix` as a python-control ``StateSpace`` (``pip install
+        'gtp[control]'``), for ``control.poles``, ``control.step_response``, ``control.lqr``, ...
+
+        The inputs are a velocity added to each agent's coordinates (B = I), the outputs the
+        positions (C = I, D = 0): ``x' = A(theta_f + dtheta) x + u``, ``y = x``.
+
+        Parameters
+        ----------
+        delta_theta, pair
+            As in :meth:`system_matrix`.
+
+        Returns
+        -------
+        control.StateSpace
+            With ``n * dimension`` states, inputs and outputs.
+
+        Examples
+        --------
+        >>> import control, gtp
+        >>> sys = gtp.load_design("examples/paper.json").state_space(0.01)
+        >>> sys.nstates, sys.ninputs, sys.noutputs
+        (15, 15, 15)
+        >>> round(float(max(control.poles(sys).real)), 7)
+        0.0129454
+        """
+        try:
+            import control
+        except ImportError:
+            raise ImportError("state_space() needs python-control: "
+                              "pip install 'gtp[control]'") from None
+        a = self.system_matrix(delta_theta, pair=pair)
+        eye = np.eye(a.shape[0])
+        system: StateSpace = control.ss(a, eye, eye, np.zeros_like(a))
+        return system
+
     def __repr__(self) -> str:
         edges = int(np.count_nonzero(self.network.laplacian - np.diag(np.diag(
             self.network.laplacian))))
@@ -120,7 +255,6 @@ class Design:
         return f"<code>{escape(repr(self))}</code>"
 
 
-AxisLike: TypeAlias = Sequence[float] | NDArray[np.float64]
 DesignLike: TypeAlias = (Design | DesignDocument | Mapping[str, Any] | str | os.PathLike[str]
                          | NDArray[np.float64] | Sequence[Sequence[float]])
 
@@ -140,6 +274,8 @@ def load_design(source: str | os.PathLike[str] | Mapping[str, Any]) -> Design:
 
     Raises
     ------
+    FileNotFoundError
+        ``source`` names a file that does not exist.
     gtp.InvalidDesign
         With the CLI's message, naming the field and the problem.
 
@@ -159,6 +295,8 @@ def load_design(source: str | os.PathLike[str] | Mapping[str, Any]) -> Design:
     if isinstance(source, Mapping):
         return Design(validate_design(dict(source)))
     path = os.fspath(source)
+    if path != "-" and not os.path.exists(path):
+        raise FileNotFoundError(errno.ENOENT, "no such design file", path)
     return Design(_load_path(path), source=path)
 
 
@@ -175,16 +313,7 @@ def as_design(design: DesignLike, axis: AxisLike | None = None,
         if isinstance(design, DesignDocument):
             return Design(design)
         return load_design(design)
-    try:
-        lap = np.asarray(design, dtype=np.float64)
-    except (TypeError, ValueError):  # ragged rows, or not numbers
-        raise InvalidDesign("laplacian", "must be a square matrix of numbers") from None
-    if lap.ndim != 2:
-        raise InvalidDesign("laplacian", f"must be a square matrix, got shape {lap.shape}")
-    doc: dict[str, Any] = {"graph": {"laplacian": lap.tolist()}, "dimension": dimension}
-    if axis is not None:
-        doc["axis"] = [float(a) for a in axis]
-    return Design(validate_design(doc))
+    return Design.from_laplacian(design, axis=axis, dimension=dimension)
 
 
 def _run(task: str, design: DesignLike, axis: AxisLike | None,
@@ -238,6 +367,7 @@ def spectrum(design: DesignLike, *, axis: AxisLike | None = None,
 
 def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
             pair: int | None = None, sweep: Sequence[float] | None = None,
+            horizon: float | None = None, tolerance: float | None = None,
             axis: AxisLike | None = None,
             dimension: Literal[2, 3] = 3) -> MarginsResult:
     """Worst-case drift, certified bound, robustness margin and sensitivities (SPEC section 4).
@@ -253,6 +383,12 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
         Index of the feasible pair; default the document's ``pair``.
     sweep : (eps_min, eps_max) or (eps_min, eps_max, k), optional
         Also alpha, beta and alpha_upper at k (default 9) log-spaced bounds: ``m.sweep``.
+    horizon : float, optional
+        The mission's duration T (s) the margin eps* is computed for; default
+        ``uncertainty.horizon`` of the document (100 s).
+    tolerance : float, optional
+        How much the pattern's radius may change, tau: by a factor within [1/(1+tau), 1+tau];
+        default ``uncertainty.tolerance`` (0.1).
     axis, dimension
         For a Laplacian, as in :func:`spectrum`.
 
@@ -275,7 +411,14 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
     True
     >>> m.sensitivity.shape
     (5, 2)
+    >>> longer = gtp.margins(L, axis=[1, 2, 3], horizon=200.0, tolerance=0.1)
+    >>> longer.margin.horizon, longer.margin.bound < m.margin.bound
+    (200.0, True)
     """
+    given = {k: v for k, v in (("horizon", horizon), ("tolerance", tolerance)) if v is not None}
+    if given:
+        design = as_design(design, axis, dimension).updated(uncertainty=given)
+        axis, dimension = None, 3
     return MarginsResult(_run("margins", design, axis, dimension,
                               bound=_plain(bound), pair=pair,
                               sweep=None if sweep is None else [float(x) for x in sweep]))

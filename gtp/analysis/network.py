@@ -50,3 +50,10 @@ class Network:
                       ) -> NDArray[np.float64]:
         """A for per-agent angles and gains (see :func:`system_matrix`)."""
         return system_matrix(self.laplacian, thetas, gains, self.axis, self.dimension)
+
+    def uncertain_system_matrix(self, mu_a: complex, theta_f: float,
+                                delta_theta: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``A(theta_f + dtheta)`` of paper eq. 16: agent i turns by ``theta_i = theta_f +
+        dtheta_i`` with the gain ``g_i = Re(mu_a e^{i theta_i})`` that goes with it (eq. 16b)."""
+        thetas = theta_f + np.asarray(delta_theta, dtype=np.float64)
+        return self.system_matrix(thetas, gain_for_angle(mu_a, thetas))

@@ -27,7 +27,8 @@ def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, Any, str]
     return code, json.loads(out) if out else None, err
 
 
-def test_doctests() -> None:
+def test_doctests(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(ROOT)  # the examples read examples/paper.json as a checkout has it
     result = doctest.testmod(gtp.api, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 10 and result.failed == 0
 
@@ -119,11 +120,15 @@ def test_load_design_errors_are_the_cli_errors(
     with pytest.raises(gtp.InvalidDesign) as exc:
         gtp.load_design(path)
     assert err == f"error: {exc.value}\n"
+    # A missing file: the command says so in one line (exit 2), Python raises what Python
+    # users expect (issue 21).
     missing = tmp_path / "missing.json"
     code, _, err = _cli(capsys, "spectrum", str(missing))
-    with pytest.raises(gtp.InvalidDesign) as exc:
+    assert code == 2 and err == f"error: {missing}: no such file\n"
+    with pytest.raises(FileNotFoundError) as not_found:
         gtp.load_design(missing)
-    assert code == 2 and err == f"error: {exc.value}\n"
+    assert not isinstance(not_found.value, gtp.InvalidDesign)
+    assert not_found.value.filename == str(missing)
 
 
 def test_simulation_entries_change_for_one_run(
