@@ -427,6 +427,7 @@ class ModeSeriesResult(Result):
     window_start: float
     log_ratio: dict[str, NDArray[np.float64]]
     slopes: dict[str, NDArray[np.float64]]
+    fit: dict[str, NDArray[np.float64]]
 
 
 class SimulationResult(Result):

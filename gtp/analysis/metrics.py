@@ -47,6 +47,8 @@ class ModeDrift:
     log_ratio: NDArray[np.float64]
     drift: float | None  # 1/s: max_k |slope of ln r_k| over the last half; None: no mode
     slopes: tuple[float | None, float | None]  # the signed slopes per mode
+    # Per mode the least-squares line at the window's start and at the end (for figures).
+    fit: tuple[tuple[float, float] | None, tuple[float, float] | None]
     window_start: float  # where the slope's window begins (s)
     transient_end: float | None  # None: the angle errors never settled within the band
     rescale: tuple[float | None, float | None]  # r_k at transient_end
@@ -186,14 +188,21 @@ def mode_drift(times: NDArray[np.float64], log_ratio: NDArray[np.float64],
     start = times[0] + (1.0 - DRIFT_WINDOW) * (times[-1] - times[0])
     window = times >= start
     slopes: list[float | None] = []
+    fit: list[tuple[float, float] | None] = []
     for k in range(log_ratio.shape[1]):
         values = log_ratio[window, k]
         if np.all(np.isnan(log_ratio[:, k])):
             slopes.append(None)
+            fit.append(None)
         elif not np.all(np.isfinite(values)) or window.sum() < 2:
             slopes.append(math.inf)
+            fit.append(None)
         else:
-            slopes.append(slope(times[window], values))
+            rate = slope(times[window], values)
+            slopes.append(rate)
+            # The least-squares line passes through the window's means.
+            mid_t, mid_v = float(times[window].mean()), float(values.mean())
+            fit.append((mid_v + rate * (start - mid_t), mid_v + rate * (times[-1] - mid_t)))
     known = [abs(s) for s in slopes if s is not None]
     drift = max(known) if known else None
     rescale: tuple[float | None, float | None] = (None, None)
@@ -202,7 +211,8 @@ def mode_drift(times: NDArray[np.float64], log_ratio: NDArray[np.float64],
         values = [math.exp(v) if np.isfinite(v) else None for v in log_ratio[at]]
         rescale = (values[0], values[1])
     limit = math.log1p(tolerance) / horizon
-    return ModeDrift(times, log_ratio, drift, (slopes[0], slopes[1]), float(start),
+    return ModeDrift(times, log_ratio, drift, (slopes[0], slopes[1]), (fit[0], fit[1]),
+                     float(start),
                      transient_end, rescale, drift is not None and drift <= limit, limit)
 
 

@@ -97,6 +97,33 @@ def _paths(ax: Axes, series: dict[str, Any]) -> None:
     ax.legend(loc="best", fontsize=8)
 
 
+def _mode_drift(ax: Axes, sim: SimulationResult) -> None:
+    """ln r_k(t) per controller (a solid, b dashed), the transient's end (dotted), the drift
+    window (shaded) and its least-squares lines (thick)."""
+    modes = sim.modes
+    assert modes is not None  # drawn only when the result has them
+    t = modes.t
+    ax.axvspan(modes.window_start, t[-1], color="0.92", label="drift window")
+    for name, values in modes.log_ratio.items():
+        c = sim.controllers[name]
+        color = COLORS.get(name)
+        rows = np.array(values, dtype=np.float64)  # None (mode not excited) becomes NaN
+        for k, style in ((0, "-"), (1, "--")):
+            ax.plot(t, rows[:, k], color=color, linestyle=style, linewidth=0.9,
+                    label=(f"{name}: drift {c.drift:.2g} 1/s, {'holds' if c.holds else 'drifts'}"
+                           if k == 0 and c.drift is not None else None))
+            line = modes.fit[name][k]
+            if line is not None:
+                ax.plot([modes.window_start, t[-1]], line, color=color, linewidth=2.5,
+                        alpha=0.6)
+        if c.transient_end is not None:
+            ax.axvline(c.transient_end, color=color, linestyle=":", linewidth=1)
+    limits = {float(sim.controllers[n].drift_limit) for n in modes.log_ratio}
+    ax.set(xlabel="t (s)", ylabel="ln r_k (a solid, b dashed)",
+           title="ln r_k(t), drift limit " + ", ".join(f"{v:.2g}" for v in limits) + " 1/s")
+    ax.legend(loc="best", fontsize=7)
+
+
 def spectrum_figure(s: SpectrumResult) -> Figure:
     fig, (ax,) = new_figure()
     _spectrum(ax, s)
@@ -114,7 +141,11 @@ def simulation_figure(sim: SimulationResult) -> Figure:
         fig, (ax,) = new_figure()
         _metrics(ax, sim)
         return fig
-    fig, (left, right) = new_figure(2)
+    if sim.modes is None:
+        fig, (left, right) = new_figure(2)
+    else:
+        fig, (left, right, drift) = new_figure(3, width=5.0)
+        _mode_drift(drift, sim)
     _paths(left, sim.series)
     _metrics(right, sim)
     return fig

@@ -262,23 +262,68 @@ def _table(header: list[str] | None, rows: list[list[str]]) -> str:
     return f"<table>{head}<tbody>{body}</tbody></table>"
 
 
+def mode_drift_figure(run: SimulationRun) -> Any:
+    """ln r_k(t) per controller and mode, the drift window with its least-squares lines and the
+    end of each controller's transient (dotted)."""
+    import plotly.graph_objects as go
+
+    fig = go.Figure()
+    end = float(run.trajectory.times[-1])
+    for name, m in run.metrics.items():
+        drift = m.overall.drift
+        if drift is None:
+            continue
+        color = COLOR.get(name, "#333333")
+        for k, (mode, dash) in enumerate((("a", "solid"), ("b", "dash"))):
+            fig.add_trace(go.Scatter(
+                x=drift.times, y=drift.log_ratio[:, k], mode="lines",
+                name=f"{LABEL.get(name, name)}, ln r_{mode}",
+                line={"color": color, "dash": dash, "width": 1.2}))
+            line = drift.fit[k]
+            if line is not None:
+                fig.add_trace(go.Scatter(
+                    x=[drift.window_start, end], y=list(line), mode="lines", showlegend=False,
+                    line={"color": color, "width": 5}, opacity=0.45,
+                    hovertemplate=f"slope {drift.slopes[k]:.3g} 1/s<extra></extra>"))
+        if drift.transient_end is not None:
+            fig.add_vline(x=drift.transient_end, line={"color": color, "dash": "dot",
+                                                       "width": 1})
+    first = next((m.overall.drift for m in run.metrics.values() if m.overall.drift), None)
+    if first is not None:
+        fig.add_vrect(x0=first.window_start, x1=end, fillcolor="#888888", opacity=0.1,
+                      line_width=0)
+    fig.update_layout(title="Critical mode ratios ln r_k(t): the transient (to the dotted "
+                            "line), then the drift window (shaded, least-squares lines)",
+                      xaxis_title="t (s)", yaxis_title="ln r_k", height=420,
+                      legend={"orientation": "h", "y": -0.2})
+    return fig
+
+
 def controller_table(controllers: dict[str, Any]) -> str:
     header = ["controller", "relative effort", "control effort", "max error (m)",
               "RMS error (m)", "radius ratio", "mode ratios r_a, r_b", "θ error at end (rad)",
-              "gain variation", "keeps the formation"]
+              "gain variation", "keeps the formation", "drift (1/s)", "rescale r_a, r_b",
+              "holds the pattern"]
     rows = []
     for name, m in controllers.items():
         label = html.escape(LABEL.get(name, name))
         if not m.get("applicable", True):
-            rows.append([label, f"not applicable: {html.escape(m['reason'])}"] + [""] * 8)
+            rows.append([label, f"not applicable: {html.escape(m['reason'])}"] + [""] * 11)
             continue
         ratios = ", ".join("—" if r is None else f"{r:.4f}" for r in m["mode_amplitude_ratio"])
         rows.append([label, f"{m['relative_effort']:.3f}", f"{m['control_effort']:.4g}",
                      f"{m['max_error']:.4g}", f"{m['rms_error']:.4g}",
                      f"{m['radius_ratio']:.4f}", ratios, f"{m['theta_error_final']:.3g}",
-                     f"{m['gain_variation']:.4g}",
-                     '<b class="ok">yes</b>' if m["kept"] else '<b class="bad">no</b>'])
+                     f"{m['gain_variation']:.4g}", _verdict(m["kept"]),
+                     "—" if m["drift"] is None else f"{m['drift']:.3g}",
+                     ", ".join("—" if r is None else f"{r:.4f}" for r in m["rescale"]),
+                     _verdict(m["holds"]) + ("" if not m.get("holds_reason") else
+                                             f"<br>{html.escape(m['holds_reason'])}")])
     return _table(header, rows)
+
+
+def _verdict(yes: bool) -> str:
+    return '<b class="ok">yes</b>' if yes else '<b class="bad">no</b>'
 
 
 def _summary(spectrum: dict[str, Any], margins: dict[str, Any], pair: int) -> str:
@@ -369,8 +414,11 @@ def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str,
         "</section><section><h2>Controller comparison</h2>", controller_table(controllers),
         '<p class="note">Errors are distances to the reference trajectory (θ_i = θ_f, no '
         "disturbance); relative effort is divided by the largest among the controllers; "
-        "a formation is kept when both critical mode amplitudes stay within "
-        f"[1/(1+τ), 1+τ], τ = {ctx.design.uncertainty.tolerance:g}.</p></section>",
+        "a formation is kept when both critical mode amplitudes end within "
+        f"[1/(1+τ), 1+τ], τ = {ctx.design.uncertainty.tolerance:g}; it holds when their drift "
+        f"(the slope of ln r_k over the last half) times T = {ctx.design.uncertainty.horizon:g} s"
+        " stays within ln(1+τ): a one-time rescaling while the angle errors settle is "
+        "allowed.</p>", plot(mode_drift_figure(run), "mode-drift"), "</section>",
     ]
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>gtp report: {html.escape(title)}</title><style>{STYLE}</style>"

@@ -193,7 +193,12 @@ def test_analysis_parts_reprs_and_plots() -> None:
     fig = a.spectrum.plot()
     assert isinstance(fig, Figure) and len(fig.axes) == 1
     assert np.shape(fig.axes[0].collections[0].get_offsets()) == (5, 2)  # every eigenvalue
-    assert [len(f.axes) for f in (a.margins.plot(), a.simulate.plot(), a.plot())] == [1, 3, 4]
+    # simulate: paths, metrics (with its twin axis) and ln r_k(t) with the drift lines.
+    sim_fig = a.simulate.plot()
+    assert [len(f.axes) for f in (a.margins.plot(), sim_fig, a.plot())] == [1, 4, 4]
+    drift_ax = sim_fig.axes[2]
+    assert drift_ax.get_xlabel() == "t (s)" and "ln r_k" in drift_ax.get_title()
+    assert a.simulate.modes is not None and set(a.simulate.modes.log_ratio) == {"dob", "fixed"}
 
 
 def test_plot_without_matplotlib_says_what_to_install(monkeypatch: pytest.MonkeyPatch) -> None:

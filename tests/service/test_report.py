@@ -68,6 +68,8 @@ def test_report_is_one_self_contained_file(report: Path) -> None:
                     "Sensitivities", "Controller comparison"):
         assert f"<h2>{section}</h2>" in text
     assert "paper-short.json" in text  # the design's label titles the report
+    # ln r_k(t) with the transient and the drift lines, and the holds column beside kept.
+    assert 'id="mode-drift"' in text and "holds the pattern" in text
 
 
 def test_analyze_html_path_that_cannot_be_written(tmp_path: Path,

@@ -71,6 +71,9 @@ class ModeSeriesOut(BaseModel):
         description="per controller [ln r_a, ln r_b] per sample (null: mode not excited)")
     slopes: dict[str, list[float | None]] = Field(
         description="per controller the signed slopes of ln r_a, ln r_b over the window (1/s)")
+    fit: dict[str, list[list[float] | None]] = Field(
+        description="per controller and mode the least-squares line's value at window_start "
+                    "and at the end (null: mode not excited)")
 
 
 class SimulateResponse(BaseModel):

@@ -67,7 +67,9 @@ def _modes(run: SimulationRun) -> ModeSeriesOut:
     return ModeSeriesOut(
         t=times.tolist(), window_start=first.window_start if first is not None else 0.0,
         log_ratio={k: nulls(d.log_ratio) for k, d in drifts.items() if d is not None},
-        slopes={k: list(d.slopes) for k, d in drifts.items() if d is not None})
+        slopes={k: list(d.slopes) for k, d in drifts.items() if d is not None},
+        fit={k: [None if f is None else list(f) for f in d.fit]
+             for k, d in drifts.items() if d is not None})
 
 
 def response(ctx: DesignContext, run: SimulationRun, with_series: bool) -> SimulateResponse:
