@@ -24,9 +24,10 @@ serve: $(STAMP)
 test: $(STAMP) lint typecheck
 	$(BIN)/python -m pytest -q
 
-# The quick loop: everything but the tests marked slow (installs, servers, long solves).
+# The quick loop: everything but the tests marked slow (long solves) or integration (installs,
+# browser, servers killed by signals).
 test-fast: $(STAMP) lint typecheck
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow and not integration"
 
 # The documentation site, offline, warnings as errors; the tutorial notebook runs at every build.
 # Open docs/_build/html/index.html.

@@ -1,23 +1,117 @@
-"""Starting a real `gtp serve` on a free loopback port for the end-to-end tests."""
+"""Helpers shared by the tests (imported from here only: never from conftest.py or from another
+test module). The paper's design (section 4), small generated designs, a fresh-interpreter import
+probe, a real `gtp serve` on a free loopback port, headless Chromium, and the Dockerfile/wheel
+helpers for the tests that build gtp's wheel and install it in fresh virtualenvs without
+downloading anything (overlays of the packages already installed in .venv stand in for the
+wheelhouse)."""
 
 from __future__ import annotations
 
+import ast
 import os
+import re
+import shutil
 import signal
 import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass
+from importlib.metadata import Distribution, distribution
 from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
+import pytest
+from packaging.requirements import Requirement
+from packaging.utils import canonicalize_name
 
-ROOT = Path(__file__).resolve().parents[2]
-PAPER_JSON_PATH = ROOT / "examples" / "paper.json"
+from gtp.analysis.network import Network, gain_for_angle
+from gtp.analysis.pattern import Pair, feasible_pairs
+from gtp.analysis.rotation import unit_axis
+from gtp.analysis.spectrum import spectrum
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER_JSON = ROOT / "examples" / "paper.json"
+
+# --- The paper's design (section 4) ------------------------------------------------------------
+
+PAPER_AXIS = unit_axis([1.0, 2.0, 3.0])
+PAPER_X0 = np.array([[15, 4, 0], [5, 3, 0], [8, 5, 0], [13, 19, 0], [6, 3, 0]], dtype=float)
+
+PAPER_L = np.array(
+    [
+        [1.5, -1.0, -0.5, 0.0, 0.0],
+        [0.0, 1.5, -1.5, 0.0, 0.0],
+        [0.0, 0.0, 1.5, -1.5, 0.0],
+        [-1.0, -1.0, 0.0, 2.0, 0.0],
+        [0.0, 0.0, 0.0, -2.0, 2.0],
+    ]
+)
+
+# --- Generated designs -------------------------------------------------------------------------
+
+
+def random_design(seed: int, n: int) -> tuple[np.ndarray, Pair]:
+    """The first random weighted digraph from ``seed`` with a Hamiltonian cycle (so a spanning
+    tree) and a feasible pair."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        adj = np.where(rng.random((n, n)) < 0.3, rng.uniform(0.2, 2.0, (n, n)), 0.0)
+        adj[np.arange(n), (np.arange(n) + 1) % n] = rng.uniform(0.5, 2.0, n)
+        np.fill_diagonal(adj, 0.0)
+        lap = np.diag(adj.sum(axis=1)) - adj
+        pairs = feasible_pairs(spectrum(lap)).pairs
+        if pairs:
+            return lap, pairs[0]
+    raise AssertionError("no random digraph with a feasible pair")
+
+
+def cycle_laplacian(n: int) -> np.ndarray:
+    """Agent i pursues agent i+1 (mod n): L = I - P, a circulant."""
+    return np.eye(n) - np.roll(np.eye(n), 1, axis=1)
+
+
+def ring_design(n: int, skew: float = 0.0) -> dict[str, Any]:
+    """A directed ring of n agents (agent i pursues i+1), optionally with one heavier edge.
+
+    As an edge list, so large rings stay small request bodies."""
+    edges = [{"from": (i + 1) % n, "to": i, "weight": 1.0 + (skew if i == 0 else 0.0)}
+             for i in range(n)]
+    return {"graph": {"edges": edges, "n": n}, "dimension": 3, "axis": [1, 2, 3]}
+
+
+def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:
+    """Re(lambda_k) of both critical modes at each row of ``deltas`` (plain numpy on full A),
+    following each mode from the nominal eigenvalue along the segment from 0."""
+    out = np.empty((len(deltas), 2))
+    for row, delta in enumerate(deltas):
+        targets = np.array([1j * pair.omega_a, 1j * pair.omega_b])
+        for step in np.linspace(0.25, 1.0, 4):  # continuation: the box is small, 4 steps do
+            th = pair.theta_f + step * delta
+            ev = np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th)))
+            targets = np.array([ev[np.argmin(np.abs(ev - t))] for t in targets])
+        out[row] = targets.real
+    return out
+
+
+# --- A fresh interpreter -----------------------------------------------------------------------
+
+
+def modules_loaded_by(statements: str, modules: tuple[str, ...]) -> tuple[list[str], str]:
+    """Run ``statements`` in a fresh interpreter: which of ``modules`` it imported, and what it
+    printed on stdout (keeps the CLI's start-up light, import by import)."""
+    code = (f"import sys\n{statements}\n"
+            f"sys.stderr.write(repr([m for m in {modules!r} if m in sys.modules]))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded: list[str] = ast.literal_eval(run.stderr.strip().splitlines()[-1])
+    return loaded, run.stdout
+
+
+# --- A real server -----------------------------------------------------------------------------
 
 
 def free_port() -> int:
@@ -122,10 +216,139 @@ def wait_job(client: httpx.Client, job_id: str, timeout: float = 120,
     raise TimeoutError(f"job {job_id} still {doc['status']} after {timeout} s")
 
 
-def ring_design(n: int, skew: float = 0.0) -> dict[str, Any]:
-    """A directed ring of n agents (agent i pursues i+1), optionally with one heavier edge.
+# --- Headless Chromium -------------------------------------------------------------------------
 
-    As an edge list, so large rings stay small request bodies."""
-    edges = [{"from": (i + 1) % n, "to": i, "weight": 1.0 + (skew if i == 0 else 0.0)}
-             for i in range(n)]
-    return {"graph": {"edges": edges, "n": n}, "dimension": 3, "axis": [1, 2, 3]}
+CHROMIUM = "/usr/bin/chromium"
+# Chromium's own background traffic is off, so every request left is the page's.
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+def ensure_chromium() -> str:
+    """Debian's chromium, installed from the OS packages when missing (CI runs as root)."""
+    if not Path(CHROMIUM).exists():
+        if os.geteuid() != 0 or shutil.which("apt-get") is None:
+            pytest.skip("chromium is not installed and cannot be installed here")
+        for step in (["apt-get", "update", "-q"], ["apt-get", "install", "-y", "-q", "chromium"]):
+            subprocess.run(step, check=True, capture_output=True, timeout=600)
+    return CHROMIUM
+
+
+# --- The Dockerfile and wheels -----------------------------------------------------------------
+
+DOCKERFILE = ROOT / "Dockerfile"
+SITE = Path(next(p for p in sys.path if p.endswith("site-packages")))
+
+Instruction = tuple[str, str]
+
+
+def instructions(text: str) -> list[Instruction]:
+    """(INSTRUCTION, arguments) with continuation lines joined and comments dropped."""
+    joined = re.sub(r"\\\n\s*", " ", "\n".join(
+        line for line in text.splitlines() if not line.lstrip().startswith("#")
+    ))
+    out = []
+    for line in joined.splitlines():
+        if line.strip():
+            word, _, rest = line.strip().partition(" ")
+            out.append((word.upper(), rest.strip()))
+    return out
+
+
+def stages() -> list[list[Instruction]]:
+    """The Dockerfile's instructions, one list per FROM."""
+    found: list[list[Instruction]] = []
+    for ins in instructions(DOCKERFILE.read_text()):
+        if ins[0] == "FROM":
+            found.append([])
+        found[-1].append(ins)
+    return found
+
+
+def args(stage: list[Instruction], word: str) -> list[str]:
+    return [rest for ins, rest in stage if ins == word]
+
+
+def run(cmd: list[str] | str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    """Run a command (a string goes through the shell) and require exit 0."""
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=cwd,
+                          shell=isinstance(cmd, str))
+    assert done.returncode == 0, f"{cmd}\n{done.stdout}\n{done.stderr}"
+    return done
+
+
+def build_image_wheels(target: Path) -> Path:
+    """Stage 1 of the Dockerfile without dependencies: its build context (the COPY lines) in
+    ``target/src``, then its `pip wheel` command into ``target/wheels``, which is returned."""
+    build = stages()[0]
+    context, wheels = target / "src", target / "wheels"
+    context.mkdir()
+    for copy in args(build, "COPY"):
+        *sources, dest = copy.split()
+        for source in sources:
+            into = context / dest / source if dest.endswith("/") else context / dest
+            if (ROOT / source).is_dir():
+                shutil.copytree(ROOT / source, into, ignore=shutil.ignore_patterns("__pycache__"))
+            else:
+                shutil.copy(ROOT / source, into)
+    [wheel_cmd] = [r for r in args(build, "RUN") if "pip wheel" in r]
+    run(wheel_cmd.replace("/wheels", str(wheels))
+        .replace("pip wheel", f"{sys.executable} -m pip wheel --no-deps"), cwd=context)
+    assert len(list(wheels.glob("gtp-*.whl"))) == 1, "stage 1 builds one gtp wheel"
+    return wheels
+
+
+def base_distributions() -> set[str]:
+    """gtp's dependencies without any extra, and theirs, as installed here (canonical names)."""
+    found: set[str] = set()
+    todo = [(req, frozenset[str]()) for req in _requires(distribution("gtp"))]
+    while todo:
+        req, extras = todo.pop()
+        if req.marker is not None and not any(req.marker.evaluate({"extra": e})
+                                              for e in extras or {""}):
+            continue
+        name = canonicalize_name(req.name)
+        if name in found:
+            continue
+        found.add(name)
+        todo += [(sub, frozenset(req.extras)) for sub in _requires(distribution(name))]
+    return found
+
+
+def _requires(dist: Distribution) -> list[Requirement]:
+    return [Requirement(line) for line in dist.requires or []]
+
+
+def dependency_overlay(target: Path, only: Iterable[str] | None = None) -> Path:
+    """A folder of links to what .venv's site-packages holds: everything but gtp itself, or only
+    the files of the distributions named in ``only``. It stands in for the dependency downloads
+    (the tests do not reach a package index)."""
+    target.mkdir()
+    if only is None:
+        entries = {e.name for e in SITE.iterdir()
+                   if not e.name.startswith(("gtp-", "__editable__", "__pycache__"))}
+    else:
+        entries = {Path(f).parts[0] for name in only for f in distribution(name).files or []
+                   if not str(f).startswith("..")}  # scripts live outside site-packages
+    for name in sorted(entries):
+        (target / name).symlink_to(SITE / name)
+    return target
+
+
+def fresh_venv(path: Path, overlay: Path) -> Path:
+    """A new virtualenv that sees ``overlay`` as a site directory; its bin/ folder. It has no pip
+    of its own (bootstrapping one costs seconds): install into it with :func:`pip_into`."""
+    run([sys.executable, "-m", "venv", "--without-pip", str(path)])
+    (site_packages(path) / "_gtp_deps.pth").write_text(
+        f"import site; site.addsitedir({str(overlay)!r})\n")
+    return path / "bin"
+
+
+def pip_into(venv: Path) -> str:
+    """The command that stands for `pip` inside ``venv``: this pip, aimed at that interpreter."""
+    return f"{sys.executable} -m pip --python {venv / 'bin' / 'python'}"
+
+
+def site_packages(venv: Path) -> Path:
+    [site] = list((venv / "lib").glob("python3*/site-packages"))
+    return site

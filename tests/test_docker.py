@@ -17,9 +17,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import PAPER_JSON, ROOT
-from tests.install import (
+from tests.helpers import (
     DOCKERFILE,
+    PAPER_JSON,
+    ROOT,
     args,
     dependency_overlay,
     fresh_venv,
@@ -75,6 +76,7 @@ def _free_port() -> int:
 
 
 @pytest.mark.slow
+@pytest.mark.integration
 def test_image_install_steps_in_fresh_venv(image_wheels: Path, tmp_path: Path) -> None:
     # Stage 1 is the image_wheels fixture; stage 2: a fresh virtualenv with the dependencies
     # present, then the Dockerfile's install command.

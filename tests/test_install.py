@@ -14,8 +14,9 @@ import pytest
 
 import gtp
 from gtp.solvers.certificate import REL_TOL
-from tests.conftest import PAPER_JSON, ROOT
-from tests.install import (
+from tests.helpers import (
+    PAPER_JSON,
+    ROOT,
     base_distributions,
     dependency_overlay,
     fresh_venv,
@@ -24,7 +25,7 @@ from tests.install import (
     site_packages,
 )
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.integration]
 
 DIST_INFO = f"gtp-{gtp.__version__}.dist-info"
 # Import names of every optional dependency; none may be importable on the plain install.

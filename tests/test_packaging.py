@@ -15,7 +15,7 @@ from packaging.utils import canonicalize_name
 
 import gtp
 from gtp.service.cli.main import main
-from tests.conftest import ROOT
+from tests.helpers import ROOT
 
 CONSTRAINTS = ROOT / "constraints.txt"
 

@@ -26,7 +26,7 @@ from gtp.core.tasks.context import DesignContext
 from gtp.core.tasks.simulate import run_simulation
 from gtp.errors import InvalidDesign, NotApplicable
 from gtp.solvers.comparison import SimulationRun
-from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, PAPER_X0
+from tests.helpers import PAPER_AXIS, PAPER_JSON, PAPER_L, PAPER_X0
 
 AXIS = PAPER_AXIS
 GAMMA_P, GAMMA_V = np.array([5, 4, 9, 3, 1.0]), np.array([10, 7.5, 5, 7, 2.0])

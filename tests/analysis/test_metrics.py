@@ -20,7 +20,7 @@ from gtp.analysis.pattern import critical_modes, feasible_pairs
 from gtp.analysis.rotation import rotation
 from gtp.analysis.simulation import layout
 from gtp.analysis.spectrum import spectrum
-from tests.conftest import PAPER_AXIS, PAPER_L
+from tests.helpers import PAPER_AXIS, PAPER_L
 
 AXIS = PAPER_AXIS
 MU_A = complex(-2.138940045537579, -1.2918873647591618)

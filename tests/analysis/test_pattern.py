@@ -22,8 +22,7 @@ from gtp.analysis.pattern import (
 )
 from gtp.analysis.spectrum import spectrum
 from gtp.errors import InfeasibleRequest
-from tests.analysis.test_spectrum import cycle_laplacian
-from tests.conftest import PAPER_AXIS, PAPER_X0
+from tests.helpers import PAPER_AXIS, PAPER_X0, cycle_laplacian
 
 AXIS = PAPER_AXIS
 

@@ -24,8 +24,7 @@ from gtp.analysis.spectrum import spectrum
 from gtp.core.fields import SIMULATION_FIELDS, document_field
 from gtp.errors import InvalidDesign
 from gtp.solvers.comparison import simulate_comparison
-from tests.analysis.test_sensitivity import random_design
-from tests.conftest import PAPER_AXIS, PAPER_L
+from tests.helpers import PAPER_AXIS, PAPER_L, random_design
 
 PAPER_NET = Network(PAPER_L, PAPER_AXIS, 3)
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)

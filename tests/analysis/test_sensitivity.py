@@ -9,24 +9,9 @@ from gtp.analysis.network import gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sensitivities
 from gtp.analysis.spectrum import spectrum
-from tests.conftest import PAPER_AXIS, PAPER_L
+from tests.helpers import PAPER_AXIS, PAPER_L, random_design
 
 AXIS = PAPER_AXIS
-
-
-def random_design(seed: int, n: int) -> tuple[np.ndarray, Pair]:
-    """The first random weighted digraph from ``seed`` with a Hamiltonian cycle (so a spanning
-    tree) and a feasible pair."""
-    rng = np.random.default_rng(seed)
-    for _ in range(200):
-        adj = np.where(rng.random((n, n)) < 0.3, rng.uniform(0.2, 2.0, (n, n)), 0.0)
-        adj[np.arange(n), (np.arange(n) + 1) % n] = rng.uniform(0.5, 2.0, n)
-        np.fill_diagonal(adj, 0.0)
-        lap = np.diag(adj.sum(axis=1)) - adj
-        pairs = feasible_pairs(spectrum(lap)).pairs
-        if pairs:
-            return lap, pairs[0]
-    raise AssertionError("no random digraph with a feasible pair")
 
 
 def _rates(lap: np.ndarray, pair: Pair, delta: np.ndarray, dim: int) -> np.ndarray:

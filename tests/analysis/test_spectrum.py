@@ -6,11 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gtp.analysis.spectrum import spectrum
-
-
-def cycle_laplacian(n: int) -> np.ndarray:
-    """Agent i pursues agent i+1 (mod n): L = I - P, a circulant."""
-    return np.eye(n) - np.roll(np.eye(n), 1, axis=1)
+from tests.helpers import cycle_laplacian
 
 
 def test_paper_spectrum(paper_laplacian: np.ndarray) -> None:

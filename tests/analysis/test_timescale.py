@@ -21,8 +21,7 @@ from gtp.analysis.timescale import (
 )
 from gtp.analysis.weights import edge_set, edges_of_laplacian
 from gtp.errors import InvalidDesign
-from tests.analysis.test_sensitivity import random_design
-from tests.conftest import PAPER_AXIS, PAPER_L
+from tests.helpers import PAPER_AXIS, PAPER_L, random_design
 
 SEEDED = [(seed, n, dim) for seed, n in ((1, 5), (2, 8), (3, 12), (4, 20)) for dim in (2, 3)]
 

@@ -14,8 +14,7 @@ import pytest
 import gtp
 import gtp.api
 from gtp.service.cli.main import main
-from tests.analysis.test_sensitivity import random_design
-from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by
+from tests.helpers import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by, random_design
 
 EXAMPLES = sorted((ROOT / "examples").glob("*.json"))
 

@@ -24,7 +24,7 @@ from gtp.errors import InvalidDesign
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 BASE: dict[str, Any] = json.loads(PAPER_JSON.read_text())
 LAP: list[list[float]] = BASE["graph"]["laplacian"]

@@ -20,7 +20,7 @@ from gtp.errors import SolverFailure
 from gtp.service.cli.main import build_parser, main
 from gtp.service.http.app import create_app
 from gtp.service.schemas.jobs import JobRequest
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 
 def run_toy(ctx: DesignContext, scale: int | None = None) -> SpectrumResponse:

@@ -14,7 +14,7 @@ from gtp.core.loading import validate_design
 from gtp.core.tasks.context import DesignContext
 from gtp.core.tasks.simulate import run_simulation
 from gtp.service.cli.main import main
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 FIGURES = ["fig02_05_spectrum.png", "fig05_reference_patterns.png", "fig07_agent0_pattern.png",
            "fig08_agent0_components.png", "fig09_agent0_gain_matrix.png",

@@ -8,8 +8,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,13 +19,9 @@ from fastapi.testclient import TestClient
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.conftest import PAPER_JSON, ROOT
+from tests.helpers import CHROMIUM_ARGS, PAPER_JSON, ROOT, ensure_chromium
 
-CHROMIUM = "/usr/bin/chromium"
 ARTIFACTS = Path(os.environ.get("GTP_TEST_ARTIFACTS", ROOT / "test-artifacts"))
-# Chromium's own background traffic is off, so every request left is the page's.
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking",
-                 "--disable-component-update", "--disable-sync", "--no-first-run"]
 
 
 def short_paper(tmp_path: Path, name: str = "paper-short.json") -> Path:
@@ -45,16 +39,6 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp / "nested" / "report.html"
     assert main(["analyze", str(short_paper(tmp)), "--html", str(out)]) == 0
     return out
-
-
-def ensure_chromium() -> str:
-    """Debian's chromium, installed from the OS packages when missing (CI runs as root)."""
-    if not Path(CHROMIUM).exists():
-        if os.geteuid() != 0 or shutil.which("apt-get") is None:
-            pytest.skip("chromium is not installed and cannot be installed here")
-        for step in (["apt-get", "update", "-q"], ["apt-get", "install", "-y", "-q", "chromium"]):
-            subprocess.run(step, check=True, capture_output=True, timeout=600)
-    return CHROMIUM
 
 
 @pytest.mark.slow
@@ -88,6 +72,7 @@ def _traces(page: Any, div: str) -> list[dict[str, Any]]:
 
 
 @pytest.mark.slow
+@pytest.mark.integration
 def test_report_in_headless_chromium(report: Path) -> None:
     from playwright.sync_api import sync_playwright
 

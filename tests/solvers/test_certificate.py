@@ -14,8 +14,8 @@ from gtp.analysis.sensitivity import circular_block
 from gtp.analysis.spectrum import spectrum
 from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.worst_case import worst_case
-from tests.analysis.test_sensitivity import AXIS, random_design
-from tests.conftest import PAPER_L
+from tests.helpers import PAPER_AXIS as AXIS
+from tests.helpers import PAPER_L, random_design
 
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
 PAPER = Network(PAPER_L, AXIS, 3)

@@ -20,7 +20,7 @@ from gtp.analysis.sensitivity import circular_block, sensitivities
 from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.worst_case import WorstCase, worst_case
 from tests.corpus import CorpusDesign, corpus, issue_designs
-from tests.solvers.test_worst_case import mode_rates_on
+from tests.helpers import mode_rates_on
 
 MAX_VERTEX_AGENTS = 12
 

@@ -23,7 +23,7 @@ from gtp.core.tasks.simulate import run_simulation
 from gtp.solvers.comparison import SimulationRun
 from gtp.solvers.integrator import simulate
 from gtp.solvers.status import SolverStatus
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 
 def _run(segments: int, **simulation: Any) -> SimulationRun:

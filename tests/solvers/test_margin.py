@@ -15,8 +15,8 @@ from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.margin import margin
 from gtp.solvers.worst_case import worst_case
-from tests.analysis.test_sensitivity import AXIS
-from tests.conftest import PAPER_L
+from tests.helpers import PAPER_AXIS as AXIS
+from tests.helpers import PAPER_L
 
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
 PAPER = Network(PAPER_L, AXIS, 3)
@@ -87,7 +87,7 @@ def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPat
     case away with the certificate; now the margins task answers with certified.status failed."""
     from gtp.core.loading import load_design
     from gtp.core.tasks import run_task
-    from tests.conftest import PAPER_JSON
+    from tests.helpers import PAPER_JSON
 
     def nothing(*args: object, **kwargs: object) -> object:
         raise np.linalg.LinAlgError("no positive Lyapunov solution")

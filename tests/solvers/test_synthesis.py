@@ -20,8 +20,7 @@ from gtp.analysis.timescale import (
 from gtp.analysis.weights import edges_of_laplacian
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.synthesis import Candidate, synthesize
-from tests.analysis.test_sensitivity import random_design
-from tests.conftest import PAPER_AXIS, PAPER_L
+from tests.helpers import PAPER_AXIS, PAPER_L, random_design
 
 
 def _problem(lap: np.ndarray, pair: Pair, dim: int = 3, ratio: float | None = None

@@ -8,31 +8,17 @@ import itertools
 import numpy as np
 import pytest
 
-from gtp.analysis.network import Network, gain_for_angle
+from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.spectrum import spectrum
 from gtp.errors import InvalidDesign
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.worst_case import _eigenpair_nlp, worst_case
-from tests.analysis.test_sensitivity import AXIS, random_design
-from tests.conftest import PAPER_L
+from tests.helpers import PAPER_AXIS as AXIS
+from tests.helpers import PAPER_L, mode_rates_on, random_design
 
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
 PAPER = Network(PAPER_L, AXIS, 3)
-
-
-def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:
-    """Re(lambda_k) of both critical modes at each row of ``deltas`` (plain numpy on full A),
-    following each mode from the nominal eigenvalue along the segment from 0."""
-    out = np.empty((len(deltas), 2))
-    for row, delta in enumerate(deltas):
-        targets = np.array([1j * pair.omega_a, 1j * pair.omega_b])
-        for step in np.linspace(0.25, 1.0, 4):  # continuation: the box is small, 4 steps do
-            th = pair.theta_f + step * delta
-            ev = np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th)))
-            targets = np.array([ev[np.argmin(np.abs(ev - t))] for t in targets])
-        out[row] = targets.real
-    return out
 
 
 def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.ndarray:

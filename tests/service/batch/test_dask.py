@@ -13,7 +13,7 @@ import pytest
 from gtp.service.batch.jobs import JobService
 from gtp.service.schemas.jobs import JobRequest
 from gtp.service.settings import Settings
-from tests.service.live_server import ring_design
+from tests.helpers import ring_design
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 

@@ -12,7 +12,7 @@ from gtp.core.tasks import run_task
 from gtp.errors import GtpError
 from gtp.service.batch.executors import DaskExecutor, LocalPool, make_executor, run_item
 from gtp.service.batch.jobs import canonical_design
-from tests.service.live_server import free_port, ring_design
+from tests.helpers import free_port, ring_design
 
 
 def _expected(doc: dict[str, Any]) -> dict[str, Any]:

@@ -12,9 +12,9 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.service.live_server import kill_group, ring_design, serve, wait_job
+from tests.helpers import kill_group, ring_design, serve, wait_job
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.slow, pytest.mark.integration, pytest.mark.timeout(240)]
 
 DESIGNS = 120
 

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from tests.service.live_server import ring_design, serve, wait_job
+from tests.helpers import ring_design, serve, wait_job
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+pytestmark = [pytest.mark.slow, pytest.mark.integration, pytest.mark.timeout(240)]
 
 DESIGNS = 60
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gtp.service.cli.main import main
-from tests.conftest import PAPER_JSON, PAPER_L, ROOT
+from tests.helpers import PAPER_JSON, PAPER_L, ROOT
 
 FRAGILE_JSON = ROOT / "examples" / "fragile.json"
 CYCLE3 = {"graph": {"laplacian": [[1, -1, 0], [0, 1, -1], [-1, 0, 1]]}}  # no feasible pair

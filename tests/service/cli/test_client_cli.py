@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 
 from gtp.service.cli.main import main
-from tests.service.live_server import PAPER_JSON_PATH, Server, free_port, serve, wait_job
+from tests.helpers import PAPER_JSON, Server, free_port, serve, wait_job
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
 
@@ -29,7 +29,7 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]
 
 def test_submit_prints_the_id_and_status_prints_the_job(server: Server,
                                                         capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = _run(capsys, "submit", str(PAPER_JSON_PATH), "--url", server.url)
+    code, out, _ = _run(capsys, "submit", str(PAPER_JSON), "--url", server.url)
     assert code == 0
     job_id = out.strip()
     assert len(job_id) == 32
@@ -47,7 +47,7 @@ def test_submit_wait_shows_progress_and_prints_results(server: Server, tmp_path:
                                                        capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"graph": {}}))
-    code, out, err = _run(capsys, "submit", str(PAPER_JSON_PATH), str(bad), "--wait",
+    code, out, err = _run(capsys, "submit", str(PAPER_JSON), str(bad), "--wait",
                           "--interval", "0.1", "--url", server.url)
     assert code == 0
     # stderr is not a terminal here: one plain line per change of progress, no bar, no \r.
@@ -62,10 +62,10 @@ def test_submit_wait_shows_progress_and_prints_results(server: Server, tmp_path:
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["submit", str(PAPER_JSON_PATH), "--tasks", "nope"], "server answered 422: tasks: unknown"),
+    (["submit", str(PAPER_JSON), "--tasks", "nope"], "server answered 422: tasks: unknown"),
     (["status", "0123"], "server answered 404: job '0123' not found"),
     (["submit", "missing.json"], "missing.json: no such file"),
-    (["submit", str(PAPER_JSON_PATH), "--tasks", ","], "--tasks: give at least one task"),
+    (["submit", str(PAPER_JSON), "--tasks", ","], "--tasks: give at least one task"),
 ])
 def test_client_errors_exit_2(server: Server, capsys: pytest.CaptureFixture[str],
                               argv: list[str], message: str) -> None:
@@ -81,7 +81,7 @@ def test_unreachable_server_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_jobs_and_cancel(server: Server, capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = _run(capsys, "submit", str(PAPER_JSON_PATH), "--tasks", "spectrum,margins",
+    code, out, _ = _run(capsys, "submit", str(PAPER_JSON), "--tasks", "spectrum,margins",
                         "--url", server.url)
     job_id = out.strip()
     code, out, _ = _run(capsys, "cancel", job_id, "--url", server.url)

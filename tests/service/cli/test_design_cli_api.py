@@ -14,7 +14,7 @@ from gtp.core.loading import validate_design
 from gtp.core.tasks import run_task
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 FAST = {"seed": 0}  # the default starts
 
@@ -148,7 +148,7 @@ def test_seeded_design_is_never_worse_and_meets_its_constraints(seed: int, n: in
     from gtp.analysis.pattern import feasible_pairs
     from gtp.analysis.spectrum import spectrum
     from gtp.analysis.timescale import time_scale
-    from tests.analysis.test_sensitivity import random_design
+    from tests.helpers import random_design
 
     lap, pair = random_design(seed, n)
     doc = {"graph": {"laplacian": lap.tolist()}, "dimension": dim, "pair": pair.index,
@@ -169,7 +169,7 @@ def test_design_job_sweeps_topologies(tmp_path: Path) -> None:
     import time
 
     from gtp.service.settings import Settings
-    from tests.analysis.test_sensitivity import random_design
+    from tests.helpers import random_design
 
     other = random_design(5, 5)[0].tolist()
     designs = [_paper(starts=1), {"graph": {"laplacian": other}, "synthesis": {"starts": 1}}]

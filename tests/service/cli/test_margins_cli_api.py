@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from tests.conftest import PAPER_JSON, modules_loaded_by
+from tests.helpers import PAPER_JSON, modules_loaded_by
 
 RING = [[2, -1, 0, -1], [-1, 2, -1, 0], [0, -1, 2, -1], [-1, 0, -1, 2]]
 
@@ -132,7 +132,7 @@ def test_larger_design_is_certified_by_the_structured_bound(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from gtp.solvers.certificate import SDP_MAX_AGENTS
-    from tests.analysis.test_sensitivity import random_design
+    from tests.helpers import random_design
 
     lap, _ = random_design(3, SDP_MAX_AGENTS + 7)
     path = tmp_path / "big.json"

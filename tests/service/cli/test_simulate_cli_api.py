@@ -14,7 +14,7 @@ from gtp.core.tasks import TASKS, run_task
 from gtp.core.tasks.context import DesignContext
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from tests.conftest import PAPER_JSON, modules_loaded_by
+from tests.helpers import PAPER_JSON, modules_loaded_by
 
 METRIC_KEYS = {"control_effort", "relative_effort", "gain_variation", "max_error", "rms_error",
                "theta_error_final", "radius_ratio", "mode_amplitude_ratio", "kept"}

@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
-from tests.conftest import PAPER_JSON, modules_loaded_by
+from tests.helpers import PAPER_JSON, modules_loaded_by
 
 
 def _graph(**graph: Any) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from gtp.service.cli.main import main
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 
 def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> str:

@@ -33,7 +33,7 @@ from schemathesis.specs.openapi.checks import (
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 TOKEN = "fuzz-token-0123456789abcdef"
 FUZZ_CASES = 1000

@@ -18,7 +18,7 @@ from gtp.core.loading import validate_design
 from gtp.core.tasks import run_task
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.service.live_server import ring_design, serve, wait_job
+from tests.helpers import ring_design, serve, wait_job
 
 TERMINAL = ("succeeded", "failed", "cancelled")
 

@@ -21,7 +21,7 @@ from gtp.core.loading import validate_design
 from gtp.errors import InvalidDesign
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 MIB = 1024 * 1024
 JSON = {"content-type": "application/json"}

@@ -19,7 +19,7 @@ from gtp.errors import SolverFailure
 from gtp.service.http.app import create_app
 from gtp.service.http.observability import JsonFormatter, job_context, observe_task
 from gtp.service.settings import Settings
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 CYCLE4 = {"graph": {"laplacian": [[1, -1, 0, 0], [0, 1, -1, 0], [0, 0, 1, -1], [-1, 0, 0, 1]]}}
 

@@ -18,7 +18,7 @@ from gtp.service.http.app import create_app
 from gtp.service.http.docs import example_designs
 from gtp.service.schemas.jobs import JobRequest
 from gtp.service.settings import Settings
-from tests.conftest import ROOT
+from tests.helpers import ROOT
 
 
 @pytest.fixture(scope="module")
@@ -132,14 +132,14 @@ def test_cli_suggests_too(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 
 
 @pytest.mark.slow
+@pytest.mark.integration
 @pytest.mark.timeout(180)
 def test_swagger_try_it_out_in_headless_chromium(tmp_path: Path) -> None:
     """/docs in a real browser: no request leaves the server, and "Try it out" with the shown
     example (the paper's design) answers 200."""
     from playwright.sync_api import sync_playwright
 
-    from tests.service.live_server import serve
-    from tests.service.test_report import CHROMIUM_ARGS, ensure_chromium
+    from tests.helpers import CHROMIUM_ARGS, ensure_chromium, serve
 
     executable = ensure_chromium()
     with serve(tmp_path / "jobs.sqlite3", workers=1) as server, sync_playwright() as p:

@@ -16,14 +16,14 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.service.live_server import (
+from tests.helpers import (
     ring_design,
     serve,
     session_cpu_seconds,
     session_processes,
 )
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.slow, pytest.mark.integration, pytest.mark.timeout(180)]
 
 # A simulation the up-front estimate lets through (optimistic: ~2.3 s) that really takes many
 # more: 30 agents x 4 controllers x 30 000 RK4 steps (~4 s with the numba engine on a quiet

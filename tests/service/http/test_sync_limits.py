@@ -18,7 +18,7 @@ from gtp.errors import InvalidDesign
 from gtp.service.cost import estimate
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.service.live_server import ring_design
+from tests.helpers import ring_design
 
 
 def run_invalid(ctx: DesignContext) -> SpectrumResponse:
