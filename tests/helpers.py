@@ -51,6 +51,8 @@ PAPER_L = np.array(
         [0.0, 0.0, 0.0, -2.0, 2.0],
     ]
 )
+PAPER_NETWORK = Network(PAPER_L, PAPER_AXIS, 3)
+PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
 
 # --- Generated designs -------------------------------------------------------------------------
 

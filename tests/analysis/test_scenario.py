@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from gtp.analysis.network import Network
-from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.scenario import (
     CONTROLLERS,
     PAPER_POSITIONS,
@@ -20,14 +19,11 @@ from gtp.analysis.scenario import (
     per_agent,
 )
 from gtp.analysis.simulation import CONTROLLERS as STEP_MODEL_CONTROLLERS
-from gtp.analysis.spectrum import spectrum
 from gtp.core.fields import SIMULATION_FIELDS, document_field
 from gtp.errors import InvalidDesign
 from gtp.solvers.comparison import simulate_comparison
-from tests.helpers import PAPER_AXIS, PAPER_L, random_design
-
-PAPER_NET = Network(PAPER_L, PAPER_AXIS, 3)
-PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+from tests.helpers import PAPER_AXIS, PAPER_PAIR, random_design
+from tests.helpers import PAPER_NETWORK as PAPER_NET
 
 
 def test_controllers_in_the_step_models_order() -> None:

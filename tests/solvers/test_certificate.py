@@ -15,10 +15,9 @@ from gtp.analysis.spectrum import spectrum
 from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.worst_case import worst_case
 from tests.helpers import PAPER_AXIS as AXIS
-from tests.helpers import PAPER_L, random_design
+from tests.helpers import PAPER_L, PAPER_PAIR, random_design
+from tests.helpers import PAPER_NETWORK as PAPER
 
-PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
-PAPER = Network(PAPER_L, AXIS, 3)
 EPS = 0.01
 
 

@@ -9,17 +9,13 @@ import numpy as np
 import pytest
 
 from gtp.analysis.network import Network
-from gtp.analysis.pattern import feasible_pairs
-from gtp.analysis.spectrum import spectrum
 from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.margin import margin
 from gtp.solvers.worst_case import worst_case
 from tests.helpers import PAPER_AXIS as AXIS
-from tests.helpers import PAPER_L
-
-PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
-PAPER = Network(PAPER_L, AXIS, 3)
+from tests.helpers import PAPER_L, PAPER_PAIR
+from tests.helpers import PAPER_NETWORK as PAPER
 
 
 def _rate(eps: float) -> float:

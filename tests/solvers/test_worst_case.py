@@ -9,16 +9,13 @@ import numpy as np
 import pytest
 
 from gtp.analysis.network import Network
-from gtp.analysis.pattern import Pair, feasible_pairs
-from gtp.analysis.spectrum import spectrum
+from gtp.analysis.pattern import Pair
 from gtp.errors import InvalidDesign
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.worst_case import _eigenpair_nlp, worst_case
 from tests.helpers import PAPER_AXIS as AXIS
-from tests.helpers import PAPER_L, mode_rates_on, random_design
-
-PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
-PAPER = Network(PAPER_L, AXIS, 3)
+from tests.helpers import PAPER_L, PAPER_PAIR, mode_rates_on, random_design
+from tests.helpers import PAPER_NETWORK as PAPER
 
 
 def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.ndarray:
