@@ -13,8 +13,7 @@ from pathlib import Path
 import pytest
 
 import gtp
-from tests.conftest import ROOT
-from tests.service.test_report import CHROMIUM_ARGS, ensure_chromium
+from tests.helpers import CHROMIUM_ARGS, ROOT, ensure_chromium
 
 DOCS = ROOT / "docs"
 
@@ -55,6 +54,7 @@ def test_the_tutorial_ran_at_build_time(site: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.integration
 def test_pages_load_nothing_from_elsewhere(site: Path) -> None:
     from playwright.sync_api import sync_playwright
 

@@ -13,9 +13,9 @@ from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.sensitivity import sensitivities
 from gtp.analysis.spectrum import spectrum
-from tests.analysis.test_sensitivity import AXIS
-from tests.conftest import PAPER_L
 from tests.corpus import corpus
+from tests.helpers import PAPER_AXIS as AXIS
+from tests.helpers import PAPER_L
 
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
 

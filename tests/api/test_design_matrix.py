@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 import gtp
-from tests.analysis.test_sensitivity import random_design
-from tests.conftest import PAPER_AXIS, PAPER_JSON, PAPER_L
+from tests.helpers import PAPER_AXIS, PAPER_JSON, PAPER_L, random_design
 
 
 def rodrigues(theta: float, axis: np.ndarray) -> np.ndarray:

@@ -24,8 +24,8 @@ from gtp.solvers.probabilistic import (
     probabilistic,
     total_losses,
 )
-from tests.conftest import PAPER_L
 from tests.corpus import corpus
+from tests.helpers import PAPER_L
 
 HORIZON, TOLERANCE = 100.0, 0.1
 LIMIT = math.log1p(TOLERANCE) / HORIZON

@@ -18,7 +18,7 @@ from fastapi.testclient import TestClient
 from gtp.service.http.app import create_app
 from gtp.service.http.body import INLINE_BODY_BYTES
 from gtp.service.settings import Settings
-from tests.service.live_server import serve
+from tests.helpers import serve
 
 TOKEN = "token-big-bodies-0123456789"
 CYCLE3 = {"graph": {"laplacian": [[1, -1, 0], [0, 1, -1], [-1, 0, 1]]}}
