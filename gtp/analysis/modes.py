@@ -181,3 +181,54 @@ def nominal_modes(network: Network, pair: Pair) -> NominalModes:
         ("plane",) * n + ("axis",) * n,
         np.concatenate([v, v], axis=1), np.concatenate([w, w], axis=0),
         np.concatenate([sens_plane, sens_axis], axis=1).astype(np.complex128), (a, b))
+
+
+@dataclass(frozen=True)
+class Separation:
+    """Bauer-Fike data of the nominal plane block ``M0 = V Lambda V^-1`` for following the critical
+    modes without continuation: every eigenvalue of ``M0 + E`` lies within ``r = cond(V) ||E||``
+    of a nominal one, so when ``r < gap / 4`` (``gap`` = the smallest distance from i omega_a or
+    i omega_b to any other nominal plane eigenvalue) the disc around each critical eigenvalue
+    holds exactly one eigenvalue all along ``t d`` (t in [0, 1], ``|d_i| <= pi/2``), and the
+    nearest eigenvalue at ``d`` is the one continuation follows, step by step."""
+
+    condition: float
+    gap: float
+    norm_m0: float
+    norm_n0: float
+
+    def radius(self, deltas: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Bauer-Fike radius for each row d: ``cond(V) (max|cos d - 1| ||M0|| + max|sin d| ||N0||)``
+        (``M(d) - M0 = diag(cos d - 1) M0 + diag(sin d) N0``)."""
+        d = np.asarray(deltas, dtype=np.float64)
+        change = (np.abs(np.cos(d) - 1.0).max(axis=-1) * self.norm_m0
+                  + np.abs(np.sin(d)).max(axis=-1) * self.norm_n0)
+        out: NDArray[np.float64] = self.condition * change
+        return out
+
+    def continuation_free(self, deltas: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Rows where ``mode_rates(..., steps=(1.0,))`` equals the continued answer exactly."""
+        d = np.asarray(deltas, dtype=np.float64)
+        out: NDArray[np.bool_] = ((self.radius(d) < self.gap / 4.0)
+                                  & (np.abs(d).max(axis=-1) <= math.pi / 2))
+        return out
+
+
+def separation(network: Network, pair: Pair) -> Separation:
+    """:class:`Separation` of the design (eigenvectors of L, O(n^3) once; a defective or
+    ill-conditioned L gives an infinite or huge condition number: continuation everywhere)."""
+    modes = nominal_modes(network, pair)
+    n = network.n
+    plane = modes.eigenvalues[:n]
+    gaps = []
+    for k in modes.critical:
+        others = np.abs(np.delete(plane, k) - plane[k])
+        gaps.append(float(others.min()) if others.size else math.inf)
+    th = np.full(n, pair.theta_f)
+    m0 = circular_block(network.laplacian, pair.mu_a, th)
+    n0 = circular_block_derivative(network.laplacian, pair.mu_a, th)
+    right = modes.right[:, :n]
+    with np.errstate(all="ignore"):
+        condition = float(np.linalg.cond(right)) if np.all(np.isfinite(right)) else math.inf
+    return Separation(condition if math.isfinite(condition) else math.inf, min(gaps),
+                      float(np.linalg.norm(m0, 2)), float(np.linalg.norm(n0, 2)))

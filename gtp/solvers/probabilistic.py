@@ -4,8 +4,8 @@ degradation curve and ``eps_q``, by seeded sampling of the mode blocks.
 Each sample ``dtheta`` is one n x n complex eigenvalue problem of the plane block
 ``M(dtheta) = diag(cos dtheta) M0 + diag(sin dtheta) N0`` (plus the real axis block
 ``-diag(g_i) - L`` in 3-D), solved in stacks by numpy's batched ``eigvals``. A sample is *lost*
-when some mode grows, or a critical mode decays, faster than ``ln(1 + tau) / T`` (the all-mode
-criterion of the margins).
+when some mode grows, or a critical mode decays, faster than ``ln(1 + tau) / T``: the all-mode
+criterion of the margins, computed by the same code (:func:`gtp.analysis.modes.mode_rates`).
 
 Reproducibility: the N samples are cut into chunks of ``CHUNK`` (fixed by N alone); chunk j draws
 its unit samples from child j of ``numpy.random.SeedSequence(seed).spawn(chunks)``. A chunk's loss
@@ -27,6 +27,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.modes import (
+    CONTINUATION_STEPS,
+    Separation,
+    mode_rates,
+    rate_limit,
+    separation,
+)
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.probabilistic import (
@@ -38,7 +45,6 @@ from gtp.analysis.probabilistic import (
     refinement,
     unit_samples,
 )
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 from gtp.errors import InvalidDesign
 
 CHUNK = 1024  # samples per chunk: fixes the random streams, never the worker count
@@ -54,68 +60,23 @@ DEFAULT_RISK = 0.01
 Mapper = Callable[..., Iterable[Any]]  # map(function, iterable) -> results in order
 
 
-# --- LOCAL STAND-IN for H2's all-mode criterion in gtp/analysis (issue 18); replaced by it -------
-CLUSTER_RATIO = 2.0  # nearest eigenvalue ambiguous when the second is within this factor
-CONTINUATION_STEPS = 16
-
-
-def _all_mode_rates_standin(lap: NDArray[np.float64], pair: Pair, dimension: int,
-                            deltas: NDArray[np.float64]
-                            ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Per row of ``deltas`` (S, n): alpha = the largest real part over every mode of the plane
-    block (and the axis block in 3-D), beta = the largest decay rate ``-Re`` of the two critical
-    modes, followed from ``i omega_a``, ``i omega_b`` (nearest eigenvalue; by continuation along
-    ``t * dtheta`` where the nearest is ambiguous)."""
-    th = np.full(lap.shape[0], pair.theta_f)
-    m0 = circular_block(lap, pair.mu_a, th)
-    n0 = circular_block_derivative(lap, pair.mu_a, th)
-
-    def plane(d: NDArray[np.float64]) -> NDArray[np.complex128]:
-        return np.asarray(np.linalg.eigvals(np.cos(d)[:, :, None] * m0
-                                            + np.sin(d)[:, :, None] * n0))
-
-    eig = plane(deltas)
-    alpha = eig.real.max(axis=1)
-    if dimension == 3:
-        c0 = pair.mu_a * np.exp(1j * pair.theta_f)  # g_i = Re(c0 e^{i d_i})
-        axis = -lap[None, :, :] - np.einsum("si,ij->sij", c0.real * np.cos(deltas)
-                                            - c0.imag * np.sin(deltas), np.eye(lap.shape[0]))
-        alpha = np.maximum(alpha, np.linalg.eigvals(axis).real.max(axis=1))
-    beta = np.full(deltas.shape[0], -np.inf)
-    for omega in (pair.omega_a, pair.omega_b):
-        dist = np.abs(eig - 1j * omega)
-        order = np.argsort(dist, axis=1)
-        rows = np.arange(eig.shape[0])
-        near, second = dist[rows, order[:, 0]], dist[rows, order[:, 1]]
-        lam = eig[rows, order[:, 0]]
-        unclear = np.flatnonzero(second < CLUSTER_RATIO * near)
-        if unclear.size:
-            tracked = np.full(unclear.size, 1j * omega)
-            for t in np.linspace(0.0, 1.0, CONTINUATION_STEPS + 1)[1:]:
-                step = plane(t * deltas[unclear])
-                pick = np.argmin(np.abs(step - tracked[:, None]), axis=1)
-                tracked = step[np.arange(unclear.size), pick]
-            lam[unclear] = tracked
-        beta = np.maximum(beta, -lam.real)
-    return alpha, beta
-# --- end of the local stand-in -------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class LossModel:
     """Everything a chunk needs (picklable: it travels to process and Dask workers)."""
 
-    laplacian: NDArray[np.float64]
-    dimension: int
+    network: Network
     pair: Pair
     rate_limit: float
     distribution: Distribution
     seed: int
     samples: int
+    separation: Separation
 
     @property
     def n(self) -> int:
-        return int(self.laplacian.shape[0])
+        return self.network.n
 
     @property
     def chunks(self) -> int:
@@ -125,9 +86,27 @@ class LossModel:
         return min(CHUNK, self.samples - chunk * CHUNK)
 
     def lost(self, deltas: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Which rows of ``deltas`` (S, n) lose the pattern."""
-        alpha, beta = _all_mode_rates_standin(self.laplacian, self.pair, self.dimension, deltas)
-        return np.asarray(np.maximum(alpha, beta) > self.rate_limit)
+        """Which rows of ``deltas`` (S, n) lose the pattern: the all-mode criterion of
+        :func:`gtp.analysis.modes.mode_rates`. One eigenvalue problem per row decides it where
+        continuation cannot change the answer: a mode grows too fast already (the abscissa
+        does not depend on how the critical modes are followed), or the Bauer-Fike discs prove
+        the nearest eigenvalues are the continued ones; the other rows are continued."""
+        rates = mode_rates(self.network, self.pair, deltas, steps=(1.0,))
+        lost = rates.lost(self.rate_limit)
+        redo = (rates.abscissa <= self.rate_limit) & ~self.separation.continuation_free(deltas)
+        if redo.any():
+            lost[redo] = mode_rates(self.network, self.pair, deltas[redo],
+                                    steps=CONTINUATION_STEPS).lost(self.rate_limit)
+        return lost
+
+
+def loss_model(network: Network, pair: Pair, horizon: float, tolerance: float,
+               distribution: Distribution, seed: int, samples: int) -> LossModel:
+    """The design's :class:`LossModel` (its O(n^3) mode separation computed once)."""
+    if not horizon > 0 or not tolerance > 0:
+        raise InvalidDesign("uncertainty", "horizon and tolerance must be > 0")
+    return LossModel(network, pair, rate_limit(horizon, tolerance), distribution, seed, samples,
+                     separation(network, pair))
 
 
 def chunk_units(model: LossModel, chunk: int) -> NDArray[np.float64]:
@@ -221,10 +200,7 @@ def probabilistic(
     """Loss probability at ``bound`` (per agent) from ``samples`` seeded draws, the degradation
     curve around ``eps_star`` (the attained worst-case margin, from :mod:`gtp.solvers.margin`)
     and ``eps_q``. ``map`` runs the chunks (builtin map, an executor's map, Dask's)."""
-    if not horizon > 0 or not tolerance > 0:
-        raise InvalidDesign("uncertainty", "horizon and tolerance must be > 0")
-    model = LossModel(network.laplacian, network.dimension, pair, math.log1p(tolerance) / horizon,
-                      distribution, seed, samples)
+    model = loss_model(network, pair, horizon, tolerance, distribution, seed, samples)
     grid = degradation_grid(eps_star, float(bound.max()), GRID_POINTS, GRID_SPAN)
     if eps_star > 0:  # on the curve itself: inside the attained worst case nothing is lost
         grid = np.unique(np.append(grid, eps_star))

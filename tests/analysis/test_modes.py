@@ -8,7 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from gtp.analysis.modes import mode_rates, nominal_modes, pattern_lost, rate_limit
+from gtp.analysis.modes import (
+    mode_rates,
+    nominal_modes,
+    pattern_lost,
+    rate_limit,
+    separation,
+)
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.sensitivity import sensitivities
@@ -78,3 +84,29 @@ def test_a_third_mode_counts() -> None:
     rates = mode_rates(net, PAPER_PAIR, deltas)
     assert np.all(rates.abscissa >= rates.critical.real.max(axis=1) - 1e-12)
     assert np.any(rates.abscissa > rates.critical.real.max(axis=1) + 1e-6)
+
+
+@pytest.mark.parametrize("design", list(corpus(7, seed=3)), ids=lambda d: d.name)
+def test_continuation_free_rows_give_the_continued_critical_modes(design: object) -> None:
+    """Where the Bauer-Fike discs certify it, the nearest eigenvalue at d (no continuation)
+    is exactly what continuation follows; bigger errors are not certified."""
+    net, pair = design.network, design.pair  # type: ignore[attr-defined]
+    sep = separation(net, pair)
+    rng = np.random.default_rng(2)
+    for scale in (1e-4, 1e-3, 1e-2, 1e-1):
+        deltas = scale * rng.uniform(-1.0, 1.0, (50, net.n))
+        free = sep.continuation_free(deltas)
+        if not free.any():
+            continue
+        fast = mode_rates(net, pair, deltas[free], steps=(1.0,))
+        slow = mode_rates(net, pair, deltas[free])
+        np.testing.assert_array_equal(fast.critical, slow.critical)
+        assert np.all(sep.radius(deltas[free]) < sep.gap / 4)
+    assert not sep.continuation_free(np.full((1, net.n), 2.0)).any()
+
+
+def test_paper_design_needs_no_continuation_at_its_margin() -> None:
+    net = Network(PAPER_L, AXIS, 3)
+    sep = separation(net, PAPER_PAIR)
+    assert math.isfinite(sep.condition) and sep.gap == pytest.approx(0.2221199, abs=1e-6)
+    assert sep.continuation_free(np.full((1, net.n), 1e-3)).all()

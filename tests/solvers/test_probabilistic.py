@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gtp.analysis.modes import pattern_lost
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, feasible_pairs
-from gtp.analysis.probabilistic import clopper_pearson
+from gtp.analysis.probabilistic import Distribution, clopper_pearson
 from gtp.analysis.rotation import unit_axis
 from gtp.analysis.spectrum import spectrum
 from gtp.solvers.margin import margin
@@ -21,6 +22,7 @@ from gtp.solvers.probabilistic import (
     Probabilistic,
     chunk_losses,
     chunk_units,
+    loss_model,
     probabilistic,
     total_losses,
 )
@@ -38,9 +40,9 @@ def paper() -> tuple[Network, Pair]:
     return net, feasible_pairs(spectrum(PAPER_L)).pair(0)
 
 
-def _model(net: Network, pair: Pair, samples: int, seed: int = 0, **kw: Any) -> LossModel:
-    return LossModel(net.laplacian, net.dimension, pair, LIMIT, kw.get("distribution", "uniform"),
-                     seed, samples)
+def _model(net: Network, pair: Pair, samples: int, seed: int = 0,
+           distribution: Distribution = "uniform") -> LossModel:
+    return loss_model(net, pair, HORIZON, TOLERANCE, distribution, seed, samples)
 
 
 def _full_rates(net: Network, pair: Pair, delta: np.ndarray) -> tuple[float, float]:
@@ -60,6 +62,19 @@ def test_loss_criterion_agrees_with_the_full_system_matrix(paper: tuple[Network,
     full = np.array([max(_full_rates(net, pair, d)) > LIMIT for d in deltas])
     assert 0 < lost.sum() < lost.size  # the check means something: both outcomes occur
     assert np.array_equal(lost, full)
+
+
+@pytest.mark.parametrize("design", list(corpus(5, seed=9, high=20)), ids=lambda d: d.name)
+def test_losses_are_the_all_mode_criterion_of_the_margins(design: Any) -> None:
+    """The sampler's shortcut (no continuation where Bauer-Fike proves it unneeded) gives
+    exactly gtp.analysis.modes.pattern_lost, at spreads where both paths are taken."""
+    net, pair = design.network, design.pair
+    model = _model(net, pair, 200)
+    units = chunk_units(model, 0)
+    for eps in (1e-3, 3e-2, 0.3):
+        deltas = eps * units
+        assert np.array_equal(model.lost(deltas),
+                              pattern_lost(net, pair, deltas, HORIZON, TOLERANCE))
 
 
 def test_chunk_streams_are_seed_sequence_spawn_children(paper: tuple[Network, Pair]) -> None:
@@ -116,11 +131,13 @@ def test_paper_design_curve(paper: tuple[Network, Pair]) -> None:
 
 def test_same_seed_same_answer_other_seed_other_samples(paper: tuple[Network, Pair]) -> None:
     net, pair = paper
-    assert _run(net, pair, samples=1500) == _run(net, pair, samples=1500)
-    other = _run(net, pair, samples=1500, seed=2)
-    assert other.loss.losses != _run(net, pair, samples=1500).loss.losses
+    assert _run(net, pair, samples=600) == _run(net, pair, samples=600)
+    point = np.full((1, net.n), 1.2e-3)
+    assert total_losses(_model(net, pair, 600, seed=1), point) != \
+        total_losses(_model(net, pair, 600, seed=2), point)
 
 
+@pytest.mark.slow
 def test_interval_contains_a_much_larger_independent_estimate(
         paper: tuple[Network, Pair]) -> None:
     """A real design: P at eps = 1.2e-3 from 60 000 samples of an independent stream; the 0.99
@@ -147,11 +164,12 @@ def test_too_few_samples_give_no_margin_with_the_reason(paper: tuple[Network, Pa
 
 def test_normal_errors_lose_more_than_uniform_at_the_same_spread(
         paper: tuple[Network, Pair]) -> None:
+    """std eps > eps / sqrt(3), and unbounded: losses already below eps*."""
     net, pair = paper
-    uniform = _run(net, pair, samples=1500)
-    normal = _run(net, pair, samples=1500, distribution="normal")
-    assert normal.loss.estimate > uniform.loss.estimate  # std eps > eps / sqrt(3)
-    assert normal.curve[0].estimate > 0  # unbounded: some loss already at eps*/2
+    points = np.array([[1.2e-3] * 5, [0.5 * PAPER_EPS_STAR] * 5])
+    uniform = total_losses(_model(net, pair, 1000), points)
+    normal = total_losses(_model(net, pair, 1000, distribution="normal"), points)
+    assert normal[0] > uniform[0] and normal[1] > 0 == uniform[1]
 
 
 @pytest.mark.slow
