@@ -29,7 +29,6 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import beta
 
 from gtp.errors import InvalidDesign
 
@@ -61,6 +60,8 @@ def clopper_pearson(losses: ArrayLike, samples: int, confidence: float) -> Inter
     k = np.asarray(losses, dtype=np.float64)
     if np.any((k < 0) | (k > samples)) or np.any(k != np.round(k)):
         raise InvalidDesign("losses", f"must be whole numbers in [0, {samples}]")
+    from scipy.stats import beta  # here: the design schema imports this module's defaults
+
     tail = (1.0 - confidence) / 2.0
     with np.errstate(invalid="ignore"):  # the k = 0 and k = N ends are set below
         lower = np.where(k > 0, beta.ppf(tail, k, samples - k + 1.0), 0.0)

@@ -53,7 +53,7 @@ GRID_POINTS = 17  # degradation curve: log-spaced eps ...
 GRID_SPAN = 32.0  # ... from eps*/2 up to GRID_SPAN * eps* (or the bound)
 REFINE_POINTS = 6  # second pass between eps_q and the next grid point (~4 % resolution)
 MAX_SAMPLES = 10_000_000
-DEFAULT_ACCURACY = 0.01  # Chernoff accuracy when no sample count is given
+DEFAULT_ACCURACY = 0.02  # Chernoff accuracy when no sample count is given (N = 6623 at 0.99)
 DEFAULT_CONFIDENCE = 0.99
 DEFAULT_RISK = 0.01
 

@@ -51,6 +51,12 @@ from gtp.core.limits import check_agents, check_steps, limits_in
 from gtp.core.schemas.common import StrictModel, Text
 from gtp.core.schemas.synthesis import SynthesisSpec
 from gtp.errors import InvalidDesign
+from gtp.solvers.probabilistic import (
+    DEFAULT_ACCURACY,
+    DEFAULT_CONFIDENCE,
+    DEFAULT_RISK,
+    MAX_SAMPLES,
+)
 
 ControllerName = Literal["dob", "isc", "mrac", "fixed"]
 ALL_CONTROLLERS: tuple[ControllerName, ...] = ("dob", "isc", "mrac", "fixed")
@@ -217,6 +223,24 @@ class UncertaintySpec(StrictModel):
         0.1, ge=1e-6, le=1e3,
         description="radius may change by a factor within [1/(1+tol), 1+tol]"
     )
+    distribution: Literal["uniform", "normal"] = Field(
+        "uniform", description="how `gtp probabilistic` draws the errors: uniform on "
+        "[-bound, bound] or normal with standard deviation bound")
+
+
+class ProbabilisticSpec(StrictModel):
+    """Sampling settings of `gtp probabilistic` (SPEC section 11)."""
+
+    samples: Annotated[Count, Field(ge=1, le=MAX_SAMPLES)] | None = Field(
+        None, description="number of samples N; default: the Chernoff count for `accuracy`")
+    accuracy: Real = Field(
+        DEFAULT_ACCURACY, gt=0, lt=1, description="requested accuracy a of the estimate: "
+        "N >= ln(2/(1-c)) / (2 a^2) when `samples` is not given")
+    confidence: Real = Field(DEFAULT_CONFIDENCE, gt=0, lt=1,
+                             description="confidence c of the Clopper-Pearson intervals")
+    risk: Real = Field(DEFAULT_RISK, gt=0, lt=1,
+                       description="risk q: eps_q is the largest eps whose upper bound is <= q")
+    seed: Count = Field(0, ge=0, le=2**64 - 1, description="seed of the samples")
 
 
 class RequirementsSpec(StrictModel):
@@ -224,6 +248,9 @@ class RequirementsSpec(StrictModel):
         ge=0)] | None = Field(None, description="at least this many feasible pairs")
     min_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="attained margin eps* (rad)")
+    max_loss_probability: Annotated[Real, Field(ge=0, le=1)] | None = Field(
+        None, description="upper confidence bound of the loss probability at "
+        "uncertainty.bound (`gtp probabilistic`)")
     controllers_keep_formation: Annotated[list[ControllerName], FAIL_FAST] | None = Field(
         None, description="these controllers must keep both critical modes at t_sim (`kept`)")
     controllers_hold_formation: Annotated[list[ControllerName], FAIL_FAST] | None = Field(
@@ -362,6 +389,9 @@ class DesignDocument(StrictModel):
         "the paper's)")
     requirements: RequirementsSpec = Field(
         default_factory=RequirementsSpec, description="what `gtp check` requires of this design")
+    probabilistic: ProbabilisticSpec = Field(
+        default_factory=ProbabilisticSpec, description="sampling settings of the probabilistic "
+        "margin (`gtp probabilistic`)")
     synthesis: SynthesisSpec = Field(
         default_factory=SynthesisSpec, description="what `gtp design` keeps while it makes the "
         "pattern robust (weight synthesis)")
