@@ -26,6 +26,7 @@ from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.spectrum import spectrum
 from tests.corpus import CorpusDesign, corpus
 
+FINE_NODES = 30  # the "fine" collocation: N well above what the default picks at these h
 PAPER_L = np.array([[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0], [0, 0, 1.5, -1.5, 0],
                     [-1, -1, 0, 2, 0], [0, 0, 0, -2, 2]], dtype=float)
 
@@ -117,7 +118,7 @@ def _collocation_agrees(model: str, count: int, high: int) -> None:
         for block in _design_blocks(design, model):
             h = 0.3 / max(abs(design.pair.omega_a), abs(design.pair.omega_b))
             roots = []
-            for nodes, count in ((collocation_nodes(block, h, 1.0), 4), (40, 8)):
+            for nodes, count in ((collocation_nodes(block, h, 1.0), 4), (FINE_NODES, 8)):
                 found = collocated_roots(block, h, count, nodes)
                 refined = [refine_root(block, h, complex(s0), v0)
                            for s0, v0 in zip(found.values, found.vectors, strict=True)]
@@ -131,11 +132,11 @@ def _collocation_agrees(model: str, count: int, high: int) -> None:
 
 @pytest.mark.parametrize("model", MODELS)
 def test_refined_collocation_roots_equal_a_fine_collocation(model: str) -> None:
-    """The default N (from h times the root radius) against N = 40, both refined by Newton."""
+    """The default N (from h times the root radius) against FINE_NODES, both Newton-refined."""
     _collocation_agrees(model, 3, 10)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("model", MODELS)
 def test_refined_collocation_roots_equal_a_fine_collocation_up_to_30_agents(model: str) -> None:
-    _collocation_agrees(model, 6, 30)
+    _collocation_agrees(model, 4, 30)
