@@ -76,10 +76,24 @@ def die_with_parent() -> None:
         os._exit(1)
 
 
-def watch_parent(interval: float = 0.5) -> None:
+# The pid a process started by the server must outlive no longer than: set by `gtp serve` (and
+# each of its HTTP processes) for its children, read by :func:`watch_parent`.
+PARENT_PID = "_GTP_PARENT_PID"
+
+
+def expect_children() -> None:
+    """Tell the processes this one starts from now on (forkserver, HTTP workers) whom to watch."""
+    os.environ[PARENT_PID] = str(os.getpid())
+
+
+def watch_parent(interval: float = 0.2) -> None:
     """A daemon thread that ends this process (and so, by their death signal, its workers) as
-    soon as it is re-parented, i.e. its parent died without cleaning up (kill -9)."""
-    parent = os.getppid()
+    soon as it is re-parented, i.e. its parent died without cleaning up (kill -9).
+
+    The parent is the one :func:`expect_children` named when there is one: a process whose
+    parent died before this call (kill -9 during its start-up) would otherwise watch init."""
+    named = os.environ.get(PARENT_PID, "")
+    parent = int(named) if named.isdigit() else os.getppid()
 
     def watch() -> None:
         while os.getppid() == parent:

@@ -28,6 +28,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
+    from gtp.service.workers import expect_children
+
+    expect_children()  # before anything starts a child process
     import uvicorn
     from pydantic import ValidationError
 
@@ -64,8 +67,10 @@ def main(args: argparse.Namespace) -> int:
 
 def worker_app() -> FastAPI:
     """One of ``--http-workers N`` uvicorn processes: it ends when the supervisor is killed."""
-    from gtp.service.http.app import create_app
-    from gtp.service.workers import watch_parent
+    from gtp.service.workers import expect_children, watch_parent
 
-    watch_parent()
+    watch_parent()  # the supervisor's pid, named by `gtp serve`
+    expect_children()  # this process's forkserver watches this process
+    from gtp.service.http.app import create_app
+
     return create_app()

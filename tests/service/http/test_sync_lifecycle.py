@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import threading
 import time
 from contextlib import suppress
@@ -17,6 +19,7 @@ import httpx
 import pytest
 
 from tests.helpers import (
+    free_port,
     ring_design,
     serve,
     session_cpu_seconds,
@@ -131,9 +134,50 @@ def test_kill9_leaves_no_process_behind(tmp_path: Path, http_workers: int) -> No
         threading.Thread(target=call, daemon=True).start()
         _busy(session)
         time.sleep(1.0)  # both analyses running
-        os.kill(session, signal.SIGKILL)
-        server.process.wait(timeout=10)
-        deadline = time.monotonic() + 5  # the analyses alone would run for 5-20 s more
-        while session_processes(session) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert session_processes(session) == []
+        _kill9_and_count(server.process)
+
+
+def _kill9_and_count(process: subprocess.Popen[bytes]) -> None:
+    """kill -9 the server: 1 s later nothing of its session runs (the analyses alone would run
+    for 5-20 s more, the forkserver's imports for seconds)."""
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait(timeout=10)
+    time.sleep(1.0)
+    assert session_processes(process.pid) == []
+
+
+def _forkserver_started(session: int) -> bool:
+    for pid in session_processes(session):
+        with suppress(OSError):
+            if b"multiprocessing.forkserver" in Path(f"/proc/{pid}/cmdline").read_bytes():
+                return True
+    return False
+
+
+@pytest.mark.parametrize("moment", ["ready", "preload"])
+@pytest.mark.parametrize("http_workers", [1, 2])
+def test_kill9_at_start_up_leaves_no_process_behind(tmp_path: Path, moment: str,
+                                                    http_workers: int) -> None:
+    """Killed as soon as /healthz answers, or as soon as a forkserver exists (its imports of
+    the task code take seconds): the forkserver and the resource tracker lived 6-10 s."""
+    port = free_port()
+    process = subprocess.Popen(
+        [sys.executable, "-m", "gtp", "serve", "--port", str(port), "--db",
+         str(tmp_path / "jobs.sqlite3"), "--workers", "1", "--http-workers", str(http_workers)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:  # bounded: polls every 20 ms
+            if moment == "preload" and _forkserver_started(process.pid):
+                break
+            if moment == "ready":
+                with suppress(httpx.HTTPError):
+                    if httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1).is_success:
+                        break
+            time.sleep(0.02)
+        else:
+            raise AssertionError(f"the server never reached {moment!r}")
+        _kill9_and_count(process)
+    finally:
+        with suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
