@@ -45,7 +45,11 @@ def _figure(width: float, height: float) -> Figure:
 
 
 def _save(fig: Figure, directory: Path, name: str) -> str:
-    fig.savefig(directory / name, dpi=DPI)
+    path = directory / name
+    try:
+        fig.savefig(path, dpi=DPI)
+    except OSError as err:  # a directory or a full device there, a dangling link, /proc/self
+        raise InvalidDesign("--plots", f"cannot write {path} ({err.strerror or err})") from None
     return name
 
 
@@ -358,7 +362,8 @@ def prepare_directory(directory: Path) -> None:
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as err:
-        raise InvalidDesign("--plots", f"cannot create {directory}: {err.strerror}") from None
+        raise InvalidDesign("--plots", f"cannot create {directory} ({err.strerror or err})"
+                            ) from None
 
 
 def build_figures(ctx: DesignContext, run: SimulationRun) -> dict[str, Figure]:

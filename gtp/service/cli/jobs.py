@@ -4,11 +4,10 @@ first."""
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 from gtp.service.cli.client import add_connection_args, connect, request_json
-from gtp.service.cli.output import emit_json
+from gtp.service.cli.output import emit_json, write_stdout
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -36,7 +35,7 @@ def main(args: argparse.Namespace) -> int:
     with connect(args) as client:
         page = request_json(client, "GET", "/v1/jobs", params=params)
     if args.format == "table":
-        sys.stdout.write(table(page) + "\n")
+        write_stdout(table(page) + "\n")
     else:
         emit_json(page)
     return 0

@@ -35,6 +35,7 @@ COMMANDS: dict[str, str] = {
 
 EXIT_INVALID = 2
 EXIT_INTERNAL = 3
+EXIT_PIPE = 128 + 13  # what a shell reports for a tool ended by SIGPIPE (`gtp ... | head`)
 
 # Optional dependencies (pyproject extras) by import name: a missing one is a setup problem to
 # name, not an internal error.
@@ -93,6 +94,9 @@ def _run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         _error("interrupted")
         return 130
+    except BrokenPipeError:  # the reader left: quiet, and nothing more for the closed pipe
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_PIPE
     except Exception as err:  # a bug, not bad input: say so without a traceback
         extra = _missing_extra(err)
         if extra is not None:

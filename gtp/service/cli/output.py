@@ -9,11 +9,26 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from gtp.errors import InvalidDesign
+
+
+def write_stdout(text: str) -> None:
+    """Write and flush now, so a failure is this command's error (exit 2 naming stdout), not an
+    "Exception ignored" at exit. A closed pipe (``gtp ... | head``) raises BrokenPipeError,
+    which the entry point turns into a quiet exit, as Unix tools do."""
+    try:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        raise
+    except OSError as err:
+        raise InvalidDesign("<stdout>", f"cannot write ({err.strerror or err})") from None
+
 
 def emit_json(result: BaseModel | dict[str, Any]) -> None:
     data = result.model_dump(mode="json") if isinstance(result, BaseModel) else result
     # Indented for people; compact (and several times faster to encode) when piped.
-    sys.stdout.write(json.dumps(data, indent=2 if sys.stdout.isatty() else None) + "\n")
+    write_stdout(json.dumps(data, indent=2 if sys.stdout.isatty() else None) + "\n")
 
 
 def progress_bar(label: str) -> Callable[[int, int], None] | None:

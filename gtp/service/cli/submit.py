@@ -11,7 +11,7 @@ from typing import Any
 from gtp.core.loading import read_document
 from gtp.errors import GtpError
 from gtp.service.cli.client import add_connection_args, connect, request_json
-from gtp.service.cli.output import emit_json
+from gtp.service.cli.output import emit_json, write_stdout
 
 _TERMINAL = ("succeeded", "failed", "cancelled")
 
@@ -78,7 +78,7 @@ def main(args: argparse.Namespace) -> int:
     with connect(args) as client:
         job = request_json(client, "POST", "/v1/jobs", json=body)
         if not args.wait:
-            sys.stdout.write(job["id"] + "\n")
+            write_stdout(job["id"] + "\n")
             return 0
         doc = wait_for(client, job["id"], args.interval)
     emit_json(doc)

@@ -6,14 +6,13 @@ Options come from the task's entry; ``--format json|table`` when it has a table 
 from __future__ import annotations
 
 import argparse
-import sys
 from functools import partial
 from pathlib import Path
 from typing import Any
 
 from gtp.core.loading import load_design
 from gtp.core.tasks import Task, resolve, run_task
-from gtp.service.cli.output import emit_json, progress_bar
+from gtp.service.cli.output import emit_json, progress_bar, write_stdout
 
 
 def configure(parser: argparse.ArgumentParser, task: Task) -> None:
@@ -35,7 +34,7 @@ def main(task: Task, args: argparse.Namespace) -> int:
     extra = {"progress": progress_bar(task.name)} if task.progress else {}
     result = run_task(task.name, design, **task.runner_options(options), **extra)
     if task.table is not None and args.format == "table":
-        sys.stdout.write(resolve(task.table)(result) + "\n")
+        write_stdout(resolve(task.table)(result) + "\n")
     else:
         emit_json(result.model_dump(mode="json", exclude_none=task.exclude_none))
     if task.cli_finish is not None:
