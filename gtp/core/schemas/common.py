@@ -3,10 +3,11 @@ input document derives from and the one string type of input documents."""
 
 from __future__ import annotations
 
+import numbers
 import re
-from typing import Annotated
+from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, Strict
 from pydantic_core import PydanticCustomError
 
 # C0 controls but tab and newline, and lone surrogates (JSON's "\ud800" decodes to one): they
@@ -28,6 +29,20 @@ def _printable(text: str) -> str:
 
 # Every string field of an input document: a JSON string of printable text.
 Text = Annotated[str, Strict(), AfterValidator(_printable)]
+
+
+def integer(value: Any) -> Any:
+    """An integer field takes JSON integers and, from Python callers, numpy integers; never a
+    bool, a float or a string (Literal[2, 3] alone would take 2.0)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise PydanticCustomError("int_type", "Input should be a valid integer")
+    return int(value)
+
+
+# Input types (SPEC section 6): an integer is a JSON integer and a number a JSON number, never a
+# string or a bool (for integers, never a float); NaN and infinity are refused by StrictModel.
+Real = Annotated[float, Strict()]
+Count = Annotated[int, BeforeValidator(integer)]
 
 
 class Complex(BaseModel):

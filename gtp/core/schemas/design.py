@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import numbers
 from dataclasses import fields
 from functools import cached_property
 from typing import Annotated, Any, Literal, Self
@@ -48,7 +47,7 @@ from gtp.analysis.scenario import (
 )
 from gtp.core.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.core.limits import check_agents, check_steps, limits_in
-from gtp.core.schemas.common import StrictModel, Text
+from gtp.core.schemas.common import Count, Real, StrictModel, Text, integer
 from gtp.core.schemas.synthesis import SynthesisSpec
 from gtp.errors import InvalidDesign
 from gtp.solvers.probabilistic import (
@@ -66,19 +65,8 @@ def _invalid(err: InvalidDesign) -> PydanticCustomError:
     return PydanticCustomError("invalid_design", "{message}", {"message": str(err)})
 
 
-def _integer(value: Any) -> Any:
-    """An integer field takes JSON integers and, from Python callers, numpy integers; never a
-    bool, a float or a string (Literal[2, 3] alone would take 2.0)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise PydanticCustomError("int_type", "Input should be a valid integer")
-    return int(value)
-
-
-# Input types (SPEC section 6): an integer is a JSON integer and a number a JSON number, never a
-# string, a bool or (for integers) a float; NaN and infinity are refused by StrictModel. The
-# ranges keep every derived quantity finite (README, "Limits").
-Real = Annotated[float, Strict()]
-Count = Annotated[int, BeforeValidator(_integer)]
+# Input types (Real, Count: gtp/core/schemas/common.py). The ranges keep every derived quantity
+# finite (README, "Limits").
 Entry = Annotated[float, Strict(), Field(ge=-MAX_WEIGHT, le=MAX_WEIGHT)]
 MAX_COORDINATE = 1e9  # initial positions (m)
 MAX_ANGLE = 1e3  # theta(0) (rad)
@@ -372,7 +360,7 @@ class DesignDocument(StrictModel):
         "JUnit (default: the file name)")
     graph: GraphSpec = Field(
         description="the communication digraph: a Laplacian, an adjacency matrix or edges")
-    dimension: Annotated[Literal[2, 3], BeforeValidator(_integer)] = Field(
+    dimension: Annotated[Literal[2, 3], BeforeValidator(integer)] = Field(
         3, description="2 (planar) or 3 (rotation about `axis`)")
     axis: list[Real] = Field(default_factory=lambda: [0.0, 0.0, 1.0], min_length=3,
                              max_length=3, description="rotation axis (normalised); 3-D only")

@@ -4,18 +4,20 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, Field, PositiveFloat, model_serializer, model_validator
+from pydantic import BaseModel, Field, model_serializer, model_validator
 from pydantic_core import PydanticCustomError
 
-from gtp.core.schemas.common import StrictModel
+from gtp.core.schemas.common import Count, Real, StrictModel
 from gtp.core.schemas.margins import MarginOut
 
 MAX_STARTS = 64
+# JSON numbers only (no "0.1", no true), as everywhere in the design document.
+Positive = Annotated[Real, Field(gt=0)]
 
 
 class WeightBoundsSpec(StrictModel):
-    min: PositiveFloat = Field(description="smallest weight an edge may get")
-    max: PositiveFloat = Field(description="largest weight an edge may get")
+    min: Positive = Field(description="smallest weight an edge may get")
+    max: Positive = Field(description="largest weight an edge may get")
 
     @model_validator(mode="after")
     def _ordered(self) -> Self:
@@ -29,25 +31,26 @@ class SynthesisSpec(StrictModel):
     """What `gtp design` must keep while it makes the pattern robust. Left out, the time scale
     is the input design's: its slow frequency and its settling rate."""
 
-    omega_slow: PositiveFloat | None = Field(
+    omega_slow: Positive | None = Field(
         None, description="slower pattern frequency |omega| (rad/s); default: the input's")
-    settling: PositiveFloat | None = Field(
+    settling: Positive | None = Field(
         None, description="every non-critical mode decays at least this fast (1/s); default: "
                           "the input's slowest non-critical decay rate")
-    separation: PositiveFloat | None = Field(
+    separation: Positive | None = Field(
         None, description="|omega_fast| - |omega_slow| at least this (rad/s); default: the "
                           "settling rate, or the input's separation when smaller")
-    ratio: tuple[int, int] | None = Field(
+    ratio: tuple[Count, Count] | None = Field(
         None, description="[p, q]: omega_fast / omega_slow = p / q (a closed curve; negative "
                           "when the rotations turn in opposite senses), |p| > q > 0")
     weights: WeightBoundsSpec | None = Field(
         None, description="weight bounds for every edge; default [0.1, 10] x the input's "
                           "largest weight")
-    fixed: list[tuple[int, int]] = Field(
+    fixed: list[tuple[Count, Count]] = Field(
         default_factory=list, description="edges [from, to] that keep their input weight")
-    starts: Annotated[int, Field(ge=0, le=MAX_STARTS)] = Field(
+    starts: Annotated[Count, Field(ge=0, le=MAX_STARTS)] = Field(
         4, description="IPOPT starts from screened random weights, besides the input's")
-    seed: Annotated[int, Field(ge=0)] = Field(0, description="seed of the random starts")
+    seed: Annotated[Count, Field(ge=0, le=2**64 - 1)] = Field(
+        0, description="seed of the random starts")
 
     @model_validator(mode="after")
     def _closed_ratio(self) -> Self:

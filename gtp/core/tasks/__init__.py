@@ -51,6 +51,7 @@ taking the response model, returning a string): it adds ``--format json|table`` 
 
 from __future__ import annotations
 
+import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -58,7 +59,7 @@ from functools import cache
 from importlib import import_module
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, Field, PositiveFloat, TypeAdapter, ValidationError
+from pydantic import AfterValidator, BaseModel, Field, TypeAdapter, ValidationError
 
 from gtp.core.schemas.design import DesignDocument
 from gtp.core.tasks.context import DesignContext
@@ -89,20 +90,28 @@ class Option:
     metavar: str | None = None
     http: bool = True
     runner: bool = True
+    expects: str | None = None  # the whole rule in words, for one-line messages (unions)
 
     @property
     def adapter(self) -> TypeAdapter[Any]:
         return _adapter(self.annotation)
 
     def validate(self, value: Any, where: str) -> Any:
-        """``value`` checked against ``annotation``, or InvalidDesign naming ``where``."""
+        """``value`` checked against ``annotation`` (strictly: a JSON number is never a string
+        or a bool), or InvalidDesign naming ``where`` in one line (``expects`` when set)."""
         if value is None:
             return None
+        if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+            value = int(value)  # numpy integers from Python callers are integers
         try:
-            return self.adapter.validate_python(value)
+            return self.adapter.validate_python(value, strict=True)
         except ValidationError as err:
-            from gtp.core.validation import describe_validation_error
+            from gtp.core.validation import clip, describe_validation_error
 
+            if self.expects is not None:
+                given = " ".join(map(str, value)) if isinstance(value, list) else str(value)
+                raise InvalidDesign(where, f"must be {self.expects}, got {clip(given)}"
+                                    ) from None
             raise InvalidDesign(where, describe_validation_error(err)) from None
 
 
@@ -140,6 +149,10 @@ class Task:
         return {k: v for k, v in given.items() if k in runner}
 
 
+# A number option: a finite JSON number > 0 (an integer is a number; a string or a bool is not).
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+
 def _one_as_scalar(bound: float | list[float]) -> float | list[float]:
     """``--bound 0.02`` reads as a list of one: it means the scalar bound for every agent."""
     return bound[0] if isinstance(bound, list) and len(bound) == 1 else bound
@@ -166,16 +179,18 @@ TASKS: dict[str, Task] = {
             Option("bound", "--bound",
                    "|dtheta_i| <= EPS (rad): one value or one per agent "
                    "(overrides uncertainty.bound)",
-                   annotation=Annotated[PositiveFloat | list[PositiveFloat],
+                   annotation=Annotated[Positive | list[Positive],
                                         AfterValidator(_one_as_scalar)], value=float,
-                   nargs="+", metavar="EPS", http=False),
+                   nargs="+", metavar="EPS", http=False,
+                   expects="a finite number > 0 (rad), or one per agent"),
             Option("pair", "--pair", "index of the feasible pair (overrides pair)",
                    annotation=int, value=int, metavar="K", http=False),
             Option("sweep", "--sweep",
                    "EPS_MIN EPS_MAX [K]: alpha, beta and alpha_upper at K log-spaced bounds "
                    "(rad, K = 9 by default)",
-                   annotation=Annotated[list[PositiveFloat], Field(min_length=2, max_length=3)],
-                   value=float, nargs="+", metavar="EPS"),
+                   annotation=Annotated[list[Positive], Field(min_length=2, max_length=3)],
+                   value=float, nargs="+", metavar="EPS",
+                   expects="EPS_MIN EPS_MAX [K]: finite numbers > 0 (rad, K a count)"),
         ),
         in_analyze=True, table="gtp.service.cli.tables:margins",
     ),
