@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.conftest import PAPER_JSON
+from tests.helpers import PAPER_JSON
 
 PAPER: dict[str, Any] = json.loads(PAPER_JSON.read_text())
 

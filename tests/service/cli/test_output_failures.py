@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from gtp.service.cli.main import main
-from tests.conftest import PAPER_JSON, ROOT
+from tests.helpers import PAPER_JSON, ROOT
 
 FIGURE = "fig02_05_spectrum.png"  # the first figure written
 
