@@ -202,7 +202,7 @@ TASKS: dict[str, Task] = {
         table="gtp.service.cli.tables:simulate",
     ),
     "analyze": Task(
-        "analyze", "spectrum + margins + simulation in one document (--plots DIR for figures)",
+        "analyze", "spectrum + margins + simulation in one document",
         runner="gtp.core.tasks.analyze:run",
         response="gtp.core.schemas.simulation:AnalyzeResponse",
         options=(

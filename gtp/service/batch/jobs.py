@@ -38,6 +38,7 @@ from gtp.service.batch.store import (
     StoreUnavailable,
     WorkItem,
 )
+from gtp.service.schemas.health import Readiness
 from gtp.service.schemas.jobs import (
     ItemState,
     JobPage,
@@ -127,7 +128,8 @@ def _at(epoch: float) -> datetime:
 def _summary(row: JobRow) -> JobSummary:
     return JobSummary(
         id=row.id, status=cast(JobState, row.status),
-        progress=Progress(done=row.done, total=row.total), tasks=row.tasks,
+        progress=Progress(done=row.done - row.cancelled, cancelled=row.cancelled,
+                          total=row.total), tasks=row.tasks,
         created=_at(row.created), started=_at(row.started) if row.started else None,
         finished=_at(row.finished) if row.finished else None, error=row.error,
     )
@@ -484,22 +486,23 @@ class JobService:
                              f"no figure {name!r} for design {k}; available: {available}")
         return directory / f"{name}.png"
 
-    def readiness(self) -> dict[str, Any]:
+    def readiness(self) -> Readiness:
         """Store answering a write transaction, runner alive, executor accepting work."""
         try:
             store = self.store
         except JobRefused as err:
-            return {"ready": False, "store": False, "executor": False, "detail": str(err)}
+            return Readiness(ready=False, store=False, executor=False, detail=str(err),
+                             draining=self.draining)
         runner = self._runner
         executor_ok = runner is not None and runner.alive() and runner.executor.healthy()
         store_ok = store.ping()
-        return {
-            "ready": store_ok and executor_ok and not self.draining,
-            "store": store_ok,
-            "executor": executor_ok,
-            "executor_kind": runner.executor.name if runner else None,
-            "capacity": runner.executor.capacity if runner else 0,
-            "queued": store.pending_count() if store_ok else None,
-            "draining": self.draining,
-        }
+        return Readiness(
+            ready=store_ok and executor_ok and not self.draining,
+            store=store_ok,
+            executor=executor_ok,
+            executor_kind=runner.executor.name if runner else None,
+            capacity=runner.executor.capacity if runner else 0,
+            queued=store.pending_count() if store_ok else None,
+            draining=self.draining,
+        )
 

@@ -116,11 +116,12 @@ class JobRow:
     status: str
     tasks: list[str]
     total: int
-    done: int
+    done: int  # finished items, cancelled ones included
     created: float
     started: float | None
     finished: float | None
     error: str | None
+    cancelled: int = 0
 
 
 @dataclass(frozen=True)
@@ -146,14 +147,18 @@ def _result_row(r: sqlite3.Row) -> ResultRow:
                      label=r["label"])
 
 
-_JOB_COLUMNS = "id, owner, status, tasks, total, done, created, started, finished, error"
+# done counts every finished item (done, error, cancelled: a job succeeds when done = total);
+# cancelled is counted apart, so progress can tell what ran from what was dropped.
+_JOB_COLUMNS = ("id, owner, status, tasks, total, done, created, started, finished, error,"
+                " (SELECT count(*) FROM items WHERE items.job_id = jobs.id"
+                f" AND items.status = '{CANCELLED}') AS cancelled")
 
 
 def _job(row: sqlite3.Row) -> JobRow:
     return JobRow(
         id=row["id"], owner=row["owner"], status=row["status"], tasks=json.loads(row["tasks"]),
         total=row["total"], done=row["done"], created=row["created"], started=row["started"],
-        finished=row["finished"], error=row["error"],
+        finished=row["finished"], error=row["error"], cancelled=row["cancelled"],
     )
 
 

@@ -7,7 +7,7 @@ import argparse
 from typing import Any
 
 from gtp.service.cli.client import add_connection_args, connect, request_json
-from gtp.service.cli.output import emit_json, write_stdout
+from gtp.service.cli.output import emit_json, job_items, write_stdout
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -18,15 +18,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def table(page: dict[str, Any]) -> str:
-    lines = [f"{'id':<32}  {'status':<9}  {'done':>9}  {'created (UTC)':<19}  tasks"]
-    for job in page["jobs"]:
-        progress = f"{job['progress']['done']}/{job['progress']['total']}"
+    jobs = page["jobs"]
+    lines = [f"{'id':<32}  {'status':<9}  {'items':<24}  {'created (UTC)':<19}  tasks"]
+    for job in jobs:
         created = job["created"].replace("T", " ")[:19]
-        lines.append(f"{job['id']:<32}  {job['status']:<9}  {progress:>9}  {created:<19}  "
-                     f"{','.join(job['tasks'])}")
-    shown = page["offset"] + len(page["jobs"])
-    more = f"; next: --offset {page['next_offset']}" if page.get("next_offset") else ""
-    lines.append(f"{len(page['jobs'])} of {page['total']} job(s) shown (up to {shown}){more}")
+        lines.append(f"{job['id']:<32}  {job['status']:<9}  {job_items(job['progress']):<24}  "
+                     f"{created:<19}  {','.join(job['tasks'])}")
+    first, total = page["offset"] + 1, page["total"]
+    if not jobs:
+        lines.append(f"no jobs from number {first} on ({total} in all)" if total else "no jobs")
+    else:
+        more = f"; next page: --offset {page['next_offset']}" if page.get("next_offset") else ""
+        lines.append(f"jobs {first}-{first + len(jobs) - 1} of {total}, newest first{more}")
     return "\n".join(lines)
 
 

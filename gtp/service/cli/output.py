@@ -46,3 +46,11 @@ def progress_bar(label: str) -> Callable[[int, int], None] | None:
         sys.stderr.flush()
 
     return show
+
+
+def job_items(progress: dict[str, Any]) -> str:
+    """``3/12 done``, and how many were cancelled when some were (a cancelled item is not
+    done: it never ran, or was dropped)."""
+    done = f"{progress['done']}/{progress['total']} done"
+    cancelled = progress.get("cancelled", 0)
+    return f"{done}, {cancelled} cancelled" if cancelled else done

@@ -11,7 +11,7 @@ from typing import Any
 from gtp.core.loading import read_document
 from gtp.errors import GtpError
 from gtp.service.cli.client import add_connection_args, connect, request_json
-from gtp.service.cli.output import emit_json, write_stdout
+from gtp.service.cli.output import emit_json, job_items, write_stdout
 
 _TERMINAL = ("succeeded", "failed", "cancelled")
 
@@ -28,18 +28,19 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_connection_args(parser)
 
 
-def _bar(done: int, total: int, status: str, width: int = 30) -> str:
+def _bar(progress: dict[str, Any], status: str, width: int = 30) -> str:
+    done, total = progress["done"], progress["total"]
     filled = width * done // total if total else width
-    return f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} {status}"
+    return f"\r[{'#' * filled}{'.' * (width - filled)}] {job_items(progress)} {status}"
 
 
-def show_progress(done: int, total: int, status: str, last: tuple[int, str] | None,
+def show_progress(progress: dict[str, Any], status: str, last: tuple[str, str] | None,
                   terminal: bool) -> None:
     """A redrawn bar on a terminal; otherwise (CI logs, pipes) one line per change."""
     if terminal:
-        sys.stderr.write(_bar(done, total, status) + ("\n" if status in _TERMINAL else ""))
-    elif last != (done, status):
-        sys.stderr.write(f"job {status}: {done}/{total} done\n")
+        sys.stderr.write(_bar(progress, status) + ("\n" if status in _TERMINAL else ""))
+    elif last != (job_items(progress), status):
+        sys.stderr.write(f"job {status}: {job_items(progress)}\n")
     sys.stderr.flush()
 
 
@@ -47,12 +48,12 @@ def wait_for(client: Any, job_id: str, interval: float) -> dict[str, Any]:
     """Poll the job (progress only) until it ends, showing progress on stderr; return the full
     document."""
     terminal = sys.stderr.isatty()
-    last: tuple[int, str] | None = None
+    last: tuple[str, str] | None = None
     while True:
         doc = request_json(client, "GET", f"/v1/jobs/{job_id}", params={"results": "false"})
-        done, status = doc["progress"]["done"], doc["status"]
-        show_progress(done, doc["progress"]["total"], status, last, terminal)
-        last = (done, status)
+        status = doc["status"]
+        show_progress(doc["progress"], status, last, terminal)
+        last = (job_items(doc["progress"]), status)
         if status in _TERMINAL:
             full: dict[str, Any] = request_json(client, "GET", f"/v1/jobs/{job_id}")
             return full

@@ -17,11 +17,15 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.openapi.utils import get_openapi
-from fastapi.responses import HTMLResponse
+from fastapi.responses import HTMLResponse, Response
 from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 
 ASSETS = "/docs-assets"
+REDOC_SCRIPT = "/redoc/redoc.standalone.js"
+# ReDoc's sidebar draws its maker's logo from a CDN (a failed request and a console error
+# offline): the copy of the script served at REDOC_SCRIPT draws the local favicon instead.
+REDOC_CDN_LOGO = "https://cdn.redoc.ly/redoc/logo-mini.svg"
 # What each example design shows, for the dropdown in Swagger UI.
 SUMMARIES = {
     "paper": "The paper's 5-agent design (section 4): two feasible pairs, mirror images",
@@ -82,6 +86,15 @@ def add_body_schemas(schema: dict[str, Any]) -> None:
         components.setdefault(name, definition)
 
 
+@cache
+def redoc_script() -> bytes:
+    """ReDoc's standalone script with the CDN logo replaced by the local favicon."""
+    from fastapi_offline.core import _STATIC_PATH
+
+    text = (Path(_STATIC_PATH) / "redoc.standalone.js").read_text(encoding="utf-8")
+    return text.replace(REDOC_CDN_LOGO, f"{ASSETS}/favicon.png").encode()
+
+
 def install_docs(app: FastAPI) -> None:
     """Serve /docs and /redoc from local assets and add the examples to /openapi.json. The app
     must be created with ``docs_url=None, redoc_url=None``."""
@@ -111,6 +124,10 @@ def install_docs(app: FastAPI) -> None:
     @app.get("/redoc", include_in_schema=False)
     async def redoc() -> HTMLResponse:
         return get_redoc_html(openapi_url=app.openapi_url or "/openapi.json",
-                              title=f"{app.title} - ReDoc",
-                              redoc_js_url=f"{ASSETS}/redoc.standalone.js",
+                              title=f"{app.title} - ReDoc", redoc_js_url=REDOC_SCRIPT,
                               redoc_favicon_url=favicon, with_google_fonts=False)
+
+    @app.get(REDOC_SCRIPT, include_in_schema=False)
+    async def redoc_js() -> Response:
+        return Response(redoc_script(), media_type="text/javascript",
+                        headers={"Cache-Control": "public, max-age=86400"})

@@ -75,7 +75,10 @@ class JobRequest(StrictModel):
 
 
 class Progress(BaseModel):
-    done: int = Field(description="finished (design, task) items, including failed ones")
+    done: int = Field(description="(design, task) items that ran to an end: a result or an "
+                                  "error (cancelled items are not counted here)")
+    cancelled: int = Field(0, description="items cancelled before they finished (never ran, or "
+                                          "dropped while running)")
     total: int = Field(description="(design, task) items in the job")
 
 
@@ -92,7 +95,7 @@ class JobResult(BaseModel):
 class JobSummary(BaseModel):
     id: str = Field(description="job id (32 hex digits)")
     status: JobState = Field(description="queued, running, succeeded, failed or cancelled")
-    progress: Progress = Field(description="finished and total (design, task) items")
+    progress: Progress = Field(description="done, cancelled and total (design, task) items")
     tasks: list[Text] = Field(description="tasks run on every design")
     created: datetime = Field(description="when the job was stored (UTC)")
     started: datetime | None = Field(None, description="when its first item started (UTC)")

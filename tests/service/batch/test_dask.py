@@ -41,7 +41,7 @@ def _run(settings: Settings) -> tuple[str, list[dict[str, Any]]]:
             assert time.monotonic() < deadline, "job did not finish"
             time.sleep(0.1)
         assert status is not None and status.status == "succeeded"
-        kind = service.readiness()["executor_kind"]
+        kind = service.readiness().executor_kind
         return kind, [r.model_dump() for r in status.results]
     finally:
         service.stop()

@@ -63,7 +63,7 @@ def test_kill9_then_restart_completes_every_result_once(tmp_path: Path) -> None:
     with serve(db) as server, server.client() as client:
         final = wait_job(client, job_id, timeout=120)
         assert final["status"] == "succeeded"
-        assert final["progress"] == {"done": DESIGNS, "total": DESIGNS}
+        assert final["progress"] == {"done": DESIGNS, "cancelled": 0, "total": DESIGNS}
         results = client.get(f"/v1/jobs/{job_id}").json()["results"]
 
     assert len(results) == DESIGNS

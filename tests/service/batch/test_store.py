@@ -111,6 +111,7 @@ def test_cancel_stops_pending_items(store: JobStore) -> None:
     running = store.claim(1)
     job = store.cancel("j1", None)
     assert job is not None and job.status == "cancelled" and job.done == 4
+    assert job.cancelled == 4  # finished, but none of them ran: counted apart
     assert store.claim(10) == []  # nothing of a cancelled job is handed out again
     assert store.finish([_ok(running[0])]) == 0  # a late result is dropped
     assert [r.status for r in store.results("j1")] == ["cancelled"] * 4

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -92,9 +93,9 @@ def test_jobs_and_cancel(server: Server, capsys: pytest.CaptureFixture[str]) -> 
     assert code == 0 and page["jobs"][0]["id"] == job_id and page["total"] >= 1
     code, out, _ = _run(capsys, "jobs", "--format", "table", "--limit", "1", "--url", server.url)
     lines = out.splitlines()
-    assert lines[0].split() == ["id", "status", "done", "created", "(UTC)", "tasks"]
+    assert lines[0].split() == ["id", "status", "items", "created", "(UTC)", "tasks"]
     assert lines[1].startswith(job_id) and lines[1].endswith("spectrum,margins")
-    assert lines[-1].startswith("1 of ")
+    assert re.fullmatch(r"jobs 1-1 of \d+, newest first(; next page: --offset 1)?", lines[-1])
     code, _, err = _run(capsys, "cancel", "nope", "--url", server.url)
     assert code == 2 and "404" in err
 

@@ -1,10 +1,11 @@
 """`--format table` of margins and simulate: the numbers of the JSON, one row per agent or
-controller."""
+controller; the job lines of `gtp jobs` and `gtp submit --wait`."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -42,3 +43,34 @@ def test_simulate_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     assert set(rows) == {"dob", "fixed"}
     assert float(rows["dob"][3]) == pytest.approx(doc["controllers"]["dob"]["max_error"], rel=1e-3)
     assert rows["dob"][-1] == ("yes" if doc["controllers"]["dob"]["kept"] else "NO")
+
+
+def _job(status: str, done: int, cancelled: int, total: int) -> dict[str, Any]:
+    return {"id": "f" * 32, "status": status, "tasks": ["spectrum", "margins"],
+            "created": "2026-01-02T03:04:05.678+00:00",
+            "progress": {"done": done, "cancelled": cancelled, "total": total}}
+
+
+def test_jobs_table_counts_cancelled_items_apart() -> None:
+    """A job cancelled before anything ran is not "12/12 done" (issue 21)."""
+    from gtp.service.cli.jobs import table
+
+    page = {"jobs": [_job("cancelled", 0, 12, 12), _job("succeeded", 4, 0, 4)], "offset": 0,
+            "total": 5, "next_offset": 2}
+    lines = table(page).splitlines()
+    assert "0/12 done, 12 cancelled" in lines[1] and "12/12" not in lines[1]
+    assert "4/4 done" in lines[2] and "cancelled" not in lines[2]
+    assert lines[-1] == "jobs 1-2 of 5, newest first; next page: --offset 2"
+    assert table({"jobs": [], "offset": 0, "total": 0}).splitlines()[-1] == "no jobs"
+    assert (table({"jobs": [], "offset": 40, "total": 5}).splitlines()[-1]
+            == "no jobs from number 41 on (5 in all)")
+
+
+def test_submit_wait_line_counts_cancelled_items_apart(capsys: pytest.CaptureFixture[str]
+                                                       ) -> None:
+    from gtp.service.cli.submit import show_progress
+
+    show_progress(_job("cancelled", 3, 9, 12)["progress"], "cancelled", None, terminal=False)
+    assert capsys.readouterr().err == "job cancelled: 3/12 done, 9 cancelled\n"
+    show_progress(_job("running", 3, 0, 12)["progress"], "running", None, terminal=True)
+    assert capsys.readouterr().err.endswith("] 3/12 done running")

@@ -70,9 +70,10 @@ def test_submit_then_results_match_the_sync_analysis(client: TestClient,
     job = response.json()
     assert response.headers["location"] == f"/v1/jobs/{job['id']}"
     assert job["status"] in ("queued", "running")
-    assert job["progress"] == {"done": 0, "total": 1}
+    assert job["progress"] == {"done": 0, "cancelled": 0, "total": 1}
     done = _wait(client, job["id"])
-    assert done["status"] == "succeeded" and done["progress"] == {"done": 1, "total": 1}
+    assert done["status"] == "succeeded"
+    assert done["progress"] == {"done": 1, "cancelled": 0, "total": 1}
     expected = run_task("spectrum", validate_design(paper_document)).model_dump(mode="json")
     assert done["results"] == [
         {"design": 0, "task": "spectrum", "status": "done", "result": expected}
@@ -173,6 +174,9 @@ def test_cancel_stops_queued_work(client: TestClient) -> None:
     assert doc["status"] == "cancelled"
     states = [r["status"] for r in doc["results"]]
     assert states.count("cancelled") >= 20 and "pending" not in states and "running" not in states
+    # What ran and what was dropped are counted apart (not "30/30 done").
+    assert doc["progress"] == {"done": 30 - states.count("cancelled"),
+                               "cancelled": states.count("cancelled"), "total": 30}
     # Cancelling a finished job changes nothing.
     assert client.delete(f"/v1/jobs/{job_id}").json()["status"] == "cancelled"
 
@@ -259,7 +263,7 @@ def test_200_concurrent_submissions_all_complete(tmp_path: Path,
         assert len(ids) == 200
         finals = [wait_job(client, job_id, timeout=120) for job_id in ids]
     assert all(f["status"] == "succeeded" for f in finals)
-    assert all(f["progress"] == {"done": 1, "total": 1} for f in finals)
+    assert all(f["progress"] == {"done": 1, "cancelled": 0, "total": 1} for f in finals)
 
 
 @pytest.mark.slow

@@ -90,14 +90,42 @@ def test_examples_run(client: TestClient, schema: dict[str, Any]) -> None:
             assert response.status_code in (200, 202), (path, name, response.text)
 
 
+def test_probes_are_typed(client: TestClient, schema: dict[str, Any]) -> None:
+    def response_schema(path: str, status: str) -> str:
+        ref: str = (schema["paths"][path]["get"]["responses"][status]["content"]
+                    ["application/json"]["schema"]["$ref"])
+        return ref.rsplit("/", 1)[1]
+
+    assert response_schema("/healthz", "200") == "Health"
+    assert response_schema("/readyz", "200") == response_schema("/readyz", "503") == "Readiness"
+    fields = schema["components"]["schemas"]["Readiness"]["properties"]
+    assert {"ready", "store", "executor", "capacity", "queued", "draining"} <= set(fields)
+    assert all(f.get("description") for f in fields.values())
+    assert client.get("/healthz").json() == {"status": "ok"}
+    ready = client.get("/readyz").json()
+    assert set(ready) == set(fields) and ready["ready"] is True
+
+
+def test_route_texts_do_not_speak_cli(schema: dict[str, Any]) -> None:
+    """A REST reader meets query parameters, not the command's flags."""
+    for path, method, operation in _operations(schema):
+        text = json.dumps([operation.get("summary"), operation.get("description"),
+                           operation.get("parameters", [])])
+        assert not re.search(r"(?<![\w-])--[a-z]|\bCLI\b", text), (path, method, text)
+
+
 def test_swagger_and_redoc_are_served_locally(client: TestClient) -> None:
     for page in ("/docs", "/redoc"):
         html = client.get(page).text
         urls = re.findall(r"""(?:src|href)=["']([^"']+)""", html)
-        assert urls and all(u.startswith("/docs-assets/") for u in urls), urls
+        assert urls and all(u.startswith(("/docs-assets/", "/redoc/")) for u in urls), urls
         assert "openapi.json" in html
         for url in urls:
             assert client.get(url).status_code == 200
+    # The script ReDoc runs is the package's, with its CDN logo made local.
+    script = client.get("/redoc/redoc.standalone.js")
+    assert script.headers["content-type"].startswith("text/javascript")
+    assert "cdn.redoc.ly" not in script.text and "/docs-assets/favicon.png" in script.text
 
 
 @pytest.mark.parametrize(("body", "message"), [
@@ -158,3 +186,33 @@ def test_swagger_try_it_out_in_headless_chromium(tmp_path: Path) -> None:
         browser.close()
     assert errors == []
     assert [u for u in requests if not u.startswith(server.url)] == []
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(180)
+def test_redoc_in_headless_chromium(tmp_path: Path) -> None:
+    """/redoc in a real browser: every request it makes goes to the server itself (its script,
+    the schema, no logo or font from a CDN), no console error, and the operations are drawn."""
+    from playwright.sync_api import sync_playwright
+
+    from tests.service.live_server import serve
+    from tests.service.test_report import CHROMIUM_ARGS, ensure_chromium
+
+    executable = ensure_chromium()
+    with serve(tmp_path / "jobs.sqlite3", workers=1) as server, sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 1000})
+        errors: list[str] = []
+        requests: list[str] = []
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.on("request", lambda r: requests.append(r.url))
+        page.goto(f"{server.url}/redoc", wait_until="load")
+        page.wait_for_selector("text=\"/v1/spectrum\"", state="attached", timeout=60_000)
+        page.wait_for_timeout(1000)  # anything the page fetches after drawing
+        drawn = page.inner_text("body")
+        browser.close()
+    assert errors == []
+    # ReDoc's search index runs in a web worker made from a blob of the page's own origin.
+    assert [u for u in requests if not u.startswith((server.url, f"blob:{server.url}"))] == []
+    assert "/v1/spectrum" in drawn and "/healthz" in drawn

@@ -2,22 +2,26 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
+
+from gtp.service.schemas.health import Health, Readiness
 
 router = APIRouter(tags=["health"])
 
 
-@router.get("/healthz")
-async def healthz() -> dict[str, str]:
+@router.get("/healthz", response_model=Health)
+async def healthz() -> Health:
     """Liveness: answers as long as the event loop runs (no I/O, so it never queues)."""
-    return {"status": "ok"}
+    return Health()
 
 
-@router.get("/readyz", responses={503: {"description": "store or executor not usable"}})
+@router.get("/readyz", response_model=Readiness,
+            responses={503: {"model": Readiness,
+                             "description": "not ready: the store or the executor is not usable, "
+                                            "or the server is draining"}})
 def readyz(request: Request) -> JSONResponse:
     """Readiness: the job store accepts a write transaction and the executor takes work."""
-    report: dict[str, Any] = request.app.state.jobs.readiness()
-    return JSONResponse(status_code=200 if report["ready"] else 503, content=report)
+    report: Readiness = request.app.state.jobs.readiness()
+    return JSONResponse(status_code=200 if report.ready else 503,
+                        content=report.model_dump(mode="json"))
