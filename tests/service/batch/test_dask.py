@@ -42,6 +42,7 @@ def _run(settings: Settings) -> tuple[str, list[dict[str, Any]]]:
             time.sleep(0.1)
         assert status is not None and status.status == "succeeded"
         kind = service.readiness().executor_kind
+        assert kind is not None
         return kind, [r.model_dump() for r in status.results]
     finally:
         service.stop()

@@ -189,14 +189,14 @@ def test_swagger_try_it_out_in_headless_chromium(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.integration
 @pytest.mark.timeout(180)
 def test_redoc_in_headless_chromium(tmp_path: Path) -> None:
     """/redoc in a real browser: every request it makes goes to the server itself (its script,
     the schema, no logo or font from a CDN), no console error, and the operations are drawn."""
     from playwright.sync_api import sync_playwright
 
-    from tests.service.live_server import serve
-    from tests.service.test_report import CHROMIUM_ARGS, ensure_chromium
+    from tests.helpers import CHROMIUM_ARGS, ensure_chromium, serve
 
     executable = ensure_chromium()
     with serve(tmp_path / "jobs.sqlite3", workers=1) as server, sync_playwright() as p:
