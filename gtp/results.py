@@ -343,6 +343,7 @@ class ConstraintResult(Result):
     model = ConstraintOut
     name: str
     holds: bool
+    holds_reason: str | None
 
 
 class DesignResult(Result):

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gtp.analysis.disturbance import Disturbance
+from gtp.analysis.modes import rate_limit
 from gtp.analysis.pattern import wrap_angle
 from gtp.analysis.rotation import rotations
 from gtp.analysis.simulation import Layout
@@ -69,6 +70,7 @@ class Metrics:
     mode_amplitude_ratio: tuple[float | None, float | None]
     kept: bool
     drift: ModeDrift | None = None
+    holds_reason: str | None = None  # why the pattern does not hold (None when it does)
 
 
 @dataclass(frozen=True)
@@ -210,10 +212,40 @@ def mode_drift(times: NDArray[np.float64], log_ratio: NDArray[np.float64],
         at = min(int(np.searchsorted(times, transient_end)), times.size - 1)
         values = [math.exp(v) if np.isfinite(v) else None for v in log_ratio[at]]
         rescale = (values[0], values[1])
-    limit = math.log1p(tolerance) / horizon
+    limit = rate_limit(horizon, tolerance)
     return ModeDrift(times, log_ratio, drift, (slopes[0], slopes[1]), (fit[0], fit[1]),
                      float(start),
                      transient_end, rescale, drift is not None and drift <= limit, limit)
+
+
+def drift_reason(system: str, drift: ModeDrift, theta_error_final: float,
+                 tracking: tuple[float, int] | None = None,
+                 excitation: tuple[float, int] | None = None) -> str | None:
+    """Why ``system`` does not hold the pattern (None when it does), from what the run measured:
+    ``theta_error_final`` (rad), for MRAC its largest relative tracking error
+    ``|p_i - p_ref_i| / |p_i|`` at t_sim and the smallest share ``|p_i|^2 / m2_i`` of gamma_p its
+    own-gain adaptation gets under the normalised law, each with the agent."""
+    if drift.holds:
+        return None
+    if drift.drift is None:
+        return "no critical mode is excited by the initial positions"
+    times = f"drift {drift.drift:.3g} 1/s = {drift.drift / drift.limit:.3g}x the limit"
+    if system == "fixed":
+        return (f"{times}: no gain maintenance; the angle errors theta(0) + d/k_p are never "
+                "corrected, so the critical modes keep the rates of A at those angles")
+    if system == "mrac" and tracking is not None and excitation is not None:
+        (error, agent), (share, starved) = tracking, excitation
+        return (f"{times}: the adaptation has not converged by t_sim (agent {agent}'s tracking "
+                f"error |p - p_ref| is still {error:.2g} of |p|); agent {starved}'s own-gain "
+                f"adaptation runs at only {share:.2g} of gamma_p (|p|^2 / m2 with "
+                "m2 = 1 + |p|^2 + |pJ|^2 at t_sim: heavy in-weights make |pJ| >> |p|), too slow "
+                "for this design with these gains: raise gamma_p and gamma_v (within "
+                "mrac_stable_dt) or simulate longer")
+    if drift.transient_end is None:
+        return (f"{times}: the angle errors never settled within {SETTLE_FRACTION:.0%} of the "
+                f"initial ones ({theta_error_final:.2g} rad at t_sim)")
+    return (f"{times}: the residual angle error ({theta_error_final:.2g} rad at t_sim) is more "
+            "than this design tolerates")
 
 
 def is_kept(ratios: tuple[float | None, float | None], tolerance: float) -> bool:
@@ -235,10 +267,13 @@ def controller_metrics(
     final: NDArray[np.float64], lay: Layout, system: str, t_sim: float,
     theta_final: NDArray[np.float64], theta_f: float, jumps: NDArray[np.float64],
     left: NDArray[np.complex128], tolerance: float, drift: ModeDrift | None = None,
+    tracking: tuple[float, int] | None = None,
+    excitation: tuple[float, int] | None = None,
 ) -> ControllerMetrics:
     """Metrics of ``system`` from the final state; ``theta_final`` is the gain angle each agent
     uses at t_sim, ``jumps`` the per-agent jump variation (zeros for continuous angles),
-    ``drift`` the mode drift of the same run (the whole formation's: agent 0 shares it)."""
+    ``drift`` the mode drift of the same run (the whole formation's: agent 0 shares it);
+    ``tracking`` and ``excitation`` (MRAC) go into the reason when it does not hold."""
     def block(name: str, sys: str = system) -> NDArray[np.float64]:
         return final[lay.slices[(sys, name)]]
 
@@ -250,6 +285,8 @@ def controller_metrics(
     x_ref = positions(final, lay, "reference").reshape(-1)
     ratios = mode_ratios(left, x, x_ref)
     kept = is_kept(ratios, tolerance)
+    reason = None if drift is None else drift_reason(system, drift, float(theta_err.max()),
+                                                     tracking, excitation)
     n = lay.n
 
     def ratio(a: float, b: float) -> float:
@@ -260,14 +297,14 @@ def controller_metrics(
         max_error=float(max_err.max()), rms_error=math.sqrt(float(err2.sum()) / (n * t_sim)),
         theta_error_final=float(theta_err.max()),
         radius_ratio=ratio(float(win2.sum()), float(ref_win2.sum())),
-        mode_amplitude_ratio=ratios, kept=kept, drift=drift,
+        mode_amplitude_ratio=ratios, kept=kept, drift=drift, holds_reason=reason,
     )
     agent0 = Metrics(
         control_effort=float(effort[0]), gain_variation=float(gv[0]),
         max_error=float(max_err[0]), rms_error=math.sqrt(float(err2[0]) / t_sim),
         theta_error_final=float(theta_err[0]),
         radius_ratio=ratio(float(win2[0]), float(ref_win2[0])),
-        mode_amplitude_ratio=ratios, kept=kept, drift=drift,
+        mode_amplitude_ratio=ratios, kept=kept, drift=drift, holds_reason=reason,
     )
     return ControllerMetrics(overall, agent0)
 

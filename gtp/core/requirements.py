@@ -29,6 +29,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from gtp.analysis.modes import rate_limit
 from gtp.core.schemas.design import ControllerName, DesignDocument
 from gtp.core.tasks import run_task
 from gtp.core.tasks.context import DesignContext
@@ -180,7 +181,7 @@ def _formation(design: DesignDocument, keep: list[ControllerName],
     unc = design.uncertainty
     tol = unc.tolerance
     band = [1.0 / (1.0 + tol), 1.0 + tol]
-    limit = math.log1p(tol) / unc.horizon
+    limit = rate_limit(unc.horizon, tol)
     keep_text = f"both mode amplitude ratios within [{band[0]:.4g}, {band[1]:.4g}]"
     hold_text = (f"mode drift <= ln(1 + {tol:g}) / T = {limit:.4g} 1/s "
                  f"(T = {unc.horizon:g} s)")

@@ -23,6 +23,7 @@ from gtp.analysis.metrics import (
     log_ratios,
     mode_drift,
     pd_settle_time,
+    positions,
     settle_time,
 )
 from gtp.analysis.network import Network
@@ -143,10 +144,36 @@ def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory,
             theta_end = prm.theta0 + dist(t_end)[0] / prm.k_p
         else:
             theta_end = traj.final[traj.layout.slices[(system, "theta")]]
+        mrac = system == "mrac"
         out[system] = controller_metrics(traj.final, traj.layout, system, float(traj.times[-1]),
                                          theta_end, pair.theta_f, jumps, left,
-                                         sc.params.tolerance, drifts[system])
+                                         sc.params.tolerance, drifts[system],
+                                         _tracking(traj) if mrac else None,
+                                         _excitation(traj, prm) if mrac else None)
     return out
+
+
+def _tracking(traj: Trajectory) -> tuple[float, int]:
+    """MRAC's largest ``|p_i - p_ref_i| / |p_i|`` at the end (its own reference model) and the
+    agent."""
+    lay = traj.layout
+    p = positions(traj.final, lay, "mrac")
+    ref = traj.final[lay.slices[("mrac", "p_ref")]].reshape(lay.dimension, lay.n).T
+    rel = np.linalg.norm(p - ref, axis=1) / np.maximum(np.linalg.norm(p, axis=1), 1e-300)
+    agent = int(np.argmax(rel))
+    return float(rel[agent]), agent
+
+
+def _excitation(traj: Trajectory, prm: ModelParams) -> tuple[float, int]:
+    """The smallest share ``|p_i|^2 / m2_i`` of gamma_p that MRAC's own-gain adaptation gets at
+    the end (``m2 = 1 + |p|^2 + |pJ|^2`` normalised, 1 for the raw law) and the agent."""
+    p = positions(traj.final, traj.layout, "mrac")
+    lap = np.asarray(prm.lap, dtype=np.float64)
+    pj = np.diag(lap)[:, None] * p - lap @ p  # pJ_i = L_ii p_i - (L p)_i = sum_j a_ij p_j
+    p2, pj2 = np.sum(p * p, axis=1), np.sum(pj * pj, axis=1)
+    share = p2 / (1.0 + p2 + pj2) if prm.normalized else np.ones(p2.size)
+    agent = int(np.argmin(share))
+    return float(share[agent]), agent
 
 
 def gain_angles(run: SimulationRun, system: str, times: NDArray[np.float64]

@@ -155,3 +155,17 @@ def test_pd_settle_time_matches_the_integrated_loop() -> None:
         expected = metrics.settle_time(times, np.abs(sol.y[0]))
         got = metrics.pd_settle_time(times, np.array([k_p]), np.array([k_v]))
         assert got == pytest.approx(expected)
+
+
+def test_drift_reason_names_the_cause_and_the_shortfall() -> None:
+    times = np.linspace(0.0, 100.0, 401)
+    drifting = metrics.mode_drift(times, np.stack([3e-3 * times, 0 * times], axis=1), 4.0,
+                                  100.0, 0.1)
+    held = metrics.mode_drift(times, np.zeros((401, 2)), 4.0, 100.0, 0.1)
+    assert metrics.drift_reason("dob", held, 1e-4) is None
+    ratio = f"{3e-3 / held.limit:.3g}x the limit"
+    assert ratio in (metrics.drift_reason("fixed", drifting, 0.05) or "")
+    mrac = metrics.drift_reason("mrac", drifting, 0.05, (0.12, 3), (0.0025, 12)) or ""
+    assert "agent 3's" in mrac and "0.12 of |p|" in mrac and "agent 12's" in mrac
+    assert "0.0025 of gamma_p" in mrac
+    assert "0.05 rad" in (metrics.drift_reason("isc", drifting, 0.05) or "")

@@ -34,6 +34,9 @@ class MetricsOut(BaseModel):
         description="[r_a, r_b] at transient_end: the one-time rescaling of the transient")
     holds: bool = Field(
         description="drift * horizon <= ln(1 + tolerance): the pattern stops changing")
+    holds_reason: str | None = Field(
+        None, description="why the pattern does not hold, from what the run measured (null "
+                          "when it holds)")
 
 
 class ControllerOut(MetricsOut):

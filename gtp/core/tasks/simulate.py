@@ -42,7 +42,7 @@ def _metrics_out(m: Metrics, relative: float) -> MetricsOut:
         theta_error_final=m.theta_error_final, radius_ratio=m.radius_ratio,
         mode_amplitude_ratio=list(m.mode_amplitude_ratio), kept=m.kept,
         drift=drift.drift, drift_limit=drift.limit, transient_end=drift.transient_end,
-        rescale=list(drift.rescale), holds=drift.holds,
+        rescale=list(drift.rescale), holds=drift.holds, holds_reason=m.holds_reason,
     )
 
 

@@ -175,6 +175,13 @@ def test_paper_scenario_conclusions() -> None:
     out = first["controllers"]
     assert out["dob"]["kept"] and out["isc"]["kept"] and out["mrac"]["kept"]
     assert not out["fixed"]["kept"]
+    # Issue 23: the same verdicts from the drift; DOB and ISC far inside the limit.
+    assert out["dob"]["holds"] and out["isc"]["holds"] and out["mrac"]["holds"]
+    assert not out["fixed"]["holds"] and "no gain maintenance" in out["fixed"]["holds_reason"]
+    limit = out["dob"]["drift_limit"]
+    assert max(out["dob"]["drift"], out["isc"]["drift"]) < 1e-3 * limit
+    assert out["fixed"]["drift"] > 10 * limit
+    assert all(out[c]["holds_reason"] is None for c in ("dob", "isc", "mrac"))
     assert out["dob"]["control_effort"] < out["isc"]["control_effort"]
     assert out["isc"]["control_effort"] < out["mrac"]["control_effort"]
     assert out["mrac"]["relative_effort"] == 1.0
