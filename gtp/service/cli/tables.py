@@ -58,7 +58,8 @@ def simulate(doc: SimulateResponse) -> str:
     lines = [f"pair {info.pair}, t_sim = {info.t_sim:g} s, dt = {info.dt:g} s, {info.steps} steps "
              f"({info.engine}), seed {info.seed}, initial positions: {info.initial_positions}",
              f"  {'controller':<11}  {'rel. effort':>11}  {'effort':>10}  {'max err':>9}  "
-             f"{'rms err':>9}  {'radius':>7}  {'r_a':>7}  {'r_b':>7}  kept"]
+             f"{'rms err':>9}  {'radius':>7}  {'r_a':>7}  {'r_b':>7}  kept  "
+             f"{'drift 1/s':>9}  holds"]
     for name, c in doc.controllers.items():
         if isinstance(c, NotApplicableOut):
             lines.append(f"  {name:<11}  not applicable: {c.reason}")
@@ -66,7 +67,10 @@ def simulate(doc: SimulateResponse) -> str:
         r_a, r_b = (f"{r:.4f}" if r is not None else "-" for r in c.mode_amplitude_ratio)
         lines.append(f"  {name:<11}  {c.relative_effort:>11.3f}  {c.control_effort:>10.4g}  "
                      f"{c.max_error:>9.4g}  {c.rms_error:>9.4g}  {c.radius_ratio:>7.4f}  "
-                     f"{r_a:>7}  {r_b:>7}  {'yes' if c.kept else 'NO'}")
-    lines.append(f"kept: both mode amplitude ratios within [1/(1+tol), 1+tol], "
-                 f"tol = {info.tolerance:g}")
+                     f"{r_a:>7}  {r_b:>7}  {'yes' if c.kept else 'NO ':<4}  "
+                     f"{'-' if c.drift is None else f'{c.drift:.3g}':>9}  "
+                     f"{'yes' if c.holds else 'NO'}")
+    lines.append(f"kept: both mode amplitude ratios within [1/(1+tol), 1+tol] at t_sim, "
+                 f"tol = {info.tolerance:g}; holds: drift (slope of ln r_k over the last half) "
+                 f"* T <= ln(1+tol), T = {info.horizon:g} s")
     return "\n".join(lines)

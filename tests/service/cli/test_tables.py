@@ -42,7 +42,11 @@ def test_simulate_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> N
     rows = {line.split()[0]: line.split() for line in lines[2:4]}
     assert set(rows) == {"dob", "fixed"}
     assert float(rows["dob"][3]) == pytest.approx(doc["controllers"]["dob"]["max_error"], rel=1e-3)
-    assert rows["dob"][-1] == ("yes" if doc["controllers"]["dob"]["kept"] else "NO")
+    for name in ("dob", "fixed"):
+        c = doc["controllers"][name]
+        assert rows[name][-3] == ("yes" if c["kept"] else "NO")
+        assert float(rows[name][-2]) == pytest.approx(c["drift"], rel=1e-2)
+        assert rows[name][-1] == ("yes" if c["holds"] else "NO")
 
 
 def _job(status: str, done: int, cancelled: int, total: int) -> dict[str, Any]:
