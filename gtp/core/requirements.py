@@ -27,17 +27,20 @@ import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from html import escape
 from typing import Any
 
 from gtp.analysis.modes import rate_limit
 from gtp.core.schemas.design import ControllerName, DesignDocument
+from gtp.core.schemas.margins import MarginsResponse
+from gtp.core.schemas.simulation import ControllerOut, NotApplicableOut, SimulateResponse
 from gtp.core.tasks import run_task
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import GtpError, InvalidDesign
 
 Measured = int | float | list[float] | None
 # (requirement, a controller's metrics, required value, required text, context) -> the check
-Judge = Callable[[str, dict[str, Any], Any, str, str], "Check"]
+Judge = Callable[[str, "ControllerOut | NotApplicableOut", Any, str, str], "Check"]
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,12 @@ class Check:
 
 @dataclass(frozen=True)
 class DesignReport:
-    """All checks of one design file, or the reason it could not be checked (``error``)."""
+    """All checks of one design file, or the reason it could not be checked (``error``):
+    ``gtp.CheckResult``, the result of ``gtp.check``.
+
+    ``checks``: one entry per requirement (``requirement``, ``passed``, ``measured``,
+    ``required``, ``detail``: one readable line).
+    """
 
     source: str
     checks: tuple[Check, ...] = ()
@@ -86,6 +94,25 @@ class DesignReport:
     def as_json(self) -> dict[str, Any]:
         return {"file": self.source, "name": self.name, "passed": self.passed, "error": self.error,
                 "checks": [c.as_json() for c in self.checks]}
+
+    def to_dict(self) -> dict[str, Any]:
+        """This design's entry of ``gtp check``'s JSON (``"designs"[k]``)."""
+        return self.as_json()
+
+    def __repr__(self) -> str:
+        if self.error is not None:
+            return f"CheckResult(error={self.error!r})"
+        held = sum(c.passed for c in self.checks)
+        return (f"CheckResult(passed={self.passed}, {held} of {len(self.checks)} "
+                f"requirement(s) hold)")
+
+    def _repr_html_(self) -> str:
+        rows = "".join(f"<tr><td>{escape(c.requirement)}</td>"
+                       f"<td>{'holds' if c.passed else '<b>FAILS</b>'}</td>"
+                       f"<td>{escape(c.measured_text)}</td><td>{escape(c.required_text)}</td></tr>"
+                       for c in self.checks)
+        head = "<tr><th>requirement</th><th></th><th>measured</th><th>required</th></tr>"
+        return f"<table><caption>{escape(repr(self))}</caption>{head}{rows}</table>"
 
 
 @dataclass(frozen=True)
@@ -166,10 +193,11 @@ def _margin(ctx: DesignContext, minimum: float) -> Check:
     context = f"pair {ctx.design.pair}, horizon T = {unc.horizon:g} s, tolerance {unc.tolerance:g}"
     required_text = f">= {minimum:.4g} rad"
     try:
-        doc = run_task("margins", ctx).model_dump(mode="json")
+        margins = run_task("margins", ctx)
     except GtpError as err:
         return _unavailable("min_margin", minimum, required_text, err, context)
-    attained = float(doc["margin"]["bound"])
+    assert isinstance(margins, MarginsResponse)
+    attained = margins.margin.bound
     return Check("min_margin", attained >= minimum, attained, minimum,
                  f"attained margin eps* = {attained:.4g} rad", required_text, context)
 
@@ -194,14 +222,14 @@ def _formation(design: DesignDocument, keep: list[ControllerName],
     simulation = design.simulation.model_copy(update={"controllers": names})
     start = time.perf_counter()
     try:
-        doc = run_task("simulate", design.model_copy(update={"simulation": simulation}))
+        result = run_task("simulate", design.model_copy(update={"simulation": simulation}))
     except GtpError as err:
         seconds = (time.perf_counter() - start) / len(wanted)
         return [_with_time(_unavailable(req, required, text, err, context), seconds)
                 for req, _, required, text, _ in wanted]
+    assert isinstance(result, SimulateResponse)
     seconds = (time.perf_counter() - start) / len(wanted)
-    controllers = doc.model_dump(mode="json")["controllers"]
-    return [_with_time(judge(req, controllers[n], required, text, context), seconds)
+    return [_with_time(judge(req, result.controllers[n], required, text, context), seconds)
             for req, n, required, text, judge in wanted]
 
 
@@ -213,44 +241,42 @@ def _hold_name(controller: str) -> str:
     return f"controllers_hold_formation[{controller}]"
 
 
-def _not_applicable(requirement: str, metrics: dict[str, Any], required: Any,
+def _not_applicable(requirement: str, metrics: NotApplicableOut, required: Any,
                     required_text: str, context: str) -> Check:
     return Check(requirement, False, None, required,
-                 f"nothing (not applicable: {metrics.get('reason')})", required_text, context)
+                 f"nothing (not applicable: {metrics.reason})", required_text, context)
 
 
-def _kept(requirement: str, metrics: dict[str, Any], band: list[float], required_text: str,
-          context: str) -> Check:
-    if metrics.get("applicable") is False:  # e.g. MRAC with a non-Hurwitz reference model
+def _kept(requirement: str, metrics: ControllerOut | NotApplicableOut, band: list[float],
+          required_text: str, context: str) -> Check:
+    if isinstance(metrics, NotApplicableOut):  # e.g. MRAC with a non-Hurwitz reference model
         return _not_applicable(requirement, metrics, band, required_text, context)
-    ratios = [math.nan if r is None else float(r) for r in metrics["mode_amplitude_ratio"]]
+    ratios = [float(r) for r in metrics.mode_amplitude_ratio]  # NaN: a mode not excited
     shown = f"mode amplitude ratios r_a = {ratios[0]:.4g}, r_b = {ratios[1]:.4g}"
-    if not metrics["kept"]:
+    if not metrics.kept:
         # How far outside the band, as a factor: ln r beyond ln(1 + tol).
         worst = max(abs(math.log(r)) if r > 0 else math.inf for r in ratios)
         shown += (f", {math.exp(worst - math.log(band[1])):.4g}x beyond the band"
                   if math.isfinite(worst) else ", a mode not excited or collapsed")
-        if metrics.get("holds"):
+        if metrics.holds:
             shown += " (the pattern holds: a one-time rescaling, see controllers_hold_formation)"
-    return Check(requirement, bool(metrics["kept"]), ratios, band, shown, required_text, context)
+    return Check(requirement, metrics.kept, ratios, band, shown, required_text, context)
 
 
-def _holds(requirement: str, metrics: dict[str, Any], limit: float, required_text: str,
-           context: str) -> Check:
-    if metrics.get("applicable") is False:
+def _holds(requirement: str, metrics: ControllerOut | NotApplicableOut, limit: float,
+           required_text: str, context: str) -> Check:
+    if isinstance(metrics, NotApplicableOut):
         return _not_applicable(requirement, metrics, limit, required_text, context)
-    drift = metrics["drift"]
+    drift = metrics.drift
     if drift is None:
         return Check(requirement, False, None, limit, "nothing (no critical mode excited)",
                      required_text, context)
     shown = f"mode drift {drift:.4g} 1/s"
-    if not metrics["holds"]:
+    if not metrics.holds:
         shown += f", {drift / limit:.4g}x the limit"
-    reason = metrics.get("holds_reason")
-    if reason:
-        shown += f" ({reason})"
-    return Check(requirement, bool(metrics["holds"]), float(drift), limit, shown, required_text,
-                 context)
+    if metrics.holds_reason:
+        shown += f" ({metrics.holds_reason})"
+    return Check(requirement, metrics.holds, float(drift), limit, shown, required_text, context)
 
 
 # --- reports ---------------------------------------------------------------------------------

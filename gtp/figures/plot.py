@@ -1,4 +1,5 @@
-"""``plot()`` of the Python API's results: matplotlib Figures built from the result alone.
+"""``plot()`` of the Python API's results: matplotlib Figures built from the result alone (no
+solver runs here: a margin curve is drawn from the sweep the result carries).
 
 Figures are made with ``matplotlib.figure.Figure`` (no pyplot state, no display needed), so they
 work in scripts, servers and notebooks alike (Jupyter shows a returned Figure). matplotlib is
@@ -7,23 +8,23 @@ the ``plots`` extra, imported only here and only when a plot is asked for.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+
+from gtp.core.results import FIGURES
+from gtp.core.schemas.margins import MarginsResponse, SweepPointOut
+from gtp.core.schemas.simulation import AnalyzeResponse, ControllerOut, SimulateResponse
+from gtp.core.schemas.spectrum import SpectrumResponse
+from gtp.core.schemas.synthesis import DesignResponse
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-    from gtp.api import Design
-    from gtp.results import (
-        AnalysisResult,
-        DesignResult,
-        MarginsResult,
-        SimulationResult,
-        SpectrumResult,
-    )
+    from gtp.core.design import Design
 
 COLORS = {"reference": "black", "dob": "tab:blue", "isc": "tab:orange", "mrac": "tab:green",
           "fixed": "tab:red"}
@@ -40,7 +41,7 @@ def new_figure(columns: int = 1, width: float = 5.5) -> tuple[Figure, list[Axes]
     return fig, list(axes)
 
 
-def _spectrum(ax: Axes, s: SpectrumResult) -> None:
+def _spectrum(ax: Axes, s: SpectrumResponse) -> None:
     mu = s.eigenvalues
     for r in s.rejected:
         ax.plot([r.mu_a.real, r.mu_b.real], [r.mu_a.imag, r.mu_b.imag], color="grey",
@@ -56,7 +57,7 @@ def _spectrum(ax: Axes, s: SpectrumResult) -> None:
     ax.legend(loc="best", fontsize=7)
 
 
-def _sensitivity(ax: Axes, m: MarginsResult) -> None:
+def _sensitivity(ax: Axes, m: MarginsResponse) -> None:
     rates = m.sensitivity  # (n, 2)
     agents = np.arange(rates.shape[0])
     ax.bar(agents - 0.2, rates[:, 0], width=0.4, label="mode a")
@@ -68,23 +69,24 @@ def _sensitivity(ax: Axes, m: MarginsResult) -> None:
     ax.legend(loc="best", fontsize=8)
 
 
-def _metrics(ax: Axes, sim: SimulationResult) -> None:
-    names = [n for n, c in sim.controllers.items() if c.applicable]
+def _metrics(ax: Axes, sim: SimulateResponse) -> None:
+    ran = {n: c for n, c in sim.controllers.items() if isinstance(c, ControllerOut)}
+    names = list(ran)
     x = np.arange(len(names))
-    effort = [sim.controllers[n].relative_effort for n in names]
-    error = [sim.controllers[n].max_error for n in names]
+    effort = [c.relative_effort for c in ran.values()]
+    error = [c.max_error for c in ran.values()]
     ax.bar(x - 0.2, effort, width=0.4, label="relative effort")
     twin = ax.twinx()
     twin.bar(x + 0.2, error, width=0.4, color="tab:red", label="max error")
-    ax.set(xticks=x, xticklabels=[f"{n} ({'kept' if sim.controllers[n].kept else 'lost'})"
-                                  for n in names],
+    ax.set(xticks=x, xticklabels=[f"{n} ({'kept' if c.kept else 'lost'})"
+                                  for n, c in ran.items()],
            ylabel="relative control effort", title="Controllers against the reference")
     twin.set_ylabel("max position error")
     ax.legend(loc="upper left", fontsize=8)
     twin.legend(loc="upper right", fontsize=8)
 
 
-def _paths(ax: Axes, series: dict[str, Any]) -> None:
+def _paths(ax: Axes, series: dict[str, NDArray[np.float64]]) -> None:
     for name, xs in series.items():
         if name == "t":
             continue
@@ -97,7 +99,7 @@ def _paths(ax: Axes, series: dict[str, Any]) -> None:
     ax.legend(loc="best", fontsize=8)
 
 
-def _mode_drift(ax: Axes, sim: SimulationResult) -> None:
+def _mode_drift(ax: Axes, sim: SimulateResponse) -> None:
     """ln r_k(t) per controller (a solid, b dashed), the transient's end (dotted), the drift
     window (shaded) and its least-squares lines (thick)."""
     modes = sim.modes
@@ -106,8 +108,9 @@ def _mode_drift(ax: Axes, sim: SimulationResult) -> None:
     ax.axvspan(modes.window_start, t[-1], color="0.92", label="drift window")
     for name, values in modes.log_ratio.items():
         c = sim.controllers[name]
+        assert isinstance(c, ControllerOut)  # only simulated controllers have mode ratios
         color = COLORS.get(name)
-        rows = np.array(values, dtype=np.float64)  # None (mode not excited) becomes NaN
+        rows = values  # NaN: mode not excited
         for k, style in ((0, "-"), (1, "--")):
             ax.plot(t, rows[:, k], color=color, linestyle=style, linewidth=0.9,
                     label=(f"{name}: drift {c.drift:.2g} 1/s, {'holds' if c.holds else 'drifts'}"
@@ -118,25 +121,47 @@ def _mode_drift(ax: Axes, sim: SimulationResult) -> None:
                         alpha=0.6)
         if c.transient_end is not None:
             ax.axvline(c.transient_end, color=color, linestyle=":", linewidth=1)
-    limits = {float(sim.controllers[n].drift_limit) for n in modes.log_ratio}
+    limits = {float(c.drift_limit) for n, c in sim.controllers.items()
+              if isinstance(c, ControllerOut) and n in modes.log_ratio}
     ax.set(xlabel="t (s)", ylabel="ln r_k (a solid, b dashed)",
            title="ln r_k(t), drift limit " + ", ".join(f"{v:.2g}" for v in limits) + " 1/s")
     ax.legend(loc="best", fontsize=7)
 
 
-def spectrum_figure(s: SpectrumResult) -> Figure:
+def _sweep(ax: Axes, points: Sequence[SweepPointOut], label: str = "",
+           color: str | None = None) -> None:
+    """The margin curve of a sweep: max(alpha, beta) and alpha_upper against eps (log-log)."""
+    eps = [q.bound for q in points]
+    upper = [np.nan if q.alpha_upper is None else q.alpha_upper for q in points]
+    ax.loglog(eps, [max(q.alpha, q.beta) for q in points], color=color, marker="o",
+              markersize=3, label=f"{label}max(alpha, beta)")
+    ax.loglog(eps, upper, color=color, linestyle="--", label=f"{label}alpha_upper (certified)")
+    ax.set(xlabel="uniform bound eps (rad)", ylabel="rate (1/s)")
+
+
+def spectrum_figure(s: SpectrumResponse) -> Figure:
     fig, (ax,) = new_figure()
     _spectrum(ax, s)
     return fig
 
 
-def margins_figure(m: MarginsResult) -> Figure:
-    fig, (ax,) = new_figure()
-    _sensitivity(ax, m)
+def margins_figure(m: MarginsResponse) -> Figure:
+    """The sensitivities; with a sweep (``--sweep``) also its margin curve and the rate limit."""
+    if m.sweep is None:
+        fig, (ax,) = new_figure()
+        _sensitivity(ax, m)
+        return fig
+    fig, (left, right) = new_figure(2)
+    _sensitivity(left, m)
+    _sweep(right, m.sweep)
+    right.axhline(m.margin.rate_limit, color="black", linewidth=0.8,
+                  label=f"rate limit ln(1 + tau) / T = {m.margin.rate_limit:.3g} 1/s")
+    right.set(title=f"Margin curve; eps* = {m.margin.bound:.3g} rad")
+    right.legend(loc="best", fontsize=7)
     return fig
 
 
-def simulation_figure(sim: SimulationResult) -> Figure:
+def simulation_figure(sim: SimulateResponse) -> Figure:
     if sim.series is None:
         fig, (ax,) = new_figure()
         _metrics(ax, sim)
@@ -151,7 +176,7 @@ def simulation_figure(sim: SimulationResult) -> Figure:
     return fig
 
 
-def analysis_figure(a: AnalysisResult) -> Figure:
+def analysis_figure(a: AnalyzeResponse) -> Figure:
     fig, (ax1, ax2, ax3) = new_figure(3, width=5.0)
     _spectrum(ax1, a.spectrum)
     _sensitivity(ax2, a.margins)
@@ -159,57 +184,42 @@ def analysis_figure(a: AnalysisResult) -> Figure:
     return fig
 
 
-CURVE_POINTS = 12  # bounds per margin curve in design_figure
-
-
 def _designed_spectrum(ax: Axes, design: Design, label: str, color: str) -> None:
-    from gtp.api import spectrum
-
-    s = spectrum(design)
-    p = s.pairs[design.pair]
-    mu = s.eigenvalues
+    mu = design.context.spectrum.eigenvalues  # eigenvalues of the design's -L (numpy)
+    p = design.context.pair()
     ax.scatter(mu.real, mu.imag, color=color, zorder=3, s=18, label=f"{label}: eigenvalues")
     ax.plot([p.mu_a.real, p.mu_b.real], [p.mu_a.imag, p.mu_b.imag], color=color, linewidth=2,
-            label=f"{label}: pair {p.index}, omega = [{p.omega[0]:.4g}, {p.omega[1]:.4g}]")
+            label=f"{label}: pair {p.index}, omega = [{p.omega_a:.4g}, {p.omega_b:.4g}]")
 
 
-def _margin_curve(ax: Axes, design: Design, eps: NDArray[np.float64], label: str, color: str,
-                  eps_star: float) -> None:
-    from gtp.solvers.margin import sweep
-
-    points = sweep(design.network, design.context.pair(), float(eps[0]), float(eps[-1]),
-                   eps.size)
-    rate = [max(q.alpha, q.beta) for q in points]
-    upper = [np.nan if q.alpha_upper is None else q.alpha_upper for q in points]
-    ax.loglog([q.bound for q in points], rate, color=color, marker="o", markersize=3,
-              label=f"{label}: max(alpha, beta)")
-    ax.loglog([q.bound for q in points], upper, color=color, linestyle="--",
-              label=f"{label}: alpha_upper (certified)")
-    ax.axvline(eps_star, color=color, linewidth=0.8, linestyle=":")
-
-
-def design_figure(r: DesignResult) -> Figure:
-    """Left: the spectra of -L before and after, with the pair's hull edge. Right: the margin
-    curves of both designs (worst-case rate and certified bound against eps, computed here by a
-    margins sweep of each) with the rate limit ln(1 + tau) / T and each eps* (dotted)."""
+def design_figure(r: DesignResponse) -> Figure:
+    """Left: the spectra of -L before and after, with the pair's hull edge. Right: the margins
+    eps* of both designs, attained and guaranteed (the numbers the result reports)."""
     fig, (left, right) = new_figure(2, width=6.0)
-    before, after = r.before_design, r.design
-    _designed_spectrum(left, before, "before", "tab:blue")
-    _designed_spectrum(left, after, "after", "tab:orange")
+    _designed_spectrum(left, r.before_design, "before", "tab:blue")
+    _designed_spectrum(left, r.after_design, "after", "tab:orange")
     left.axhline(0, color="grey", linewidth=0.5)
     left.axvline(0, color="grey", linewidth=0.5)
     left.set(xlabel="Re mu (1/s)", ylabel="Im mu (1/s)",
              title=f"Spectrum of -L, slow |omega| = {min(np.abs(r.after.omega)):.4g} rad/s kept")
     left.legend(loc="best", fontsize=7)
-    marg_b, marg_a = r.before.margin, r.after.margin
-    eps = np.geomspace(marg_b.bound / 4.0, min(marg_a.bound * 4.0, 1.0), CURVE_POINTS)
-    _margin_curve(right, before, eps, "before", "tab:blue", marg_b.bound)
-    _margin_curve(right, after, eps, "after", "tab:orange", marg_a.bound)
-    right.axhline(marg_b.rate_limit, color="black", linewidth=0.8,
-                  label=f"rate limit ln(1 + tau) / T = {marg_b.rate_limit:.3g} 1/s")
+    x = np.arange(2)
+    for k, (name, color) in enumerate((("before", "tab:blue"), ("after", "tab:orange"))):
+        marg = (r.before if name == "before" else r.after).margin
+        values = [marg.bound, np.nan if marg.guaranteed_bound is None else marg.guaranteed_bound]
+        right.bar(x + (k - 0.5) * 0.4, values, width=0.4, color=color, label=name)
     basis = "guaranteed" if r.improvement_basis == "guaranteed_bound" else "attained"
     improved = "" if r.improvement is None else f" ({basis} x{r.improvement:.3g})"
-    right.set(xlabel="uniform bound eps (rad)", ylabel="rate (1/s)",
-              title=f"Margins: eps* {marg_b.bound:.3g} -> {marg_a.bound:.3g} rad{improved}")
+    right.set(xticks=x, xticklabels=["eps* attained", "eps* guaranteed"], yscale="log",
+              ylabel="margin eps* (rad)",
+              title=f"Margins: eps* {r.before.margin.bound:.3g} -> {r.after.margin.bound:.3g} "
+                    f"rad{improved}")
     right.legend(loc="best", fontsize=7)
     return fig
+
+
+def register() -> None:
+    """Make these the ``plot()`` of the results (:data:`gtp.core.results.FIGURES`)."""
+    FIGURES.update({SpectrumResponse: spectrum_figure, MarginsResponse: margins_figure,
+                    SimulateResponse: simulation_figure, AnalyzeResponse: analysis_figure,
+                    DesignResponse: design_figure})

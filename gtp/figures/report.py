@@ -18,11 +18,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gtp.analysis.metrics import positions
 from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.rotation import pattern_plane
 from gtp.core.schemas.design import DesignDocument
+from gtp.core.schemas.margins import MarginOut, MarginsResponse
+from gtp.core.schemas.simulation import ControllerOut, NotApplicableOut
+from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
 from gtp.solvers.comparison import SimulationRun
@@ -67,10 +71,6 @@ def margin_curve(ctx: DesignContext, eps_star: float, points: int = CURVE_POINTS
 # --- figures ---------------------------------------------------------------------------------
 
 
-def _c(z: dict[str, float]) -> complex:
-    return complex(z["re"], z["im"])
-
-
 def _fmt(z: complex) -> str:
     return f"{z.real:.5g} {'+' if z.imag >= 0 else '−'} {abs(z.imag):.5g}i"
 
@@ -84,35 +84,35 @@ def _edge(go: Any, a: complex, b: complex, name: str, hover: str, style: dict[st
                       hovertemplate=html.escape(hover) + "<extra></extra>")
 
 
-def spectrum_figure(spectrum: dict[str, Any], chosen: int) -> Any:
+def spectrum_figure(spectrum: SpectrumResponse, chosen: int) -> Any:
     """Eigenvalues of -L, every hull edge: feasible pairs (chosen thick, mirror dashed), rejected
     edges dotted with the reason on hover."""
     import plotly.graph_objects as go
 
     fig = go.Figure()
-    pairs = spectrum["pairs"]
-    mirror = pairs[chosen]["mirror_of"] if chosen < len(pairs) else None
-    for k, rej in enumerate(spectrum["rejected"]):
-        a, b = _c(rej["mu_a"]), _c(rej["mu_b"])
+    pairs = spectrum.pairs
+    mirror = pairs[chosen].mirror_of if chosen < len(pairs) else None
+    for k, rej in enumerate(spectrum.rejected):
+        a, b = rej.mu_a, rej.mu_b
         fig.add_trace(_edge(go, a, b, "rejected hull edge",
-                            f"rejected: {_fmt(a)} → {_fmt(b)}<br>{rej['reason']}",
+                            f"rejected: {_fmt(a)} → {_fmt(b)}<br>{rej.reason}",
                             {"color": "#7f7f7f", "dash": "dot", "width": 2}, k == 0))
-    others = [p["index"] for p in pairs if p["index"] not in (chosen, mirror)]
+    others = [p.index for p in pairs if p.index not in (chosen, mirror)]
     for p in pairs:
-        a, b = _c(p["mu_a"]), _c(p["mu_b"])
-        if p["index"] == chosen:
+        a, b = p.mu_a, p.mu_b
+        if p.index == chosen:
             name, style = f"chosen pair {chosen}", {"color": "#d62728", "width": 4}
-        elif p["index"] == mirror:
+        elif p.index == mirror:
             name, style = f"mirror (pair {mirror})", {"color": "#9467bd", "width": 3,
                                                       "dash": "dash"}
         else:
             name, style = "other feasible pairs", {"color": "#2ca02c", "width": 2}
-        hover = (f"pair {p['index']}: μ_a = {_fmt(a)}, μ_b = {_fmt(b)}<br>"
-                 f"θ_f = {p['theta_f']:.7g} rad, g_f = {p['g_f']:.7g} 1/s<br>"
-                 f"ω = {p['omega'][0]:.7g}, {p['omega'][1]:.7g} rad/s")
-        first = p["index"] not in others or p["index"] == others[0]  # one legend entry each
+        hover = (f"pair {p.index}: μ_a = {_fmt(a)}, μ_b = {_fmt(b)}<br>"
+                 f"θ_f = {p.theta_f:.7g} rad, g_f = {p.g_f:.7g} 1/s<br>"
+                 f"ω = {p.omega[0]:.7g}, {p.omega[1]:.7g} rad/s")
+        first = p.index not in others or p.index == others[0]  # one legend entry each
         fig.add_trace(_edge(go, a, b, name, hover, style, first))
-    mu = np.array([_c(z) for z in spectrum["eigenvalues"]])
+    mu = spectrum.eigenvalues
     fig.add_trace(go.Scatter(x=mu.real, y=mu.imag, mode="markers", name="μ_i (eigenvalues of −L)",
                              marker={"size": 10, "color": "#1f77b4", "line": {"width": 1}},
                              hovertemplate="μ = %{x:.6g} %{y:+.6g}i<extra></extra>"))
@@ -194,7 +194,7 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
     return plane, error, shown
 
 
-def margin_figure(curve: MarginCurve, margin: dict[str, Any]) -> Any:
+def margin_figure(curve: MarginCurve, margin: MarginOut) -> Any:
     """alpha, beta, alpha_upper against eps (log-log), the rate limit ln(1 + tau)/T and eps*."""
     import plotly.graph_objects as go
 
@@ -210,12 +210,12 @@ def margin_figure(curve: MarginCurve, margin: dict[str, Any]) -> Any:
                                  marker={"symbol": symbol, "size": 7},
                                  hovertemplate="ε = %{x:.3g} rad<br>" + name.split(" ")[0]
                                                + " = %{y:.4g} 1/s<extra></extra>"))
-    limit = margin["rate_limit"]
+    limit = margin.rate_limit
     fig.add_trace(go.Scatter(x=[curve.eps[0], curve.eps[-1]], y=[limit, limit], mode="lines",
                              name=f"ln(1+τ)/T = {limit:.3g} 1/s",
                              line={"color": "#555555", "width": 1}))
-    marks = [("ε* (attained)", margin["bound"], "#d62728", "top left"),
-             ("ε* guaranteed (from α_upper)", margin.get("guaranteed_bound"), "#9467bd",
+    marks = [("ε* (attained)", margin.bound, "#d62728", "top left"),
+             ("ε* guaranteed (from α_upper)", margin.guaranteed_bound, "#9467bd",
               "bottom right")]
     for name, eps, color, where in marks:
         if eps is None:
@@ -226,8 +226,8 @@ def margin_figure(curve: MarginCurve, margin: dict[str, Any]) -> Any:
                                  textposition=where, marker={"size": 13, "color": color,
                                                              "symbol": "x"},
                                  hovertemplate=f"{name}: {eps:.4g} rad<extra></extra>"))
-    fig.update_layout(title=f"Margin curve (T = {margin['horizon']:g} s, τ = "
-                            f"{margin['tolerance']:g})",
+    fig.update_layout(title=f"Margin curve (T = {margin.horizon:g} s, τ = "
+                            f"{margin.tolerance:g})",
                       xaxis={"title": "uniform bound ε on |Δθ_i| (rad)", "type": "log",
                              "exponentformat": "power"},
                       yaxis={"title": "rate (1/s)", "type": "log", "exponentformat": "power"},
@@ -235,10 +235,9 @@ def margin_figure(curve: MarginCurve, margin: dict[str, Any]) -> Any:
     return fig
 
 
-def sensitivity_figure(sensitivity: list[list[float]], omega: list[float]) -> Any:
+def sensitivity_figure(rates: NDArray[np.float64], omega: NDArray[np.float64]) -> Any:
     import plotly.graph_objects as go
 
-    rates = np.asarray(sensitivity)
     agents = [f"agent {i}" for i in range(rates.shape[0])]
     fig = go.Figure([
         go.Bar(x=agents, y=rates[:, k], name=f"mode {m} (ω = {omega[k]:.4g} rad/s)",
@@ -299,7 +298,7 @@ def mode_drift_figure(run: SimulationRun) -> Any:
     return fig
 
 
-def controller_table(controllers: dict[str, Any]) -> str:
+def controller_table(controllers: dict[str, ControllerOut | NotApplicableOut]) -> str:
     header = ["controller", "relative effort", "control effort", "max error (m)",
               "RMS error (m)", "radius ratio", "mode ratios r_a, r_b", "θ error at end (rad)",
               "gain variation", "keeps the formation", "drift (1/s)", "rescale r_a, r_b",
@@ -307,18 +306,18 @@ def controller_table(controllers: dict[str, Any]) -> str:
     rows = []
     for name, m in controllers.items():
         label = html.escape(LABEL.get(name, name))
-        if not m.get("applicable", True):
-            rows.append([label, f"not applicable: {html.escape(m['reason'])}"] + [""] * 11)
+        if isinstance(m, NotApplicableOut):
+            rows.append([label, f"not applicable: {html.escape(m.reason)}"] + [""] * 11)
             continue
-        ratios = ", ".join("—" if r is None else f"{r:.4f}" for r in m["mode_amplitude_ratio"])
-        rows.append([label, f"{m['relative_effort']:.3f}", f"{m['control_effort']:.4g}",
-                     f"{m['max_error']:.4g}", f"{m['rms_error']:.4g}",
-                     f"{m['radius_ratio']:.4f}", ratios, f"{m['theta_error_final']:.3g}",
-                     f"{m['gain_variation']:.4g}", _verdict(m["kept"]),
-                     "—" if m["drift"] is None else f"{m['drift']:.3g}",
-                     ", ".join("—" if r is None else f"{r:.4f}" for r in m["rescale"]),
-                     _verdict(m["holds"]) + ("" if not m.get("holds_reason") else
-                                             f"<br>{html.escape(m['holds_reason'])}")])
+        ratios = ", ".join("—" if np.isnan(r) else f"{r:.4f}" for r in m.mode_amplitude_ratio)
+        rows.append([label, f"{m.relative_effort:.3f}", f"{m.control_effort:.4g}",
+                     f"{m.max_error:.4g}", f"{m.rms_error:.4g}",
+                     f"{m.radius_ratio:.4f}", ratios, f"{m.theta_error_final:.3g}",
+                     f"{m.gain_variation:.4g}", _verdict(m.kept),
+                     "—" if m.drift is None else f"{m.drift:.3g}",
+                     ", ".join("—" if np.isnan(r) else f"{r:.4f}" for r in m.rescale),
+                     _verdict(m.holds) + ("" if not m.holds_reason else
+                                          f"<br>{html.escape(m.holds_reason)}")])
     return _table(header, rows)
 
 
@@ -326,30 +325,32 @@ def _verdict(yes: bool) -> str:
     return '<b class="ok">yes</b>' if yes else '<b class="bad">no</b>'
 
 
-def _summary(spectrum: dict[str, Any], margins: dict[str, Any], pair: int) -> str:
-    p = spectrum["pairs"][pair]
-    pattern = p["pattern"]
-    shape = (f"closed curve, ratio {pattern['fraction'][0]}/{pattern['fraction'][1]}, period "
-             f"{pattern['period']:.4g} s" if pattern["closed"] else
-             f"ratio {pattern['ratio']:.5g} (irrational: the pattern fills an annulus)")
-    m, wc, cert = margins["margin"], margins["worst_case"], margins["certified"]
-    upper = "not computed" if cert["alpha_upper"] is None else \
-        f"{cert['alpha_upper']:.4g} 1/s (gap {cert['gap']:.3g})"
+def _summary(spectrum: SpectrumResponse, margins: MarginsResponse, pair: int) -> str:
+    p = spectrum.pairs[pair]
+    pattern = p.pattern
+    shape = (f"closed curve, ratio {pattern.fraction[0]}/{pattern.fraction[1]}, period "
+             f"{pattern.period:.4g} s" if pattern.closed and pattern.fraction
+             and pattern.period is not None else
+             f"ratio {pattern.ratio:.5g} (irrational: the pattern fills an annulus)")
+    m, wc, cert = margins.margin, margins.worst_case, margins.certified
+    upper = "not computed" if cert.alpha_upper is None else \
+        f"{cert.alpha_upper:.4g} 1/s (gap {cert.gap:.3g})"
+    bound = margins.bound.tolist() if isinstance(margins.bound, np.ndarray) else margins.bound
     rows = [
-        ["agents, dimension", f"{spectrum['n']}, {spectrum['dimension']}-D"],
-        ["feasible pairs", f"{len(spectrum['pairs'])} (rejected hull edges: "
-                           f"{len(spectrum['rejected'])})"],
-        ["chosen pair", f"{pair}: μ_a = {_fmt(_c(p['mu_a']))}, μ_b = {_fmt(_c(p['mu_b']))}"],
-        ["critical gains", f"θ_f = {p['theta_f']:.7g} rad, g_f = {p['g_f']:.7g} 1/s"],
-        ["frequencies", f"ω_a = {p['omega'][0]:.7g} rad/s, ω_b = {p['omega'][1]:.7g} rad/s; "
+        ["agents, dimension", f"{spectrum.n}, {spectrum.dimension}-D"],
+        ["feasible pairs", f"{len(spectrum.pairs)} (rejected hull edges: "
+                           f"{len(spectrum.rejected)})"],
+        ["chosen pair", f"{pair}: μ_a = {_fmt(p.mu_a)}, μ_b = {_fmt(p.mu_b)}"],
+        ["critical gains", f"θ_f = {p.theta_f:.7g} rad, g_f = {p.g_f:.7g} 1/s"],
+        ["frequencies", f"ω_a = {p.omega[0]:.7g} rad/s, ω_b = {p.omega[1]:.7g} rad/s; "
                         f"{shape}"],
-        [f"worst case at ε = {html.escape(str(margins['bound']))} rad",
-         f"α = {wc['alpha']:.4g} 1/s, β = {wc['beta']:.4g} 1/s, α_upper = {upper}"],
-        ["margin ε*", f"{m['bound']:.4g} rad attained"
-         + ("" if m.get("guaranteed_bound") is None else
-            f", {m['guaranteed_bound']:.4g} rad guaranteed")
-         + f" (T = {m['horizon']:g} s, τ = {m['tolerance']:g})"],
-        ["most sensitive agent", str(margins["most_sensitive_agent"])],
+        [f"worst case at ε = {html.escape(str(bound))} rad",
+         f"α = {wc.alpha:.4g} 1/s, β = {wc.beta:.4g} 1/s, α_upper = {upper}"],
+        ["margin ε*", f"{m.bound:.4g} rad attained"
+         + ("" if m.guaranteed_bound is None else
+            f", {m.guaranteed_bound:.4g} rad guaranteed")
+         + f" (T = {m.horizon:g} s, τ = {m.tolerance:g})"],
+        ["most sensitive agent", str(margins.most_sensitive_agent)],
     ]
     return _table(None, [[f"<b>{html.escape(a)}</b>", html.escape(b)] for a, b in rows])
 
@@ -378,7 +379,7 @@ window.addEventListener('afterprint', gtpResize);
 """
 
 
-def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str, Any],
+def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: MarginsResponse,
                 curve: MarginCurve, run: SimulationRun) -> str:
     """The whole page as one string (plotly.js inlined once), titled with the design's name."""
     import plotly.io as pio
@@ -399,17 +400,17 @@ def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str,
                 f"{info.times.size} times; initial positions: {html.escape(run.positions_source)}")
     from gtp.core.tasks.simulate import response  # the same metrics `gtp simulate` prints
 
-    controllers = response(ctx, run, with_series=False).model_dump(mode="json")["controllers"]
+    controllers = response(ctx, run, with_series=False).controllers
     sections = [
         f"<h1>gtp report: {html.escape(title)}</h1>", _summary(spectrum, margins, pair),
         "<section><h2>Spectrum and feasible pairs</h2>",
         plot(spectrum_figure(spectrum, pair), "spectrum"), "</section>",
         "<section><h2>Annuli and trajectories</h2>", f'<p class="note">{sim_note}</p>', more,
         plot(plane, "trajectories"), plot(error, "errors"), "</section>",
-        "<section><h2>Robustness margin</h2>", plot(margin_figure(curve, margins["margin"]),
+        "<section><h2>Robustness margin</h2>", plot(margin_figure(curve, margins.margin),
                                                      "margin-curve"),
         "</section><section><h2>Sensitivities</h2>",
-        plot(sensitivity_figure(margins["sensitivity"], spectrum["pairs"][pair]["omega"]),
+        plot(sensitivity_figure(margins.sensitivity, spectrum.pairs[pair].omega),
              "sensitivity"),
         "</section><section><h2>Controller comparison</h2>", controller_table(controllers),
         '<p class="note">Errors are distances to the reference trajectory (θ_i = θ_f, no '
@@ -426,9 +427,9 @@ def render_html(ctx: DesignContext, spectrum: dict[str, Any], margins: dict[str,
             + f"<script>{PRINT_SCRIPT}</script></body></html>")
 
 
-def build_report(ctx: DesignContext, run: SimulationRun, spectrum: dict[str, Any],
-                 margins: dict[str, Any]) -> str:
-    curve = margin_curve(ctx, float(margins["margin"]["bound"]))
+def build_report(ctx: DesignContext, run: SimulationRun, spectrum: SpectrumResponse,
+                 margins: MarginsResponse) -> str:
+    curve = margin_curve(ctx, margins.margin.bound)
     return render_html(ctx, spectrum, margins, curve, run)
 
 
@@ -439,8 +440,8 @@ def report_html(design: DesignDocument | DesignContext) -> str:
     from gtp.core.tasks.simulate import run_simulation
 
     ctx = design if isinstance(design, DesignContext) else DesignContext(design)
-    spectrum = run_task("spectrum", ctx).model_dump(mode="json")
-    margins = run_task("margins", ctx).model_dump(mode="json")
+    spectrum, margins = run_task("spectrum", ctx), run_task("margins", ctx)
+    assert isinstance(spectrum, SpectrumResponse) and isinstance(margins, MarginsResponse)
     return build_report(ctx, run_simulation(ctx, REPORT_SEGMENTS), spectrum, margins)
 
 

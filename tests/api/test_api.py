@@ -13,6 +13,7 @@ import pytest
 
 import gtp
 import gtp.api
+import gtp.core.design
 from gtp.service.cli.main import main
 from tests.helpers import PAPER_AXIS, PAPER_JSON, PAPER_L, ROOT, modules_loaded_by, random_design
 
@@ -30,6 +31,8 @@ def test_doctests(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(ROOT)  # the examples read examples/paper.json as a checkout has it
     result = doctest.testmod(gtp.api, optionflags=doctest.ELLIPSIS)
     assert result.attempted >= 10 and result.failed == 0
+    moved = doctest.testmod(gtp.core.design, optionflags=doctest.ELLIPSIS)  # load_design's
+    assert moved.attempted >= 2 and moved.failed == 0
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
@@ -104,7 +107,7 @@ def test_typed_results() -> None:
     assert "theta_f=3.0773" in repr(p) and "2 feasible pair(s)" in repr(s)
     assert "<table>" in s._repr_html_() and "3.077295" in s._repr_html_()
     with pytest.raises(AttributeError, match="theta_f"):
-        _ = p.theta
+        _ = p.theta  # type: ignore[attr-defined]  # mypy sees the declared attributes too
 
 
 def test_load_design_errors_are_the_cli_errors(

@@ -1,40 +1,48 @@
-"""Response of `gtp margins` / `POST /v1/margins` (SPEC sections 4 and 6)."""
+"""Result of `gtp margins` / `POST /v1/margins` / `gtp.margins` (SPEC sections 4, 6 and 8)."""
 
 from __future__ import annotations
 
+from html import escape
 from typing import Literal
 
-from pydantic import BaseModel, Field
+from pydantic import Field
 
-from gtp.core.schemas.common import Complex
+from gtp.core.results import Result, short
+from gtp.core.schemas.common import ComplexNumber, FloatArray, FloatMatrix
 
 ModeName = Literal["a", "b"]
 
 
-class ExtremeOut(BaseModel):
+class ExtremeOut(Result):
+    title = "ExtremeResult"
+
     mode: ModeName = Field(description="critical mode (a or b)")
     direction: Literal["max", "min"] = Field(
         description="max: largest Re(lambda_k) on the box; min: smallest")
     rate: float = Field(description="Re(lambda_k) at delta_theta (numpy eigenvalue of A)")
-    delta_theta: list[float] = Field(
+    delta_theta: FloatArray = Field(
         description="the maximising (or minimising) dtheta per agent (rad)")
     status: str = Field(description="IPOPT status of the run that found it")
 
 
-class WorstCaseOut(BaseModel):
+class WorstCaseOut(Result):
+    title = "WorstCaseResult"
+
     alpha: float = Field(description="largest growth rate max_k max Re(lambda_k) on the box (1/s)")
     beta: float = Field(description="largest decay rate max_k -min Re(lambda_k) on the box (1/s)")
-    delta_theta: list[float] = Field(description="witness of alpha (rad), inside the box")
+    delta_theta: FloatArray = Field(description="witness of alpha (rad), inside the box")
     mode: ModeName = Field(description="critical mode reaching alpha")
     omega: float = Field(description="nominal frequency of that mode (rad/s)")
-    eigenvalue: Complex = Field(description="eigenvalue of A at the witness (Re = alpha)")
+    eigenvalue: ComplexNumber = Field(description="eigenvalue of A at the witness (Re = alpha)")
     beta_mode: ModeName = Field(description="critical mode reaching beta")
-    beta_delta_theta: list[float] = Field(description="witness of beta (rad)")
+    beta_delta_theta: FloatArray = Field(description="witness of beta (rad)")
     status: str = Field(description="IPOPT status of the run that produced alpha")
     extremes: list[ExtremeOut] = Field(description="max and min of Re(lambda_k) for each mode")
 
 
-class CertifiedOut(BaseModel):
+class CertifiedOut(Result):
+    title = "CertifiedResult"
+
     alpha_upper: float | None = Field(
         description="growth-rate bound valid for every time-varying dtheta(t) in the box (1/s); "
                     "null when nothing could be certified (see `reason`)")
@@ -60,7 +68,9 @@ class CertifiedOut(BaseModel):
     reason: str | None = Field(None, description="why nothing could be certified")
 
 
-class MarginOut(BaseModel):
+class MarginOut(Result):
+    title = "MarginResult"
+
     bound: float = Field(description="attained margin eps*: largest uniform bound with "
                                      "max(alpha, beta) * horizon <= ln(1 + tolerance) (rad)")
     horizon: float = Field(description="mission horizon T (s), from uncertainty.horizon")
@@ -73,7 +83,9 @@ class MarginOut(BaseModel):
     guaranteed_reason: str | None = Field(None, description="why guaranteed_bound is null")
 
 
-class SweepPointOut(BaseModel):
+class SweepPointOut(Result):
+    title = "SweepPointResult"
+
     bound: float = Field(description="uniform bound eps (rad)")
     alpha: float = Field(description="worst-case growth rate at eps (1/s)")
     beta: float = Field(description="worst-case decay rate at eps (1/s)")
@@ -81,18 +93,40 @@ class SweepPointOut(BaseModel):
         description="certified growth bound at eps (1/s); null where nothing was certified")
 
 
-class MarginsResponse(BaseModel):
+class MarginsResponse(Result):
+    # gtp.MarginsResult: worst case, certified bound, margin eps* and sensitivities for one
+    # bound and pair (and the sweep, when asked for).
+    title = "MarginsResult"
+
     pair: int = Field(description="index of the feasible pair analysed")
-    bound: float | list[float] = Field(description="the eps analysed, as given (rad)")
+    bound: float | FloatArray = Field(description="the eps analysed, as given (rad)")
     worst_case: WorstCaseOut = Field(
         description="worst-case growth and decay rates over the box (IPOPT)")
     certified: CertifiedOut = Field(
         description="certified growth bound for time-varying errors (SDP)")
     margin: MarginOut = Field(
         description="the largest uniform bound keeping the radius within tolerance")
-    sensitivity: list[list[float]] = Field(
+    sensitivity: FloatMatrix = Field(
         description="agent-major: [dRe(lambda_a)/dtheta_i, dRe(lambda_b)/dtheta_i] per agent")
     most_sensitive_agent: int = Field(description="agent with the largest |sensitivity|")
     sweep: list[SweepPointOut] | None = Field(
         None, description="with --sweep EPS_MIN EPS_MAX [K]: alpha, beta and alpha_upper at K "
                           "log-spaced uniform bounds (the curve eps* is read from); else null")
+
+    def __repr__(self) -> str:
+        wc, cert = self.worst_case, self.certified
+        upper = cert.status if cert.alpha_upper is None else f"{cert.alpha_upper:.5g}"
+        return (f"MarginsResult(pair={self.pair}, bound={short(self.bound)}, "
+                f"alpha={wc.alpha:.5g}, beta={wc.beta:.5g}, alpha_upper={upper}, "
+                f"margin={self.margin.bound:.5g})")
+
+    def _repr_html_(self) -> str:
+        wc, cert, marg = self.worst_case, self.certified, self.margin
+        rows = [("pair", self.pair), ("bound (rad)", short(self.bound)),
+                ("alpha (1/s)", short(wc.alpha)), ("beta (1/s)", short(wc.beta)),
+                ("alpha_upper (1/s)", short(cert.alpha_upper)), ("gap", short(cert.gap)),
+                ("margin eps* (rad)", short(marg.bound)),
+                ("most sensitive agent", self.most_sensitive_agent)]
+        body = "".join(f"<tr><th style='text-align:left'>{k}</th><td>{escape(str(v))}</td></tr>"
+                       for k, v in rows)
+        return f"<table><caption>MarginsResult</caption>{body}</table>"

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal, Self
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Self
 
 from pydantic import BaseModel, Field, model_serializer, model_validator
 from pydantic_core import PydanticCustomError
 
-from gtp.core.schemas.common import Count, Real, StrictModel
+from gtp.core.results import Result
+from gtp.core.schemas.common import Count, FloatArray, Real, StrictModel
 from gtp.core.schemas.margins import MarginOut
+
+if TYPE_CHECKING:
+    from gtp.core.design import Design
 
 MAX_STARTS = 64
 # JSON numbers only (no "0.1", no true), as everywhere in the design document.
@@ -76,11 +80,13 @@ class EdgeWeight(BaseModel):
         return {"from": self.source, "to": self.target, "weight": self.weight}
 
 
-class DesignPoint(BaseModel):
+class DesignPoint(Result):
     """One design, analysed like `gtp spectrum` and `gtp margins` do."""
 
+    title = "DesignPointResult"
+
     pair: int = Field(description="index of the feasible pair designed around")
-    omega: list[float] = Field(description="[omega_a, omega_b] (signed, rad/s)")
+    omega: FloatArray = Field(description="[omega_a, omega_b] (signed, rad/s)")
     ratio: float = Field(description="omega_fast / omega_slow (signed)")
     settling: float = Field(description="decay rate of the slowest non-critical mode (1/s)")
     sensitivity: float = Field(
@@ -88,8 +94,14 @@ class DesignPoint(BaseModel):
     margin: MarginOut = Field(description="as `gtp margins` reports it")
     weights: list[EdgeWeight] = Field(description="the weight of every allowed edge")
 
+    def edge_weights(self) -> dict[tuple[int, int], float]:
+        """``{(from, to): weight}`` of every allowed edge."""
+        return {(e.source, e.target): e.weight for e in self.weights}
 
-class ConstraintOut(BaseModel):
+
+class ConstraintOut(Result):
+    title = "ConstraintResult"
+
     name: str = Field(description="the constraint: feasible_pair, omega_slow, settling, "
                                   "separation, ratio or weights")
     value: float | list[float] = Field(description="what the synthesized design attains")
@@ -97,7 +109,11 @@ class ConstraintOut(BaseModel):
     holds: bool = Field(description="value meets required")
 
 
-class DesignResponse(BaseModel):
+class DesignResponse(Result):
+    # gtp.DesignResult: synthesised weights (`gtp design`): the new design, its analysis before
+    # and after, the margin improvement and every constraint as measured on the new design.
+    title = "DesignResult"
+
     design: dict[str, Any] = Field(description="the input document with the new weights")
     before: DesignPoint = Field(
         description="the input design's pair, frequencies, settling and margins")
@@ -112,3 +128,26 @@ class DesignResponse(BaseModel):
     constraints: list[ConstraintOut] = Field(description="each requirement, measured on the "
                                                          "output by the spectrum analysis")
     solves: int = Field(description="IPOPT runs")
+
+    @property
+    def after_design(self) -> Design:
+        """The new design (validated), ready for :func:`gtp.margins` and the rest."""
+        from gtp.core.design import load_design
+
+        return load_design(self.design)
+
+    @property
+    def before_design(self) -> Design:
+        """The input design: the new one with the input's weights and pair."""
+        design = self.after_design
+        edges = [{"from": s, "to": t, "weight": w}
+                 for (s, t), w in self.before.edge_weights().items()]
+        return design.updated(graph={"edges": edges, "n": design.n}, pair=self.before.pair)
+
+    def __repr__(self) -> str:
+        improved = "n/a" if self.improvement is None else f"{self.improvement:.3g}x"
+        held = sum(c.holds for c in self.constraints)
+        return (f"DesignResult(status={self.status!r}, improvement={improved} "
+                f"({self.improvement_basis}), margin {self.before.margin.bound:.4g} -> "
+                f"{self.after.margin.bound:.4g} rad, {held} of {len(self.constraints)} "
+                "constraint(s) hold)")

@@ -1,33 +1,41 @@
-"""The task registry: every analysis task once, for the CLI, the REST routes, the jobs and analyze.
+"""The task registry: every analysis task once, for the CLI, the REST routes, the jobs, analyze
+and the Python API.
 
-:data:`TASKS` maps a task's name to its :class:`Task` entry. From the entries alone
-``gtp.service.cli.main`` builds ``gtp NAME FILE [options]``, ``gtp.service.http.routes.analysis``
-builds ``POST /v1/NAME`` (options as query parameters), the batch jobs accept ``NAME`` in
+:data:`TASKS` maps a task's name to its :class:`Task` entry. From the entries alone the CLI
+builds ``gtp NAME FILE [options]``, the HTTP service builds ``POST /v1/NAME`` (options as query
+parameters, the result class as the OpenAPI response), the batch jobs accept ``NAME`` in
 ``"tasks"`` (options in ``"options"``), ``analyze`` runs the tasks marked ``in_analyze`` and the
 Python API (``gtp.api``) runs the same runners, so every front end gives the same answer.
-Runners, response models and table formatters are named by ``"module:attribute"`` and imported
-on first use: building the CLI parser imports no solver.
+Runners and result classes are named by ``"module:attribute"`` and imported on first use:
+building the CLI parser imports no solver. The registry names nothing above the core.
 
-How to add a task (e.g. ``design``): three pieces, nothing else to register.
+How to add a task (e.g. ``design``): four files, nothing else to register.
 
-1. Its maths in ``gtp/analysis/`` or ``gtp/solvers/`` (numpy in, frozen dataclasses out).
-2. Its response model (pydantic) in ``gtp/service/schemas/<name>.py`` and its runner
-   ``run(ctx: DesignContext, **options) -> model`` in ``gtp/core/tasks/<name>.py`` (the runner
-   turns the maths' dataclasses into the model; no maths there).
-3. One entry in :data:`TASKS`::
+1. Its maths in ``gtp/analysis/`` or ``gtp/solvers/`` (numpy in, frozen dataclasses out; a task
+   built from existing maths needs none).
+2. Its module ``gtp/core/tasks/<name>.py`` (or a schema in ``gtp/core/schemas/``, as the paper's
+   tasks have): its result, a :class:`gtp.core.results.Result` (pydantic) whose fields carry a
+   ``description`` each (they are the OpenAPI document) and Python types (``ComplexNumber``,
+   ``FloatArray``... of :mod:`gtp.core.schemas.common`), and its runner
+   ``run(ctx: DesignContext, **options) -> Result`` (the maths' dataclasses into the result; no
+   maths there).
+3. One entry in :data:`TASKS` (this file)::
 
        "design": Task(
            "design", "synthesise edge weights that maximise the robustness margin",
            runner="gtp.core.tasks.design:run",
            response="gtp.core.schemas.synthesis:DesignResponse",
-           options=(Option("out", "--out", "also write the new design document to NEW.json",
-                           metavar="NEW.json", http=False, runner=False),),
-           cli_finish="gtp.service.cli.design:write_out",
        ),
 
-   That gives ``gtp design FILE [--out NEW.json]``, ``POST /v1/design`` and the job task
-   ``design``. The Python function ``gtp.design`` is a wrapper in ``gtp/api.py`` (see its module
-   docstring) with its result class in ``gtp/results.py``, exported in ``gtp/__init__.py``.
+   That gives ``gtp design FILE``, ``POST /v1/design`` and the job task ``design``.
+4. Its Python function in ``gtp/api.py`` (``return _run(DesignResult, "design", design, ...)``,
+   see that module's docstring) and its names in ``_EXPORTS``/``__all__`` of
+   ``gtp/__init__.py``.
+
+What is the CLI's alone stays in ``gtp/service/cli/``: a text rendering (``--format table``) is
+a function in ``gtp/service/cli/tables.py`` listed in its ``TABLES``; options about local files
+(``gtp design --out``, ``gtp analyze --plots/--html``) are in ``gtp/service/cli/tasks.py``.
+``plot()`` of a result is a function in ``gtp/figures/plot.py`` listed in its ``register()``.
 
 How to add an option (e.g. ``--sweep EPS_MIN EPS_MAX [K]`` to margins): one :class:`Option` in
 the task's ``options`` and the keyword in its runner::
@@ -41,12 +49,8 @@ REST: 422 naming the query parameter; Python: InvalidDesign from ``gtp.margins(.
 once the keyword is added to that function in ``gtp/api.py``).
 Batch jobs take the same REST options per task (``"options": {"simulate": {"series": 100}}``
 in ``POST /v1/jobs``, checked the same way, part of the result's cache key).
-
-``http=False`` keeps an option on the command line only (the document already carries it, or
-it is about local files); ``runner=False`` keeps it out of the runner's keywords
-(``cli_finish`` receives every option). A text rendering is ``table=`` (``"module:function"``
-taking the response model, returning a string): it adds ``--format json|table`` to the command
-(e.g. ``table="gtp.service.cli.tables:margins"`` for margins).
+``http=False`` keeps an option on the command line and in Python only (the document already
+carries it).
 """
 
 from __future__ import annotations
@@ -59,8 +63,9 @@ from functools import cache
 from importlib import import_module
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, Field, TypeAdapter, ValidationError
+from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 
+from gtp.core.results import Result
 from gtp.core.schemas.design import DesignDocument
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
@@ -89,7 +94,6 @@ class Option:
     nargs: int | str | None = None
     metavar: str | None = None
     http: bool = True
-    runner: bool = True
     expects: str | None = None  # the whole rule in words, for one-line messages (unions)
 
     @property
@@ -126,26 +130,35 @@ class Task:
 
     name: str
     summary: str
-    runner: str  # "module:function", run(ctx: DesignContext, **options) -> response model
-    response: str  # "module:Model", the pydantic response model (for OpenAPI and the API)
+    runner: str  # "module:function", run(ctx: DesignContext, **options) -> its Result
+    response: str  # "module:Class", the task's Result class (OpenAPI, the Python API)
     options: tuple[Option, ...] = ()
-    exclude_none: bool = False  # drop null keys from the JSON (optional sections)
     progress: bool = False  # the runner takes progress=(done, total) -> None
     in_analyze: bool = False  # a part of `analyze` (run on the same DesignContext)
-    table: str | None = None  # "module:function" rendering the model as text (--format table)
-    cli_finish: str | None = None  # "module:function"(model, options) after printing, CLI only
     inline_agents: int = 0  # REST: designs this small are answered on the event loop
 
-    def run(self, ctx: DesignContext, **options: Any) -> BaseModel:
-        result: BaseModel = resolve(self.runner)(ctx, **options)
+    def run(self, ctx: DesignContext, **options: Any) -> Result:
+        result: Result = resolve(self.runner)(ctx, **options)
         return result
+
+    @property
+    def result(self) -> type[Result]:
+        """The result class (imported on first use)."""
+        cls: type[Result] = resolve(self.response)
+        return cls
+
+    @property
+    def exclude_none(self) -> bool:
+        """The JSON drops null keys (optional sections): the result class says."""
+        return self.result.exclude_none
 
     @property
     def http_options(self) -> tuple[Option, ...]:
         return tuple(o for o in self.options if o.http)
 
     def runner_options(self, given: dict[str, Any]) -> dict[str, Any]:
-        runner = {o.name for o in self.options if o.runner}
+        """The options this task's runner takes, from ``given`` (which may hold others)."""
+        runner = {o.name for o in self.options}
         return {k: v for k, v in given.items() if k in runner}
 
 
@@ -169,7 +182,7 @@ TASKS: dict[str, Task] = {
         "spectrum", "eigenvalues of -L, feasible pairs, critical gains and patterns",
         runner="gtp.core.tasks.spectrum:run",
         response="gtp.core.schemas.spectrum:SpectrumResponse",
-        in_analyze=True, table="gtp.service.cli.tables:spectrum", inline_agents=32,
+        in_analyze=True, inline_agents=32,
     ),
     "margins": Task(
         "margins", "worst-case drift, certified bound, robustness margin and sensitivities",
@@ -192,36 +205,24 @@ TASKS: dict[str, Task] = {
                    value=float, nargs="+", metavar="EPS",
                    expects="EPS_MIN EPS_MAX [K]: finite numbers > 0 (rad, K a count)"),
         ),
-        in_analyze=True, table="gtp.service.cli.tables:margins",
+        in_analyze=True,
     ),
     "simulate": Task(
         "simulate", "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
         runner="gtp.core.tasks.simulate:run",
         response="gtp.core.schemas.simulation:SimulateResponse",
-        options=(SERIES,), exclude_none=True, progress=True,
-        table="gtp.service.cli.tables:simulate",
+        options=(SERIES,), progress=True,
     ),
     "analyze": Task(
         "analyze", "spectrum + margins + simulation in one document",
         runner="gtp.core.tasks.analyze:run",
         response="gtp.core.schemas.simulation:AnalyzeResponse",
-        options=(
-            Option("plots", "--plots", "write the paper's figures as PNG files into DIR",
-                   metavar="DIR", http=False),
-            Option("html", "--html", "also write the interactive, self-contained HTML report "
-                                     "to PATH", metavar="PATH", http=False),
-            SERIES,
-        ),
-        exclude_none=True, progress=True,
+        options=(SERIES,), progress=True,
     ),
     "design": Task(
         "design", "edge weights that make the pattern most robust at the same time scale",
         runner="gtp.core.tasks.design:run",
         response="gtp.core.schemas.synthesis:DesignResponse",
-        options=(Option("out", "--out", "also write the design document with the new weights "
-                                        "to NEW.json", metavar="NEW.json", http=False,
-                        runner=False),),
-        cli_finish="gtp.service.cli.design:write_out",
     ),
 }
 
@@ -231,15 +232,17 @@ TASKS: dict[str, Task] = {
 TASK_OBSERVERS: list[Callable[[str, float, BaseException | None], None]] = []
 
 
-def run_task(kind: str, design: DesignDocument | DesignContext, **options: Any) -> BaseModel:
-    """Run task ``kind`` on a design (or a shared context) with the runner's ``options``."""
+def run_task(task: str | Task, design: DesignDocument | DesignContext, **options: Any) -> Result:
+    """Run a task (its name, or its entry) on a design (or a shared context) with the runner's
+    ``options``."""
+    entry = TASKS[task] if isinstance(task, str) else task
     ctx = design if isinstance(design, DesignContext) else DesignContext(design)
     start, error = time.perf_counter(), None
     try:
-        return TASKS[kind].run(ctx, **options)
+        return entry.run(ctx, **options)
     except BaseException as exc:
         error = exc
         raise
     finally:
         for observe in TASK_OBSERVERS:
-            observe(kind, time.perf_counter() - start, error)
+            observe(entry.name, time.perf_counter() - start, error)

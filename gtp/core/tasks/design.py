@@ -117,9 +117,9 @@ def _point(ctx: DesignContext, margins: MarginsResponse, edges: EdgeSet) -> Desi
     scale = time_scale(ctx.spectrum, pair)
     lap = ctx.network.laplacian
     return DesignPoint(
-        pair=pair.index, omega=[pair.omega_a, pair.omega_b], ratio=scale.ratio,
+        pair=pair.index, omega=np.array([pair.omega_a, pair.omega_b]), ratio=scale.ratio,
         settling=scale.settling,
-        sensitivity=first_order_slope(np.array(margins.sensitivity)), margin=margins.margin,
+        sensitivity=first_order_slope(margins.sensitivity), margin=margins.margin,
         weights=[EdgeWeight(source=s, target=t, weight=float(-lap[t, s]))
                  for s, t in edges.pairs()],
     )

@@ -6,7 +6,6 @@ import numpy as np
 
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import sensitivities
-from gtp.core.schemas.common import Complex
 from gtp.core.schemas.margins import (
     CertifiedOut,
     ExtremeOut,
@@ -27,11 +26,11 @@ def _worst_case_out(wc: WorstCase, omega: dict[str, float]) -> WorstCaseOut:
     top = next(e for e in wc.extremes if e.direction == "max" and e.mode == wc.mode
                and e.rate == wc.alpha)
     return WorstCaseOut(
-        alpha=wc.alpha, beta=wc.beta, delta_theta=wc.delta_theta.tolist(), mode=wc.mode,
-        omega=omega[wc.mode], eigenvalue=Complex.of(top.eigenvalue), beta_mode=wc.beta_mode,
-        beta_delta_theta=wc.beta_delta_theta.tolist(), status=wc.status.value,
+        alpha=wc.alpha, beta=wc.beta, delta_theta=wc.delta_theta, mode=wc.mode,
+        omega=omega[wc.mode], eigenvalue=top.eigenvalue, beta_mode=wc.beta_mode,
+        beta_delta_theta=wc.beta_delta_theta, status=wc.status.value,
         extremes=[ExtremeOut(mode=e.mode, direction=e.direction, rate=e.rate,
-                             delta_theta=e.delta_theta.tolist(), status=e.status.value)
+                             delta_theta=e.delta_theta, status=e.status.value)
                   for e in wc.extremes],
     )
 
@@ -93,7 +92,7 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
         margin=MarginOut(bound=marg.bound, horizon=marg.horizon, tolerance=marg.tolerance,
                          rate_limit=marg.rate_limit, guaranteed_bound=marg.guaranteed_bound,
                          guaranteed_reason=marg.guaranteed_reason),
-        sensitivity=rates.tolist(),
+        sensitivity=rates,
         most_sensitive_agent=int(np.argmax(np.abs(rates).max(axis=1))),
         sweep=curve,
     )

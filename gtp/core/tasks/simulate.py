@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
+from numpy.typing import NDArray
 
 from gtp.analysis.metrics import Metrics, relative_efforts
 from gtp.analysis.simulation import CONTROLLERS
@@ -40,19 +39,21 @@ def _metrics_out(m: Metrics, relative: float) -> MetricsOut:
         control_effort=m.control_effort, relative_effort=relative,
         gain_variation=m.gain_variation, max_error=m.max_error, rms_error=m.rms_error,
         theta_error_final=m.theta_error_final, radius_ratio=m.radius_ratio,
-        mode_amplitude_ratio=list(m.mode_amplitude_ratio), kept=m.kept,
-        drift=drift.drift, drift_limit=drift.limit, transient_end=drift.transient_end,
-        rescale=list(drift.rescale), holds=drift.holds, holds_reason=m.holds_reason,
+        mode_amplitude_ratio=[np.nan if r is None else r for r in m.mode_amplitude_ratio],
+        kept=m.kept, drift=drift.drift, drift_limit=drift.limit,
+        transient_end=drift.transient_end,
+        rescale=[np.nan if r is None else r for r in drift.rescale], holds=drift.holds,
+        holds_reason=m.holds_reason,
     )
 
 
-def _series(run: SimulationRun) -> dict[str, list[Any]]:
+def _series(run: SimulationRun) -> dict[str, NDArray[np.float64]]:
     traj, lay = run.trajectory, run.trajectory.layout
     d, n = lay.dimension, lay.n
-    out: dict[str, list[Any]] = {"t": traj.times.tolist()}
+    out = {"t": traj.times.copy()}
     for system in lay.systems:
         block = traj.states[lay.slices[(system, "p")]]  # (d n, T), component-major
-        out[system] = block.reshape(d, n, -1).transpose(2, 1, 0).tolist()
+        out[system] = np.ascontiguousarray(block.reshape(d, n, -1).transpose(2, 1, 0))
     return out
 
 
@@ -60,14 +61,11 @@ def _modes(run: SimulationRun) -> ModeSeriesOut:
     drifts = {name: m.overall.drift for name, m in run.metrics.items()}
     first = next(iter(drifts.values()), None)
     times = first.times if first is not None else np.zeros(0)
-
-    def nulls(values: Any) -> list[Any]:
-        return [[None if np.isnan(v) else float(v) for v in row] for row in values]
-
     return ModeSeriesOut(
-        t=times.tolist(), window_start=first.window_start if first is not None else 0.0,
-        log_ratio={k: nulls(d.log_ratio) for k, d in drifts.items() if d is not None},
-        slopes={k: list(d.slopes) for k, d in drifts.items() if d is not None},
+        t=times, window_start=first.window_start if first is not None else 0.0,
+        log_ratio={k: d.log_ratio for k, d in drifts.items() if d is not None},
+        slopes={k: [np.nan if v is None else v for v in d.slopes]
+                for k, d in drifts.items() if d is not None},
         fit={k: [None if f is None else list(f) for f in d.fit]
              for k, d in drifts.items() if d is not None})
 
@@ -82,7 +80,7 @@ def response(ctx: DesignContext, run: SimulationRun, with_series: bool) -> Simul
             continue
         m = run.metrics[name]
         results[name] = ControllerOut(
-            **_metrics_out(m.overall, overall[name]).model_dump(),
+            **dict(_metrics_out(m.overall, overall[name])),
             agent0=_metrics_out(m.agent0, agent0[name]),
         )
     sim = ctx.design.simulation

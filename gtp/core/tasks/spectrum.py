@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from gtp.analysis.pattern import Pair, annulus_radii, critical_modes, describe_pattern
-from gtp.core.schemas.common import Complex
 from gtp.core.schemas.spectrum import (
     AnnulusOut,
     PairOut,
@@ -20,23 +21,19 @@ def _annulus(ctx: DesignContext, pair: Pair) -> AnnulusOut | None:
         return None
     net = ctx.network
     radii = annulus_radii(critical_modes(net.laplacian, pair, net.axis, net.dimension), x0)
-    return AnnulusOut(
-        radius_a=radii.radius_a.tolist(),
-        radius_b=radii.radius_b.tolist(),
-        inner=radii.inner.tolist(),
-        outer=radii.outer.tolist(),
-    )
+    return AnnulusOut(radius_a=radii.radius_a, radius_b=radii.radius_b, inner=radii.inner,
+                      outer=radii.outer)
 
 
 def _pair_out(ctx: DesignContext, pair: Pair) -> PairOut:
     pattern = describe_pattern(pair)
     return PairOut(
         index=pair.index,
-        mu_a=Complex.of(pair.mu_a),
-        mu_b=Complex.of(pair.mu_b),
+        mu_a=pair.mu_a,
+        mu_b=pair.mu_b,
         theta_f=pair.theta_f,
         g_f=pair.g_f,
-        omega=[pair.omega_a, pair.omega_b],
+        omega=np.array([pair.omega_a, pair.omega_b]),
         mirror_of=pair.mirror_of,
         pattern=PatternOut(
             ratio=pattern.ratio,
@@ -53,10 +50,10 @@ def run(ctx: DesignContext) -> SpectrumResponse:
     return SpectrumResponse(
         n=ctx.network.n,
         dimension=ctx.network.dimension,
-        eigenvalues=[Complex.of(mu) for mu in ctx.spectrum.eigenvalues],
+        eigenvalues=ctx.spectrum.eigenvalues,
         pairs=[_pair_out(ctx, p) for p in analysis.pairs],
         rejected=[
-            RejectedOut(mu_a=Complex.of(r.mu_a), mu_b=Complex.of(r.mu_b), reason=r.reason)
+            RejectedOut(mu_a=r.mu_a, mu_b=r.mu_b, reason=r.reason)
             for r in analysis.rejected
         ],
     )

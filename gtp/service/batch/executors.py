@@ -22,13 +22,13 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import TYPE_CHECKING, Any
 
 from gtp.core.limits import DesignLimits
+from gtp.core.tasks import TASKS, Task
 from gtp.errors import GtpError
 from gtp.service.cost import SyncCaps, check_cost
 from gtp.service.workers import WorkerDied, WorkerPool, WorkerTimeout
 
 if TYPE_CHECKING:
     from gtp.core.schemas.design import DesignDocument
-    from gtp.core.tasks import Task
 
 log = logging.getLogger("gtp.jobs")
 
@@ -42,12 +42,13 @@ def internal_error(task: str) -> str:
             "the details)")
 
 
-def run_item(task: str, design: str, options: str | None = None) -> dict[str, Any]:
+def run_item(task: Task, design: str, options: str | None = None) -> dict[str, Any]:
     """Run one (design, task): ``{"result": <task document>}`` or ``{"error": <message>}``.
 
     ``design`` is the canonical JSON text of a design document, ``options`` the JSON text of the
-    task's options (validated when the job was accepted). Errors never escape: a bad design or a
-    failing solver fails this item only.
+    task's options (validated when the job was accepted). The registry entry travels with the
+    call, so a task registered after the workers started runs too. Errors never escape: a bad
+    design or a failing solver fails this item only.
     """
     from gtp.core.loading import validate_design
     from gtp.core.tasks import run_task
@@ -61,7 +62,8 @@ def run_item(task: str, design: str, options: str | None = None) -> dict[str, An
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException:  # a bug (or a Rust solver's panic) fails this item only
-        return {"error": internal_error(task)}
+        return {"error": internal_error(task.name)}
+
 
 def run_document(task: Task, design: str, options: dict[str, Any]) -> tuple[str, ...]:
     """A synchronous HTTP analysis in a worker: ``("ok", json_text)``, ``("domain", class name,
@@ -93,7 +95,7 @@ def _replying(task: Task, design: Callable[[], DesignDocument], options: dict[st
         if caps is not None:
             check_cost(caps, task.name, document, options)
         doc = task.run(DesignContext(document), **options)
-        return "ok", doc.model_dump_json(exclude_none=task.exclude_none)
+        return "ok", doc.to_json()
     except GtpError as err:
         return "domain", err.__class__.__name__, err.field, err.message
     except (KeyboardInterrupt, SystemExit):
@@ -141,7 +143,7 @@ class LocalPool(TaskExecutor):
 
     def run(self, task: str, design: str, timeout: float, options: str | None = None
             ) -> Future[dict[str, Any]]:
-        inner = self._pool.submit(run_item, task, design, options, timeout=timeout)
+        inner = self._pool.submit(run_item, TASKS[task], design, options, timeout=timeout)
         outer: Future[dict[str, Any]] = Future()
 
         def settle(done: Future[dict[str, Any]]) -> None:
@@ -195,7 +197,7 @@ class DaskExecutor(TaskExecutor):
 
     def run(self, task: str, design: str, timeout: float, options: str | None = None
             ) -> Future[dict[str, Any]]:
-        return self._pool.submit(run_item, task, design, options)
+        return self._pool.submit(run_item, TASKS[task], design, options)
 
     def healthy(self) -> bool:
         try:

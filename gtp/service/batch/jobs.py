@@ -64,10 +64,10 @@ _MANIFEST = "plots.json"
 
 def render_plots(design: str, directory: Path) -> list[str]:
     """Write an analyze item's figures (the simulation helper's ``write_figures``) atomically."""
-    from gtp.core.tasks.analyze import PLOT_SEGMENTS
     from gtp.core.tasks.context import DesignContext
     from gtp.core.tasks.simulate import run_simulation
     from gtp.figures import paper as figures  # matplotlib only when figures are asked for
+    from gtp.figures.analysis import PLOT_SEGMENTS
 
     ctx = DesignContext(validate_design(json.loads(design)))
     scratch = directory.with_name(f"{directory.name}.tmp-{uuid.uuid4().hex}")
@@ -79,6 +79,8 @@ def render_plots(design: str, directory: Path) -> list[str]:
 
 def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
     """Write an analyze item's HTML report (its stored spectrum and margins, re-simulated)."""
+    from gtp.core.schemas.margins import MarginsResponse
+    from gtp.core.schemas.spectrum import SpectrumResponse
     from gtp.core.tasks.context import DesignContext
     from gtp.core.tasks.simulate import run_simulation
     from gtp.figures import report
@@ -86,8 +88,10 @@ def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
     ctx = DesignContext(validate_design(json.loads(design)))
     run = run_simulation(ctx, report.REPORT_SEGMENTS)
     scratch = path.with_name(f"{path.name}.tmp-{uuid.uuid4().hex}")
-    scratch.write_text(report.build_report(ctx, run, analyzed["spectrum"], analyzed["margins"]),
-                       encoding="utf-8")
+    # the stored results, read back into their result classes (the store holds JSON)
+    spectrum = SpectrumResponse.model_validate(analyzed["spectrum"])
+    margins = MarginsResponse.model_validate(analyzed["margins"])
+    scratch.write_text(report.build_report(ctx, run, spectrum, margins), encoding="utf-8")
     scratch.rename(path)
 
 

@@ -88,16 +88,20 @@ def _fails_margin(report: DesignReport) -> bool:
 
 
 def suggest(design: DesignDocument, report: DesignReport) -> dict[str, Any]:
-    """`gtp design` on a design failing min_margin: the weights and whether they pass."""
+    """`gtp design` on a design failing min_margin: the weights and whether they pass (the
+    entry ``suggestion`` of the JSON report)."""
+    from gtp.core.schemas.synthesis import DesignResponse
     from gtp.core.tasks import run_task
 
     required = next(c.required for c in report.checks if c.requirement == "min_margin")
-    result = run_task("design", design).model_dump(mode="json")
-    after = result["after"]
-    return {"weights": after["weights"], "margin": after["margin"],
-            "before": result["before"]["margin"], "improvement": result["improvement"],
-            "status": result["status"], "passes": after["margin"]["bound"] >= required,
-            "required": required}
+    assert isinstance(required, float)
+    result = run_task("design", design)
+    assert isinstance(result, DesignResponse)
+    after = result.after
+    return {"weights": [e.model_dump(mode="json") for e in after.weights],
+            "margin": after.margin.to_dict(), "before": result.before.margin.to_dict(),
+            "improvement": result.improvement, "status": result.status,
+            "passes": after.margin.bound >= required, "required": required}
 
 
 def _suggestion_line(source: str, s: dict[str, Any]) -> str:

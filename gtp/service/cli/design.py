@@ -1,5 +1,5 @@
-"""`gtp design FILE [--out NEW.json]` (a registry task): ``--out`` also writes the new design
-document on its own, ready for `gtp check` or `gtp analyze`."""
+"""Writing a design document from the command line (``gtp design --out NEW.json``,
+``gtp check --suggest``): on its own, ready for `gtp check` or `gtp analyze`."""
 
 from __future__ import annotations
 
@@ -7,13 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gtp.core.schemas.synthesis import DesignResponse
 from gtp.errors import InvalidDesign
-
-
-def write_out(result: DesignResponse, options: dict[str, Any]) -> None:
-    if options.get("out"):
-        write_document(options["out"], result.design)
 
 
 def write_document(path: str, document: dict[str, Any]) -> None:

@@ -1,15 +1,20 @@
-"""Text renderings of task results (``--format table``), one function per task."""
+"""Text renderings of task results (``--format table``), one function per task, listed in
+:data:`TABLES` (a task listed there gets ``--format json|table``)."""
 
 from __future__ import annotations
 
-from gtp.core.schemas.common import Complex
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
 from gtp.core.schemas.margins import MarginsResponse
 from gtp.core.schemas.simulation import NotApplicableOut, SimulateResponse
 from gtp.core.schemas.spectrum import SpectrumResponse
 
 
-def _c(z: Complex) -> str:
-    return f"{z.re:.6f}{z.im:+.6f}i"
+def _c(z: complex) -> str:
+    return f"{z.real:.6f}{z.imag:+.6f}i"
 
 
 def spectrum(doc: SpectrumResponse) -> str:
@@ -38,7 +43,7 @@ def margins(doc: MarginsResponse) -> str:
     gap = "" if cert.gap is None else f" (gap alpha_upper/alpha = {cert.gap:.4g})"
     guaranteed = "-" if m.guaranteed_bound is None else f"{m.guaranteed_bound:.6g} rad"
     lines = [
-        f"pair {doc.pair}, bound eps = {doc.bound} rad",
+        f"pair {doc.pair}, bound eps = {doc.to_dict()['bound']} rad",
         f"worst case: alpha = {wc.alpha:.6g} 1/s (mode {wc.mode}), "
         f"beta = {wc.beta:.6g} 1/s (mode {wc.beta_mode}), IPOPT {wc.status}",
         f"certified:  alpha_upper = {upper}{gap}, {cert.status}"
@@ -64,7 +69,7 @@ def simulate(doc: SimulateResponse) -> str:
         if isinstance(c, NotApplicableOut):
             lines.append(f"  {name:<11}  not applicable: {c.reason}")
             continue
-        r_a, r_b = (f"{r:.4f}" if r is not None else "-" for r in c.mode_amplitude_ratio)
+        r_a, r_b = ("-" if np.isnan(r) else f"{r:.4f}" for r in c.mode_amplitude_ratio)
         lines.append(f"  {name:<11}  {c.relative_effort:>11.3f}  {c.control_effort:>10.4g}  "
                      f"{c.max_error:>9.4g}  {c.rms_error:>9.4g}  {c.radius_ratio:>7.4f}  "
                      f"{r_a:>7}  {r_b:>7}  {'yes' if c.kept else 'NO ':<4}  "
@@ -74,3 +79,8 @@ def simulate(doc: SimulateResponse) -> str:
                  f"tol = {info.tolerance:g}; holds: drift (slope of ln r_k over the last half) "
                  f"* T <= ln(1+tol), T = {info.horizon:g} s")
     return "\n".join(lines)
+
+
+# Task name -> its text rendering (each takes that task's result).
+TABLES: dict[str, Callable[[Any], str]] = {"spectrum": spectrum, "margins": margins,
+                                           "simulate": simulate}

@@ -134,8 +134,7 @@ class SyncRunner:
         if cached is not None:
             return Response(cached, media_type=JSON)
         if design.graph.agents <= task.inline_agents:  # cheaper than any hand-off
-            text = run_task(kind, design, **options).model_dump_json(
-                exclude_none=task.exclude_none)
+            text = run_task(kind, design, **options).to_json()
         else:
             call = (run_document, task, canonical_json(design), options)
             reply = await self._in_worker(request, task, call, started)

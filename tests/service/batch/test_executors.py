@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from gtp.core.loading import validate_design
-from gtp.core.tasks import run_task
+from gtp.core.tasks import TASKS, run_task
 from gtp.errors import GtpError
 from gtp.service.batch.executors import DaskExecutor, LocalPool, make_executor, run_item
 from gtp.service.batch.jobs import canonical_design
@@ -20,16 +20,16 @@ def _expected(doc: dict[str, Any]) -> dict[str, Any]:
 
 
 def test_run_item_returns_the_task_document(paper_document: dict[str, Any]) -> None:
-    out = run_item("spectrum", canonical_design(paper_document, "d"))
+    out = run_item(TASKS["spectrum"], canonical_design(paper_document, "d"))
     assert out == {"result": _expected(paper_document)}
     assert len(out["result"]["pairs"]) == 2
 
 
 def test_run_item_reports_domain_errors() -> None:
     no_tree = '{"graph": {"adjacency": [[0, 0, 0], [0, 0, 0], [0, 0, 0]]}}'
-    out = run_item("spectrum", no_tree)
+    out = run_item(TASKS["spectrum"], no_tree)
     assert set(out) == {"error"} and "spanning tree" in out["error"]
-    assert "graph" in run_item("spectrum", '{"graph": {}}')["error"]
+    assert "graph" in run_item(TASKS["spectrum"], '{"graph": {}}')["error"]
 
 
 def test_run_item_contains_bugs_without_showing_internals(
@@ -40,7 +40,7 @@ def test_run_item_contains_bugs_without_showing_internals(
         raise RuntimeError("kaboom")
 
     monkeypatch.setattr("gtp.core.tasks.run_task", broken)
-    out = run_item("spectrum", canonical_design(paper_document, "d"))
+    out = run_item(TASKS["spectrum"], canonical_design(paper_document, "d"))
     error = out["error"]
     assert error.startswith("internal error while running task 'spectrum' (reference ")
     assert "kaboom" not in error and "RuntimeError" not in error

@@ -214,8 +214,9 @@ def test_ci_examples_run_gtp_check_on_the_examples(name: str) -> None:
 
 def test_controller_not_applicable_fails_with_the_reason() -> None:
     from gtp.core.requirements import _kept
+    from gtp.core.schemas.simulation import NotApplicableOut
 
-    check = _kept("mrac", {"applicable": False, "reason": "A_ref_2 is not Hurwitz"},
+    check = _kept("mrac", NotApplicableOut(reason="A_ref_2 is not Hurwitz"),
                   [1 / 1.1, 1.1], "within band", "t_sim = 100 s")
     assert not check.passed and check.measured is None
     assert "not applicable: A_ref_2 is not Hurwitz" in check.detail
