@@ -48,7 +48,6 @@ from gtp.analysis.scenario import (
 from gtp.core.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.core.limits import check_agents, check_steps, limits_in
 from gtp.core.schemas.common import Count, Real, StrictModel, Text, integer
-from gtp.core.schemas.synthesis import SynthesisSpec
 from gtp.errors import InvalidDesign
 from gtp.solvers.probabilistic import (
     DEFAULT_ACCURACY,
@@ -352,6 +351,59 @@ class SimulationSpec(StrictModel):
         """Every per-agent entry resolves for n agents (InvalidDesign naming the field)."""
         with document_fields(SIMULATION_FIELDS):
             check_parameters(self.parameters(DEFAULTS.tolerance), n)
+
+
+MAX_STARTS = 64
+# JSON numbers only (no "0.1", no true), as everywhere in the design document.
+Positive = Annotated[Real, Field(gt=0)]
+
+
+class WeightBoundsSpec(StrictModel):
+    min: Positive = Field(description="smallest weight an edge may get")
+    max: Positive = Field(description="largest weight an edge may get")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if self.min > self.max:
+            raise PydanticCustomError("weight_bounds", "min = {lo} is above max = {hi}",
+                                      {"lo": self.min, "hi": self.max})
+        return self
+
+
+class SynthesisSpec(StrictModel):
+    """What `gtp design` must keep while it makes the pattern robust. Left out, the time scale
+    is the input design's: its slow frequency and its settling rate."""
+
+    omega_slow: Positive | None = Field(
+        None, description="slower pattern frequency |omega| (rad/s); default: the input's")
+    settling: Positive | None = Field(
+        None, description="every non-critical mode decays at least this fast (1/s); default: "
+                          "the input's slowest non-critical decay rate")
+    separation: Positive | None = Field(
+        None, description="|omega_fast| - |omega_slow| at least this (rad/s); default: the "
+                          "settling rate, or the input's separation when smaller")
+    ratio: tuple[Count, Count] | None = Field(
+        None, description="[p, q]: omega_fast / omega_slow = p / q (a closed curve; negative "
+                          "when the rotations turn in opposite senses), |p| > q > 0")
+    weights: WeightBoundsSpec | None = Field(
+        None, description="weight bounds for every edge; default [0.1, 10] x the input's "
+                          "largest weight")
+    fixed: list[tuple[Count, Count]] = Field(
+        default_factory=list, description="edges [from, to] that keep their input weight")
+    starts: Annotated[Count, Field(ge=0, le=MAX_STARTS)] = Field(
+        4, description="IPOPT starts from screened random weights, besides the input's")
+    seed: Annotated[Count, Field(ge=0, le=2**64 - 1)] = Field(
+        0, description="seed of the random starts")
+
+    @model_validator(mode="after")
+    def _closed_ratio(self) -> Self:
+        if self.ratio is not None:
+            p, q = self.ratio
+            if not 0 < q < abs(p):
+                raise PydanticCustomError(
+                    "ratio", "[p, q] = {ratio} needs |p| > q > 0: p / q = omega_fast / "
+                    "omega_slow", {"ratio": list(self.ratio)})
+        return self
 
 
 class DesignDocument(StrictModel):

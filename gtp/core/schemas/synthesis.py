@@ -1,71 +1,18 @@
-"""The `synthesis` block of a design document and the response of `gtp design` (SPEC section 7)."""
+"""The result of `gtp design` / `POST /v1/design` / `gtp.design` (SPEC section 7); the
+document's `synthesis` section is :class:`gtp.core.schemas.design.SynthesisSpec`."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Annotated, Any, Literal, Self
+from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import BaseModel, Field, model_serializer, model_validator
-from pydantic_core import PydanticCustomError
+from pydantic import BaseModel, Field, model_serializer
 
 from gtp.core.results import Result
-from gtp.core.schemas.common import Count, FloatArray, Real, StrictModel
+from gtp.core.schemas.common import FloatArray
 from gtp.core.schemas.margins import MarginOut
 
 if TYPE_CHECKING:
     from gtp.core.design import Design
-
-MAX_STARTS = 64
-# JSON numbers only (no "0.1", no true), as everywhere in the design document.
-Positive = Annotated[Real, Field(gt=0)]
-
-
-class WeightBoundsSpec(StrictModel):
-    min: Positive = Field(description="smallest weight an edge may get")
-    max: Positive = Field(description="largest weight an edge may get")
-
-    @model_validator(mode="after")
-    def _ordered(self) -> Self:
-        if self.min > self.max:
-            raise PydanticCustomError("weight_bounds", "min = {lo} is above max = {hi}",
-                                      {"lo": self.min, "hi": self.max})
-        return self
-
-
-class SynthesisSpec(StrictModel):
-    """What `gtp design` must keep while it makes the pattern robust. Left out, the time scale
-    is the input design's: its slow frequency and its settling rate."""
-
-    omega_slow: Positive | None = Field(
-        None, description="slower pattern frequency |omega| (rad/s); default: the input's")
-    settling: Positive | None = Field(
-        None, description="every non-critical mode decays at least this fast (1/s); default: "
-                          "the input's slowest non-critical decay rate")
-    separation: Positive | None = Field(
-        None, description="|omega_fast| - |omega_slow| at least this (rad/s); default: the "
-                          "settling rate, or the input's separation when smaller")
-    ratio: tuple[Count, Count] | None = Field(
-        None, description="[p, q]: omega_fast / omega_slow = p / q (a closed curve; negative "
-                          "when the rotations turn in opposite senses), |p| > q > 0")
-    weights: WeightBoundsSpec | None = Field(
-        None, description="weight bounds for every edge; default [0.1, 10] x the input's "
-                          "largest weight")
-    fixed: list[tuple[Count, Count]] = Field(
-        default_factory=list, description="edges [from, to] that keep their input weight")
-    starts: Annotated[Count, Field(ge=0, le=MAX_STARTS)] = Field(
-        4, description="IPOPT starts from screened random weights, besides the input's")
-    seed: Annotated[Count, Field(ge=0, le=2**64 - 1)] = Field(
-        0, description="seed of the random starts")
-
-    @model_validator(mode="after")
-    def _closed_ratio(self) -> Self:
-        if self.ratio is not None:
-            p, q = self.ratio
-            if not 0 < q < abs(p):
-                raise PydanticCustomError(
-                    "ratio", "[p, q] = {ratio} needs |p| > q > 0: p / q = omega_fast / "
-                    "omega_slow", {"ratio": list(self.ratio)})
-        return self
-
 
 class EdgeWeight(BaseModel):
     """An edge ``from -> to`` (agent `to` pursues `from`) with its weight, keyed as in the

@@ -24,14 +24,13 @@ from gtp.analysis.timescale import (
 )
 from gtp.analysis.weights import EdgeSet, edge_set, edges_of_laplacian
 from gtp.core.loading import validate_design
-from gtp.core.schemas.design import DesignDocument, GraphSpec
+from gtp.core.schemas.design import DesignDocument, GraphSpec, SynthesisSpec
 from gtp.core.schemas.margins import MarginsResponse
 from gtp.core.schemas.synthesis import (
     ConstraintOut,
     DesignPoint,
     DesignResponse,
     EdgeWeight,
-    SynthesisSpec,
 )
 from gtp.core.tasks import run_task
 from gtp.core.tasks.context import DesignContext
