@@ -222,9 +222,9 @@ def drift_reason(system: str, drift: ModeDrift, theta_error_final: float,
                  tracking: tuple[float, int] | None = None,
                  excitation: tuple[float, int] | None = None) -> str | None:
     """Why ``system`` does not hold the pattern (None when it does), from what the run measured:
-    ``theta_error_final`` (rad), for MRAC its largest relative tracking error
-    ``|p_i - p_ref_i| / |p_i|`` at t_sim and the smallest share ``|p_i|^2 / m2_i`` of gamma_p its
-    own-gain adaptation gets under the normalised law, each with the agent."""
+    ``theta_error_final`` (rad), for MRAC its largest tracking error ``|p_i - p_ref_i|`` at t_sim
+    (relative to the formation's RMS radius) and the smallest share ``|p_i|^2 / m2_i`` of gamma_p
+    its own-gain adaptation gets under the normalised law, each with the agent."""
     if drift.holds:
         return None
     if drift.drift is None:
@@ -236,11 +236,10 @@ def drift_reason(system: str, drift: ModeDrift, theta_error_final: float,
     if system == "mrac" and tracking is not None and excitation is not None:
         (error, agent), (share, starved) = tracking, excitation
         return (f"{times}: the adaptation has not converged by t_sim (agent {agent}'s tracking "
-                f"error |p - p_ref| is still {error:.2g} of |p|); agent {starved}'s own-gain "
-                f"adaptation runs at only {share:.2g} of gamma_p (|p|^2 / m2 with "
-                "m2 = 1 + |p|^2 + |pJ|^2 at t_sim: heavy in-weights make |pJ| >> |p|), too slow "
-                "for this design with these gains: raise gamma_p and gamma_v (within "
-                "mrac_stable_dt) or simulate longer")
+                f"error |p - p_ref| is still {error:.2g} of the formation's RMS radius); agent "
+                f"{starved}'s own-gain adaptation gets {share:.2g} of gamma_p (|p|^2 / m2, "
+                "m2 = 1 + |p|^2 + |pJ|^2 at t_sim): too slow for this design with these gains; "
+                "raise gamma_p and gamma_v (within mrac_stable_dt) or simulate longer")
     if drift.transient_end is None:
         return (f"{times}: the angle errors never settled within {SETTLE_FRACTION:.0%} of the "
                 f"initial ones ({theta_error_final:.2g} rad at t_sim)")

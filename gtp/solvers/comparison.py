@@ -37,6 +37,7 @@ DEFAULT_SEGMENTS = 50  # progress granularity when no series is asked for
 # Samples of the critical modes per run for the drift (about 200 in its window: the slope of a
 # straight line through them is far more precise than the limits it is compared with).
 DRIFT_SAMPLES = 400
+RESTING = 1e-12  # |p_i|^2 below this share of the largest: the agent rests (outside the modes)
 Progress = Callable[[int, int], None]
 
 
@@ -154,25 +155,28 @@ def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory,
 
 
 def _tracking(traj: Trajectory) -> tuple[float, int]:
-    """MRAC's largest ``|p_i - p_ref_i| / |p_i|`` at the end (its own reference model) and the
-    agent."""
+    """MRAC's largest ``|p_i - p_ref_i|`` at the end against its own reference model, relative
+    to the formation's RMS distance from the origin, and the agent."""
     lay = traj.layout
     p = positions(traj.final, lay, "mrac")
     ref = traj.final[lay.slices[("mrac", "p_ref")]].reshape(lay.dimension, lay.n).T
-    rel = np.linalg.norm(p - ref, axis=1) / np.maximum(np.linalg.norm(p, axis=1), 1e-300)
-    agent = int(np.argmax(rel))
-    return float(rel[agent]), agent
+    scale = max(float(np.sqrt(np.mean(np.sum(p * p, axis=1)))), 1e-300)
+    err = np.linalg.norm(p - ref, axis=1) / scale
+    agent = int(np.argmax(err))
+    return float(err[agent]), agent
 
 
 def _excitation(traj: Trajectory, prm: ModelParams) -> tuple[float, int]:
     """The smallest share ``|p_i|^2 / m2_i`` of gamma_p that MRAC's own-gain adaptation gets at
-    the end (``m2 = 1 + |p|^2 + |pJ|^2`` normalised, 1 for the raw law) and the agent."""
+    the end (``m2 = 1 + |p|^2 + |pJ|^2`` normalised, 1 for the raw law) and the agent, among the
+    agents the pattern moves (an agent outside the critical modes' support rests near 0)."""
     p = positions(traj.final, traj.layout, "mrac")
     lap = np.asarray(prm.lap, dtype=np.float64)
     pj = np.diag(lap)[:, None] * p - lap @ p  # pJ_i = L_ii p_i - (L p)_i = sum_j a_ij p_j
     p2, pj2 = np.sum(p * p, axis=1), np.sum(pj * pj, axis=1)
     share = p2 / (1.0 + p2 + pj2) if prm.normalized else np.ones(p2.size)
-    agent = int(np.argmin(share))
+    moving = p2 >= RESTING * float(p2.max())
+    agent = int(np.flatnonzero(moving)[np.argmin(share[moving])])
     return float(share[agent]), agent
 
 
