@@ -60,6 +60,7 @@ from gtp.analysis.timescale import (
     violation,
 )
 from gtp.analysis.weights import EdgeSet
+from gtp.solvers.native import captured_native_output, summary
 from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 
 DEFAULT_STARTS = 4  # IPOPT starts besides the input weights
@@ -421,16 +422,18 @@ def synthesize(network: Network, pair: Pair, edges: EdgeSet, targets: Targets, *
     rng = np.random.default_rng(seed)
     sampled = _samples(network, edges, weights, pair.theta_f, targets, SAMPLES, rng)
     found, solves = [given], 0
-    for j, start in enumerate(([given] if given.pair else []) + sampled[:starts]):
-        result, runs = _descend(network, edges, start, targets, "input" if j == 0 and
-                                start is given else f"start {j}")
-        found += [start, result]
-        solves += runs
+    with captured_native_output() as printed:  # CasADi's NaN warnings: into the reason
+        for j, start in enumerate(([given] if given.pair else []) + sampled[:starts]):
+            result, runs = _descend(network, edges, start, targets, "input" if j == 0 and
+                                    start is given else f"start {j}")
+            found += [start, result]
+            solves += runs
     ranked = tuple(sorted({id(c): c for c in found}.values(), key=_rank))
     best = ranked[0]
     if not best.holds:
         return Synthesis(ranked, SolverStatus.INFEASIBLE,
-                         "no weights found meet every constraint; the closest are given", solves)
+                         "no weights found meet every constraint; the closest are given"
+                         + summary(printed), solves)
     reason = ("no start improved on the input weights" if best is given
               else f"best of {solves} IPOPT runs from {len(found) // 2} starts ({best.origin})")
-    return Synthesis(ranked, best.status, reason, solves)
+    return Synthesis(ranked, best.status, reason + summary(printed), solves)
