@@ -245,6 +245,10 @@ class RequirementsSpec(StrictModel):
         "ln(1 + tolerance) (`holds`; a one-time rescaling in the transient is allowed)")
 
 
+# check_agents' verdicts by (simulation section as JSON, n): None when it passed.
+_CHECKED_SIZE = 512
+_CHECKED_SIMULATIONS: dict[tuple[str, int], InvalidDesign | None] = {}
+
 PerAgent = Annotated[Parameter | Annotated[list[Parameter], FAIL_FAST],
                      WrapValidator(_one_or_per_agent)]
 
@@ -348,9 +352,24 @@ class SimulationSpec(StrictModel):
         return SimulationParameters(**given, tolerance=tolerance, horizon=horizon)
 
     def check_agents(self, n: int) -> None:
-        """Every per-agent entry resolves for n agents (InvalidDesign naming the field)."""
-        with document_fields(SIMULATION_FIELDS):
-            check_parameters(self.parameters(DEFAULTS.tolerance), n)
+        """Every per-agent entry resolves for n agents (InvalidDesign naming the field).
+
+        Remembered per (section, n): the check costs about a quarter of a small design's whole
+        validation, and most requests repeat the same simulation section (often the default)."""
+        key = (self.model_dump_json(), n)
+        if key not in _CHECKED_SIMULATIONS:
+            try:
+                with document_fields(SIMULATION_FIELDS):
+                    check_parameters(self.parameters(DEFAULTS.tolerance), n)
+                outcome: InvalidDesign | None = None
+            except InvalidDesign as err:
+                outcome = err
+            if len(_CHECKED_SIMULATIONS) >= _CHECKED_SIZE:
+                _CHECKED_SIMULATIONS.clear()
+            _CHECKED_SIMULATIONS[key] = outcome
+        found = _CHECKED_SIMULATIONS[key]
+        if found is not None:
+            raise InvalidDesign(found.field, found.message)
 
 
 MAX_STARTS = 64
