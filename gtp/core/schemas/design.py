@@ -10,6 +10,7 @@ from typing import Annotated, Any, Literal, Self
 import numpy as np
 from pydantic import (
     BeforeValidator,
+    ConfigDict,
     Field,
     Strict,
     ValidationError,
@@ -108,9 +109,21 @@ class EdgeSpec(StrictModel):
     weight: Real = Field(1.0, ge=0, le=MAX_WEIGHT, description="edge weight a[to][from] >= 0")
 
 
+def _one_graph_form(schema: dict[str, Any]) -> None:
+    """The rule of :meth:`GraphSpec._one_form` in JSON Schema: exactly one form, given (not
+    null); `n` with `edges`."""
+    def given(*keys: str) -> dict[str, Any]:
+        return {"required": list(keys),
+                "properties": {k: {"not": {"type": "null"}} for k in keys}}
+
+    schema["oneOf"] = [given("laplacian"), given("adjacency"), given("edges", "n")]
+
+
 class GraphSpec(StrictModel):
     """Exactly one of `laplacian`, `adjacency` or `edges` (with `n`). Edge lists stay sparse:
     the dense Laplacian is built only when an analysis needs it."""
+
+    model_config = ConfigDict(json_schema_extra=_one_graph_form)
 
     laplacian: Matrix | None = Field(
         None, description="Laplacian L = D_in - A, n x n (rows sum to 0, off-diagonal <= 0)")

@@ -427,6 +427,13 @@ class JobService:
         self._runner.discard(job_id)
         return _summary(row)
 
+    def delete(self, job_id: str, owner: str | None) -> bool:
+        """Stop the job's running items and remove the job with its results (False when it is
+        not the caller's)."""
+        if self.cancel(job_id, owner) is None:
+            return False
+        return self.store.delete(job_id, owner)
+
     def item(self, job_id: str, k: int, task: str, owner: str | None) -> ResultRow | None:
         """One stored item of the caller's job (None when the job or item does not exist)."""
         if self.store.get_job(job_id, owner) is None:

@@ -412,6 +412,20 @@ class JobStore:
                            (CANCELLED, now, job_id))
         return self.get_job(job_id, owner)
 
+    def delete(self, job_id: str, owner: str | None) -> bool:
+        """Remove a job, its designs and its items (False when it is not the caller's). The
+        result cache is content-addressed and shared between jobs: it stays."""
+        clause, args = _owner_clause(owner)
+        with self._tx() as db:
+            found = db.execute(f"SELECT 1 FROM jobs WHERE id = ? AND {clause}",
+                               (job_id, *args)).fetchone()
+            if found is None:
+                return False
+            for table in ("items", "designs"):
+                db.execute(f"DELETE FROM {table} WHERE job_id = ?", (job_id,))
+            db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+        return True
+
     def expire(self, now: float | None = None) -> list[str]:
         """Fail running jobs past their wall-time cap; their unfinished items get an error."""
         now = time.time() if now is None else now

@@ -15,5 +15,5 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def main(args: argparse.Namespace) -> int:
     with connect(args) as client:
-        emit_json(request_json(client, "DELETE", f"/v1/jobs/{args.id}"))
+        emit_json(request_json(client, "POST", f"/v1/jobs/{args.id}/cancel"))
     return 0

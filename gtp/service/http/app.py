@@ -23,7 +23,7 @@ from gtp.service.http.results_cache import SYNC_RESULTS
 from gtp.service.http.routes import analysis as analysis_routes
 from gtp.service.http.routes import health as health_routes
 from gtp.service.http.routes import jobs as jobs_routes
-from gtp.service.http.security import BearerAuth
+from gtp.service.http.security import auth_dependency
 from gtp.service.http.sync import SyncRunner
 from gtp.service.schemas.errors import JOB_ERRORS, V1_ERRORS
 from gtp.service.settings import Settings
@@ -109,7 +109,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.include_router(health_routes.router)
     # Every /v1 router: bearer auth (when tokens are set) and the documented error bodies.
-    auth = [Depends(BearerAuth(app.state.settings))]
+    auth = [Depends(auth_dependency(app.state.settings))]
     routers = ((analysis_routes.build_router(), V1_ERRORS), (jobs_routes.router, JOB_ERRORS))
     for router, errors in routers:
         app.include_router(router, dependencies=auth, responses=errors)

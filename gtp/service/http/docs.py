@@ -84,6 +84,32 @@ def add_body_schemas(schema: dict[str, Any]) -> None:
     components = schema.setdefault("components", {}).setdefault("schemas", {})
     for name, definition in top.get("$defs", {}).items():
         components.setdefault(name, definition)
+    # The registry as it stands when the document is made (tasks may be registered late).
+    from gtp.core.tasks import TASKS
+
+    job = components["JobRequest"]["properties"]
+    job["tasks"]["items"]["enum"] = sorted(TASKS)
+    job["options"]["propertyNames"] = {"enum": sorted(TASKS)}
+    _standard_ranges(components)
+
+
+# Pydantic cannot push a range through a validator function (``Count``'s strict integer check):
+# it writes the constraint under its own name, which JSON Schema tools ignore.
+_RANGE_KEYWORDS = {"ge": "minimum", "le": "maximum", "gt": "exclusiveMinimum",
+                   "lt": "exclusiveMaximum"}
+
+
+def _standard_ranges(node: Any) -> None:
+    if isinstance(node, dict):
+        if node.get("type") in ("integer", "number"):
+            for ours, standard in _RANGE_KEYWORDS.items():
+                if ours in node:
+                    node[standard] = node.pop(ours)
+        for value in node.values():
+            _standard_ranges(value)
+    elif isinstance(node, list):
+        for value in node:
+            _standard_ranges(value)
 
 
 @cache

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-from typing import Annotated
+from collections.abc import Awaitable, Callable
+from typing import Annotated, Any
 
 from fastapi import HTTPException, Request, Security
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
@@ -16,8 +17,8 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from gtp.service.settings import Settings
 
 _REALM = 'Bearer realm="gtp"'
-# Always declared in OpenAPI (so /docs offers "Authorize"); auto_error=False lets auth-off
-# deployments through and lets us answer with our own 401 and challenge header.
+# Declared in OpenAPI only when the server has tokens (the document says what this server
+# does); auto_error=False lets us answer with our own 401 and challenge header.
 _SCHEME = HTTPBearer(
     auto_error=False,
     scheme_name="bearer",
@@ -62,6 +63,19 @@ class BearerAuth:
         if not any(matches):
             raise _unauthorized("invalid bearer token", ', error="invalid_token"')
         return digest
+
+
+def auth_dependency(settings: Settings) -> Callable[..., Awaitable[Any]]:
+    """The /v1 routers' dependency: the bearer check when tokens are set, else open access
+    (no security scheme in OpenAPI, no Authorization header expected)."""
+    auth = BearerAuth(settings)
+    if auth.enabled:
+        return auth
+
+    async def open_access(request: Request) -> None:
+        request.state.principal = None
+
+    return open_access
 
 
 def _unauthorized(message: str, challenge_suffix: str) -> HTTPException:

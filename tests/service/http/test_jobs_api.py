@@ -117,7 +117,8 @@ def test_invalid_job_requests_are_422_naming_the_field(client: TestClient, body:
 
 
 def test_unknown_jobs_are_404(client: TestClient) -> None:
-    for response in (client.get("/v1/jobs/nope"), client.delete("/v1/jobs/nope")):
+    for response in (client.get("/v1/jobs/nope"), client.delete("/v1/jobs/nope"),
+                     client.post("/v1/jobs/nope/cancel")):
         assert response.status_code == 404
         assert response.json() == {"detail": "job 'nope' not found"}
 
@@ -167,7 +168,7 @@ def test_task_options_reach_the_job_and_its_cache_key(client: TestClient,
 def test_cancel_stops_queued_work(client: TestClient) -> None:
     designs = [ring_design(250 + k, skew=0.1) for k in range(30)]
     job_id = _submit(client, designs)
-    response = client.delete(f"/v1/jobs/{job_id}")
+    response = client.post(f"/v1/jobs/{job_id}/cancel")
     assert response.status_code == 200 and response.json()["status"] == "cancelled"
     time.sleep(0.5)
     doc = client.get(f"/v1/jobs/{job_id}").json()
@@ -178,7 +179,23 @@ def test_cancel_stops_queued_work(client: TestClient) -> None:
     assert doc["progress"] == {"done": 30 - states.count("cancelled"),
                                "cancelled": states.count("cancelled"), "total": 30}
     # Cancelling a finished job changes nothing.
-    assert client.delete(f"/v1/jobs/{job_id}").json()["status"] == "cancelled"
+    assert client.post(f"/v1/jobs/{job_id}/cancel").json()["status"] == "cancelled"
+
+
+def test_delete_removes_the_job_and_its_results(client: TestClient) -> None:
+    """DELETE deletes (it cancelled and kept the job until 0.2): every route then says 404,
+    and the caller's list no longer has it; a running job is stopped first."""
+    done = _wait(client, _submit(client, [ring_design(6)]))
+    running = _submit(client, [ring_design(250 + k, skew=0.1) for k in range(10)])
+    total = client.get("/v1/jobs").json()["total"]
+    for job_id in (done["id"], running):
+        deleted = client.delete(f"/v1/jobs/{job_id}")
+        assert deleted.status_code == 204 and deleted.content == b""
+        for method, path in (("GET", f"/v1/jobs/{job_id}"), ("DELETE", f"/v1/jobs/{job_id}"),
+                             ("POST", f"/v1/jobs/{job_id}/cancel"),
+                             ("GET", f"/v1/jobs/{job_id}/results/0/plots")):
+            assert client.request(method, path).status_code == 404, (method, path)
+    assert client.get("/v1/jobs").json()["total"] == total - 2
 
 
 def test_task_timeout(tmp_path: Path) -> None:

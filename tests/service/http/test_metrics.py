@@ -107,7 +107,7 @@ def test_job_queue_depth(client: TestClient, monkeypatch: pytest.MonkeyPatch) ->
     r = client.post("/v1/jobs", json={"designs": [CYCLE4] * 3, "tasks": ["spectrum"]})
     assert r.status_code == 202
     assert _sample(client, "gtp_job_queue_depth") == base + 3
-    client.delete(f"/v1/jobs/{r.json()['id']}")
+    client.post(f"/v1/jobs/{r.json()['id']}/cancel")
     assert _sample(client, "gtp_job_queue_depth") == base
 
 

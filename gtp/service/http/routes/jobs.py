@@ -1,4 +1,4 @@
-"""Batch jobs: submit, follow, list, cancel. Every route sees only the caller's own jobs."""
+"""Batch jobs: submit, follow, list, cancel, delete. Every route sees only the caller's own jobs."""
 
 from __future__ import annotations
 
@@ -89,13 +89,26 @@ def get_job(
     return status
 
 
-@router.delete("/jobs/{job_id}", response_model=JobSummary, response_model_exclude_none=True)
+@router.post("/jobs/{job_id}/cancel", response_model=JobSummary,
+             response_model_exclude_none=True)
 def cancel_job(job_id: str, request: Request) -> JobSummary:
-    """Cancel: queued items never run, running ones are dropped. A finished job is unchanged."""
+    """Cancel: queued items never run, running ones are stopped. A finished job is unchanged;
+    the job and its results stay readable (``DELETE`` removes them)."""
     summary = jobs(request).cancel(job_id, principal(request))
     if summary is None:
         raise _not_found(job_id)
     return summary
+
+
+@router.delete("/jobs/{job_id}", status_code=204, response_class=Response,
+               responses={204: {"description": "the job and its results are gone"}})
+def delete_job(job_id: str, request: Request) -> Response:
+    """Delete the job and its results (running items are stopped first); afterwards every route
+    answers 404 for it. Until 0.2 this route only cancelled: cancel is now
+    ``POST /v1/jobs/{job_id}/cancel``."""
+    if not jobs(request).delete(job_id, principal(request)):
+        raise _not_found(job_id)
+    return Response(status_code=204)
 
 
 @router.get("/jobs/{job_id}/results/{k}/plots", response_model=JobPlots)
