@@ -9,7 +9,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-import jsonschema
+import jsonschema  # type: ignore[import-untyped]
 import pytest
 import schemathesis
 from fastapi.testclient import TestClient
@@ -105,18 +105,22 @@ def test_the_open_server_keeps_its_contract(tmp_path: Path) -> None:
                               max_sim_steps=500, max_designs=4, task_timeout=20))
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     try:
-        for result in schema.get_all_operations():
-            operation = result.ok()
-            strategy = st.one_of(operation.as_strategy(GenerationMode.POSITIVE),
-                                 operation.as_strategy(GenerationMode.NEGATIVE))
-
-            @settings(max_examples=CASES, deadline=None, database=None, derandomize=True,
-                      suppress_health_check=list(HealthCheck))
-            @given(case=strategy)
-            def run(case: Any) -> None:
-                response = case.call_and_validate(checks=CHECKS)
-                assert response.status_code < 500
-
-            run()
+        for path, item in app.openapi()["paths"].items():
+            for method in item:
+                _fuzz(schema[path][method])
     finally:
         app.state.jobs.stop()
+
+
+def _fuzz(operation: Any) -> None:
+    strategy = st.one_of(operation.as_strategy(GenerationMode.POSITIVE),
+                         operation.as_strategy(GenerationMode.NEGATIVE))
+
+    @settings(max_examples=CASES, deadline=None, database=None, derandomize=True,
+              suppress_health_check=list(HealthCheck))
+    @given(case=strategy)
+    def run(case: Any) -> None:
+        response = case.call_and_validate(checks=CHECKS)
+        assert response.status_code < 500
+
+    run()
