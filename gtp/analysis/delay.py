@@ -57,6 +57,7 @@ the refined roots are exact characteristic roots to rounding, whatever N.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Literal
 
@@ -241,44 +242,58 @@ class RefinedRoot:
 
 def refine_root(block: DelayBlock, delays: Delays, s0: complex,
                 v0: NDArray[np.complex128]) -> RefinedRoot:
-    """Newton on ``Delta(s) v = 0, c^H v = 1`` (c = v0 / |v0|^2), the bordered Jacobian
-    ``[[Delta(s), Delta'(s) v], [c^H, 0]]``; then the left null vector by inverse iteration."""
-    n = block.n
+    """Newton on ``Delta(s) v = 0, c^H v = 1`` (c = v0 / |v0|^2) in its inverse-iteration form
+    (Ruhe 1973; the bordered Newton step solved by one LU of Delta(s)):
+    ``x = Delta(s)^{-1} Delta'(s) v``, ``s <- s - 1 / (c^H x)``, ``v <- x / (c^H x)``. The last
+    LU also gives the left null vector ``w`` (one inverse iteration with ``Delta(s)^H``)."""
     c = v0 / np.vdot(v0, v0)
     v, s = v0.astype(np.complex128), complex(s0)
-    jac = np.zeros((n + 1, n + 1), dtype=np.complex128)
     converged, it = False, 0
-    for it in range(1, NEWTON_ITERATIONS + 1):  # noqa: B007 (it is reported)
-        delta = block.matrix(s, delays)
-        jac[:n, :n] = delta
-        jac[:n, n] = block.s_derivative(s, delays) @ v
-        jac[n, :n] = np.conj(c)
-        rhs = -np.concatenate([delta @ v, [np.vdot(c, v) - 1.0]])
-        try:
-            step = np.linalg.solve(jac, rhs)
-        except np.linalg.LinAlgError:
-            break
-        if not np.all(np.isfinite(step)):
-            break
-        v, s = v + step[:n], s + complex(step[n])
-        if abs(step[n]) <= NEWTON_TOL * max(1.0, abs(s)):
-            converged = True
-            break
+    w = v
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)  # singular at the root
+        for it in range(1, NEWTON_ITERATIONS + 1):  # noqa: B007 (it is reported)
+            lu = scipy.linalg.lu_factor(block.matrix(s, delays), check_finite=False)
+            x = scipy.linalg.lu_solve(lu, block.s_derivative(s, delays) @ v, check_finite=False)
+            w = scipy.linalg.lu_solve(lu, c, trans=2, check_finite=False)
+            scale = np.vdot(c, x)
+            if not (np.all(np.isfinite(x)) and np.isfinite(scale)) or scale == 0:
+                converged = bool(np.isfinite(scale) or np.linalg.norm(
+                    block.matrix(s, delays) @ v) <= 1e-13 * max(1.0, abs(s)))
+                break
+            step = -1.0 / scale
+            v, s = x / scale, s + complex(step)
+            if abs(step) <= NEWTON_TOL * max(1.0, abs(s)):
+                converged = True
+                break
     v = v / np.linalg.norm(v)
-    return RefinedRoot(s, v, null_vector(block.matrix(s, delays), v, left=True), converged, it)
+    if not np.all(np.isfinite(w)) or not np.any(w):
+        w = null_vector(block.matrix(s, delays), v, left=True)
+    return RefinedRoot(s, v, w / np.linalg.norm(w), converged, it)
 
 
 def null_vector(delta: NDArray[np.complex128], guess: NDArray[np.complex128],
                 left: bool = False) -> NDArray[np.complex128]:
-    """Unit ``v`` with ``Delta v = 0`` (or ``w^H Delta = 0`` when ``left``) by two inverse
-    iterations: Delta is singular to rounding, a relative shift of 1e-13 keeps the LU finite."""
+    """Unit ``v`` with ``Delta v = 0`` (or ``w^H Delta = 0`` when ``left``): see
+    :func:`null_vectors`."""
+    right_vec, left_vec = null_vectors(delta, guess)
+    return left_vec if left else right_vec
+
+
+def null_vectors(delta: NDArray[np.complex128], guess: NDArray[np.complex128]
+                 ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Unit right and left null vectors of a matrix singular to rounding, by two inverse
+    iterations each from one LU (a relative shift of 1e-13 keeps the LU finite)."""
     shift = 1e-13 * max(float(np.abs(delta).max()), 1e-300)
     lu = scipy.linalg.lu_factor(delta + shift * np.eye(delta.shape[0]), check_finite=False)
-    x = guess
-    for _ in range(2):
-        x = scipy.linalg.lu_solve(lu, x, trans=2 if left else 0, check_finite=False)
-        x = x / np.linalg.norm(x)
-    return x
+    out = []
+    for trans in (0, 2):
+        x = guess
+        for _ in range(2):
+            x = scipy.linalg.lu_solve(lu, x, trans=trans, check_finite=False)
+            x = x / np.linalg.norm(x)
+        out.append(x)
+    return out[0], out[1]
 
 
 def root_rate(block: DelayBlock, delays: Delays, root: RefinedRoot,

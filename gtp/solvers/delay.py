@@ -5,7 +5,7 @@
   mode reaching it, and the two critical roots (their decay). Relative model: Lambert W per mode,
   exact at any n. Neighbours model: the Chebyshev collocation of the generator refined by Newton
   while ``n (N + 1) <= COLLOCATION_MAX_SIZE``; above, Newton continuation in h of the
-  ``TRACKED_OTHERS`` rightmost non-critical roots at h = 0 per block plus the two critical ones
+  ``TRACKED_OTHERS`` rightmost non-critical roots at h = 0 (per block) plus the two critical ones
   (for small delays the roots born at ``Re s = -infinity`` stay far left: every root with
   ``Re s >= -c`` lies in the discs ``|s + g + rho d_i| <= d_i e^{c h}``; the corpus tests check
   continuation against collocation where both run).
@@ -45,7 +45,7 @@ from gtp.analysis.delay import (
     delay_blocks,
     delay_slope,
     lambert_rightmost,
-    null_vector,
+    null_vectors,
     refine_root,
     root_rate,
 )
@@ -59,7 +59,7 @@ from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 ModeName = Literal["a", "b", "other"]
 COLLOCATION_MAX_SIZE = 600  # n (N + 1): above, continuation (dense eig is O((n N)^3))
 COLLOCATED = 8  # generator eigenvalues refined per block
-TRACKED_OTHERS = 3  # non-critical roots followed per block at scale
+TRACKED_OTHERS = {"plane": 3, "axis": 1}  # non-critical roots followed per block at scale
 MATCH_TOL = 1e-7  # relative: a root this close to a critical root's continuation is that mode
 MAX_DELAY = 100.0  # s: a larger margin is reported as "at least MAX_DELAY"
 MIN_DELAY = 1e-15  # s: below this the margin search gives up
@@ -168,9 +168,7 @@ def _anchor(block: DelayBlock, index: int, mode: ModeName, mu: complex) -> _Anch
     """The h = 0 root ``mu rho - g`` of a block with its null vectors (inverse iteration)."""
     s = complex(mu * block.rho - block.gain)
     delta = block.matrix(s, 0.0)
-    guess = np.ones(block.n, dtype=np.complex128)
-    v = null_vector(delta, guess)
-    w = null_vector(delta, guess, left=True)
+    v, w = null_vectors(delta, np.ones(block.n, dtype=np.complex128))
     return _Anchor(index, mode, RefinedRoot(s, v, w, True, 0))
 
 
@@ -191,7 +189,8 @@ def delay_problem(network: Network, pair: Pair, model: DelayModel,
                  if index != 0 or int(k) not in (ia, ib)]
         if block.name == "axis":  # one root per conjugate pair of mu is enough: real block
             order = [k for k in order if mu[k].imag >= 0]
-        others.extend(_anchor(block, index, "other", mu[k]) for k in order[:TRACKED_OTHERS])
+        others.extend(_anchor(block, index, "other", mu[k])
+                      for k in order[:TRACKED_OTHERS[block.name]])
     return DelayProblem(network, pair, model, blocks, (critical[0], critical[1]), tuple(others),
                         (ia, ib))
 
@@ -199,9 +198,9 @@ def delay_problem(network: Network, pair: Pair, model: DelayModel,
 # ---------------------------------------------------------------- continuation in h
 
 def _on_branch(cand: RefinedRoot, pred: complex, prev: complex) -> bool:
-    """Accept a corrector that converged quickly and stayed within a tenth of the predicted
+    """Accept a corrector that converged quickly and stayed within a quarter of the predicted
     move of the predictor (plus rounding): farther, it may have jumped to another root."""
-    slack = 0.1 * abs(pred - prev) + JUMP_FLOOR * max(1.0, abs(pred))
+    slack = 0.25 * abs(pred - prev) + JUMP_FLOOR * max(1.0, abs(pred))
     return cand.converged and cand.iterations <= 10 and abs(cand.value - pred) <= slack
 
 
