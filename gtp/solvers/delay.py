@@ -242,7 +242,7 @@ def _followed(problem: DelayProblem, anchor: _Anchor, h: float) -> RefinedRoot |
 def _critical_roots(problem: DelayProblem, h: float) -> tuple[complex, complex]:
     if problem.model == "relative":
         mu = problem.plane.modes[list(problem.critical_index)] * problem.plane.rho
-        z = mu * h * math.exp(problem.pair.g_f * h)
+        z = mu * h * math.exp(problem.plane.gain * h)
         # the principal branch is the continuation from h = 0 (z never on its cut)
         values = mu - problem.plane.gain if h == 0.0 else -problem.plane.gain + lambertw(z) / h
         return complex(values[0]), complex(values[1])

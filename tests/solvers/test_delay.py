@@ -84,9 +84,11 @@ def test_paper_delay_aware_gains_put_the_critical_roots_on_the_axis(model: str) 
     for omega in gains.omega:  # i omega is a root of the shifted plane block at h0
         sv = np.linalg.svd(shifted.plane.matrix(1j * omega, 0.05), compute_uv=False)
         assert sv[-1] <= 1e-10 * sv[0]
+    roots = delay_roots(shifted, 0.05)
+    assert max(abs(c.real) for c in roots.critical) <= 1e-9
     if model == "relative":  # feasible: the rightmost root is on the axis
         assert gains.feasible, gains.reason
-        assert abs(delay_roots(shifted, 0.05).growth) <= 1e-9
+        assert abs(roots.growth) <= 1e-9
     else:  # the reason names the root that is not left of the axis
         assert not gains.feasible and gains.reason and "Re s" in gains.reason
         assert gains.rightmost_other is not None and gains.rightmost_other > 0

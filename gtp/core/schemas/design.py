@@ -50,6 +50,7 @@ from gtp.core.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.core.limits import check_agents, check_steps, limits_in
 from gtp.core.schemas.common import Count, Real, StrictModel, Text, integer
 from gtp.errors import InvalidDesign
+from gtp.solvers.delay import MAX_DELAY
 from gtp.solvers.probabilistic import (
     DEFAULT_ACCURACY,
     DEFAULT_CONFIDENCE,
@@ -243,11 +244,50 @@ class ProbabilisticSpec(StrictModel):
     seed: Count = Field(0, ge=0, le=2**64 - 1, description="seed of the samples")
 
 
+Delay = Annotated[Real, Field(ge=0, le=MAX_DELAY)]
+
+
+class DelayEdgeSpec(StrictModel):
+    source: Count = Field(alias="from", ge=0, description="agent whose position is sent")
+    target: Count = Field(alias="to", ge=0, description="agent that receives it late")
+    bound: Delay = Field(description="largest delay h_ij on this edge (s)")
+
+
+class DelaySpec(StrictModel):
+    """Communication delay (SPEC section 10, `gtp delay`)."""
+
+    model: Literal["neighbours", "relative"] = Field(
+        "neighbours", description="neighbours: own position at once, neighbour j heard h_ij "
+        "late; relative: the whole relative measurement late")
+    bound: Annotated[Real, Field(gt=0, le=MAX_DELAY)] = Field(
+        1e-3, description="uniform delay h (s) at which the growth is reported; also the bound "
+        "of every edge `edges` does not list")
+    nominal: Delay | None = Field(
+        None, description="known delay h0 (s): the delay-aware critical gains for it")
+    edges: Annotated[list[DelayEdgeSpec], FAIL_FAST] | None = Field(
+        None, description="per-edge bounds {from, to, bound}: the worst case over the box "
+        "0 <= h_ij <= bound_ij (edges not listed: `bound`)")
+
+    @field_validator("edges")
+    @classmethod
+    def _distinct_edges(cls, edges: list[DelayEdgeSpec] | None) -> list[DelayEdgeSpec] | None:
+        seen: set[tuple[int, int]] = set()
+        for k, edge in enumerate(edges or []):
+            key = (edge.source, edge.target)
+            if key in seen:
+                raise _invalid(InvalidDesign(
+                    f"delay.edges[{k}]", f"edge {edge.source} -> {edge.target} is listed twice"))
+            seen.add(key)
+        return edges
+
+
 class RequirementsSpec(StrictModel):
     min_feasible_pairs: Annotated[Count, Field(
         ge=0)] | None = Field(None, description="at least this many feasible pairs")
     min_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="attained margin eps* (rad)")
+    min_delay_margin: Annotated[Real, Field(gt=0)] | None = Field(
+        None, description="delay margin h* (s, `gtp delay`: margin.h_star)")
     max_loss_probability: Annotated[Real, Field(ge=0, le=1)] | None = Field(
         None, description="upper confidence bound of the loss probability at "
         "uncertainty.bound (`gtp probabilistic`)")
@@ -467,6 +507,9 @@ class DesignDocument(StrictModel):
     synthesis: SynthesisSpec = Field(
         default_factory=SynthesisSpec, description="what `gtp design` keeps while it makes the "
         "pattern robust (weight synthesis)")
+    delay: DelaySpec = Field(
+        default_factory=DelaySpec, description="communication delay model and bounds "
+        "(`gtp delay`)")
 
     @model_validator(mode="after")
     def _consistent(self) -> Self:
@@ -483,6 +526,11 @@ class DesignDocument(StrictModel):
                     f"must be {n} rows (one per agent) of {self.dimension} coordinates, got "
                     f"{shape[0]} rows of lengths {sorted(shape[1])}",
                 ))
+        for k, edge in enumerate(self.delay.edges or []):
+            if edge.source >= n or edge.target >= n:
+                raise _invalid(InvalidDesign(
+                    f"delay.edges[{k}]", f"agents are numbered 0..{n - 1}, got "
+                    f"{edge.source} -> {edge.target}"))
         if isinstance(self.uncertainty.bound, list) and len(self.uncertainty.bound) != n:
             got = len(self.uncertainty.bound)
             raise _invalid(InvalidDesign(
