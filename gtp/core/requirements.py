@@ -6,6 +6,9 @@ Each requirement becomes one :class:`Check` (the two controller requirements one
 - ``min_margin``: the attained margin eps* (``margins`` task, ``margin.bound``: the largest uniform
   bound with max(alpha, beta) T <= ln(1 + tau) for the design's horizon T and tolerance tau)
   >= the minimum.
+- ``min_delay_margin``: the delay margin h* (``delay`` task, ``margin.h_star``: the first uniform
+  communication delay at which a root's growth or a critical root's decay, times T, reaches
+  ln(1 + tau)) >= the minimum (s).
 - ``controllers_keep_formation``: the controller keeps both critical modes (``simulate`` task,
   ``controllers.<name>.kept``: mode amplitude ratios within [1/(1+tau), 1+tau] at t_sim).
 - ``controllers_hold_formation``: the controller holds the pattern (``controllers.<name>.holds``:
@@ -152,6 +155,8 @@ def check_design(design: DesignDocument, source: str) -> DesignReport:
             checks.append(_timed(lambda: _feasible_pairs(ctx, req.min_feasible_pairs or 0)))
         if req.min_margin is not None:
             checks.append(_timed(lambda: _margin(ctx, float(req.min_margin or 0.0))))
+        if req.min_delay_margin is not None:
+            checks.append(_timed(lambda: _delay_margin(ctx, float(req.min_delay_margin or 0.0))))
         if req.controllers_keep_formation or req.controllers_hold_formation:
             checks += _formation(design, list(dict.fromkeys(req.controllers_keep_formation or [])),
                                  list(dict.fromkeys(req.controllers_hold_formation or [])))
@@ -200,6 +205,23 @@ def _margin(ctx: DesignContext, minimum: float) -> Check:
     attained = margins.margin.bound
     return Check("min_margin", attained >= minimum, attained, minimum,
                  f"attained margin eps* = {attained:.4g} rad", required_text, context)
+
+
+def _delay_margin(ctx: DesignContext, minimum: float) -> Check:
+    unc, spec = ctx.design.uncertainty, ctx.design.delay
+    context = (f"pair {ctx.design.pair}, {spec.model} model, horizon T = {unc.horizon:g} s, "
+               f"tolerance {unc.tolerance:g}")
+    required_text = f">= {minimum:.4g} s"
+    try:
+        doc = run_task("delay", ctx).model_dump(mode="json")
+    except GtpError as err:
+        return _unavailable("min_delay_margin", minimum, required_text, err, context)
+    h_star = doc["margin"]["h_star"]
+    if h_star is None:
+        return Check("min_delay_margin", False, None, minimum,
+                     f"no delay margin: {doc['margin']['reason']}", required_text, context)
+    return Check("min_delay_margin", h_star >= minimum, float(h_star), minimum,
+                 f"delay margin h* = {h_star:.4g} s", required_text, context)
 
 
 def _formation(design: DesignDocument, keep: list[ControllerName],

@@ -51,7 +51,7 @@ from gtp.analysis.delay import (
 )
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.spectrum import spectrum
+from gtp.analysis.spectrum import Spectrum, spectrum
 from gtp.analysis.timescale import critical_indices
 from gtp.errors import InvalidDesign
 from gtp.solvers.status import IPOPT_STATUS, SolverStatus
@@ -153,6 +153,7 @@ class DelayProblem:
     critical: tuple[_Anchor, _Anchor]
     others: tuple[_Anchor, ...]
     critical_index: tuple[int, int]
+    spectrum: Spectrum
     memo: dict[tuple[int, float], RefinedRoot] = dataclasses.field(default_factory=dict)
 
     @property
@@ -173,9 +174,11 @@ def _anchor(block: DelayBlock, index: int, mode: ModeName, mu: complex) -> _Anch
 
 
 def delay_problem(network: Network, pair: Pair, model: DelayModel,
-                  theta: float | None = None, gain: float | None = None) -> DelayProblem:
-    """Blocks at the pair's critical gains (or the given ones) and the anchored roots."""
-    spec = spectrum(network.laplacian)
+                  theta: float | None = None, gain: float | None = None,
+                  spec: Spectrum | None = None) -> DelayProblem:
+    """Blocks at the pair's critical gains (or the given ones) and the anchored roots;
+    ``spec`` is the network's spectrum when already computed."""
+    spec = spectrum(network.laplacian) if spec is None else spec
     mu = spec.eigenvalues
     theta = pair.theta_f if theta is None else theta
     gain = pair.g_f if gain is None else gain
@@ -192,7 +195,7 @@ def delay_problem(network: Network, pair: Pair, model: DelayModel,
         others.extend(_anchor(block, index, "other", mu[k])
                       for k in order[:TRACKED_OTHERS[block.name]])
     return DelayProblem(network, pair, model, blocks, (critical[0], critical[1]), tuple(others),
-                        (ia, ib))
+                        (ia, ib), spec)
 
 
 # ---------------------------------------------------------------- continuation in h
@@ -637,7 +640,8 @@ def delay_aware_gains(problem: DelayProblem, h0: float) -> DelayAwareGains:
 def _rightmost_other(problem: DelayProblem, theta: float, gain: float, h: float,
                      critical: tuple[complex, complex]) -> float | None:
     """Largest Re s over every root but the two critical ones, at (theta, gain, h)."""
-    shifted = delay_problem(problem.network, problem.pair, problem.model, theta, gain)
+    shifted = delay_problem(problem.network, problem.pair, problem.model, theta, gain,
+                            problem.spectrum)
     values: list[complex] = []
     if problem.model == "relative":
         for index, block in enumerate(shifted.blocks):

@@ -160,6 +160,8 @@ class AnalyzeResponse(Result):
         description="the `spectrum` task's document (as POST /v1/spectrum returns)")
     margins: Annotated[MarginsResponse, _WHOLE, _object("Margins")] = Field(
         description="the `margins` task's document (as POST /v1/margins returns)")
+    delay: dict[str, Any] = Field(
+        description="the `delay` task's document (as POST /v1/delay returns)")
     simulate: SimulateResponse = Field(
         description="the `simulate` task's document (as POST /v1/simulate returns)")
     plots: list[str] | None = Field(None, description="PNG files written (with --plots)")

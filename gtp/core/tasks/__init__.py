@@ -207,6 +207,26 @@ TASKS: dict[str, Task] = {
         ),
         in_analyze=True,
     ),
+    "delay": Task(
+        "delay", "growth, delay margin h*, per-edge worst case and delay-aware gains under "
+                 "communication delay",
+        runner="gtp.core.tasks.delay:run",
+        response="gtp.core.schemas.delay:DelayResponse",
+        options=(
+            Option("bound", "--bound", "uniform delay H (s) of the reported growth "
+                                       "(overrides delay.bound)",
+                   annotation=Positive, value=float, metavar="H", http=False,
+                   expects="a finite number > 0 (s)"),
+            Option("pair", "--pair", "index of the feasible pair (overrides pair)",
+                   annotation=int, value=int, metavar="K", http=False),
+            Option("sweep", "--sweep",
+                   "H_MIN H_MAX [K]: the growth at K log-spaced delays (s, K = 9 by default)",
+                   annotation=Annotated[list[Positive], Field(min_length=2, max_length=3)],
+                   value=float, nargs="+", metavar="H",
+                   expects="H_MIN H_MAX [K]: finite numbers > 0 (s, K a count)"),
+        ),
+        in_analyze=True,
+    ),
     "simulate": Task(
         "simulate", "simulate DOB, ISC, MRAC and fixed gains against the reference; metrics",
         runner="gtp.core.tasks.simulate:run",
