@@ -70,7 +70,8 @@ class DelayResponse(BaseModel):
     slope: list[float] = Field(
         description="[dRe s_a/dh, dRe s_b/dh] at h = 0 (1/s per s): the first-order growth of "
                     "the two critical roots per second of delay")
-    margin: DelayMarginOut
+    margin: DelayMarginOut = Field(description="the delay margin h* for the mission's horizon "
+                                               "and tolerance")
     curve: list[DelayPointOut] | None = Field(
         None, description="growth at K log-spaced delays (with --sweep / `sweep`)")
     worst_case: DelayWorstCaseOut | None = Field(
