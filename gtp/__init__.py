@@ -51,17 +51,18 @@ if TYPE_CHECKING:
 # Public name -> the module that defines it (imported when the name is first used).
 _EXPORTS = {
     **dict.fromkeys(("Design", "load_design", "spectrum", "margins", "simulate", "analyze",
-                     "check", "design"), "gtp.api"),
+                     "check", "design", "delay"), "gtp.api"),
     **dict.fromkeys(("SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult",
-                     "CheckResult", "DesignResult"), "gtp.results"),
+                     "CheckResult", "DesignResult", "DelayResult"), "gtp.results"),
     **dict.fromkeys(("GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable",
                      "SolverFailure"), "gtp.errors"),
 }
 __all__ = [  # noqa: RUF022 (grouped as above, not sorted)
     "__version__",
     "Design", "load_design", "spectrum", "margins", "simulate", "analyze", "check", "design",
+    "delay",
     "SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult", "CheckResult",
-    "DesignResult",
+    "DesignResult", "DelayResult",
     "GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable", "SolverFailure",
 ]
 

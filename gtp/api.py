@@ -26,14 +26,15 @@ from gtp.figures import plot as _plot
 from gtp.results import (
     AnalysisResult,
     CheckResult,
+    DelayResult,
     DesignResult,
     MarginsResult,
     SimulationResult,
     SpectrumResult,
 )
 
-__all__ = ["Design", "analyze", "check", "design", "load_design", "margins", "simulate",
-           "spectrum"]
+__all__ = ["Design", "analyze", "check", "delay", "design", "load_design", "margins",
+           "simulate", "spectrum"]
 
 _plot.register()  # plot() of every result: drawn by gtp.figures, a layer above the core
 
@@ -150,6 +151,67 @@ def margins(design: DesignLike, *, bound: float | Sequence[float] | None = None,
         design = as_design(design, axis, dimension).updated(uncertainty=given)
         axis, dimension = None, 3
     return _run(MarginsResult, "margins", design, axis, dimension, bound=_plain(bound), pair=pair,
+                sweep=None if sweep is None else [float(x) for x in sweep])
+
+
+def delay(design: DesignLike, *, bound: float | None = None, pair: int | None = None,
+          sweep: Sequence[float] | None = None, model: str | None = None,
+          nominal: float | None = None, horizon: float | None = None,
+          tolerance: float | None = None, axis: AxisLike | None = None,
+          dimension: Literal[2, 3] = 3) -> DelayResult:
+    """Communication delay (SPEC section 10): growth, slopes, delay margin h*, curve, per-edge
+    worst case and delay-aware gains.
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design (see :func:`load_design`) or a Laplacian L (n x n).
+    bound : float, optional
+        Uniform delay h (s) at which the growth is reported; default ``delay.bound`` (1 ms).
+    pair : int, optional
+        Index of the feasible pair; default the document's ``pair``.
+    sweep : (h_min, h_max) or (h_min, h_max, k), optional
+        Also the growth at k (default 9) log-spaced delays: ``r.curve``.
+    model : {"neighbours", "relative"}, optional
+        The delay model; default ``delay.model`` (neighbours: own position at once, each
+        neighbour heard late; relative: the whole relative measurement late).
+    nominal : float, optional
+        A known delay h0 (s): ``r.nominal`` holds the delay-aware critical gains for it.
+    horizon, tolerance : float, optional
+        The mission's T (s) and tau the margin h* is computed for; default the document's
+        ``uncertainty.horizon`` and ``uncertainty.tolerance`` (100 s, 0.1).
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum`.
+
+    Returns
+    -------
+    DelayResult
+        ``growth`` and ``mode`` at ``bound``, ``slope`` ([dRe s_a/dh, dRe s_b/dh]),
+        ``margin.h_star`` (also ``r.h_star``), ``curve``, ``worst_case`` (with ``delay.edges``
+        in the document), ``nominal``; ``plot()`` draws the growth against h with h* marked;
+        ``to_dict()`` is ``gtp delay``'s JSON.
+
+    Examples
+    --------
+    >>> import numpy as np, gtp
+    >>> L = np.array([[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0], [0, 0, 1.5, -1.5, 0],
+    ...               [-1, -1, 0, 2, 0], [0, 0, 0, -2, 2]])
+    >>> r = gtp.delay(L, axis=[1, 2, 3], model="relative")
+    >>> round(float(r.slope[0]), 4), round(r.h_star * 1e3, 4)
+    (1.3266, 0.7213)
+    >>> g = gtp.delay(L, axis=[1, 2, 3], model="relative", nominal=0.05).nominal
+    >>> g.feasible, round(g.theta_f, 5)
+    (True, 3.13054)
+    """
+    uncertainty = {k: v for k, v in (("horizon", horizon), ("tolerance", tolerance))
+                   if v is not None}
+    section = {k: v for k, v in (("model", model), ("nominal", nominal)) if v is not None}
+    changes = {name: part for name, part in (("uncertainty", uncertainty), ("delay", section))
+               if part}
+    if changes:
+        design = as_design(design, axis, dimension).updated(**changes)
+        axis, dimension = None, 3
+    return _run(DelayResult, "delay", design, axis, dimension, bound=bound, pair=pair,
                 sweep=None if sweep is None else [float(x) for x in sweep])
 
 

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gtp.core.results import FIGURES
+from gtp.core.schemas.delay import DelayResponse
 from gtp.core.schemas.margins import MarginsResponse, SweepPointOut
 from gtp.core.schemas.simulation import AnalyzeResponse, ControllerOut, SimulateResponse
 from gtp.core.schemas.spectrum import SpectrumResponse
@@ -218,8 +219,40 @@ def design_figure(r: DesignResponse) -> Figure:
     return fig
 
 
+def delay_figure(r: DelayResponse) -> Figure:
+    """Growth of the rightmost root against the uniform delay h (log axis): the computed curve
+    (with ``sweep``), the point at ``bound``, the first-order lines ``Re(ds_k/dh) h`` of both
+    critical modes, the rate limit ln(1 + tau) / T and h* marked."""
+    fig, (ax,) = new_figure()
+    h_star, limit = r.margin.h_star, r.margin.rate_limit
+    hs = [p.h for p in r.curve] if r.curve else []
+    known = [r.bound, *hs] + ([h_star] if h_star is not None else [])
+    low, high = min(known) / 10.0, max(known) * 3.0
+    grid = np.geomspace(low, high, 100)
+    for k, (name, slope) in enumerate(zip("ab", r.slope, strict=True)):
+        ax.plot(grid, slope * grid, ls="--", lw=1, color=f"C{k}",
+                label=f"first order, mode {name}: {slope:.4g} h")
+    if r.curve:
+        ax.plot(hs, [p.growth for p in r.curve], "o-", color="black", ms=3,
+                label="rightmost root (computed)")
+    ax.plot([r.bound], [r.growth], "s", color="black", label=f"at bound: mode {r.mode}")
+    ax.axhline(limit, color="tab:red", lw=1, label=f"ln(1 + tau) / T = {limit:.3g} 1/s")
+    if h_star is not None:
+        ax.axvline(h_star, color="tab:red", ls=":", label=f"h* = {h_star:.4g} s")
+    ax.set_xscale("log")
+    growths = [r.growth, *(p.growth for p in r.curve or [])]
+    if min(growths) > 0 and min(r.slope) > 0:  # all growing: straight lines on log-log axes
+        ax.set_yscale("log")
+    ax.set_xlim(low, high)
+    ax.set_xlabel("uniform delay h (s)")
+    ax.set_ylabel("growth: max Re s (1/s)")
+    ax.set_title(f"communication delay ({r.model} model), pair {r.pair}")
+    ax.legend(fontsize=7)
+    return fig
+
+
 def register() -> None:
     """Make these the ``plot()`` of the results (:data:`gtp.core.results.FIGURES`)."""
     FIGURES.update({SpectrumResponse: spectrum_figure, MarginsResponse: margins_figure,
                     SimulateResponse: simulation_figure, AnalyzeResponse: analysis_figure,
-                    DesignResponse: design_figure})
+                    DesignResponse: design_figure, DelayResponse: delay_figure})

@@ -10,6 +10,7 @@ from pydantic import Field, PlainSerializer, WithJsonSchema
 
 from gtp.core.results import Result, short
 from gtp.core.schemas.common import FloatArray, FloatArrayND, MaybeFloatArray, MaybeFloatMatrix
+from gtp.core.schemas.delay import DelayResponse
 from gtp.core.schemas.margins import MarginsResponse
 from gtp.core.schemas.spectrum import SpectrumResponse
 
@@ -152,7 +153,7 @@ def _object(title: str) -> WithJsonSchema:
 
 
 class AnalyzeResponse(Result):
-    # gtp.AnalysisResult: spectrum, margins and the simulated comparison of one design.
+    # gtp.AnalysisResult: spectrum, margins, delay and the simulated comparison of one design.
     exclude_none: ClassVar[bool] = True
     title = "AnalysisResult"
 
@@ -160,7 +161,7 @@ class AnalyzeResponse(Result):
         description="the `spectrum` task's document (as POST /v1/spectrum returns)")
     margins: Annotated[MarginsResponse, _WHOLE, _object("Margins")] = Field(
         description="the `margins` task's document (as POST /v1/margins returns)")
-    delay: dict[str, Any] = Field(
+    delay: Annotated[DelayResponse, _WHOLE, _object("Delay")] = Field(
         description="the `delay` task's document (as POST /v1/delay returns)")
     simulate: SimulateResponse = Field(
         description="the `simulate` task's document (as POST /v1/simulate returns)")
@@ -168,8 +169,9 @@ class AnalyzeResponse(Result):
     report: str | None = Field(None, description="HTML report written (with --html)")
 
     def __repr__(self) -> str:
-        return f"AnalysisResult(\n  {self.spectrum!r},\n  {self.margins!r},\n  {self.simulate!r})"
+        return (f"AnalysisResult(\n  {self.spectrum!r},\n  {self.margins!r},\n  {self.delay!r},"
+                f"\n  {self.simulate!r})")
 
     def _repr_html_(self) -> str:
-        return "".join(part._repr_html_() for part in (self.spectrum, self.margins,
+        return "".join(part._repr_html_() for part in (self.spectrum, self.margins, self.delay,
                                                        self.simulate))
