@@ -133,5 +133,14 @@ def validate_design(content: Any, source: str = "", limits: DesignLimits = UNLIM
         raise InvalidDesign("", prefix + describe_validation_error(exc)) from None
 
 
+def stored_design(text: str) -> DesignDocument:
+    """A design this service validated and stored (its canonical JSON: a job's design), read
+    back in a worker: validated once in this process, because the text crossed a process and a
+    store (a synchronous request hands its validated document to the worker instead). The
+    spanning-tree check is not worth skipping: parsing and validating the matrix is most of the
+    cost (bench/results/validate_once.md)."""
+    return validate_design(json.loads(text))
+
+
 def load_design(path: str) -> DesignDocument:
     return validate_design(read_document(path), "<stdin>" if path == "-" else path)

@@ -24,7 +24,7 @@ from scipy.optimize import brentq
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import sensitivities
+from gtp.analysis.sensitivity import Sensitivity, sensitivities
 from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.structured import ModalSplit
@@ -91,17 +91,20 @@ def margin(
     *,
     guaranteed: bool = True,
     split: ModalSplit | None = None,
+    sensitivity: Sensitivity | None = None,
 ) -> Margin:
     """Attained margin eps* (worst case) and, when ``guaranteed``, the certified margin.
-    ``split`` reuses the certificate's eps-independent modal data."""
+    ``split`` reuses the certificate's eps-independent modal data, ``sensitivity`` the caller's
+    sensitivities of (network, pair)."""
     if not horizon > 0:
         raise InvalidDesign("horizon", "must be > 0 (s)")
     if not tolerance > 0:
         raise InvalidDesign("tolerance", "must be > 0")
     n = network.n
     limit = math.log1p(tolerance) / horizon
-    slope = float(np.abs(sensitivities(network.laplacian, pair, network.axis,
-                                       network.dimension).rate).sum(axis=0).max())
+    sens = sensitivity if sensitivity is not None else sensitivities(
+        network.laplacian, pair, network.axis, network.dimension)
+    slope = float(np.abs(sens.rate).sum(axis=0).max())
     guess = limit / slope if slope > 0 else MAX_BOUND
 
     def attained(eps: float, starts: int = 0) -> float:

@@ -161,7 +161,9 @@ class _Problem:
 _LAST: list[tuple[Network, Pair, _Problem]] = []
 
 
-def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem:
+def _problem(network: Network, pair: Pair, eps: NDArray[np.float64],
+             sens: Sensitivity | None = None) -> _Problem:
+    """``sens``: the caller's sensitivities of (network, pair), when it has them already."""
     last = _LAST[0] if _LAST else None  # one read: other threads may replace the entry
     if last is not None and last[0] is network and last[1] is pair:
         return dataclasses.replace(last[2], eps=eps)
@@ -173,7 +175,7 @@ def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem
         m0=circular_block(lap, pair.mu_a, th), n0=circular_block_derivative(lap, pair.mu_a, th),
         lam0=modes.eigenvalues, u=modes.agent_right,
         y=modes.left.reshape(2, network.n, dim) @ rotation_eigenvector(axis, dim).conj(),
-        sens=sensitivities(lap, pair, axis, dim),
+        sens=sens if sens is not None else sensitivities(lap, pair, axis, dim),
     )
     _LAST[:] = [(network, pair, prob)]  # a slice assignment: atomic under the GIL
     return prob
@@ -366,13 +368,15 @@ def worst_case(
     *,
     starts: int = DEFAULT_STARTS,
     seed: int = 0,
+    sensitivity: Sensitivity | None = None,
 ) -> WorstCase:
     """Largest and smallest real part of each critical mode over ``|dtheta_i| <= eps_i``
     (SPEC section 4): ``alpha = max_k max Re(lambda_k)``, ``beta = max_k -min Re(lambda_k)``.
     Reported rates are numpy eigenvalues of A at the returned (in-box) witnesses; ``status`` is
-    the IPOPT status of the run that produced the alpha witness."""
+    the IPOPT status of the run that produced the alpha witness. ``sensitivity``: those of
+    (network, pair) when the caller has computed them (they steer the starts)."""
     eps = per_agent(bound, network.n)
-    prob = _problem(network, pair, eps)
+    prob = _problem(network, pair, eps, sensitivity)
     rng = np.random.default_rng(seed)
     if network.n <= IPOPT_MAX_AGENTS:
         extremes = tuple(_extreme(prob, k, direction, starts, rng)

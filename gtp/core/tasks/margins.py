@@ -79,11 +79,14 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
     if not np.all(eps > 0):  # the edge: a user's bound must be positive
         raise InvalidDesign(field, "every bound must be a finite number > 0 (rad)")
     split = ModalSplit(net, chosen)
+    # Computed once for the request: the worst case's starts, the margin's first guess and the
+    # reported sensitivities (the sweep's worst cases reuse the worst case's modal data).
+    sens = sensitivities(net.laplacian, chosen, net.axis, net.dimension)
+    wc = worst_case(net, chosen, eps, sensitivity=sens)
     curve = _sweep_out(ctx, chosen, sweep, split) if sweep is not None else None
-    wc = worst_case(net, chosen, eps)
     cert = certified_bound(net, chosen, eps, lower=wc.alpha, split=split)
-    marg = margin(net, chosen, unc.horizon, unc.tolerance, split=split)
-    rates = sensitivities(net.laplacian, chosen, net.axis, net.dimension).rate
+    marg = margin(net, chosen, unc.horizon, unc.tolerance, split=split, sensitivity=sens)
+    rates = sens.rate
     return MarginsResponse(
         pair=chosen.index,
         bound=given,

@@ -50,11 +50,11 @@ def run_item(task: Task, design: str, options: str | None = None) -> dict[str, A
     call, so a task registered after the workers started runs too. Errors never escape: a bad
     design or a failing solver fails this item only.
     """
-    from gtp.core.loading import validate_design
+    from gtp.core.loading import stored_design
     from gtp.core.tasks import run_task
 
     try:
-        doc = run_task(task, validate_design(json.loads(design)),
+        doc = run_task(task, stored_design(design),
                        **(json.loads(options) if options else {}))
         return {"result": doc.model_dump(mode="json")}
     except GtpError as err:
@@ -65,16 +65,16 @@ def run_item(task: Task, design: str, options: str | None = None) -> dict[str, A
         return {"error": internal_error(task.name)}
 
 
-def run_document(task: Task, design: str, options: dict[str, Any]) -> tuple[str, ...]:
+def run_document(task: Task, design: DesignDocument, options: dict[str, Any]
+                 ) -> tuple[str, ...]:
     """A synchronous HTTP analysis in a worker: ``("ok", json_text)``, ``("domain", class name,
     field, message)`` for a ``GtpError`` (re-raised by the server) or ``("internal", message)``.
 
     The registry entry travels with the call, so a task registered after the workers started
-    runs too. Domain errors travel as fields because ``GtpError``'s two-argument constructor
-    does not survive pickling."""
-    from gtp.core.loading import validate_design
-
-    return _replying(task, lambda: validate_design(json.loads(design)), options, None)
+    runs too, and so does the document the HTTP process validated (pickled with its Laplacian):
+    the worker validates nothing again. Domain errors travel as fields because ``GtpError``'s
+    two-argument constructor does not survive pickling."""
+    return _replying(task, lambda: design, options, None)
 
 
 def run_body(task: Task, raw: bytes, options: dict[str, Any], limits: DesignLimits,

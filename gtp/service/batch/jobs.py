@@ -26,7 +26,7 @@ from typing import Any, Literal, cast
 
 from gtp.core.content import canonical_json, content_key
 from gtp.core.limits import UNLIMITED, DesignLimits
-from gtp.core.loading import validate_design
+from gtp.core.loading import stored_design, validate_design
 from gtp.errors import GtpError
 from gtp.service.batch.executors import TaskExecutor, make_executor
 from gtp.service.batch.store import (
@@ -69,7 +69,7 @@ def render_plots(design: str, directory: Path) -> list[str]:
     from gtp.figures import paper as figures  # matplotlib only when figures are asked for
     from gtp.figures.analysis import PLOT_SEGMENTS
 
-    ctx = DesignContext(validate_design(json.loads(design)))
+    ctx = DesignContext(stored_design(design))
     scratch = directory.with_name(f"{directory.name}.tmp-{uuid.uuid4().hex}")
     files = figures.write_figures(ctx, run_simulation(ctx, PLOT_SEGMENTS), scratch)
     (scratch / _MANIFEST).write_text(json.dumps(files))
@@ -85,7 +85,7 @@ def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
     from gtp.core.tasks.simulate import run_simulation
     from gtp.figures import report
 
-    ctx = DesignContext(validate_design(json.loads(design)))
+    ctx = DesignContext(stored_design(design))
     run = run_simulation(ctx, report.REPORT_SEGMENTS)
     scratch = path.with_name(f"{path.name}.tmp-{uuid.uuid4().hex}")
     # the stored results, read back into their result classes (the store holds JSON)

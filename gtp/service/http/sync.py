@@ -31,7 +31,6 @@ from fastapi.responses import JSONResponse
 from starlette.types import Receive
 
 from gtp import errors
-from gtp.core.content import canonical_json
 from gtp.core.tasks import TASK_OBSERVERS, Task, run_task
 from gtp.errors import GtpError
 from gtp.service.batch.executors import run_body, run_document
@@ -136,7 +135,8 @@ class SyncRunner:
         if design.graph.agents <= task.inline_agents:  # cheaper than any hand-off
             text = run_task(kind, design, **options).to_json()
         else:
-            call = (run_document, task, canonical_json(design), options)
+            # The validated document itself (pickled with its Laplacian): the worker trusts it.
+            call = (run_document, task, design, options)
             reply = await self._in_worker(request, task, call, started)
             if isinstance(reply, Response):
                 return reply
