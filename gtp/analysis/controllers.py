@@ -1,18 +1,18 @@
 """Gain-maintenance laws (paper section 3, SPEC section 5).
 
 Each agent's gain angle is a state, ``theta_i'' = u_i + d_i(t)`` (eq. 16a), and the agent uses
-``g_i = Re(mu_a e^{i theta_i})`` (eq. 16b). The laws below are written with arithmetic and the
-``xp`` namespace only (``numpy`` or ``casadi``: both provide sin, cos, sign, fmin, fmax,
-sqrt), so the same formulas are evaluated in numpy tests and compiled into the CasADi
-integrator. Vectors are length-n arrays (one entry per agent); positions are lists of d such
-component arrays.
+``g_i = Re(mu_a e^{i theta_i})`` (eq. 16b). The per-agent laws below are the only statement of
+DOB, ISC and the nominal PD loop: :mod:`gtp.solvers.rk4_kernel` compiles these very functions
+into its RK4 loop (numba, inlined), so editing a law here changes what runs. They are written
+with arithmetic and numpy ufuncs only, so they take one agent's floats (the kernel) as well as
+length-n arrays (the tests). The MRAC correction is stated in the kernel (``_mrac``), next to
+the gain matrices it reads from the state; :func:`mrac_normalizer` is its one scalar factor.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import ModuleType
-from typing import Any
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,9 +21,55 @@ from scipy.linalg import solve_continuous_lyapunov
 from gtp.analysis.rotation import rotation
 from gtp.errors import InvalidDesign, NotApplicable
 
-Vec = Any  # a length-n numpy array or a CasADi column
 HURWITZ_TOL = 1e-9  # relative: A_ref eigenvalues closer than this to the axis are not Hurwitz
-Comp = list[Any]  # d component vectors
+# One agent's float (inside the kernel) or a length-n array (tests, vectorised evaluation).
+V = TypeVar("V", float, NDArray[np.float64])
+
+
+def pd_law(theta: V, omega: V, theta_f: float, k_p: V, k_v: V) -> V:
+    """``u0 = -k_p (theta - theta_f) - k_v theta'`` (eq. 21)."""
+    return -k_p * (theta - theta_f) - k_v * omega
+
+
+def dob_law(theta: V, omega: V, q: V, u0: V, h_p: V, h_v: V) -> tuple[V, V, V]:
+    """Disturbance observer (eqs. 22-24) with ``omega_i = [theta, theta']``,
+    ``Lam = [[0,1],[0,0]]``, ``Pi = [0,1]^T``, ``H = [h_p, h_v]``: ``d_hat = q + H omega_i``,
+    ``u = u0 - d_hat``, ``q' = -H Pi (q + H omega_i) - H (Lam omega_i + Pi u)``. Returns
+    (u, q', d_hat); then ``d_hat' = h_v (d - d_hat)``."""
+    d_hat = q + h_p * theta + h_v * omega
+    u = u0 - d_hat
+    q_dot = -h_v * d_hat - (h_p * omega + h_v * u)
+    return u, q_dot, d_hat
+
+
+def sliding_surface(omega: V, omega0: V, z: V) -> V:
+    """Integral sliding surface ``s = theta' - theta'(0) - int_0^t u0`` (``z' = u0``): s(0) = 0,
+    so there is no reaching phase."""
+    return omega - omega0 - z
+
+
+def isc_law(s: V, u0: V, m: V, phi: V, boundary: bool) -> V:
+    """``u = u0 - m sign(s)`` (eq. 27), or ``u0 - m sat(s / phi)`` with a boundary layer
+    (``boundary`` true; ``phi`` is then used)."""
+    switch: V = np.minimum(np.maximum(s / phi, -1.0), 1.0) if boundary else np.sign(s)
+    return u0 - m * switch
+
+
+def uncertain_angle(theta0: V, d: V, k_p: V) -> V:
+    """Gain angle without maintenance: ``theta_u = theta(0) + d(t) / k_p`` (SPEC section 5)."""
+    return theta0 + d / k_p
+
+
+def mrac_normalizer(p: tuple[float, ...], pj: tuple[float, ...], normalized: bool) -> float:
+    """``m2`` of the MRAC adaptation ``dK' = -Gamma P e (.)^T / m2`` (eqs. 37-43) for one agent's
+    position p and neighbour term pJ: ``1 + |p|^2 + |pJ|^2`` normalised, 1 for the paper's raw
+    law."""
+    m2 = 1.0
+    if normalized:
+        for c in range(len(p)):
+            m2 += p[c] * p[c]
+            m2 += pj[c] * pj[c]
+    return m2
 
 
 @dataclass(frozen=True)
@@ -58,61 +104,6 @@ class MracParams:
     gamma_v: NDArray[np.float64]
     q: float
     normalized: bool
-
-
-def pd_law(theta: Vec, omega: Vec, theta_f: Any, gains: Any) -> Vec:
-    """``u0 = -k_p (theta - theta_f) - k_v theta'`` (eq. 21)."""
-    return -gains.k_p * (theta - theta_f) - gains.k_v * omega
-
-
-def dob_law(theta: Vec, omega: Vec, q: Vec, u0: Vec, dob: Any) -> tuple[Vec, Vec, Vec]:
-    """Disturbance observer (eqs. 22-24) with ``omega_i = [theta, theta']``,
-    ``Lam = [[0,1],[0,0]]``, ``Pi = [0,1]^T``: ``d_hat = q + H omega_i``, ``u = u0 - d_hat``,
-    ``q' = -H Pi (q + H omega_i) - H (Lam omega_i + Pi u)``. Returns (u, q', d_hat); then
-    ``d_hat' = h_v (d - d_hat)``."""
-    d_hat = q + dob.h_p * theta + dob.h_v * omega
-    u = u0 - d_hat
-    q_dot = -dob.h_v * d_hat - (dob.h_p * omega + dob.h_v * u)
-    return u, q_dot, d_hat
-
-
-def sliding_surface(omega: Vec, omega0: Vec, z: Vec) -> Vec:
-    """Integral sliding surface ``s = theta' - theta'(0) - int_0^t u0`` (``z' = u0``): s(0) = 0,
-    so there is no reaching phase."""
-    return omega - omega0 - z
-
-
-def isc_law(s: Vec, u0: Vec, isc: Any, xp: ModuleType) -> Vec:
-    """``u = u0 - m sign(s)`` (eq. 27), or ``u0 - m sat(s / phi)`` with a boundary layer."""
-    if isc.phi is None:
-        return u0 - isc.m * xp.sign(s)
-    return u0 - isc.m * xp.fmin(xp.fmax(s / isc.phi, -1.0), 1.0)
-
-
-def uncertain_angle(theta0: Vec, d: Vec, k_p: Vec) -> Vec:
-    """Gain angle without maintenance: ``theta_u = theta(0) + d(t) / k_p`` (SPEC section 5)."""
-    return theta0 + d / k_p
-
-
-def mrac_law(
-    p: Comp, pj: Comp, p_ref: Comp, k_p: list[Comp], k_v: list[Comp], lyap: list[Comp],
-    mrac: Any, xp: ModuleType,
-) -> tuple[Comp, list[Comp], list[Comp]]:
-    """MRAC correction (eqs. 37-43): ``u = dK_p p + dK_v pJ``, ``e = p - p_ref``,
-    ``dK_p' = -Gamma_p P e p^T / m2``, ``dK_v' = -Gamma_v P e pJ^T / m2`` with
-    ``m2 = 1 + |p|^2 + |pJ|^2`` (normalised) or 1 (the paper's raw law). ``k_p[r][c]`` is entry
-    (r, c) of every agent's matrix. Returns (u, dK_p', dK_v')."""
-    d = len(p)
-    u = [sum(k_p[r][c] * p[c] + k_v[r][c] * pj[c] for c in range(d)) for r in range(d)]
-    e = [p[c] - p_ref[c] for c in range(d)]
-    pe = [sum(lyap[r][c] * e[c] for c in range(d)) for r in range(d)]
-    scale_p, scale_v = -mrac.gamma_p, -mrac.gamma_v
-    if mrac.normalized:
-        m2 = 1.0 + sum(p[c] * p[c] + pj[c] * pj[c] for c in range(d))
-        scale_p, scale_v = scale_p / m2, scale_v / m2
-    kp_dot = [[scale_p * pe[r] * p[c] for c in range(d)] for r in range(d)]
-    kv_dot = [[scale_v * pe[r] * pj[c] for c in range(d)] for r in range(d)]
-    return u, kp_dot, kv_dot
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,13 @@
 """The RK4 loop of the simulated comparison, compiled by numba (LLVM inside the llvmlite wheel, so
 no system C compiler is needed) and cached on disk.
 
-One loop over the agents per RK4 stage evaluates the reference and every requested controller
-(:func:`gtp.analysis.simulation.rhs` written out per agent, scalar by scalar): a CSR row of L per
-position block, the agent's sin/cos, a few states. Cost and memory are linear in nnz(L) + n.
+One loop over the agents per RK4 stage evaluates the reference and every requested controller,
+scalar by scalar: a CSR row of L per position block, the agent's sin/cos, a few states. The
+per-agent laws (PD, DOB, ISC, the uncorrected angle, MRAC's normaliser) are the functions of
+:mod:`gtp.analysis.controllers`, compiled in here (inlined); this module holds the rest of the
+model: the formation dynamics, the reference model and the MRAC adaptation, the integrals.
+tests/solvers/numpy_model.py is the plain-numpy oracle it is tested against. Cost and memory are
+linear in nnz(L) + n.
 The time-only terms (the sine disturbance, the uncorrected angle theta_u and its sin/cos) are
 computed once per stage time and shared by the systems (and by stages 2 and 3, which share t).
 
@@ -14,12 +18,17 @@ serves every controller subset, dimension and size.
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numba
 import numpy as np
+
+from gtp.analysis import controllers as laws
 
 # Columns of ``blocks``: positions, three own states, the four running integrals, the maxima.
 P, OWN1, OWN2, OWN3, EFFORT, GAIN_VARIATION, ERROR2, WINDOW2, MAX_ERROR = range(9)
@@ -36,20 +45,28 @@ SCALARS = AXIS + 3
 D_T, D_RATE, SIN_U, COS_U, RATE_U = range(5)
 
 
+def _laws_version() -> str:
+    """Digest of the laws' source: numba's cache only watches the file of the cached function,
+    so machine code compiled from an older :mod:`gtp.analysis.controllers` must not be reused."""
+    return hashlib.sha256(inspect.getsource(laws).encode()).hexdigest()[:16]
+
+
 def _cache_dir() -> str:
-    """A directory this process can write: ``NUMBA_CACHE_DIR`` if set, else
-    ``$XDG_CACHE_HOME/gtp/numba`` (``~/.cache``), else the temporary directory (a read-only home,
-    as in the container); empty when none is writable (then nothing is cached)."""
+    """A directory this process can write, one per version of the laws: below
+    ``NUMBA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/gtp/numba`` (``~/.cache``), else the
+    temporary directory (a read-only home, as in the container); empty when none is writable
+    (then nothing is cached)."""
     if os.environ.get("NUMBA_CACHE_DIR"):
-        return os.environ["NUMBA_CACHE_DIR"]
+        return str(Path(os.environ["NUMBA_CACHE_DIR"]) / f"laws-{_laws_version()}")
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     for root in (Path(base) / "gtp", Path(tempfile.gettempdir()) / f"gtp-{os.getuid()}"):
+        folder = root / "numba" / f"laws-{_laws_version()}"
         try:
-            (root / "numba").mkdir(parents=True, exist_ok=True)
-            tempfile.TemporaryFile(dir=root / "numba").close()
+            folder.mkdir(parents=True, exist_ok=True)
+            tempfile.TemporaryFile(dir=folder).close()
         except OSError:
             continue
-        return str(root / "numba")
+        return str(folder)
     return ""
 
 
@@ -57,6 +74,14 @@ CACHE_DIR = _cache_dir()
 numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]  # read at decoration
 _jit = numba.njit(cache=bool(CACHE_DIR), error_model="numpy", nogil=True)
 _inline = numba.njit(cache=bool(CACHE_DIR), error_model="numpy", nogil=True, inline="always")
+# The laws of gtp.analysis.controllers, compiled for one agent's floats.
+_Scalar = Callable[..., float]
+_pd_law: _Scalar = _inline(laws.pd_law)
+_dob_law: Callable[..., tuple[float, float, float]] = _inline(laws.dob_law)
+_sliding_surface: _Scalar = _inline(laws.sliding_surface)
+_isc_law: _Scalar = _inline(laws.isc_law)
+_uncertain_angle: _Scalar = _inline(laws.uncertain_angle)
+_mrac_normalizer: _Scalar = _inline(laws.mrac_normalizer)
 
 
 @_jit
@@ -71,7 +96,7 @@ def _time_terms(t: float, dpc: np.ndarray, k: int, vec: np.ndarray, uncorrected:
         out[D_T, i] = d_t
         out[D_RATE, i] = rate
         if uncorrected:
-            theta_u = vec[THETA0, i] + d_t / vec[KP, i]
+            theta_u = _uncertain_angle(vec[THETA0, i], d_t, vec[KP, i])
             out[SIN_U, i] = np.sin(theta_u)
             out[COS_U, i] = np.cos(theta_u)
             out[RATE_U, i] = rate / vec[KP, i]
@@ -185,17 +210,13 @@ def _maintained(system: int, y: np.ndarray, dy: np.ndarray, tt: np.ndarray, wind
         s = np.sin(theta)
         c = np.cos(theta)
         p0, p1, p2, _, _, _ = _velocity(y, dy, p, i, n, d, s, c, ptr, idx, val, sca)
-        u0 = -vec[KP, i] * (theta - theta_f) - vec[KV, i] * omega
+        u0 = _pd_law(theta, omega, theta_f, vec[KP, i], vec[KV, i])
         if system == DOB:  # eqs. 22-24
-            d_hat = state + vec[HP, i] * theta + vec[HV, i] * omega
-            u = u0 - d_hat
-            dy[own + i] = -vec[HV, i] * d_hat - (vec[HP, i] * omega + vec[HV, i] * u)
+            u, q_dot, _ = _dob_law(theta, omega, state, u0, vec[HP, i], vec[HV, i])
+            dy[own + i] = q_dot
         else:  # eq. 27 on the integral sliding surface
-            surface = omega - vec[OMEGA0, i] - state
-            if boundary:
-                u = u0 - vec[M, i] * min(max(surface / vec[PHI, i], -1.0), 1.0)
-            else:
-                u = u0 - vec[M, i] * np.sign(surface)
+            surface = _sliding_surface(omega, vec[OMEGA0, i], state)
+            u = _isc_law(surface, u0, vec[M, i], vec[PHI, i], boundary)
             dy[own + i] = u0
         dy[th + i] = omega
         dy[om + i] = u + tt[D_T, i]
@@ -254,12 +275,9 @@ def _mrac(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.
         u0, u1, u2 = x0 + z0, x1 + z1, x2 + z2
         e0, e1, e2 = p0 - f0, p1 - f1, p2 - f2
         pe = _matvec(lyap, 0, i, n, d, e0, e1, e2)
-        scale_p = -vec[GAMMA_P, i]
-        scale_v = -vec[GAMMA_V, i]
-        if sca[NORMALIZED] != 0.0:
-            m2 = 1.0 + p0 * p0 + j0 * j0 + p1 * p1 + j1 * j1 + p2 * p2 + j2 * j2
-            scale_p /= m2
-            scale_v /= m2
+        m2 = _mrac_normalizer((p0, p1, p2), (j0, j1, j2), sca[NORMALIZED] != 0.0)
+        scale_p = -vec[GAMMA_P, i] / m2
+        scale_v = -vec[GAMMA_V, i] / m2
         pos = (p0, p1, p2)
         pj = (j0, j1, j2)
         for r in range(d):
@@ -290,7 +308,7 @@ def _mrac(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.
 def _rhs(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.ndarray,
          idx: np.ndarray, val: np.ndarray, vec: np.ndarray, lyap: np.ndarray, sca: np.ndarray,
          b: np.ndarray, ref: int, ref_w2: int, d: int) -> None:
-    """Time derivatives of every block (:func:`gtp.analysis.simulation.rhs`)."""
+    """Time derivatives of every block (layout: :func:`gtp.analysis.simulation.layout`)."""
     _reference(y, dy, window, ptr, idx, val, sca, ref, ref_w2, vec.shape[1], d)
     for system in (DOB, ISC):
         if b[system, P] >= 0:

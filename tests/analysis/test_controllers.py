@@ -48,8 +48,8 @@ def test_dob_estimate_obeys_first_order_filter() -> None:
     theta, omega, q, d = rng.normal(size=(4, 6))
     dob = DobParams(h_p=rng.uniform(0, 2, 6), h_v=rng.uniform(1, 60, 6))
     gains = PdGains(k_p=np.full(6, 10.0), k_v=np.full(6, 10.0))
-    u0 = pd_law(theta, omega, 3.0, gains)
-    u, q_dot, d_hat = dob_law(theta, omega, q, u0, dob)
+    u0 = pd_law(theta, omega, 3.0, gains.k_p, gains.k_v)
+    u, q_dot, d_hat = dob_law(theta, omega, q, u0, dob.h_p, dob.h_v)
     theta_dd = u + d
     d_hat_dot = q_dot + dob.h_p * omega + dob.h_v * theta_dd
     assert np.allclose(d_hat_dot, dob.h_v * (d - d_hat))
@@ -60,13 +60,9 @@ def test_isc_sign_and_boundary_layer() -> None:
     s = np.array([-1.0, -0.01, 0.0, 0.02, 3.0])
     u0 = np.zeros(5)
 
-    class Isc:
-        m = np.full(5, 0.5)
-        phi: np.ndarray | None = None
-
-    assert np.array_equal(isc_law(s, u0, Isc, np), [0.5, 0.5, 0.0, -0.5, -0.5])
-    Isc.phi = np.full(5, 0.04)
-    assert np.allclose(isc_law(s, u0, Isc, np), [0.5, 0.125, 0.0, -0.25, -0.5])
+    m, phi = np.full(5, 0.5), np.full(5, 0.04)
+    assert np.array_equal(isc_law(s, u0, m, phi, False), [0.5, 0.5, 0.0, -0.5, -0.5])
+    assert np.allclose(isc_law(s, u0, m, phi, True), [0.5, 0.125, 0.0, -0.25, -0.5])
 
 
 def test_dob_estimate_converges_at_rate_h_v() -> None:

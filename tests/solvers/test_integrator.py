@@ -9,14 +9,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from gtp.analysis.simulation import (
-    WINDOW_FRACTION,
-    Segment,
-    flatten,
-    position_errors,
-    rhs,
-    time_grid,
-)
+from gtp.analysis.simulation import WINDOW_FRACTION, Segment, time_grid
 from gtp.core.loading import validate_design
 from gtp.core.tasks.context import DesignContext
 from gtp.core.tasks.simulate import run_simulation
@@ -24,6 +17,7 @@ from gtp.solvers.comparison import SimulationRun
 from gtp.solvers.integrator import simulate
 from gtp.solvers.status import SolverStatus
 from tests.helpers import PAPER_JSON
+from tests.solvers.numpy_model import flatten, position_errors, rhs
 
 
 def _run(segments: int, **simulation: Any) -> SimulationRun:
@@ -105,7 +99,7 @@ def test_noise_response_independent_of_dt() -> None:
 
 
 def _numpy_rk4(run: SimulationRun, segments: list[Segment]) -> np.ndarray:
-    """The model's own formulas (:func:`rhs` with numpy) in a plain RK4 loop: the oracle."""
+    """The plain-numpy model (tests/solvers/numpy_model.py) in a plain RK4 loop: the oracle."""
     prm, lay, dist = run.params, run.trajectory.layout, run.disturbance
     x = run.trajectory.states[:, 0].copy()
     start = (1.0 - WINDOW_FRACTION) * dist.t_sim
@@ -118,7 +112,7 @@ def _numpy_rk4(run: SimulationRun, segments: list[Segment]) -> np.ndarray:
 
             def f(state: np.ndarray, time: float, d_pc: np.ndarray = d_pc,
                   window: float = window) -> np.ndarray:
-                return np.concatenate(flatten(rhs(state, time, d_pc, window, prm, lay, np), lay))
+                return np.concatenate(flatten(rhs(state, time, d_pc, window, prm, lay), lay))
 
             xo = x[:lay.ode_size]
             k1 = f(x, t)
@@ -127,7 +121,7 @@ def _numpy_rk4(run: SimulationRun, segments: list[Segment]) -> np.ndarray:
             k4 = f(np.concatenate([xo + h * k3, x[lay.ode_size:]]), t + h)
             x[:lay.ode_size] = xo + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             for system, sl in lay.max_error.items():
-                x[sl] = np.maximum(x[sl], position_errors(x, lay, system, np))
+                x[sl] = np.maximum(x[sl], position_errors(x, lay, system))
     return x
 
 
@@ -197,3 +191,17 @@ def test_mode_samples_come_from_the_same_integration() -> None:
         assert m.drift is not None
         assert np.allclose(np.exp(m.drift.log_ratio[-1]), np.array(m.mode_amplitude_ratio, float),
                            rtol=1e-9)
+
+
+def test_the_kernel_compiles_the_laws_of_the_analysis_layer() -> None:
+    """One source per law: the kernel's PD, DOB, ISC, theta_u and MRAC normaliser are the
+    functions of gtp.analysis.controllers (compiled), and its disk cache is keyed by their source,
+    so an edited law is recompiled rather than served from an older cache."""
+    from gtp.analysis import controllers
+    from gtp.solvers import rk4_kernel
+
+    for name in ("pd_law", "dob_law", "sliding_surface", "isc_law", "uncertain_angle",
+                 "mrac_normalizer"):
+        assert getattr(rk4_kernel, f"_{name}").py_func is getattr(controllers, name)
+    if rk4_kernel.CACHE_DIR:
+        assert rk4_kernel.CACHE_DIR.endswith(f"laws-{rk4_kernel._laws_version()}")
