@@ -23,8 +23,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.controllers import uncertain_angle
 from gtp.analysis.disturbance import Disturbance
 from gtp.analysis.modes import rate_limit
+from gtp.analysis.network import gain_for_angle, gain_from_sin_cos
 from gtp.analysis.pattern import wrap_angle
 from gtp.analysis.rotation import rotations
 from gtp.analysis.simulation import Layout
@@ -84,7 +86,7 @@ def gain_matrices(thetas: NDArray[np.float64], mu_a: complex, lii: NDArray[np.fl
     """``A_i(theta_i) = -g(theta_i) I - L_ii R(theta_i)`` for an array of angles (..., n)."""
     th = np.asarray(thetas, dtype=np.float64)
     rot = rotations(th.reshape(-1), axis, dimension).reshape(*th.shape, dimension, dimension)
-    g = np.real(mu_a * np.exp(1j * th))
+    g = gain_for_angle(mu_a, th)
     eye = np.eye(dimension)
     gains: NDArray[np.float64] = -g[..., None, None] * eye - lii[..., None, None] * rot
     return gains
@@ -110,11 +112,11 @@ def angle_jump_variation(dist: Disturbance, theta0: NDArray[np.float64],
     step = max(1, JUMP_CHUNK // dist.n)  # (switch, agent) pairs per batch: memory stays O(n)
     for start in range(0, switches.size, step):
         times = switches[start:start + step]
-        left = theta0 + dist(times - tau) / k_p
-        right = theta0 + dist(times + tau) / k_p
+        left = uncertain_angle(theta0, dist(times - tau), k_p)
+        right = uncertain_angle(theta0, dist(times + tau), k_p)
         d_sin = np.sin(right) - np.sin(left)
         d_cos = np.cos(right) - np.cos(left)
-        a = -(mu_a.real * d_cos - mu_a.imag * d_sin)  # -dg, g = Re(mu_a e^{i theta})
+        a = -gain_from_sin_cos(mu_a.real, mu_a.imag, d_sin, d_cos)  # -dg (g is linear in sin, cos)
         b, c = -lii * d_sin, lii * d_cos
         norms += np.sqrt((dimension - 2) * a * a + 2 * b * b + 2 * (c - a) ** 2).sum(axis=0)
     return norms
@@ -247,9 +249,14 @@ def drift_reason(system: str, drift: ModeDrift, theta_error_final: float,
             "than this design tolerates")
 
 
+def kept_band(tolerance: float) -> tuple[float, float]:
+    """``[1/(1+tol), 1+tol]``: the mode amplitude ratios of a kept formation (SPEC section 5)."""
+    return 1.0 / (1.0 + tolerance), 1.0 + tolerance
+
+
 def is_kept(ratios: tuple[float | None, float | None], tolerance: float) -> bool:
-    """Both critical modes keep their amplitude within ``[1/(1+tol), 1+tol]``."""
-    lo, hi = 1.0 / (1.0 + tolerance), 1.0 + tolerance
+    """Both critical modes keep their amplitude within :func:`kept_band`."""
+    lo, hi = kept_band(tolerance)
     return all(r is not None and lo <= r <= hi for r in ratios)
 
 

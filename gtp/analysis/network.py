@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -10,9 +11,21 @@ from numpy.typing import NDArray
 from gtp.analysis.rotation import rotations
 
 
-def gain_for_angle(mu_a: complex, theta: NDArray[np.float64] | float) -> NDArray[np.float64]:
-    """Gain keeping mode a on the imaginary axis: ``g = Re(mu_a e^{i theta})`` (paper eq. 16b)."""
-    return np.real(mu_a * np.exp(1j * np.asarray(theta, dtype=np.float64)))
+def gain_from_sin_cos(mu_re: Any, mu_im: Any, sin: Any, cos: Any) -> Any:
+    """``Re(mu e^{i theta}) = Re(mu) cos(theta) - Im(mu) sin(theta)`` from the sine and cosine
+    (floats or arrays; the RK4 kernel compiles this for one agent, reusing its sin/cos)."""
+    return mu_re * cos - mu_im * sin
+
+
+def gain_for_angle(mu_a: complex | NDArray[np.complex128],
+                   theta: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """Gain keeping mode a on the imaginary axis: ``g = Re(mu_a e^{i theta})`` (paper eq. 16b);
+    the one home of that formula (an array of eigenvalues gives each one's ``Re(mu e^{i theta})``,
+    the support function of the spectrum in the direction theta)."""
+    angle = np.asarray(theta, dtype=np.float64)
+    mu = np.asarray(mu_a)
+    gains: NDArray[np.float64] = gain_from_sin_cos(mu.real, mu.imag, np.sin(angle), np.cos(angle))
+    return gains
 
 
 def system_matrix(

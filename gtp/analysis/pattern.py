@@ -21,6 +21,7 @@ from fractions import Fraction
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.network import gain_for_angle
 from gtp.analysis.rotation import rotation_eigenvector
 from gtp.analysis.spectrum import REPEAT_TOL, Spectrum
 from gtp.errors import InfeasibleRequest, InvalidDesign
@@ -136,7 +137,7 @@ def _rejection_reason(
     near = np.abs(mu[:, None] - np.array([mu_a, mu_b])[None, :]) <= REPEAT_TOL * spec.scale
     if np.any(spec.multiplicity[near.any(axis=1)] > 1):
         return "repeated eigenvalue: an endpoint is not simple"
-    support = (mu * cmath.exp(1j * gains.theta_f)).real
+    support = gain_for_angle(mu, gains.theta_f)
     if np.count_nonzero(support >= gains.g_f - tol) > 2:
         return "collinear third eigenvalue: another eigenvalue lies on the edge"
     if abs(gains.omega_a) <= ftol or abs(gains.omega_b) <= ftol:

@@ -25,12 +25,12 @@ sensitivities of :mod:`gtp.analysis.sensitivity`): the attained margin is about
 
 from __future__ import annotations
 
-import cmath
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.network import gain_for_angle
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.rotation import rotation_eigenvector
 from gtp.analysis.spectrum import Spectrum
@@ -67,7 +67,7 @@ def critical_indices(spec: Spectrum, pair: Pair) -> tuple[int, int]:
 
 def support(mu: NDArray[np.complex128] | complex, theta_f: float) -> NDArray[np.float64]:
     """``Re(mu e^{i theta_f})``: the real part of ``mu e^{i theta_f} - g_f`` plus ``g_f``."""
-    return np.real(np.asarray(mu) * cmath.exp(1j * theta_f))
+    return gain_for_angle(np.asarray(mu), theta_f)
 
 
 def settling_rate(spec: Spectrum, pair: Pair) -> float:

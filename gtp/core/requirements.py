@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from html import escape
 from typing import Any
 
+from gtp.analysis.metrics import kept_band
 from gtp.analysis.modes import rate_limit
 from gtp.core.schemas.design import ControllerName, DesignDocument
 from gtp.core.schemas.margins import MarginsResponse
@@ -230,7 +231,7 @@ def _formation(design: DesignDocument, keep: list[ControllerName],
     (requirement, controller)."""
     unc = design.uncertainty
     tol = unc.tolerance
-    band = [1.0 / (1.0 + tol), 1.0 + tol]
+    band = list(kept_band(tol))
     limit = rate_limit(unc.horizon, tol)
     keep_text = f"both mode amplitude ratios within [{band[0]:.4g}, {band[1]:.4g}]"
     hold_text = (f"mode drift <= ln(1 + {tol:g}) / T = {limit:.4g} 1/s "

@@ -19,22 +19,13 @@ from matplotlib.ticker import MaxNLocator
 from numpy.typing import NDArray
 
 from gtp.analysis.metrics import gain_matrices, positions
+from gtp.analysis.network import gain_for_angle
 from gtp.analysis.rotation import pattern_plane
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
+from gtp.figures.style import DRAW_ORDER, STYLES, matplotlib_style
 from gtp.solvers.comparison import SimulationRun, gain_angles
 
-STYLE: dict[str, dict[str, Any]] = {
-    "reference": {"color": "black", "linestyle": (0, (4, 2)), "label": "reference"},
-    "dob": {"color": "tab:blue", "linestyle": "-", "label": "DOB"},
-    "isc": {"color": "tab:orange", "linestyle": (0, (1, 1.5)), "label": "ISC"},
-    "mrac": {"color": "tab:green", "linestyle": "-.", "label": "MRAC"},
-    "fixed": {"color": "tab:red", "linestyle": (0, (6, 2, 1, 2)), "label": "fixed gains"},
-}
-# Wider lines are drawn first (DRAW_ORDER), so a series lying on another still shows at its edges:
-# DOB and ISC often coincide, ISC's dots then run along DOB's wide line.
-WIDTH = {"reference": 0.9, "dob": 2.6, "isc": 1.4, "mrac": 1.4, "fixed": 1.0}
-DRAW_ORDER = ("fixed", "mrac", "dob", "isc")
 EIGEN_SAMPLES = 300  # time samples of the eigenvalue migration (Fig. 11)
 DPI = 110
 POS = "(m)"  # positions are in the design's length unit
@@ -63,8 +54,8 @@ def _legend_below(fig: Figure, axes: Axes | None = None, ncol: int = 5) -> None:
 
 
 def _line(ax: Axes, system: str, *data: Any, **extra: Any) -> None:
-    style = {k: v for k, v in STYLE[system].items() if k not in extra}
-    ax.plot(*data, linewidth=extra.pop("linewidth", WIDTH[system]), **style, **extra)
+    style = {k: v for k, v in matplotlib_style(system).items() if k not in extra}
+    ax.plot(*data, linewidth=extra.pop("linewidth", STYLES[system].width), **style, **extra)
 
 
 def _drawn(systems: tuple[str, ...]) -> list[str]:
@@ -171,7 +162,7 @@ def _agent0_pattern(run: SimulationRun) -> Figure:
         _line(top, system, paths[system][:, 0], paths[system][:, 1], linewidth=1.4)
         _line(top, "reference", ref[:, 0], ref[:, 1])  # on top: the difference shows
         top.set(xlim=(low[0] - pad, high[0] + pad), ylim=(low[1] - pad, high[1] + pad),
-                aspect="equal", title=f"agent 0: {STYLE[system]['label']}",
+                aspect="equal", title=f"agent 0: {STYLES[system].label}",
                 xlabel=rf"$\xi$ {POS}", ylabel=rf"$\eta$ {POS}" if k == 0 else None)
         _line(bottom, system, run.trajectory.times, _distance(run, system, 0), linewidth=1.0,
               linestyle="-")
@@ -243,7 +234,8 @@ def _gain_matrix(run: SimulationRun) -> Figure:
         mats = agent0_gain_matrix(run, system)
         for r in range(d):
             for c in range(d):
-                _line(axes[r, c], system, traj.times, mats[:, r, c], linewidth=WIDTH[system] * 0.7)
+                _line(axes[r, c], system, traj.times, mats[:, r, c],
+                      linewidth=STYLES[system].width * 0.7)
     for r in range(d):
         for c in range(d):
             ax = axes[r, c]
@@ -268,19 +260,20 @@ def _theta_effort(run: SimulationRun) -> Figure:
     fig = _figure(12, 7.4)
     axes = fig.subplots(2, 2, sharex=True)
     (angle, distance), (effort, velocity) = axes
-    angle.axhline(theta_f, **{**STYLE["reference"], "label": r"$\theta_f$"}, linewidth=1.0)
+    angle.axhline(theta_f, **{**matplotlib_style("reference"), "label": r"$\theta_f$"},
+                  linewidth=1.0)
     angle_systems: list[str] = [s for s in ("fixed", "dob", "isc") if s in lay.systems]
     if "mrac" in lay.systems and "fixed" not in lay.systems:
         angle_systems.insert(0, "mrac")
     for system in angle_systems:
         theta = gain_angles(run, system, traj.times)[:, 0]
-        label = STYLE[system]["label"]
+        label = STYLES[system].label
         if system in ("fixed", "mrac") and {"fixed", "mrac"} <= set(lay.systems):
             label = r"fixed gains and MRAC (uncorrected $\theta_u$)"
-        _line(angle, system, traj.times, theta, label=label, linewidth=WIDTH[system] * 0.6)
+        _line(angle, system, traj.times, theta, label=label, linewidth=STYLES[system].width * 0.6)
         gap = np.abs(theta - theta_f)
         _line(distance, system, traj.times, np.where(gap > 0, gap, np.nan), label=label,
-              linewidth=WIDTH[system] * 0.6)
+              linewidth=STYLES[system].width * 0.6)
     angle.set(ylabel=r"$\theta_0$ (rad)", title=r"Agent 0's gain angle $\theta_0$")
     distance.set(ylabel=r"$|\theta_0 - \theta_f|$ (rad)", yscale="log",
                  title=r"Distance to $\theta_f$ (log scale)")
@@ -315,7 +308,7 @@ def _critical_path(ctx: DesignContext, run: SimulationRun, system: str,
     theta = gain_angles(run, system, times)
     paths = []
     for th in theta:
-        gains = np.real(complex(prm.mu_re, prm.mu_im) * np.exp(1j * th))
+        gains = gain_for_angle(complex(prm.mu_re, prm.mu_im), th)
         lam = np.linalg.eigvals(net.system_matrix(th, gains))
         upper = lam[lam.imag > 1e-9]
         chosen = upper[np.argsort(-upper.real)[:2]]
@@ -337,18 +330,18 @@ def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
     targets = sorted(abs(w) for w in (run.pair.omega_a, run.pair.omega_b))
     for k, system in enumerate(systems):
         path = _critical_path(ctx, run, system, traj.times[pick])
-        color = STYLE[system]["color"]
+        color = STYLES[system].color
         for mode in range(path.shape[1]):
             ax = axes[1 - mode, k]  # faster mode on top
             ax.plot(path[:, mode].real, path[:, mode].imag, color=color, linewidth=1.0,
-                    label=STYLE[system]["label"])
+                    label=STYLES[system].label)
             ax.plot(path[0, mode].real, path[0, mode].imag, "o", color=color, fillstyle="none",
                     label="start")
             ax.plot(path[-1, mode].real, path[-1, mode].imag, "x", color=color, label="end")
             ax.plot(0.0, targets[mode], "+", color="black", markersize=12,
                     label=r"target $i|\omega|$")
             ax.axvline(0, color="grey", linewidth=0.8)
-            ax.set(title=f"{STYLE[system]['label']}: mode at |ω| = {targets[mode]:.4g} rad/s",
+            ax.set(title=f"{STYLES[system].label}: mode at |ω| = {targets[mode]:.4g} rad/s",
                    xlabel=r"$\mathrm{Re}\,\lambda$ (1/s)",
                    ylabel=r"$\mathrm{Im}\,\lambda$ (rad/s)" if k == 0 else None)
             ax.xaxis.set_major_locator(MaxNLocator(5))

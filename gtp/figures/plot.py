@@ -20,6 +20,7 @@ from gtp.core.schemas.margins import MarginsResponse, SweepPointOut
 from gtp.core.schemas.simulation import AnalyzeResponse, ControllerOut, SimulateResponse
 from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.schemas.synthesis import DesignResponse
+from gtp.figures.style import system_color
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -27,8 +28,6 @@ if TYPE_CHECKING:
 
     from gtp.core.design import Design
 
-COLORS = {"reference": "black", "dob": "tab:blue", "isc": "tab:orange", "mrac": "tab:green",
-          "fixed": "tab:red"}
 
 
 def new_figure(columns: int = 1, width: float = 5.5) -> tuple[Figure, list[Axes]]:
@@ -94,7 +93,7 @@ def _paths(ax: Axes, series: dict[str, NDArray[np.float64]]) -> None:
         dashed = name == "reference"
         for i in range(xs.shape[1]):
             ax.plot(xs[:, i, 0], xs[:, i, 1], label=name if i == 0 else None,
-                    color=COLORS.get(name), linestyle="--" if dashed else "-",
+                    color=system_color(name), linestyle="--" if dashed else "-",
                     linewidth=1.2 if dashed else 0.8)
     ax.set(xlabel="x", ylabel="y", title="Agents' paths (x-y plane)", aspect="equal")
     ax.legend(loc="best", fontsize=8)
@@ -110,7 +109,7 @@ def _mode_drift(ax: Axes, sim: SimulateResponse) -> None:
     for name, values in modes.log_ratio.items():
         c = sim.controllers[name]
         assert isinstance(c, ControllerOut)  # only simulated controllers have mode ratios
-        color = COLORS.get(name)
+        color = system_color(name)
         rows = values  # NaN: mode not excited
         for k, style in ((0, "-"), (1, "--")):
             ax.plot(t, rows[:, k], color=color, linestyle=style, linewidth=0.9,

@@ -29,20 +29,12 @@ from gtp.core.schemas.simulation import ControllerOut, NotApplicableOut
 from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
+from gtp.figures.style import STYLES, SYSTEMS, system_color, system_label
 from gtp.solvers.comparison import SimulationRun
 
 REPORT_SEGMENTS = 1000  # trajectory samples in the report (positions move at |omega| ~ 1 rad/s)
 REPORT_AGENTS = 8  # per-agent panels drawn; larger designs show the first ones and say so
 CURVE_POINTS = 9  # bounds of the margin curve
-SYSTEMS = ("reference", "dob", "isc", "mrac", "fixed")
-LABEL = {"reference": "reference", "dob": "DOB", "isc": "ISC", "mrac": "MRAC",
-         "fixed": "fixed gains"}
-# Distinct in colour and in dash, so overlapping lines and greyscale prints stay apart.
-COLOR = {"reference": "#000000", "dob": "#1f77b4", "isc": "#ff7f0e", "mrac": "#2ca02c",
-         "fixed": "#d62728"}
-DASH = {"reference": "dash", "dob": "solid", "isc": "dot", "mrac": "dashdot", "fixed": "longdash"}
-# DOB and ISC often keep the same distance: ISC is drawn wide beneath DOB so both stay visible.
-ERROR_WIDTH = {"dob": 1.5, "isc": 4.5, "mrac": 1.5, "fixed": 1.5}
 PLOT_CONFIG = {"displaylogo": False, "responsive": True,
                "toImageButtonOptions": {"format": "png", "scale": 2}}
 
@@ -159,13 +151,14 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
                 hovertemplate=f"{edge} radius {radius:.4g} m<extra>agent {i}</extra>"),
                 row=row, col=col)
         for system in systems:
+            style = STYLES[system]
             path = positions(traj.states, lay, system)[:, i, :] @ basis.T
             plane.add_trace(go.Scatter(
-                x=path[:, 0], y=path[:, 1], mode="lines", name=LABEL[system],
+                x=path[:, 0], y=path[:, 1], mode="lines", name=style.label,
                 legendgroup=system, showlegend=i == 0,
-                line={"color": COLOR[system], "width": 1.0 if system == "reference" else 1.3,
+                line={"color": style.color, "width": 1.0 if system == "reference" else 1.3,
                       "dash": "dot" if system == "reference" else "solid"},
-                hovertemplate="ξ = %{x:.4g} m, η = %{y:.4g} m<extra>" + LABEL[system]
+                hovertemplate="ξ = %{x:.4g} m, η = %{y:.4g} m<extra>" + style.label
                               + f", agent {i}</extra>"), row=row, col=col)
             if system == "reference":
                 continue
@@ -173,10 +166,10 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
                                       axis=1)
             distance[distance <= 0.0] = np.nan  # x(0) is shared: no point on a log axis
             error.add_trace(go.Scatter(
-                x=traj.times, y=distance, mode="lines", name=LABEL[system],
+                x=traj.times, y=distance, mode="lines", name=style.label,
                 legendgroup=system, showlegend=i == 0,
-                line={"color": COLOR[system], "dash": DASH[system], "width": ERROR_WIDTH[system]},
-                hovertemplate="t = %{x:.4g} s, |p − p_ref| = %{y:.3g} m<extra>" + LABEL[system]
+                line={"color": style.color, "dash": style.dash, "width": style.error_width},
+                hovertemplate="t = %{x:.4g} s, |p − p_ref| = %{y:.3g} m<extra>" + style.label
                               + f", agent {i}</extra>"), row=row, col=col)
         plane.update_xaxes(title_text="ξ (m)", row=row, col=col)
         plane.update_yaxes(title_text="η (m)", scaleanchor=f"x{i + 1 if i else ''}", row=row,
@@ -272,11 +265,11 @@ def mode_drift_figure(run: SimulationRun) -> Any:
         drift = m.overall.drift
         if drift is None:
             continue
-        color = COLOR.get(name, "#333333")
+        color = system_color(name)
         for k, (mode, dash) in enumerate((("a", "solid"), ("b", "dash"))):
             fig.add_trace(go.Scatter(
                 x=drift.times, y=drift.log_ratio[:, k], mode="lines",
-                name=f"{LABEL.get(name, name)}, ln r_{mode}",
+                name=f"{system_label(name)}, ln r_{mode}",
                 line={"color": color, "dash": dash, "width": 1.2}))
             line = drift.fit[k]
             if line is not None:
@@ -305,7 +298,7 @@ def controller_table(controllers: dict[str, ControllerOut | NotApplicableOut]) -
               "holds the pattern"]
     rows = []
     for name, m in controllers.items():
-        label = html.escape(LABEL.get(name, name))
+        label = html.escape(system_label(name))
         if isinstance(m, NotApplicableOut):
             rows.append([label, f"not applicable: {html.escape(m.reason)}"] + [""] * 11)
             continue

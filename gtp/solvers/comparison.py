@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.controllers import uncertain_angle
 from gtp.analysis.disturbance import Disturbance
 from gtp.analysis.metrics import (
     ControllerMetrics,
@@ -142,7 +143,7 @@ def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory,
         jumps = (angle_jump_variation(dist, prm.theta0, prm.k_p, pair.mu_a, prm.lii, net.axis,
                                       net.dimension) if uncorrected else np.zeros(net.n))
         if uncorrected:
-            theta_end = prm.theta0 + dist(t_end)[0] / prm.k_p
+            theta_end = uncertain_angle(prm.theta0, dist(t_end)[0], prm.k_p)
         else:
             theta_end = traj.final[traj.layout.slices[(system, "theta")]]
         mrac = system == "mrac"
@@ -191,4 +192,4 @@ def gain_angles(run: SimulationRun, system: str, times: NDArray[np.float64]
         return np.asarray(states[lay.slices[(system, "theta")]][:, idx].T)
     if system == "reference":
         return np.full((times.size, lay.n), float(prm.theta_f))
-    return np.asarray(prm.theta0 + run.disturbance(times) / prm.k_p)
+    return np.asarray(uncertain_angle(prm.theta0, run.disturbance(times), prm.k_p))

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from gtp.analysis.modes import rate_limit
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import Sensitivity, sensitivities
@@ -101,7 +102,7 @@ def margin(
     if not tolerance > 0:
         raise InvalidDesign("tolerance", "must be > 0")
     n = network.n
-    limit = math.log1p(tolerance) / horizon
+    limit = rate_limit(horizon, tolerance)
     sens = sensitivity if sensitivity is not None else sensitivities(
         network.laplacian, pair, network.axis, network.dimension)
     slope = float(np.abs(sens.rate).sum(axis=0).max())

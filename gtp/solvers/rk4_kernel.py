@@ -4,7 +4,8 @@ no system C compiler is needed) and cached on disk.
 One loop over the agents per RK4 stage evaluates the reference and every requested controller,
 scalar by scalar: a CSR row of L per position block, the agent's sin/cos, a few states. The
 per-agent laws (PD, DOB, ISC, the uncorrected angle, MRAC's normaliser) are the functions of
-:mod:`gtp.analysis.controllers`, compiled in here (inlined); this module holds the rest of the
+:mod:`gtp.analysis.controllers`, and the gain ``g(theta)`` that of :mod:`gtp.analysis.network`,
+compiled in here (inlined); this module holds the rest of the
 model: the formation dynamics, the reference model and the MRAC adaptation, the integrals.
 tests/solvers/numpy_model.py is the plain-numpy oracle it is tested against. Cost and memory are
 linear in nnz(L) + n.
@@ -29,6 +30,7 @@ import numba
 import numpy as np
 
 from gtp.analysis import controllers as laws
+from gtp.analysis import network
 
 # Columns of ``blocks``: positions, three own states, the four running integrals, the maxima.
 P, OWN1, OWN2, OWN3, EFFORT, GAIN_VARIATION, ERROR2, WINDOW2, MAX_ERROR = range(9)
@@ -46,9 +48,11 @@ D_T, D_RATE, SIN_U, COS_U, RATE_U = range(5)
 
 
 def _laws_version() -> str:
-    """Digest of the laws' source: numba's cache only watches the file of the cached function,
-    so machine code compiled from an older :mod:`gtp.analysis.controllers` must not be reused."""
-    return hashlib.sha256(inspect.getsource(laws).encode()).hexdigest()[:16]
+    """Digest of the compiled-in sources: numba's cache only watches the file of the cached
+    function, so machine code compiled from an older :mod:`gtp.analysis.controllers` or
+    :mod:`gtp.analysis.network` must not be reused."""
+    source = inspect.getsource(laws) + inspect.getsource(network)
+    return hashlib.sha256(source.encode()).hexdigest()[:16]
 
 
 def _cache_dir() -> str:
@@ -82,6 +86,7 @@ _sliding_surface: _Scalar = _inline(laws.sliding_surface)
 _isc_law: _Scalar = _inline(laws.isc_law)
 _uncertain_angle: _Scalar = _inline(laws.uncertain_angle)
 _mrac_normalizer: _Scalar = _inline(laws.mrac_normalizer)
+_gain: _Scalar = _inline(network.gain_from_sin_cos)  # g = Re(mu_a e^{i theta}), eq. 16b
 
 
 @_jit
@@ -152,7 +157,7 @@ def _velocity(y: np.ndarray, dy: np.ndarray, p: int, i: int, n: int, d: int, s: 
               sca: np.ndarray) -> tuple[float, float, float, float, float, float]:
     """``p_i' = -g(theta_i) p_i - R(theta_i) (L p)_i`` (eqs. 5, 16, 16b) into ``dy``; returns
     p_i and (L p)_i."""
-    g = sca[MU_RE] * c - sca[MU_IM] * s
+    g = _gain(sca[MU_RE], sca[MU_IM], s, c)
     p0, p1, p2 = _get(y, p, i, n, d)
     l0, l1, l2 = _lap(y, p, i, n, d, ptr, idx, val)
     r0, r1, r2 = _rotate(l0, l1, l2, s, 1.0 - c, sca)

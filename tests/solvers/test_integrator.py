@@ -195,13 +195,15 @@ def test_mode_samples_come_from_the_same_integration() -> None:
 
 def test_the_kernel_compiles_the_laws_of_the_analysis_layer() -> None:
     """One source per law: the kernel's PD, DOB, ISC, theta_u and MRAC normaliser are the
-    functions of gtp.analysis.controllers (compiled), and its disk cache is keyed by their source,
-    so an edited law is recompiled rather than served from an older cache."""
-    from gtp.analysis import controllers
+    functions of gtp.analysis.controllers and its g(theta) that of gtp.analysis.network
+    (compiled), and its disk cache is keyed by their source, so an edited law is recompiled
+    rather than served from an older cache."""
+    from gtp.analysis import controllers, network
     from gtp.solvers import rk4_kernel
 
     for name in ("pd_law", "dob_law", "sliding_surface", "isc_law", "uncertain_angle",
                  "mrac_normalizer"):
         assert getattr(rk4_kernel, f"_{name}").py_func is getattr(controllers, name)
+    assert rk4_kernel._gain.py_func is network.gain_from_sin_cos
     if rk4_kernel.CACHE_DIR:
         assert rk4_kernel.CACHE_DIR.endswith(f"laws-{rk4_kernel._laws_version()}")
