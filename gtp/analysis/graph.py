@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -151,9 +152,6 @@ def validate_laplacian(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 Digraph = NDArray[np.float64] | EdgeList  # a dense Laplacian or a sparse edge list
-# Above this many edges the spanning-tree check uses scipy's compiled graph routines: importing
-# them (~0.2 s) is then cheaper than the pure-Python search (a dense n = 1600 graph took 7 s).
-COMPILED_EDGES = 20_000
 
 
 def _edges(graph: Digraph) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:
@@ -166,114 +164,40 @@ def _edges(graph: Digraph) -> tuple[NDArray[np.int64], NDArray[np.int64], int]:
     return speakers.astype(np.int64), listeners.astype(np.int64), graph.shape[0]
 
 
-def _successors(graph: Digraph) -> list[list[int]]:
-    return _successor_lists(*_edges(graph))
+def _component_labels(speakers: NDArray[np.int64], listeners: NDArray[np.int64], n: int
+                      ) -> tuple[Any, NDArray[np.int64]]:
+    """The digraph ``from -> to`` as a scipy CSR matrix and scipy's strongly connected component
+    label per agent. scipy numbers the components sinks of the condensation first (a listener's
+    label is below its speaker's across components; tests/analysis/test_graph.py checks it)."""
+    from scipy.sparse import csr_matrix  # imported here: ~0.2 s that loading a design skips
+    from scipy.sparse.csgraph import connected_components
 
-
-def _successor_lists(speakers: NDArray[np.int64], listeners: NDArray[np.int64], n: int
-                     ) -> list[list[int]]:
-    """Adjacency lists of edges ``from -> to``."""
-    succ: list[list[int]] = [[] for _ in range(n)]
-    for j, i in zip(speakers.tolist(), listeners.tolist(), strict=True):
-        succ[j].append(i)
-    return succ
-
-
-def _reach(succ: list[list[int]], root: int) -> list[bool]:
-    seen = [False] * len(succ)
-    seen[root] = True
-    stack = [root]
-    while stack:
-        for j in succ[stack.pop()]:
-            if not seen[j]:
-                seen[j] = True
-                stack.append(j)
-    return seen
-
-
-def _tarjan(succ: list[list[int]]) -> list[list[int]]:
-    """Strongly connected components (Tarjan, iterative), sinks of the condensation first."""
-    n = len(succ)
-    index = [-1] * n
-    low = [0] * n
-    on_stack = [False] * n
-    stack: list[int] = []
-    components: list[list[int]] = []
-    counter = 0
-    for start in range(n):
-        if index[start] >= 0:
-            continue
-        work = [(start, 0)]
-        while work:
-            node, k = work.pop()
-            if k == 0:
-                index[node] = low[node] = counter
-                counter += 1
-                stack.append(node)
-                on_stack[node] = True
-            children = succ[node]
-            while k < len(children) and index[children[k]] >= 0:
-                child = children[k]
-                if on_stack[child]:
-                    low[node] = min(low[node], index[child])
-                k += 1
-            if k < len(children):
-                work.append((node, k + 1))
-                work.append((children[k], 0))
-                continue
-            if low[node] == index[node]:
-                comp = []
-                while True:
-                    top = stack.pop()
-                    on_stack[top] = False
-                    comp.append(top)
-                    if top == node:
-                        break
-                components.append(comp)
-            if work:
-                parent = work[-1][0]
-                low[parent] = min(low[parent], low[node])
-    return components
+    g = csr_matrix((np.ones(speakers.size, dtype=np.int8), (speakers, listeners)), shape=(n, n))
+    _, label = connected_components(g, directed=True, connection="strong")
+    return g, label.astype(np.int64)
 
 
 def strongly_connected_components(lap: NDArray[np.float64]) -> list[NDArray[np.int64]]:
-    """Vertex sets of the strongly connected components of the digraph of ``lap``. Permuting L
-    to follow them makes it block triangular, so its eigenvalues are those of the blocks
-    ``L[C, C]``."""
-    return [np.array(sorted(c), dtype=np.int64) for c in _tarjan(_successors(lap))]
+    """Vertex sets of the strongly connected components of the digraph of ``lap`` (each sorted),
+    sinks of the condensation first. Permuting L to follow them makes it block (upper)
+    triangular, so its eigenvalues are those of the blocks ``L[C, C]``."""
+    _, label = _component_labels(*_edges(lap))
+    order = np.argsort(label, kind="stable")  # stable: each component's agents stay sorted
+    bounds = np.flatnonzero(np.diff(label[order])) + 1
+    return [np.asarray(c, dtype=np.int64) for c in np.split(order, bounds)]
 
 
 def unreachable_agents(graph: Digraph) -> tuple[int, list[int]]:
     """Best root candidate and the agents it cannot reach along edges ``from -> to``.
 
     A directed spanning tree exists exactly when the condensation has one source component;
-    otherwise the report comes from the source component that reaches most agents.
+    otherwise the report comes from the source component that reaches most agents (of the
+    source components' smallest agents, the 50 smallest are candidates).
     """
+    from scipy.sparse.csgraph import breadth_first_order
+
     speakers, listeners, n = _edges(graph)
-    if speakers.size > COMPILED_EDGES:
-        return _unreachable_compiled(speakers, listeners, n)
-    succ = _successor_lists(speakers, listeners, n)
-    label = [0] * n
-    components = _tarjan(succ)
-    for k, comp in enumerate(components):
-        for v in comp:
-            label[v] = k
-    fed = {label[i] for j in range(n) for i in succ[j] if label[i] != label[j]}
-    roots = [min(comp) for k, comp in enumerate(components) if k not in fed][:50]
-    reach = {root: _reach(succ, root) for root in roots}
-    root = max(roots, key=lambda r: (sum(reach[r]), -r))
-    return root, [i for i in range(n) if not reach[root][i]]
-
-
-def _unreachable_compiled(speakers: NDArray[np.int64], listeners: NDArray[np.int64], n: int
-                          ) -> tuple[int, list[int]]:
-    """:func:`unreachable_agents` for large graphs, with scipy's strongly connected components
-    and breadth-first search (same answer; the candidate roots are the 50 smallest)."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import breadth_first_order, connected_components
-
-    g = csr_matrix((np.ones(speakers.size, dtype=np.int8), (speakers, listeners)), shape=(n, n))
-    _, label = connected_components(g, directed=True, connection="strong")
+    g, label = _component_labels(speakers, listeners, n)
     fed = np.zeros(label.max() + 1, dtype=bool)
     cross = label[speakers] != label[listeners]
     fed[label[listeners[cross]]] = True

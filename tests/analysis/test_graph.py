@@ -3,7 +3,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import gtp.analysis.graph
 from gtp.analysis.graph import (
     MAX_DENSE_AGENTS,
     Digraph,
@@ -92,22 +91,67 @@ def test_strongly_connected_components() -> None:
     assert sorted(c.tolist() for c in comps) == [[0, 1], [2], [3, 4]]
 
 
-@pytest.mark.parametrize("seed", range(12))
-def test_compiled_spanning_tree_search_agrees_with_tarjan(seed: int,
-                                                          monkeypatch: pytest.MonkeyPatch) -> None:
-    """Large graphs go through scipy's routines: the same root and unreachable agents as the
-    pure-Python search, on seeded random digraphs with and without a spanning tree."""
+def _reach_matrix(a: np.ndarray) -> np.ndarray:
+    """reach[u, v]: agent v is reachable from u along edges u -> v (v listens to u), by
+    repeated boolean squaring of (I + A^T) (brute force, independent of scipy)."""
+    step = np.eye(a.shape[0], dtype=bool) | (a.T > 0)
+    reach = step
+    for _ in range(int(np.ceil(np.log2(max(a.shape[0], 2)))) + 1):
+        reach = reach | ((reach.astype(np.int64) @ reach.astype(np.int64)) > 0)
+    return reach
+
+
+def _brute_force_root(a: np.ndarray) -> tuple[int, list[int]]:
+    """The rule of unreachable_agents by brute force: a source component's agents reach every
+    agent that reaches them; of those components' smallest agents the 50 smallest compete on
+    (agents reached, -index)."""
+    reach = _reach_matrix(a)
+    n = a.shape[0]
+    mutual = reach & reach.T
+    source = [v for v in range(n) if np.all(reach[v, reach[:, v]])]
+    roots = sorted(v for v in source if not mutual[:v, v].any())[:50]
+    root = max(roots, key=lambda r: (int(reach[r].sum()), -r))
+    return root, [int(i) for i in np.flatnonzero(~reach[root])]
+
+
+def _random_adjacency(seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     n = int(rng.integers(3, 60))
     density = float(rng.choice([0.02, 0.05, 0.2, 0.6]))
-    a = (rng.random((n, n)) < density) * rng.uniform(0.1, 2.0, (n, n))
+    return (rng.random((n, n)) < density) * rng.uniform(0.1, 2.0, (n, n))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_spanning_tree_search_agrees_with_brute_force(seed: int) -> None:
+    """scipy's components and breadth-first search give the root and unreachable agents of a
+    brute-force reachability matrix, on seeded random digraphs with and without a spanning
+    tree, as a Laplacian and as an edge list."""
+    a = _random_adjacency(seed)
+    np.fill_diagonal(a, 0.0)
+    n = a.shape[0]
     graphs: list[Digraph] = [laplacian(a), edge_list([Edge(int(j), int(i), float(a[i, j]))
                                        for i, j in zip(*np.nonzero(a), strict=True)], n)]
+    expected = _brute_force_root(a)
     for graph in graphs:
-        python = unreachable_agents(graph)
-        monkeypatch.setattr(gtp.analysis.graph, "COMPILED_EDGES", -1)
-        assert unreachable_agents(graph) == python
-        monkeypatch.undo()
+        assert unreachable_agents(graph) == expected
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_components_order_makes_the_laplacian_block_triangular(seed: int) -> None:
+    """The components are the brute-force mutual-reachability classes, and L permuted to their
+    order (sinks first) has nothing below its diagonal blocks."""
+    a = _random_adjacency(seed + 100)
+    np.fill_diagonal(a, 0.0)
+    lap = laplacian(a)
+    comps = strongly_connected_components(lap)
+    mutual = _reach_matrix(a) & _reach_matrix(a).T
+    classes = {tuple(int(v) for v in np.flatnonzero(row)) for row in mutual}
+    assert sorted(tuple(c.tolist()) for c in comps) == sorted(classes)
+    block = np.concatenate([np.full(c.size, k) for k, c in enumerate(comps)])
+    order = np.concatenate(comps)
+    permuted = lap[np.ix_(order, order)]
+    rows, cols = np.nonzero(permuted)
+    assert np.all(block[rows] <= block[cols])
 
 
 def test_dense_budget_is_checked_before_allocating() -> None:

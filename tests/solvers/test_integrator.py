@@ -201,9 +201,11 @@ def test_the_kernel_compiles_the_laws_of_the_analysis_layer() -> None:
     from gtp.analysis import controllers, network
     from gtp.solvers import rk4_kernel
 
-    for name in ("pd_law", "dob_law", "sliding_surface", "isc_law", "uncertain_angle",
-                 "mrac_normalizer"):
-        assert getattr(rk4_kernel, f"_{name}").py_func is getattr(controllers, name)
-    assert rk4_kernel._gain.py_func is network.gain_from_sin_cos
+    compiled = {"pd_law": controllers, "dob_law": controllers, "sliding_surface": controllers,
+                "isc_law": controllers, "uncertain_angle": controllers,
+                "mrac_normalizer": controllers, "gain": network}
+    for name, module in compiled.items():
+        source = getattr(module, "gain_from_sin_cos" if name == "gain" else name)
+        assert getattr(rk4_kernel, f"_{name}").py_func is source
     if rk4_kernel.CACHE_DIR:
         assert rk4_kernel.CACHE_DIR.endswith(f"laws-{rk4_kernel._laws_version()}")
