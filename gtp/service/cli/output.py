@@ -31,16 +31,20 @@ def emit_json(result: BaseModel | dict[str, Any]) -> None:
     write_stdout(json.dumps(data, indent=2 if sys.stdout.isatty() else None) + "\n")
 
 
+def bar(done: int, total: int, width: int = 30) -> str:
+    """``[#####.....]``: the one progress bar of the CLI (``gtp simulate`` and ``gtp submit
+    --wait``); nothing done of nothing counts as full."""
+    filled = width * done // total if total else width
+    return f"[{'#' * filled}{'.' * (width - filled)}]"
+
+
 def progress_bar(label: str) -> Callable[[int, int], None] | None:
     """A one-line bar on stderr, only when stderr is a terminal (never in pipes or logs)."""
     if not sys.stderr.isatty():
         return None
 
     def show(done: int, total: int) -> None:
-        width = 30
-        filled = width * done // max(total, 1)
-        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] "
-                         f"{100 * done // max(total, 1):3d}%")
+        sys.stderr.write(f"\r{label} {bar(done, total)} {100 * done // max(total, 1):3d}%")
         if done >= total:
             sys.stderr.write("\n")
         sys.stderr.flush()

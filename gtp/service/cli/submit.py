@@ -11,7 +11,7 @@ from typing import Any
 from gtp.core.loading import read_document
 from gtp.errors import GtpError
 from gtp.service.cli.client import add_connection_args, connect, request_json
-from gtp.service.cli.output import emit_json, job_items, write_stdout
+from gtp.service.cli.output import bar, emit_json, job_items, write_stdout
 
 _TERMINAL = ("succeeded", "failed", "cancelled")
 
@@ -28,17 +28,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add_connection_args(parser)
 
 
-def _bar(progress: dict[str, Any], status: str, width: int = 30) -> str:
-    done, total = progress["done"], progress["total"]
-    filled = width * done // total if total else width
-    return f"\r[{'#' * filled}{'.' * (width - filled)}] {job_items(progress)} {status}"
-
-
 def show_progress(progress: dict[str, Any], status: str, last: tuple[str, str] | None,
                   terminal: bool) -> None:
     """A redrawn bar on a terminal; otherwise (CI logs, pipes) one line per change."""
     if terminal:
-        sys.stderr.write(_bar(progress, status) + ("\n" if status in _TERMINAL else ""))
+        sys.stderr.write(f"\r{bar(progress['done'], progress['total'])} {job_items(progress)} "
+                         f"{status}" + ("\n" if status in _TERMINAL else ""))
     elif last != (job_items(progress), status):
         sys.stderr.write(f"job {status}: {job_items(progress)}\n")
     sys.stderr.flush()
