@@ -30,7 +30,9 @@ from gtp.core.loading import stored_design, validate_design
 from gtp.errors import GtpError
 from gtp.service.batch.executors import TaskExecutor, make_executor
 from gtp.service.batch.store import (
+    ItemState,
     JobRow,
+    JobState,
     JobStore,
     NewItem,
     Outcome,
@@ -40,11 +42,9 @@ from gtp.service.batch.store import (
 )
 from gtp.service.schemas.health import Readiness
 from gtp.service.schemas.jobs import (
-    ItemState,
     JobPage,
     JobRequest,
     JobResult,
-    JobState,
     JobStatus,
     JobSummary,
     Progress,

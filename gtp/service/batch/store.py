@@ -19,15 +19,17 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, get_args
 
 from gtp.errors import GtpError
 
-# Item states; a finished item is done (result in cache), error (message) or cancelled.
-PENDING, RUNNING, DONE, ERROR, CANCELLED = "pending", "running", "done", "error", "cancelled"
-FINISHED = (DONE, ERROR, CANCELLED)
-# Job states (SPEC section 6).
-QUEUED, SUCCEEDED, FAILED = "queued", "succeeded", "failed"
+# The one definition of the job and item states (the API's documents use these types).
+JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
+ItemState = Literal["pending", "running", "done", "error", "cancelled"]
+QUEUED, RUNNING, SUCCEEDED, FAILED, CANCELLED = get_args(JobState)
+PENDING, _, DONE, ERROR, _ = get_args(ItemState)  # running and cancelled: the jobs' words
+FINISHED = (DONE, ERROR, CANCELLED)  # an item's result in cache, its message, or neither
+TERMINAL_JOBS = (SUCCEEDED, FAILED, CANCELLED)
 ACTIVE_JOBS = (QUEUED, RUNNING)
 
 _SCHEMA = """

@@ -10,10 +10,9 @@ from typing import Any
 
 from gtp.core.loading import read_document
 from gtp.errors import GtpError
+from gtp.service.batch.store import TERMINAL_JOBS
 from gtp.service.cli.client import add_connection_args, connect, request_json
 from gtp.service.cli.output import bar, emit_json, job_items, write_stdout
-
-_TERMINAL = ("succeeded", "failed", "cancelled")
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +32,7 @@ def show_progress(progress: dict[str, Any], status: str, last: tuple[str, str] |
     """A redrawn bar on a terminal; otherwise (CI logs, pipes) one line per change."""
     if terminal:
         sys.stderr.write(f"\r{bar(progress['done'], progress['total'])} {job_items(progress)} "
-                         f"{status}" + ("\n" if status in _TERMINAL else ""))
+                         f"{status}" + ("\n" if status in TERMINAL_JOBS else ""))
     elif last != (job_items(progress), status):
         sys.stderr.write(f"job {status}: {job_items(progress)}\n")
     sys.stderr.flush()
@@ -49,7 +48,7 @@ def wait_for(client: Any, job_id: str, interval: float) -> dict[str, Any]:
         status = doc["status"]
         show_progress(doc["progress"], status, last, terminal)
         last = (job_items(doc["progress"]), status)
-        if status in _TERMINAL:
+        if status in TERMINAL_JOBS:
             full: dict[str, Any] = request_json(client, "GET", f"/v1/jobs/{job_id}")
             return full
         time.sleep(interval)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal, Self
+from typing import Annotated, Any, Self
 
 from pydantic import BaseModel, Field, WithJsonSchema, field_validator, model_validator
 
@@ -11,10 +11,7 @@ from gtp.core.schemas.common import StrictModel, Text
 from gtp.core.tasks import TASKS
 from gtp.core.validation import clip, register_key_root
 from gtp.errors import InvalidDesign
-
-JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
-ItemState = Literal["pending", "running", "done", "error", "cancelled"]
-
+from gtp.service.batch.store import ItemState, JobState
 
 # Each design is validated on its own when the job is stored, so the body accepts any value;
 # documented as a design document, so clients and Swagger see the real shape.
