@@ -2,10 +2,10 @@
 
 Both executors hand out ``concurrent.futures.Future`` objects (Dask through
 ``Client.get_executor()``), so the job runner has one code path. Each item runs :func:`run_item`,
-which returns a plain JSON-able dict. The local pool (:class:`gtp.service.workers.WorkerPool`)
-enforces the per-task timeout by killing the worker, so a timed-out or cancelled item stops
-using CPU at once, even inside a long C call; the synchronous HTTP analyses run
-:func:`run_document` in their own pool of the same kind.
+which returns a :class:`Reply`, the type the synchronous analyses get too. The local pool
+(:class:`gtp.service.workers.WorkerPool`) enforces the per-task timeout by killing the worker, so
+a timed-out or cancelled item stops using CPU at once, even inside a long C call; the synchronous
+HTTP analyses run :func:`run_document` in their own pool of the same kind.
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import Executor, Future, InvalidStateError
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from gtp.core.limits import DesignLimits
@@ -42,66 +43,76 @@ def internal_error(task: str) -> str:
             "the details)")
 
 
-def run_item(task: Task, design: str, options: str | None = None) -> dict[str, Any]:
-    """Run one (design, task): ``{"result": <task document>}`` or ``{"error": <message>}``.
+@dataclass(frozen=True)
+class Reply:
+    """The one answer of a task run in a worker, for a job item and a synchronous request alike:
+    the task document as JSON text, or an error. A domain error keeps the ``GtpError``'s class
+    name and field, so the server can raise it again (its two-argument constructor does not
+    survive pickling); ``error_class`` None is a bug, a timeout or a lost worker, and
+    ``message`` is then the whole text."""
 
-    ``design`` is the canonical JSON text of a design document, ``options`` the JSON text of the
-    task's options (validated when the job was accepted). The registry entry travels with the
-    call, so a task registered after the workers started runs too. Errors never escape: a bad
-    design or a failing solver fails this item only.
-    """
+    result: str | None = None
+    error_class: str | None = None
+    field: str = ""
+    message: str = ""
+
+    @property
+    def error(self) -> str | None:
+        """The error as one line (``field: message``, as ``str(GtpError)``); None on success."""
+        if self.result is not None:
+            return None
+        return f"{self.field}: {self.message}" if self.field else self.message
+
+
+def run_item(task: Task, design: str, options: str | None = None) -> Reply:
+    """One job item (design, task): ``design`` is the canonical JSON text of a design document,
+    ``options`` the JSON text of the task's options (validated when the job was accepted). The
+    registry entry travels with the call, so a task registered after the workers started runs
+    too. Errors never escape: a bad design or a failing solver fails this item only."""
     from gtp.core.loading import stored_design
     from gtp.core.tasks import run_task
 
-    try:
-        doc = run_task(task, stored_design(design),
-                       **(json.loads(options) if options else {}))
-        return {"result": doc.model_dump(mode="json")}
-    except GtpError as err:
-        return {"error": str(err)}
-    except (KeyboardInterrupt, SystemExit):
-        raise
-    except BaseException:  # a bug (or a Rust solver's panic) fails this item only
-        return {"error": internal_error(task.name)}
+    def run() -> str:
+        doc = run_task(task, stored_design(design), **(json.loads(options) if options else {}))
+        return json.dumps(doc.model_dump(mode="json"), separators=(",", ":"))
+
+    return _replying(task.name, run)
 
 
-def run_document(task: Task, design: DesignDocument, options: dict[str, Any]
-                 ) -> tuple[str, ...]:
-    """A synchronous HTTP analysis in a worker: ``("ok", json_text)``, ``("domain", class name,
-    field, message)`` for a ``GtpError`` (re-raised by the server) or ``("internal", message)``.
+def run_document(task: Task, design: DesignDocument, options: dict[str, Any]) -> Reply:
+    """A synchronous HTTP analysis in a worker. The registry entry travels with the call, so a
+    task registered after the workers started runs too, and so does the document the HTTP
+    process validated (pickled with its Laplacian): the worker validates nothing again."""
+    from gtp.core.tasks.context import DesignContext
 
-    The registry entry travels with the call, so a task registered after the workers started
-    runs too, and so does the document the HTTP process validated (pickled with its Laplacian):
-    the worker validates nothing again. Domain errors travel as fields because ``GtpError``'s
-    two-argument constructor does not survive pickling."""
-    return _replying(task, lambda: design, options, None)
+    return _replying(task.name, lambda: task.run(DesignContext(design), **options).to_json())
 
 
 def run_body(task: Task, raw: bytes, options: dict[str, Any], limits: DesignLimits,
-             caps: SyncCaps) -> tuple[str, ...]:
+             caps: SyncCaps) -> Reply:
     """:func:`run_document` for a large request body: parsed, validated within the server's
     ``limits`` and checked against its ``caps`` here, so the HTTP event loop never does it."""
+    from gtp.core.tasks.context import DesignContext
     from gtp.service.http.body import design_from_body
 
-    return _replying(task, lambda: design_from_body(raw, limits), options, caps)
+    def run() -> str:
+        document = design_from_body(raw, limits)
+        check_cost(caps, task.name, document, options)
+        return task.run(DesignContext(document), **options).to_json()
+
+    return _replying(task.name, run)
 
 
-def _replying(task: Task, design: Callable[[], DesignDocument], options: dict[str, Any],
-              caps: SyncCaps | None) -> tuple[str, ...]:
-    from gtp.core.tasks.context import DesignContext
-
+def _replying(task: str, run: Callable[[], str]) -> Reply:
+    """The one runner of a worker call: the document's JSON text, or the error as a Reply."""
     try:
-        document = design()
-        if caps is not None:
-            check_cost(caps, task.name, document, options)
-        doc = task.run(DesignContext(document), **options)
-        return "ok", doc.to_json()
+        return Reply(result=run())
     except GtpError as err:
-        return "domain", err.__class__.__name__, err.field, err.message
+        return Reply(error_class=err.__class__.__name__, field=err.field, message=err.message)
     except (KeyboardInterrupt, SystemExit):
         raise
-    except BaseException:
-        return "internal", internal_error(task.name)
+    except BaseException:  # a bug (or a Rust solver's panic) fails this call only
+        return Reply(message=internal_error(task))
 
 
 class TaskExecutor(ABC):
@@ -116,7 +127,7 @@ class TaskExecutor(ABC):
 
     @abstractmethod
     def run(self, task: str, design: str, timeout: float, options: str | None = None
-            ) -> Future[dict[str, Any]]:
+            ) -> Future[Reply]:
         """:func:`run_item` ``(task, design, options)``; cancelling the future stops the item."""
 
     @abstractmethod
@@ -142,16 +153,16 @@ class LocalPool(TaskExecutor):
         return self.workers
 
     def run(self, task: str, design: str, timeout: float, options: str | None = None
-            ) -> Future[dict[str, Any]]:
+            ) -> Future[Reply]:
         inner = self._pool.submit(run_item, TASKS[task], design, options, timeout=timeout)
-        outer: Future[dict[str, Any]] = Future()
+        outer: Future[Reply] = Future()
 
-        def settle(done: Future[dict[str, Any]]) -> None:
+        def settle(done: Future[Reply]) -> None:
             try:
                 if done.cancelled():
                     outer.cancel()
                 elif isinstance(error := done.exception(), WorkerTimeout):
-                    outer.set_result({"error": f"task {task!r} timed out after {timeout:g} s"})
+                    outer.set_result(Reply(message=f"task {task!r} timed out after {timeout:g} s"))
                 elif isinstance(error, WorkerDied):
                     outer.set_exception(BrokenProcessPool("a worker process died"))
                 elif error is not None:
@@ -196,7 +207,7 @@ class DaskExecutor(TaskExecutor):
         return max(1, sum(threads.values()))
 
     def run(self, task: str, design: str, timeout: float, options: str | None = None
-            ) -> Future[dict[str, Any]]:
+            ) -> Future[Reply]:
         return self._pool.submit(run_item, TASKS[task], design, options)
 
     def healthy(self) -> bool:

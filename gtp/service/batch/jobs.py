@@ -28,7 +28,7 @@ from gtp.core.content import canonical_json, content_key
 from gtp.core.limits import UNLIMITED, DesignLimits
 from gtp.core.loading import stored_design, validate_design
 from gtp.errors import GtpError
-from gtp.service.batch.executors import TaskExecutor, make_executor
+from gtp.service.batch.executors import Reply, TaskExecutor, make_executor
 from gtp.service.batch.store import (
     ItemState,
     JobRow,
@@ -232,7 +232,7 @@ class JobRunner:
                 crashed += flight.items
                 continue
             except Exception as err:  # e.g. Dask KilledWorker: this item fails, not the job
-                value = {"error": f"worker failed ({err.__class__.__name__}: {err})"}
+                value = Reply(message=f"worker failed ({err.__class__.__name__}: {err})")
             outcomes += [_outcome(item, value) for item in flight.items]
         self.store.finish(outcomes)
         if crashed:
@@ -246,7 +246,7 @@ class JobRunner:
             self._crashes[item.key] = self._crashes.get(item.key, 0) + 1
             (failed if self._crashes[item.key] >= _MAX_CRASHES else retry).append(item)
         self.store.finish([
-            _outcome(item, {"error": "a worker process died while running this item"})
+            _outcome(item, Reply(message="a worker process died while running this item"))
             for item in failed
         ])
         self.store.requeue(retry)
@@ -269,7 +269,7 @@ class JobRunner:
             if now - flight.submitted > limit:
                 del self._flights[key]
                 flight.future.cancel()
-                error = {"error": f"timed out after {self._timeout:g} s"}
+                error = Reply(message=f"timed out after {self._timeout:g} s")
                 outcomes += [_outcome(item, error) for item in flight.items]
         self.store.finish(outcomes)
 
@@ -305,11 +305,9 @@ class JobRunner:
         log.info("drained: %d running item(s) re-queued", len(leftover))
 
 
-def _outcome(item: WorkItem, value: dict[str, Any]) -> Outcome:
-    if "result" in value:
-        text = json.dumps(value["result"], separators=(",", ":"))
-        return Outcome(item.job_id, item.k, item.task, item.key, result=text)
-    return Outcome(item.job_id, item.k, item.task, item.key, error=str(value.get("error")))
+def _outcome(item: WorkItem, reply: Reply) -> Outcome:
+    return Outcome(item.job_id, item.k, item.task, item.key, result=reply.result,
+                   error=reply.error)
 
 
 class JobService:

@@ -33,7 +33,7 @@ from starlette.types import Receive
 from gtp import errors
 from gtp.core.tasks import TASK_OBSERVERS, Task, run_task
 from gtp.errors import GtpError
-from gtp.service.batch.executors import run_body, run_document
+from gtp.service.batch.executors import Reply, run_body, run_document
 from gtp.service.cost import SyncCaps, check_cost
 from gtp.service.http.limits import DesignInput
 from gtp.service.http.results_cache import SYNC_RESULTS
@@ -182,24 +182,22 @@ class SyncRunner:
                                f"synchronous deadline of {deadline:g} s (GTP_SYNC_TIMEOUT) and was "
                                "stopped; submit it as a batch job: POST /v1/jobs")
         try:
-            reply = result.result()
+            reply: Reply = result.result()
         except WorkerAborted:
             return _error(503, "the server is shutting down; retry shortly", retry_after=5)
         except Exception:
             _observe(kind, seconds, RuntimeError())
             return _error(500, f"internal error while running task {kind!r}; the worker process "
                                "ended unexpectedly (the server log has the details)")
-        if reply[0] == "ok":
+        if reply.result is not None:
             _observe(kind, seconds, None)
-            return str(reply[1])
-        if reply[0] == "domain":
-            _, name, field, message = reply
-            error_class = getattr(errors, name, GtpError)
-            error = error_class(field, message)
+            return reply.result
+        if reply.error_class is not None:
+            error = getattr(errors, reply.error_class, GtpError)(reply.field, reply.message)
             _observe(kind, seconds, error)
             raise error
         _observe(kind, seconds, RuntimeError())
-        return _error(500, str(reply[1]))
+        return _error(500, reply.message)
 
 
 def _error(status: int, message: str, retry_after: int | None = None) -> JSONResponse:

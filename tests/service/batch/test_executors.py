@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from typing import Any
 
@@ -10,7 +11,7 @@ import pytest
 from gtp.core.loading import validate_design
 from gtp.core.tasks import TASKS, run_task
 from gtp.errors import GtpError
-from gtp.service.batch.executors import DaskExecutor, LocalPool, make_executor, run_item
+from gtp.service.batch.executors import DaskExecutor, LocalPool, Reply, make_executor, run_item
 from gtp.service.batch.jobs import canonical_design
 from tests.helpers import free_port, ring_design
 
@@ -21,15 +22,17 @@ def _expected(doc: dict[str, Any]) -> dict[str, Any]:
 
 def test_run_item_returns_the_task_document(paper_document: dict[str, Any]) -> None:
     out = run_item(TASKS["spectrum"], canonical_design(paper_document, "d"))
-    assert out == {"result": _expected(paper_document)}
-    assert len(out["result"]["pairs"]) == 2
+    assert out.error is None and out.result is not None
+    assert json.loads(out.result) == _expected(paper_document)
+    assert len(json.loads(out.result)["pairs"]) == 2
 
 
 def test_run_item_reports_domain_errors() -> None:
     no_tree = '{"graph": {"adjacency": [[0, 0, 0], [0, 0, 0], [0, 0, 0]]}}'
     out = run_item(TASKS["spectrum"], no_tree)
-    assert set(out) == {"error"} and "spanning tree" in out["error"]
-    assert "graph" in run_item(TASKS["spectrum"], '{"graph": {}}')["error"]
+    assert out.result is None and out.error is not None and "spanning tree" in out.error
+    assert out.error_class == "InvalidDesign"
+    assert "graph" in str(run_item(TASKS["spectrum"], '{"graph": {}}').error)
 
 
 def test_run_item_contains_bugs_without_showing_internals(
@@ -41,7 +44,8 @@ def test_run_item_contains_bugs_without_showing_internals(
 
     monkeypatch.setattr("gtp.core.tasks.run_task", broken)
     out = run_item(TASKS["spectrum"], canonical_design(paper_document, "d"))
-    error = out["error"]
+    error = out.error
+    assert error is not None and out.error_class is None
     assert error.startswith("internal error while running task 'spectrum' (reference ")
     assert "kaboom" not in error and "RuntimeError" not in error
     reference = error.split("reference ")[1].split(";")[0]
@@ -54,7 +58,8 @@ def test_local_pool_runs_items_in_worker_processes(paper_document: dict[str, Any
     try:
         design = canonical_design(paper_document, "d")
         futures = [pool.run("spectrum", design, 30.0) for _ in range(4)]
-        assert all(f.result(timeout=60) == {"result": _expected(paper_document)} for f in futures)
+        assert all(json.loads(str(f.result(timeout=60).result)) == _expected(paper_document)
+                   for f in futures)
     finally:
         pool.shutdown()
     assert not pool.healthy()
@@ -67,12 +72,12 @@ def test_local_pool_timeout_kills_the_item_whatever_it_is_doing() -> None:
     try:
         slow = canonical_design(ring_design(700, skew=0.2), "d")  # seconds of work
         out = pool.run("spectrum", slow, 0.05).result(timeout=60)
-        assert out == {"error": "task 'spectrum' timed out after 0.05 s"}
+        assert out == Reply(message="task 'spectrum' timed out after 0.05 s")
         cancelled = pool.run("spectrum", slow, 60.0)
         time.sleep(0.2)
         cancelled.cancel()  # a cancelled job's running item: its worker is killed
-        assert pool.run("spectrum", canonical_design(ring_design(5), "d"), 60.0).result(
-            timeout=60)["result"]["n"] == 5
+        small = pool.run("spectrum", canonical_design(ring_design(5), "d"), 60.0)
+        assert json.loads(str(small.result(timeout=60).result))["n"] == 5
     finally:
         pool.shutdown()
 
