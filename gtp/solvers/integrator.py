@@ -63,7 +63,6 @@ class Trajectory:
     states: NDArray[np.float64]
     status: SolverStatus
     steps: int
-    compiled: bool  # native code (always, since the numba engine)
     samples: Samples | None = None
 
     @property
@@ -183,5 +182,5 @@ def simulate(
         if progress is not None:
             progress(k + 1, len(segments))
     steps = int(sum(np.count_nonzero(s.h) for s in segments))
-    return Trajectory(lay, np.array(times), np.array(states).T, status, steps, True,
+    return Trajectory(lay, np.array(times), np.array(states).T, status, steps,
                       sampler.result() if sampler else None)

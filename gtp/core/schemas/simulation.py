@@ -73,8 +73,6 @@ class RunInfo(Result):
     t_sim: float = Field(description="simulated time (s)")
     dt: float = Field(description="RK4 step (s)")
     steps: int = Field(description="RK4 steps taken (grid refined at the input switching times)")
-    engine: Literal["compiled", "virtual machine"] = Field(
-        description="compiled (CasADi) or its virtual machine")
     seed: int = Field(description="seed of the held white noise")
     initial_positions: str = Field(description="where x(0) came from")
     tolerance: float = Field(description="uncertainty.tolerance used by `kept` and `holds`")

@@ -86,7 +86,7 @@ def response(ctx: DesignContext, run: SimulationRun, with_series: bool) -> Simul
     sim = ctx.design.simulation
     info = RunInfo(
         pair=run.pair.index, t_sim=sim.t_sim, dt=sim.dt, steps=run.trajectory.steps,
-        engine="compiled" if run.trajectory.compiled else "virtual machine", seed=sim.seed,
+        seed=sim.seed,
         initial_positions=run.positions_source, tolerance=ctx.design.uncertainty.tolerance,
         horizon=ctx.design.uncertainty.horizon,
         mrac_stable_dt=run.stable_dt,

@@ -60,8 +60,8 @@ def margins(doc: MarginsResponse) -> str:
 
 def simulate(doc: SimulateResponse) -> str:
     info = doc.info
-    lines = [f"pair {info.pair}, t_sim = {info.t_sim:g} s, dt = {info.dt:g} s, {info.steps} steps "
-             f"({info.engine}), seed {info.seed}, initial positions: {info.initial_positions}",
+    lines = [f"pair {info.pair}, t_sim = {info.t_sim:g} s, dt = {info.dt:g} s, {info.steps} steps, "
+             f"seed {info.seed}, initial positions: {info.initial_positions}",
              f"  {'controller':<11}  {'rel. effort':>11}  {'effort':>10}  {'max err':>9}  "
              f"{'rms err':>9}  {'radius':>7}  {'r_a':>7}  {'r_b':>7}  kept  "
              f"{'drift 1/s':>9}  holds"]
