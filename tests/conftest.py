@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import tempfile
 from collections.abc import Iterator
@@ -32,3 +34,26 @@ def image_wheels() -> Iterator[Path]:
     does) must run it on a copy."""
     with tempfile.TemporaryDirectory(prefix="gtp-image-") as tmp:
         yield build_image_wheels(Path(tmp))
+
+
+def _cli_json(*argv: str) -> dict[str, Any]:
+    from gtp.service.cli.main import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(list(argv)) == 0
+    doc: dict[str, Any] = json.loads(out.getvalue())
+    return doc
+
+
+@pytest.fixture(scope="session")
+def paper_margins() -> dict[str, Any]:
+    """`gtp margins examples/paper.json` (the paper's section 4 numbers), solved once per run:
+    the tests that read it do not solve it again."""
+    return _cli_json("margins", str(PAPER_JSON))
+
+
+@pytest.fixture(scope="session")
+def paper_margins_mirror() -> dict[str, Any]:
+    """`gtp margins examples/paper.json --bound 0.02 --pair 1` (the mirror pair), once per run."""
+    return _cli_json("margins", str(PAPER_JSON), "--bound", "0.02", "--pair", "1")

@@ -61,9 +61,8 @@ def test_spectrum_of_generated_laplacians_equals_the_cli(
 
 
 @pytest.mark.slow  # two margin runs (IPOPT multi-start + SDP): about 5 s
-def test_margins_equal_the_cli_on_the_paper_design(capsys: pytest.CaptureFixture[str]) -> None:
-    code, doc, _ = _cli(capsys, "margins", str(PAPER_JSON), "--bound", "0.02", "--pair", "1")
-    assert code == 0
+def test_margins_equal_the_cli_on_the_paper_design(paper_margins_mirror: dict[str, Any]) -> None:
+    doc = paper_margins_mirror  # `gtp margins ... --bound 0.02 --pair 1`, solved once per run
     m = gtp.margins(PAPER_JSON, bound=0.02, pair=1)
     assert m.to_dict() == doc
     assert m.worst_case.alpha == doc["worst_case"]["alpha"] and m.pair == 1

@@ -55,14 +55,13 @@ def _write(tmp_path: Path, doc: dict[str, Any]) -> str:
     return str(path)
 
 
-def test_cli_paper(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["margins", str(PAPER_JSON)]) == 0
-    _check_paper(json.loads(capsys.readouterr().out))
+def test_cli_paper(paper_margins: dict[str, Any]) -> None:
+    _check_paper(paper_margins)
 
 
-def test_cli_overrides(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["margins", str(PAPER_JSON), "--bound", "0.02", "--pair", "1"]) == 0
-    doc = json.loads(capsys.readouterr().out)
+def test_cli_overrides(capsys: pytest.CaptureFixture[str],
+                       paper_margins_mirror: dict[str, Any]) -> None:
+    doc = paper_margins_mirror
     assert doc["pair"] == 1 and doc["bound"] == 0.02
     # The mirror design has the same rates (conjugate spectrum).
     assert doc["worst_case"]["alpha"] == pytest.approx(0.0259, rel=0.01)

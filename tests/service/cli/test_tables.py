@@ -9,6 +9,8 @@ from typing import Any
 
 import pytest
 
+from gtp.core.schemas.margins import MarginsResponse
+from gtp.service.cli import tables
 from gtp.service.cli.main import main
 from tests.helpers import PAPER_JSON
 
@@ -18,10 +20,10 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     return capsys.readouterr().out
 
 
-@pytest.mark.slow  # two margins runs (IPOPT multi-start + SDP)
-def test_margins_table(capsys: pytest.CaptureFixture[str]) -> None:
-    doc = json.loads(_run(capsys, "margins", str(PAPER_JSON)))
-    lines = _run(capsys, "margins", str(PAPER_JSON), "--format", "table").splitlines()
+def test_margins_table(paper_margins: dict[str, Any]) -> None:
+    """The table of the session's paper margins (no solve of its own)."""
+    doc = paper_margins
+    lines = tables.margins(MarginsResponse.model_validate(doc)).splitlines()
     assert lines[0] == f"pair 0, bound eps = {doc['bound']} rad"
     assert f"alpha = {doc['worst_case']['alpha']:.6g} 1/s" in lines[1]
     assert f"eps* = {doc['margin']['bound']:.6g} rad attained" in lines[3]
