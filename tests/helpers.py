@@ -236,6 +236,39 @@ def ensure_chromium() -> str:
     return CHROMIUM
 
 
+@dataclass
+class BrowserPage:
+    """A Playwright page of headless Chromium with what it logged: console errors and uncaught
+    page errors (``errors``) and every URL it requested (``requests``)."""
+
+    page: Any
+    errors: list[str]
+    requests: list[str]
+
+    def requests_elsewhere(self, *allowed: str) -> list[str]:
+        """Requests to anything but ``allowed`` URL prefixes."""
+        return [u for u in self.requests if not u.startswith(allowed)]
+
+
+@contextmanager
+def headless_page(width: int, height: int) -> Iterator[BrowserPage]:
+    """A fresh page of Debian's Chromium (installed when missing), closed on exit."""
+    from playwright.sync_api import sync_playwright
+
+    executable = ensure_chromium()
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page(viewport={"width": width, "height": height})
+            seen = BrowserPage(page, [], [])
+            page.on("console", lambda m: seen.errors.append(m.text) if m.type == "error" else None)
+            page.on("pageerror", lambda e: seen.errors.append(str(e)))
+            page.on("request", lambda r: seen.requests.append(r.url))
+            yield seen
+        finally:
+            browser.close()
+
+
 # --- The Dockerfile and wheels -----------------------------------------------------------------
 
 DOCKERFILE = ROOT / "Dockerfile"

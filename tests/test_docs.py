@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 import gtp
-from tests.helpers import CHROMIUM_ARGS, ROOT, ensure_chromium
+from tests.helpers import ROOT, headless_page
 
 DOCS = ROOT / "docs"
 
@@ -56,23 +56,13 @@ def test_the_tutorial_ran_at_build_time(site: Path) -> None:
 @pytest.mark.slow
 @pytest.mark.integration
 def test_pages_load_nothing_from_elsewhere(site: Path) -> None:
-    from playwright.sync_api import sync_playwright
-
-    executable = ensure_chromium()
-    requests: list[str] = []
-    errors: list[str] = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
-        page.on("request", lambda r: requests.append(r.url))
-        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: errors.append(str(e)))
+    with headless_page(1400, 900) as browser:
+        page = browser.page
         for name in ("index", "getting-started", "tutorial", "maths", "api",
                      "generated/gtp.margins", "howto/ci"):
             page.goto((site / f"{name}.html").as_uri(), wait_until="load")
             if name == "maths":  # MathJax (local) typeset the formulas
                 page.wait_for_selector("mjx-container", timeout=20_000)
                 assert page.locator("mjx-container").count() > 30
-        browser.close()
-    assert errors == []
-    assert [u for u in requests if not u.startswith(("file:", "data:", "blob:"))] == []
+    assert browser.errors == []
+    assert browser.requests_elsewhere("file:", "data:", "blob:") == []

@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.helpers import CHROMIUM_ARGS, PAPER_JSON, ROOT, ensure_chromium
+from tests.helpers import PAPER_JSON, ROOT, headless_page
 
 ARTIFACTS = Path(os.environ.get("GTP_TEST_ARTIFACTS", ROOT / "test-artifacts"))
 
@@ -74,17 +74,8 @@ def _traces(page: Any, div: str) -> list[dict[str, Any]]:
 @pytest.mark.slow
 @pytest.mark.integration
 def test_report_in_headless_chromium(report: Path) -> None:
-    from playwright.sync_api import sync_playwright
-
-    executable = ensure_chromium()
-    errors: list[str] = []
-    requests: list[str] = []
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 900})
-        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.on("request", lambda r: requests.append(r.url))
+    with headless_page(1280, 900) as browser:
+        page = browser.page
         page.goto(report.as_uri())
         page.wait_for_function("document.querySelectorAll('.main-svg').length >= 10")
         spectrum = _traces(page, "spectrum")
@@ -94,9 +85,8 @@ def test_report_in_headless_chromium(report: Path) -> None:
                                     ".length")
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
         page.screenshot(path=str(ARTIFACTS / "report.png"), full_page=True)
-        browser.close()
-    assert errors == []
-    assert [u for u in requests if not u.startswith(("file:", "data:", "blob:"))] == []
+    assert browser.errors == []
+    assert browser.requests_elsewhere("file:", "data:", "blob:") == []
     names = [t["name"] for t in spectrum]
     # The paper's hull: the chosen pair, its mirror, two rejected edges touching the origin.
     assert names.count("rejected hull edge") == 2

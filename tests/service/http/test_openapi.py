@@ -165,27 +165,19 @@ def test_cli_suggests_too(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
 def test_swagger_try_it_out_in_headless_chromium(tmp_path: Path) -> None:
     """/docs in a real browser: no request leaves the server, and "Try it out" with the shown
     example (the paper's design) answers 200."""
-    from playwright.sync_api import sync_playwright
+    from tests.helpers import headless_page, serve
 
-    from tests.helpers import CHROMIUM_ARGS, ensure_chromium, serve
-
-    executable = ensure_chromium()
-    with serve(tmp_path / "jobs.sqlite3", workers=1) as server, sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 1280, "height": 1400})
-        errors: list[str] = []
-        requests: list[str] = []
-        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.on("request", lambda r: requests.append(r.url))
+    with (serve(tmp_path / "jobs.sqlite3", workers=1) as server,
+          headless_page(1280, 1400) as browser):
+        page = browser.page
         page.goto(f"{server.url}/docs")
         page.click("#operations-analysis-post_spectrum .opblock-summary")
         page.click("text=Try it out")
         page.click("button.execute")
         status = page.wait_for_selector(".live-responses-table tbody .response-col_status")
         assert status is not None and status.inner_text().strip() == "200"
-        browser.close()
-    assert errors == []
-    assert [u for u in requests if not u.startswith(server.url)] == []
+    assert browser.errors == []
+    assert browser.requests_elsewhere(server.url) == []
 
 
 @pytest.mark.slow
@@ -194,25 +186,16 @@ def test_swagger_try_it_out_in_headless_chromium(tmp_path: Path) -> None:
 def test_redoc_in_headless_chromium(tmp_path: Path) -> None:
     """/redoc in a real browser: every request it makes goes to the server itself (its script,
     the schema, no logo or font from a CDN), no console error, and the operations are drawn."""
-    from playwright.sync_api import sync_playwright
+    from tests.helpers import headless_page, serve
 
-    from tests.helpers import CHROMIUM_ARGS, ensure_chromium, serve
-
-    executable = ensure_chromium()
-    with serve(tmp_path / "jobs.sqlite3", workers=1) as server, sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=executable, args=CHROMIUM_ARGS)
-        page = browser.new_page(viewport={"width": 1400, "height": 1000})
-        errors: list[str] = []
-        requests: list[str] = []
-        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-        page.on("pageerror", lambda e: errors.append(str(e)))
-        page.on("request", lambda r: requests.append(r.url))
+    with (serve(tmp_path / "jobs.sqlite3", workers=1) as server,
+          headless_page(1400, 1000) as browser):
+        page = browser.page
         page.goto(f"{server.url}/redoc", wait_until="load")
         page.wait_for_selector("text=\"/v1/spectrum\"", state="attached", timeout=60_000)
         page.wait_for_timeout(1000)  # anything the page fetches after drawing
         drawn = page.inner_text("body")
-        browser.close()
-    assert errors == []
+    assert browser.errors == []
     # ReDoc's search index runs in a web worker made from a blob of the page's own origin.
-    assert [u for u in requests if not u.startswith((server.url, f"blob:{server.url}"))] == []
+    assert browser.requests_elsewhere(server.url, f"blob:{server.url}") == []
     assert "/v1/spectrum" in drawn and "/healthz" in drawn
