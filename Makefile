@@ -20,14 +20,19 @@ $(STAMP): pyproject.toml $(CONSTRAINTS)
 serve: $(STAMP)
 	$(BIN)/gtp serve $(if $(PORT),--port $(PORT)) $(if $(HOST),--host $(HOST))
 
+# One BLAS thread per test process, as gtp's workers run: the suite's matrices are small, and two
+# OpenBLAS threads on the busy 2-core machine made the corpus sample 6x slower in wall time
+# (1023 s against 166 s, load 10-14).
+SERIAL_BLAS := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 # The pytest suite builds the documentation too (tests/test_docs.py, as `make docs` does).
 test: $(STAMP) lint typecheck
-	$(BIN)/python -m pytest -q
+	$(SERIAL_BLAS) $(BIN)/python -m pytest -q
 
 # The quick loop: everything but the tests marked slow (long solves) or integration (installs,
 # browser, servers killed by signals).
 test-fast: $(STAMP) lint typecheck
-	$(BIN)/python -m pytest -q -m "not slow and not integration"
+	$(SERIAL_BLAS) $(BIN)/python -m pytest -q -m "not slow and not integration"
 
 # The documentation site, offline, warnings as errors; the tutorial notebook runs at every build.
 # Open docs/_build/html/index.html.
