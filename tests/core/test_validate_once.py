@@ -26,7 +26,7 @@ def test_the_worker_validates_nothing_again(monkeypatch: pytest.MonkeyPatch,
     monkeypatch.setattr("gtp.analysis.graph.require_spanning_tree", refuse)
     monkeypatch.setattr("gtp.core.schemas.design.require_spanning_tree", refuse)
     reply = run_document(TASKS["spectrum"], handed, {})
-    assert reply[0] == "ok" and reply[1] == run_task("spectrum", design).to_json()
+    assert reply.error is None and reply.result == run_task("spectrum", design).to_json()
 
 
 def test_one_margins_request_computes_the_sensitivities_once(
