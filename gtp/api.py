@@ -323,8 +323,10 @@ def design(design: DesignLike, *, axis: AxisLike | None = None, dimension: Liter
         For a Laplacian, as in :func:`spectrum`.
     **synthesis
         Entries of the ``synthesis`` section to change for this run (``omega_slow``,
-        ``settling``, ``ratio`` = (p, q), ``weights`` = {"min", "max"}, ``fixed``, ``starts``,
-        ``seed``), checked as the document is.
+        ``settling``, ``ratio`` = (p, q), ``keep_sense``, ``omega_fast`` = {"min", "max"},
+        ``weights`` = {"min", "max"}, ``fixed``, ``starts``, ``seed``), checked as the
+        document is. By default the pattern keeps its character: the sense of the frequency
+        ratio, and ``|omega_fast|`` within [0.5, 2] x the input's.
 
     Returns
     -------
@@ -332,7 +334,8 @@ def design(design: DesignLike, *, axis: AxisLike | None = None, dimension: Liter
         ``design`` (the new document), ``after_design`` (it as a :class:`Design`, ready for
         :func:`margins`), ``before_design``, ``before`` and ``after`` (``pair``, ``omega``,
         ``ratio``, ``settling``, ``margin``, ``weights``), ``improvement``, ``status``,
-        ``constraints``; ``to_dict()`` is ``gtp design``'s JSON.
+        ``constraints``, ``changes`` (what the new weights change in the pattern, each with a
+        ``summary``); ``to_dict()`` is ``gtp design``'s JSON.
 
     Examples
     --------
@@ -340,8 +343,11 @@ def design(design: DesignLike, *, axis: AxisLike | None = None, dimension: Liter
     >>> a = [[0, 1, 0.5, 0, 0], [0, 0, 1.5, 0, 0], [0, 0, 0, 1.5, 0], [1, 1, 0, 0, 0],
     ...      [0, 0, 0, 2, 0]]
     >>> r = gtp.design({"graph": {"adjacency": a}, "axis": [1, 2, 3]}, seed=0)
-    >>> r.status, r.improvement > 3, all(c.holds for c in r.constraints)
+    >>> r.status, r.improvement > 1.5, all(c.holds for c in r.constraints)
     ('optimal', True, True)
+    >>> r.changes[0].summary  # the pattern keeps its character: the rotations' senses
+    'frequency ratio -8.067 -> -4.033: same sense (the two rotations turn opposite ways)'
+
     >>> slow = [min(abs(p.omega)) for p in (r.before, r.after)]
     >>> round(float(slow[1] / slow[0]), 6)  # the time scale is kept
     1.0

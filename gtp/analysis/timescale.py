@@ -51,8 +51,13 @@ class TimeScale:
     slow_mode: int
 
     @property
+    def fast_frequency(self) -> float:
+        """``|omega_fast|``."""
+        return abs(self.ratio) * self.slow_frequency
+
+    @property
     def separation(self) -> float:
-        return abs(self.ratio * self.slow_frequency) - self.slow_frequency
+        return self.fast_frequency - self.slow_frequency
 
 
 def critical_indices(spec: Spectrum, pair: Pair) -> tuple[int, int]:
@@ -127,7 +132,9 @@ class Constraint:
 class Targets:
     """What the synthesis must keep: the slow frequency, a settling rate and a separation at
     least ``settling`` and ``separation``, the ratio when given, weights within [lower, upper]
-    per edge (equal bounds fix an edge)."""
+    per edge (equal bounds fix an edge); the pattern's character: ``sense`` the sign of the
+    ratio (+1: both rotations turn the same way, -1: opposite; None: either) and ``fast_band``
+    the range of ``|omega_fast|`` (None: any)."""
 
     omega_slow: float
     settling: float
@@ -135,6 +142,8 @@ class Targets:
     ratio: float | None
     lower: NDArray[np.float64]
     upper: NDArray[np.float64]
+    sense: float | None = None
+    fast_band: tuple[float, float] | None = None
 
 
 def _relative_error(value: float, target: float) -> float:
@@ -160,6 +169,14 @@ def constraints(scale: TimeScale | None, weights: NDArray[np.float64], targets: 
         if targets.ratio is not None:
             out.append(Constraint("ratio", scale.ratio, targets.ratio,
                                   _relative_error(scale.ratio, targets.ratio) <= FREQUENCY_RTOL))
+        if targets.sense is not None:
+            out.append(Constraint("sense", float(np.sign(scale.ratio)), targets.sense,
+                                  np.sign(scale.ratio) == targets.sense))
+        if targets.fast_band is not None:
+            lo, hi = targets.fast_band
+            fast = scale.fast_frequency
+            out.append(Constraint("omega_fast", fast, [lo, hi],
+                                  lo * (1 - FREQUENCY_RTOL) <= fast <= hi * (1 + FREQUENCY_RTOL)))
     in_bounds = bool(np.all(w >= targets.lower * (1 - 1e-12))
                      and np.all(w <= targets.upper * (1 + 1e-12)))
     out.append(Constraint("weights", span,
@@ -182,6 +199,12 @@ def violation(scale: TimeScale | None, weights: NDArray[np.float64], targets: Ta
     total += max(0.0, targets.separation - scale.separation) / targets.separation
     if targets.ratio is not None:
         total += _relative_error(scale.ratio, targets.ratio)
+    if targets.sense is not None and np.sign(scale.ratio) != targets.sense:
+        total += 1.0 + abs(scale.ratio)  # the other sense: as far off as the ratio is from 0
+    if targets.fast_band is not None:
+        lo, hi = targets.fast_band
+        fast = scale.fast_frequency
+        total += (max(0.0, lo - fast) + max(0.0, fast - hi)) / lo
     total += float(np.sum(np.maximum(targets.lower - w, 0.0) + np.maximum(w - targets.upper, 0.0))
                    / max(float(targets.upper.max()), 1e-300))
     return total

@@ -14,7 +14,8 @@ omegas are smooth in the eigenvalues. The NLP over the weights w of the allowed 
                                                                     variables s for the |.|)
                    eigenpair equations of mu_a, mu_b (right and left) and of K competitors nu_j,
                    |omega_slow| = target, |omega_fast| >= target + separation,
-                   [omega_fast / omega_slow = r],
+                   [omega_fast / omega_slow = r], [|omega_fast| in a band],
+                   [omega_fast turns the input's way relative to omega_slow],
                    g_f >= settling, Re(nu_j e^{i theta_f}) <= g_f - settling,
                    lower <= w <= upper,
 
@@ -246,12 +247,14 @@ def _weights_nlp(n: int, source: tuple[int, ...], target: tuple[int, ...], k: in
         s_j = slack[j * n:(j + 1) * n]
         ineq += [s_j - rate, s_j + rate, t - ca.sum1(s_j) - coupling]
     free = omega_fast - ratio * omega_slow  # held at 0 only when a ratio is asked for
+    fast = sign_fast * omega_fast  # |omega_fast|, within the band given at solve time
     equalities, inequalities = ca.vertcat(*eq), ca.vertcat(*ineq)
     opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                             "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-7,
                             "ipopt.mu_strategy": "adaptive", "ipopt.max_iter": MAX_ITERATIONS}
     solver = ca.nlpsol("weights", "ipopt",
-                       {"x": x, "p": p, "f": t, "g": ca.vertcat(equalities, inequalities, free)},
+                       {"x": x, "p": p, "f": t,
+                        "g": ca.vertcat(equalities, inequalities, free, fast)},
                        opts)
     return _Nlp(solver, lay, int(equalities.numel()), int(inequalities.numel()))
 
@@ -363,7 +366,10 @@ def _solve(nlp: _Nlp, edges: EdgeSet, cand: Candidate, targets: Targets
     omegas = (cand.scale.omega_a, cand.scale.omega_b)
     slow = cand.scale.slow_mode
     sign_slow = float(np.sign(omegas[slow]))
-    sign_fast = (sign_slow * float(np.sign(targets.ratio)) if targets.ratio is not None
+    # The fast mode turns the way the ratio asked for, or the pattern's sense requires, or (free)
+    # the way it turns at the start.
+    sense = (float(np.sign(targets.ratio)) if targets.ratio is not None else targets.sense)
+    sign_fast = (sign_slow * sense if sense is not None
                  else float(np.sign(omegas[1 - slow])))
     params = np.concatenate([normals, [targets.omega_slow, targets.settling, targets.separation,
                                        targets.ratio or 0.0, 1.0 - slow, sign_slow, sign_fast]])
@@ -372,9 +378,10 @@ def _solve(nlp: _Nlp, edges: EdgeSet, cand: Candidate, targets: Targets
     upper = np.concatenate([targets.upper, inf])
     lower[lay.slack:] = 0.0  # slacks and t are nonnegative
     ratio_bound = 0.0 if targets.ratio is not None else np.inf
-    lbg = np.concatenate([np.zeros(nlp.equalities + nlp.inequalities), [-ratio_bound]])
+    band = targets.fast_band if targets.fast_band is not None else (-np.inf, np.inf)
+    lbg = np.concatenate([np.zeros(nlp.equalities + nlp.inequalities), [-ratio_bound, band[0]]])
     ubg = np.concatenate([np.zeros(nlp.equalities), np.full(nlp.inequalities, np.inf),
-                          [ratio_bound]])
+                          [ratio_bound, band[1]]])
     sol = nlp.solver(x0=x0, p=params, lbx=lower, ubx=upper, lbg=lbg, ubg=ubg)
     status = IPOPT_STATUS.get(nlp.solver.stats()["return_status"], SolverStatus.FAILED)
     x = np.asarray(sol["x"], dtype=np.float64).ravel()

@@ -442,6 +442,18 @@ class WeightBoundsSpec(StrictModel):
         return self
 
 
+class FrequencyBandSpec(StrictModel):
+    min: Positive = Field(description="smallest |omega_fast| allowed (rad/s)")
+    max: Positive = Field(description="largest |omega_fast| allowed (rad/s)")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Self:
+        if self.min > self.max:
+            raise PydanticCustomError("frequency_band", "min = {lo} is above max = {hi}",
+                                      {"lo": self.min, "hi": self.max})
+        return self
+
+
 class SynthesisSpec(StrictModel):
     """What `gtp design` must keep while it makes the pattern robust. Left out, the time scale
     is the input design's: its slow frequency and its settling rate."""
@@ -457,6 +469,13 @@ class SynthesisSpec(StrictModel):
     ratio: tuple[Count, Count] | None = Field(
         None, description="[p, q]: omega_fast / omega_slow = p / q (a closed curve; negative "
                           "when the rotations turn in opposite senses), |p| > q > 0")
+    keep_sense: Annotated[bool, Strict()] = Field(
+        True, description="keep the sign of omega_fast / omega_slow: whether the two rotations "
+                          "turn the same way (true, the default) or may flip (false); a ratio "
+                          "[p, q] sets it")
+    omega_fast: FrequencyBandSpec | None = Field(
+        None, description="band for the faster pattern frequency |omega_fast| (rad/s); default "
+                          "[0.5, 2] x the input's (none when a ratio is asked for)")
     weights: WeightBoundsSpec | None = Field(
         None, description="weight bounds for every edge; default [0.1, 10] x the input's "
                           "largest weight")

@@ -56,6 +56,17 @@ class ConstraintOut(Result):
     holds: bool = Field(description="value meets required")
 
 
+class ChangeOut(Result):
+    """What the synthesis changed in the pattern, said in one line."""
+
+    title = "ChangeResult"
+
+    name: str = Field(description="ratio, omega_fast, annulus or weights_on_bound")
+    before: float | list[float] | None = Field(description="the input's value(s)")
+    after: float | list[float] | None = Field(description="the output's value(s)")
+    summary: str = Field(description="the change in words")
+
+
 class DesignResponse(Result):
     # gtp.DesignResult: synthesised weights (`gtp design`): the new design, its analysis before
     # and after, the margin improvement and every constraint as measured on the new design.
@@ -75,6 +86,9 @@ class DesignResponse(Result):
     constraints: list[ConstraintOut] = Field(description="each requirement, measured on the "
                                                          "output by the spectrum analysis")
     solves: int = Field(description="IPOPT runs")
+    changes: list[ChangeOut] = Field(
+        default_factory=list, description="what the new weights change in the pattern: the "
+        "frequency ratio, the fast frequency, the annulus radii, the weights left on a bound")
 
     @property
     def after_design(self) -> Design:
@@ -94,7 +108,10 @@ class DesignResponse(Result):
     def __repr__(self) -> str:
         improved = "n/a" if self.improvement is None else f"{self.improvement:.3g}x"
         held = sum(c.holds for c in self.constraints)
-        return (f"DesignResult(status={self.status!r}, improvement={improved} "
-                f"({self.improvement_basis}), margin {self.before.margin.bound:.4g} -> "
-                f"{self.after.margin.bound:.4g} rad, {held} of {len(self.constraints)} "
+        # The margins the improvement compares (guaranteed or attained), not a mix of both.
+        key = self.improvement_basis
+        before, after = (getattr(p.margin, key) for p in (self.before, self.after))
+        kind = "guaranteed" if key == "guaranteed_bound" else "attained"
+        return (f"DesignResult(status={self.status!r}, {kind} margin {before:.4g} -> "
+                f"{after:.4g} rad ({improved}), {held} of {len(self.constraints)} "
                 "constraint(s) hold)")

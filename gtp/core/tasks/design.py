@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.timescale import (
     Targets,
     TimeScale,
@@ -27,6 +28,7 @@ from gtp.core.loading import validate_design
 from gtp.core.schemas.design import DesignDocument, GraphSpec, SynthesisSpec
 from gtp.core.schemas.margins import MarginsResponse
 from gtp.core.schemas.synthesis import (
+    ChangeOut,
     ConstraintOut,
     DesignPoint,
     DesignResponse,
@@ -39,6 +41,10 @@ from gtp.solvers.status import SolverStatus
 from gtp.solvers.synthesis import Candidate, synthesize
 
 DEFAULT_SPAN = (0.1, 10.0)  # weight bounds, times the input's largest weight
+# The pattern keeps its character by default: |omega_fast| within this band, times the input's
+# (a factor 2 either way: the pattern's shape may change, not into another pattern), and the sense
+# of the ratio (synthesis.keep_sense). Both are overridable in the synthesis block.
+FAST_BAND = (0.5, 2.0)
 VERIFIED = 2  # distinct candidates checked with the full margins; the best verified one wins
 
 
@@ -69,8 +75,16 @@ def targets(spec: SynthesisSpec, edges: EdgeSet, weights: NDArray[np.float64], s
     ratio = None if spec.ratio is None else spec.ratio[0] / spec.ratio[1]
     settling = spec.settling or scale.settling
     separation = spec.separation or min(settling, scale.separation)
+    sense = float(np.sign(scale.ratio)) if spec.keep_sense and ratio is None else None
+    band: tuple[float, float] | None = None
+    if spec.omega_fast is not None:
+        band = (spec.omega_fast.min, spec.omega_fast.max)
+    elif ratio is None:
+        omega_slow = spec.omega_slow or scale.slow_frequency  # the band moves with a new scale
+        fast = scale.fast_frequency * omega_slow / scale.slow_frequency
+        band = (FAST_BAND[0] * fast, FAST_BAND[1] * fast)
     return Targets(spec.omega_slow or scale.slow_frequency, settling, separation, ratio, lower,
-                   upper)
+                   upper, sense=sense, fast_band=band)
 
 
 def _document(design: DesignDocument, edges: EdgeSet, weights: NDArray[np.float64], pair: int
@@ -149,6 +163,57 @@ def _context(design: DesignDocument, edges: EdgeSet, cand: Candidate) -> DesignC
                                          "design"))
 
 
+def _outer_radii(ctx: DesignContext) -> NDArray[np.float64] | None:
+    """Each agent's outer annulus radius (SPEC section 3), when the design has positions."""
+    x0 = ctx.design.positions()
+    if x0 is None:
+        return None
+    net = ctx.network
+    modes = critical_modes(net.laplacian, ctx.pair(), net.axis, net.dimension)
+    return annulus_radii(modes, x0).outer
+
+
+def _sense(ratio: float) -> str:
+    return "turn the same way" if ratio > 0 else "turn opposite ways"
+
+
+def changes(ctx: DesignContext, before: DesignPoint, out_ctx: DesignContext, after: DesignPoint,
+            goal: Targets) -> list[ChangeOut]:
+    """What the new weights change in the pattern, in words (issue 21: a design that flips the
+    sense of rotation or parks its weights on a bound says so)."""
+    flipped = np.sign(before.ratio) != np.sign(after.ratio)
+    out = [ChangeOut(
+        name="ratio", before=before.ratio, after=after.ratio,
+        summary=f"frequency ratio {before.ratio:.4g} -> {after.ratio:.4g}: "
+                + (f"the sense flipped (the two rotations now {_sense(after.ratio)})" if flipped
+                   else f"same sense (the two rotations {_sense(after.ratio)})"))]
+    fast = [abs(p.ratio) * min(abs(w) for w in p.omega) for p in (before, after)]
+    within = ("" if goal.fast_band is None else
+              f", allowed [{goal.fast_band[0]:.4g}, {goal.fast_band[1]:.4g}]")
+    out.append(ChangeOut(name="omega_fast", before=fast[0], after=fast[1],
+                         summary=f"fast frequency |omega_fast| {fast[0]:.4g} -> {fast[1]:.4g} "
+                                 f"rad/s (x{fast[1] / fast[0]:.3g}{within})"))
+    radii = _outer_radii(ctx), _outer_radii(out_ctx)
+    if radii[0] is not None and radii[1] is not None:
+        scale = radii[1] / np.maximum(radii[0], 1e-300)
+        most = int(np.argmax(np.abs(np.log(np.maximum(scale, 1e-300)))))
+        out.append(ChangeOut(
+            name="annulus", before=radii[0].tolist(), after=radii[1].tolist(),
+            summary=f"outer annulus radii x{scale.min():.3g} to x{scale.max():.3g} "
+                    f"(agent {most} the most: {radii[0][most]:.4g} -> {radii[1][most]:.4g})"))
+    weights = np.array([e.weight for e in after.weights])
+    free = goal.lower != goal.upper
+    low = free & (weights <= goal.lower * (1 + 1e-6))
+    high = free & (weights >= goal.upper * (1 - 1e-6))
+    parts = [f"{int(k.sum())} at the {side} ({float(b[k].max()):.4g})"
+             for k, side, b in ((low, "lower", goal.lower), (high, "upper", goal.upper)) if k.any()]
+    out.append(ChangeOut(
+        name="weights_on_bound", before=None, after=float(low.sum() + high.sum()),
+        summary=f"{int(low.sum() + high.sum())} of {int(free.sum())} free weight(s) on a bound"
+                + (f": {', '.join(parts)}" if parts else "")))
+    return out
+
+
 def run(ctx: DesignContext) -> DesignResponse:
     design, net = ctx.design, ctx.network
     pair = ctx.pair()
@@ -195,6 +260,7 @@ def run(ctx: DesignContext) -> DesignResponse:
         constraints=[ConstraintOut(name=c.name, value=c.value, required=c.required,
                                    holds=c.holds) for c in checks],
         solves=syn.solves,
+        changes=changes(ctx, before, out_ctx, after, goal),
     )
 
 

@@ -79,6 +79,8 @@ def main(task: Task, args: argparse.Namespace) -> int:
     design = load_design(args.file)
     if design.name is None and args.file != "-":  # the report's title
         design = design.model_copy(update={"name": Path(args.file).name})
+        # ... not a key the user wrote: `gtp design --out` writes back only what was given.
+        design.model_fields_set.discard("name")
     if task.progress:
         options["progress"] = progress_bar(task.name)
     if local_task.run is not None and any(v is not None for v in local.values()):

@@ -49,12 +49,46 @@ def test_output_keys_and_paper_improvement(paper_result: tuple[dict[str, Any], P
     assert doc["improvement_basis"] == "guaranteed_bound"
     assert doc["improvement"] == pytest.approx(
         doc["after"]["margin"]["guaranteed_bound"] / doc["before"]["margin"]["guaranteed_bound"])
-    assert doc["improvement"] >= 3.0
+    # The pattern keeps its character (sense, fast frequency within [0.5, 2] x): 1.65x; the old
+    # unconstrained default flipped the sense for 3.3x (test_character_can_be_released).
+    assert doc["improvement"] >= 1.5
     assert all(c["holds"] for c in doc["constraints"])
-    assert {c["name"] for c in doc["constraints"]} >= {"omega_slow", "settling", "weights"}
+    assert {c["name"] for c in doc["constraints"]} >= {"omega_slow", "settling", "weights",
+                                                       "sense", "omega_fast"}
     slow = [min(abs(w) for w in doc[side]["omega"]) for side in ("before", "after")]
     assert slow[1] == pytest.approx(slow[0], rel=1e-6)
     assert json.loads(out.read_text()) == doc["design"]
+
+
+def test_it_says_what_changed(paper_result: tuple[dict[str, Any], Path]) -> None:
+    doc, _ = paper_result
+    changes = {c["name"]: c for c in doc["changes"]}
+    assert set(changes) == {"ratio", "omega_fast", "annulus", "weights_on_bound"}
+    before, after = doc["before"]["ratio"], doc["after"]["ratio"]
+    assert changes["ratio"]["before"] == before and changes["ratio"]["after"] == after
+    assert before < 0 and after < 0 and "same sense" in changes["ratio"]["summary"]
+    fast = changes["omega_fast"]
+    assert fast["before"] == pytest.approx(1.151784, rel=1e-6)
+    assert 0.5 * fast["before"] * (1 - 1e-6) <= fast["after"] <= 2.0 * fast["before"]
+    assert f"{fast['after']:.4g}" in fast["summary"]
+    # Annulus radii from the modal decomposition of each design (SPEC section 3).
+    assert len(changes["annulus"]["before"]) == len(changes["annulus"]["after"]) == 5
+    weights = [e["weight"] for e in doc["after"]["weights"]]
+    on_bound = sum(w <= 0.2 * (1 + 1e-6) or w >= 20.0 * (1 - 1e-6) for w in weights)
+    assert changes["weights_on_bound"]["after"] == on_bound
+    assert changes["weights_on_bound"]["summary"].startswith(f"{on_bound} of 7 free weight(s)")
+
+
+@pytest.mark.slow
+def test_character_can_be_released() -> None:
+    """keep_sense false and a wide band: the weights may flip the sense for a larger margin."""
+    doc = run_task("design", validate_design(_paper(
+        keep_sense=False, omega_fast={"min": 0.01, "max": 100.0}))).model_dump(mode="json")
+    assert doc["status"] == "optimal" and all(c["holds"] for c in doc["constraints"])
+    assert "sense" not in {c["name"] for c in doc["constraints"]}
+    assert doc["improvement"] >= 3.0
+    band = next(c for c in doc["constraints"] if c["name"] == "omega_fast")
+    assert band["required"] == [0.01, 100.0]
 
 
 def test_before_and_after_are_what_margins_reports(
@@ -70,6 +104,7 @@ def test_the_output_keeps_the_input_document(paper_result: tuple[dict[str, Any],
     doc, _ = paper_result
     new = doc["design"]
     assert new["synthesis"] == FAST and new["axis"] == [1.0, 2.0, 3.0]
+    assert "name" not in new  # the file name labels reports; it is not written into the output
     lap = new["graph"]["laplacian"]
     old = json.loads(PAPER_JSON.read_text())["graph"]["laplacian"]
     assert [[x != 0 for x in row] for row in lap] == [[x != 0 for x in row] for row in old]
@@ -102,6 +137,8 @@ def test_infeasible_ratio_is_a_status_not_an_error() -> None:
     ({"fixed": [[0, 4]]}, "synthesis.fixed[0]: edge 0 -> 4 is not an edge of the graph"),
     ({"ratio": [1, 2]}, "|p| > q > 0"),
     ({"weights": {"min": 2.0, "max": 1.0}}, "min = 2.0 is above max = 1.0"),
+    ({"omega_fast": {"min": 2.0, "max": 1.0}}, "min = 2.0 is above max = 1.0"),
+    ({"keep_sense": 1}, "synthesis.keep_sense"),
     ({"starts": -1}, "synthesis.starts"),
 ])
 def test_bad_synthesis_blocks_name_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
@@ -121,7 +158,7 @@ def test_http_route_and_its_refusal() -> None:
         assert "synthesis.fixed[0]" in bad.json()["detail"]
         good = client.post("/v1/design", json=_paper())
         assert good.status_code == 200
-        assert good.json()["improvement"] >= 3.0
+        assert good.json()["improvement"] >= 1.5
 
 
 @pytest.mark.slow
