@@ -221,12 +221,10 @@ def mode_drift(times: NDArray[np.float64], log_ratio: NDArray[np.float64],
 
 
 def drift_reason(system: str, drift: ModeDrift, theta_error_final: float,
-                 tracking: tuple[float, int] | None = None,
-                 excitation: tuple[float, int] | None = None) -> str | None:
+                 tracking: tuple[float, int] | None = None) -> str | None:
     """Why ``system`` does not hold the pattern (None when it does), from what the run measured:
-    ``theta_error_final`` (rad), for MRAC its largest tracking error ``|p_i - p_ref_i|`` at t_sim
-    (relative to the formation's RMS radius) and the smallest share ``|p_i|^2 / m2_i`` of gamma_p
-    its own-gain adaptation gets under the normalised law, each with the agent."""
+    ``theta_error_final`` (rad) and, for MRAC, its largest tracking error ``|p_i - p_ref_i|`` at
+    t_sim (relative to the formation's RMS radius) with the agent."""
     if drift.holds:
         return None
     if drift.drift is None:
@@ -235,13 +233,12 @@ def drift_reason(system: str, drift: ModeDrift, theta_error_final: float,
     if system == "fixed":
         return (f"{times}: no gain maintenance; the angle errors theta(0) + d/k_p are never "
                 "corrected, so the critical modes keep the rates of A at those angles")
-    if system == "mrac" and tracking is not None and excitation is not None:
-        (error, agent), (share, starved) = tracking, excitation
-        return (f"{times}: the adaptation has not converged by t_sim (agent {agent}'s tracking "
-                f"error |p - p_ref| is still {error:.2g} of the formation's RMS radius); agent "
-                f"{starved}'s own-gain adaptation gets {share:.2g} of gamma_p (|p|^2 / m2, "
-                "m2 = 1 + |p|^2 + |pJ|^2 at t_sim): too slow for this design with these gains; "
-                "raise gamma_p and gamma_v (within mrac_stable_dt) or simulate longer")
+    if system == "mrac" and tracking is not None:
+        error, agent = tracking
+        return (f"{times}: the adaptation has not settled on this design with these gains "
+                f"(agent {agent}'s tracking error |p - p_ref| is still {error:.2g} of the "
+                "formation's RMS radius at t_sim); raise gamma_p and gamma_v (within "
+                "mrac_stable_dt) or simulate longer")
     if drift.transient_end is None:
         return (f"{times}: the angle errors never settled within {SETTLE_FRACTION:.0%} of the "
                 f"initial ones ({theta_error_final:.2g} rad at t_sim)")
@@ -274,12 +271,11 @@ def controller_metrics(
     theta_final: NDArray[np.float64], theta_f: float, jumps: NDArray[np.float64],
     left: NDArray[np.complex128], tolerance: float, drift: ModeDrift | None = None,
     tracking: tuple[float, int] | None = None,
-    excitation: tuple[float, int] | None = None,
 ) -> ControllerMetrics:
     """Metrics of ``system`` from the final state; ``theta_final`` is the gain angle each agent
     uses at t_sim, ``jumps`` the per-agent jump variation (zeros for continuous angles),
     ``drift`` the mode drift of the same run (the whole formation's: agent 0 shares it);
-    ``tracking`` and ``excitation`` (MRAC) go into the reason when it does not hold."""
+    ``tracking`` (MRAC) goes into the reason when it does not hold."""
     def block(name: str, sys: str = system) -> NDArray[np.float64]:
         return final[lay.slices[(sys, name)]]
 
@@ -292,7 +288,7 @@ def controller_metrics(
     ratios = mode_ratios(left, x, x_ref)
     kept = is_kept(ratios, tolerance)
     reason = None if drift is None else drift_reason(system, drift, float(theta_err.max()),
-                                                     tracking, excitation)
+                                                     tracking)
     n = lay.n
 
     def ratio(a: float, b: float) -> float:

@@ -38,7 +38,6 @@ DEFAULT_SEGMENTS = 50  # progress granularity when no series is asked for
 # Samples of the critical modes per run for the drift (about 200 in its window: the slope of a
 # straight line through them is far more precise than the limits it is compared with).
 DRIFT_SAMPLES = 400
-RESTING = 1e-12  # |p_i|^2 below this share of the largest: the agent rests (outside the modes)
 Progress = Callable[[int, int], None]
 
 
@@ -150,8 +149,7 @@ def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory,
         out[system] = controller_metrics(traj.final, traj.layout, system, float(traj.times[-1]),
                                          theta_end, pair.theta_f, jumps, left,
                                          sc.params.tolerance, drifts[system],
-                                         _tracking(traj) if mrac else None,
-                                         _excitation(traj, prm) if mrac else None)
+                                         _tracking(traj) if mrac else None)
     return out
 
 
@@ -165,20 +163,6 @@ def _tracking(traj: Trajectory) -> tuple[float, int]:
     err = np.linalg.norm(p - ref, axis=1) / scale
     agent = int(np.argmax(err))
     return float(err[agent]), agent
-
-
-def _excitation(traj: Trajectory, prm: ModelParams) -> tuple[float, int]:
-    """The smallest share ``|p_i|^2 / m2_i`` of gamma_p that MRAC's own-gain adaptation gets at
-    the end (``m2 = 1 + |p|^2 + |pJ|^2`` normalised, 1 for the raw law) and the agent, among the
-    agents the pattern moves (an agent outside the critical modes' support rests near 0)."""
-    p = positions(traj.final, traj.layout, "mrac")
-    lap = np.asarray(prm.lap, dtype=np.float64)
-    pj = np.diag(lap)[:, None] * p - lap @ p  # pJ_i = L_ii p_i - (L p)_i = sum_j a_ij p_j
-    p2, pj2 = np.sum(p * p, axis=1), np.sum(pj * pj, axis=1)
-    share = p2 / (1.0 + p2 + pj2) if prm.normalized else np.ones(p2.size)
-    moving = p2 >= RESTING * float(p2.max())
-    agent = int(np.flatnonzero(moving)[np.argmin(share[moving])])
-    return float(share[agent]), agent
 
 
 def gain_angles(run: SimulationRun, system: str, times: NDArray[np.float64]

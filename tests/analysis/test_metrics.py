@@ -165,8 +165,6 @@ def test_drift_reason_names_the_cause_and_the_shortfall() -> None:
     assert metrics.drift_reason("dob", held, 1e-4) is None
     ratio = f"{3e-3 / held.limit:.3g}x the limit"
     assert ratio in (metrics.drift_reason("fixed", drifting, 0.05) or "")
-    mrac = metrics.drift_reason("mrac", drifting, 0.05, (0.12, 3), (0.0025, 12)) or ""
-    assert "agent 3's" in mrac and "0.12 of the formation's RMS radius" in mrac
-    assert "agent 12's" in mrac
-    assert "0.0025 of gamma_p" in mrac
+    mrac = metrics.drift_reason("mrac", drifting, 0.05, (0.12, 3)) or ""
+    assert "agent 3's" in mrac and "0.12 of the" in mrac and "raise gamma_p" in mrac
     assert "0.05 rad" in (metrics.drift_reason("isc", drifting, 0.05) or "")

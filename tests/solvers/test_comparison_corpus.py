@@ -115,5 +115,5 @@ def test_every_mrac_drift_above_the_limit_has_a_reason(design: CorpusDesign) -> 
         if m.drift.holds:
             assert m.holds_reason is None
         else:
-            assert m.holds_reason is not None and "has not converged" in m.holds_reason
+            assert m.holds_reason is not None and "has not settled" in m.holds_reason
             assert f"{m.drift.drift / LIMIT:.3g}x the limit" in m.holds_reason
