@@ -18,13 +18,20 @@ from html import escape
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel
+from pydantic import BaseModel, ConfigDict
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 # Result class -> the function drawing its Figure (filled in by gtp.figures.plot.register).
 FIGURES: dict[type[Result], Callable[[Any], Figure]] = {}
+
+
+def _openapi_description(schema: dict[str, Any], cls: type[Any]) -> None:
+    """A class marked ``docstring_for_python`` keeps its docstring out of OpenAPI: written for
+    Python readers (``help()``, the API reference), it would change the wire contract's text."""
+    if cls.__dict__.get("docstring_for_python"):
+        schema.pop("description", None)
 
 
 def short(value: Any) -> str:
@@ -51,11 +58,15 @@ class Result(BaseModel):
 
     ``exclude_none``: the command drops null keys (optional sections). ``title``: the name shown
     in reprs (the class keeps its OpenAPI component name, e.g. ``SpectrumResponse`` is shown as
-    ``SpectrumResult``, the name :mod:`gtp` exports it under).
+    ``SpectrumResult``, the name :mod:`gtp` exports it under). ``docstring_for_python``: the
+    class's docstring is for Python readers only (OpenAPI would show it as the description).
     """
+
+    model_config = ConfigDict(json_schema_extra=_openapi_description)
 
     exclude_none: ClassVar[bool] = False
     title: ClassVar[str | None] = None
+    docstring_for_python: ClassVar[bool] = False
 
     def to_dict(self) -> dict[str, Any]:
         """Exactly the JSON document of the matching ``gtp`` command (a plain dict)."""

@@ -94,8 +94,26 @@ class SweepPointOut(Result):
 
 
 class MarginsResponse(Result):
-    # gtp.MarginsResult: worst case, certified bound, margin eps* and sensitivities for one
-    # bound and pair (and the sweep, when asked for).
+    """``gtp.MarginsResult``: worst case, certified bound, margin eps* and sensitivities for
+    one bound and pair, and the sweep when asked for (``gtp margins``, ``POST /v1/margins``).
+
+    Attributes
+    ----------
+    pair : int
+    bound : float or numpy.ndarray
+        The eps analysed (rad), as given.
+    worst_case : WorstCaseResult
+        ``alpha``, ``beta``, ``delta_theta`` (array), ``eigenvalue`` (complex), ``extremes``.
+    certified : CertifiedResult
+        ``alpha_upper``, ``gap``, ``status``, ``reason``.
+    margin : MarginResult
+        ``bound`` (eps*), ``guaranteed_bound``, ``horizon``, ``tolerance``, ``rate_limit``.
+    sensitivity : numpy.ndarray, shape (n, 2)
+    most_sensitive_agent : int
+    sweep : list of SweepPointResult or None
+    """
+
+    docstring_for_python = True
     title = "MarginsResult"
 
     pair: int = Field(description="index of the feasible pair analysed")

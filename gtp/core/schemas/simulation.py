@@ -96,8 +96,21 @@ class ModeSeriesOut(Result):
 
 
 class SimulateResponse(Result):
-    # gtp.SimulationResult: metrics of every controller against the reference (and the series,
-    # when asked for).
+    """``gtp.SimulationResult``: metrics of every controller against the reference, and the
+    series when asked for (``gtp simulate``, ``POST /v1/simulate``).
+
+    Attributes
+    ----------
+    controllers : dict of ControllerResult or NotApplicableResult
+        ``kept``, ``holds``, ``drift``, ``relative_effort``, ``max_error``,
+        ``mode_amplitude_ratio`` (array, NaN where a mode is not excited), ...
+    series : dict of numpy.ndarray or None
+        ``"t"`` and, per system, positions of shape (K + 1, n, dimension).
+    modes : ModeSeriesResult or None
+    info : RunInfoResult
+    """
+
+    docstring_for_python = True
     exclude_none: ClassVar[bool] = True
     title = "SimulationResult"
 
@@ -151,7 +164,22 @@ def _object(title: str) -> WithJsonSchema:
 
 
 class AnalyzeResponse(Result):
-    # gtp.AnalysisResult: spectrum, margins, delay and the simulated comparison of one design.
+    """``gtp.AnalysisResult``: spectrum, margins, delay and the simulated comparison of one
+    design (``gtp analyze``, ``POST /v1/analyze``).
+
+    Attributes
+    ----------
+    spectrum : SpectrumResult
+    margins : MarginsResult
+    delay : DelayResult
+    simulate : SimulationResult
+    plots : list of str or None
+        PNG files written (``plots=``).
+    report : str or None
+        HTML report written (``html=``).
+    """
+
+    docstring_for_python = True
     exclude_none: ClassVar[bool] = True
     title = "AnalysisResult"
 

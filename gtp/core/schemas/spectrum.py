@@ -29,8 +29,9 @@ class AnnulusOut(Result):
 
 
 class PairOut(Result):
-    # A feasible pair (mu_a, mu_b), its critical gains and the pattern they make. (No docstring
-    # on result models: it would become their description in the OpenAPI document.)
+    """A feasible pair (mu_a, mu_b), its critical gains and the pattern they make."""
+
+    docstring_for_python = True
     title = "PairResult"
 
     index: int = Field(description="index of this feasible pair (the design's `pair` selects one)")
@@ -54,9 +55,22 @@ class RejectedOut(Result):
 
 
 class SpectrumResponse(Result):
-    # gtp.SpectrumResult: eigenvalues of -L, the feasible pairs with their critical gains, the
-    # rejected edges.
+    """``gtp.SpectrumResult``: eigenvalues of -L, the feasible pairs with their critical gains
+    and patterns, the rejected hull edges (``gtp spectrum``, ``POST /v1/spectrum``).
 
+    Attributes
+    ----------
+    n, dimension : int
+    eigenvalues : numpy.ndarray of complex
+        The eigenvalues of -L.
+    pairs : list of PairResult
+        ``index``, ``mu_a``, ``mu_b`` (complex), ``theta_f``, ``g_f``, ``omega`` (array),
+        ``mirror_of``, ``pattern``, ``annulus``.
+    rejected : list of RejectedResult
+        ``mu_a``, ``mu_b``, ``reason``.
+    """
+
+    docstring_for_python = True
     title = "SpectrumResult"
 
     n: int = Field(description="number of agents")

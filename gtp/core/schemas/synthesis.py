@@ -68,8 +68,22 @@ class ChangeOut(Result):
 
 
 class DesignResponse(Result):
-    # gtp.DesignResult: synthesised weights (`gtp design`): the new design, its analysis before
-    # and after, the margin improvement and every constraint as measured on the new design.
+    """``gtp.DesignResult``: synthesised weights (``gtp design``, ``POST /v1/design``): the new
+    design, its analysis before and after, the margin improvement and every constraint as
+    measured on the new design.
+
+    Attributes
+    ----------
+    design : dict
+        The input document with the new weights (``after_design``: it as a Design).
+    before, after : DesignPointResult
+        ``pair``, ``omega``, ``ratio``, ``settling``, ``margin``, ``weights``.
+    improvement : float or None
+    status, reason : str
+    constraints : list of ConstraintResult
+    """
+
+    docstring_for_python = True
     title = "DesignResult"
 
     design: dict[str, Any] = Field(description="the input document with the new weights")
