@@ -104,10 +104,13 @@ def _spectrum(ctx: DesignContext, run: SimulationRun) -> Figure:
     n = net.n
     lam = np.linalg.eigvals(net.system_matrix(np.full(n, pair.theta_f), np.full(n, pair.g_f)))
     critical = np.abs(lam.real) < 1e-6 * max(1.0, float(np.abs(lam).max()))
-    ax2.scatter(lam.real[~critical], lam.imag[~critical], color="tab:blue", s=18,
+    # The four critical eigenvalues ringed (open circles, beneath): a cross used to hide the dots
+    # of eigenvalues close to them.
+    ax2.scatter(lam.real[critical], lam.imag[critical], s=110, facecolors="none",
+                edgecolors="tab:red", linewidths=1.6, zorder=2,
+                label=r"$\pm i\omega_a$, $\pm i\omega_b$ (critical)")
+    ax2.scatter(lam.real, lam.imag, color="tab:blue", s=18, zorder=3,
                 label=r"eigenvalues of $A(\theta_f)$")
-    ax2.scatter(lam.real[critical], lam.imag[critical], color="tab:red", marker="x", s=60,
-                zorder=3, label=r"$\pm i\omega_a$, $\pm i\omega_b$")
     ax2.axvline(0, color="grey", linewidth=0.8)
     ax2.set(xlabel=r"$\mathrm{Re}\,\lambda$ (1/s)", ylabel=r"$\mathrm{Im}\,\lambda$ (rad/s)",
             title=rf"Eigenvalues of $A$: $\theta_f$ = {pair.theta_f:.4f} rad, "
@@ -159,13 +162,15 @@ def _agent0_pattern(run: SimulationRun) -> Figure:
     pad = 0.05 * float((high - low).max())
     for k, system in enumerate(systems):
         top, bottom = axes[0, k], axes[1, k]
-        _line(top, system, paths[system][:, 0], paths[system][:, 1], linewidth=1.4)
-        _line(top, "reference", ref[:, 0], ref[:, 1])  # on top: the difference shows
+        # The reference beneath, the controller above it half transparent: where they coincide
+        # (DOB on a ring of 12) both stay visible instead of the dashes burying the controller.
+        _line(top, "reference", ref[:, 0], ref[:, 1], zorder=2)
+        _line(top, system, paths[system][:, 0], paths[system][:, 1], linewidth=2.0, alpha=0.7,
+              zorder=3)
         top.set(xlim=(low[0] - pad, high[0] + pad), ylim=(low[1] - pad, high[1] + pad),
                 aspect="equal", title=f"agent 0: {STYLES[system].label}",
                 xlabel=rf"$\xi$ {POS}", ylabel=rf"$\eta$ {POS}" if k == 0 else None)
-        _line(bottom, system, run.trajectory.times, _distance(run, system, 0), linewidth=1.0,
-              linestyle="-")
+        _line(bottom, system, run.trajectory.times, _distance(run, system, 0), linewidth=1.0)
         bottom.set(yscale="log", xlabel="t (s)",
                    ylabel=r"$|p_0 - p_{\mathrm{ref},0}|$ " + POS if k == 0 else None)
         bottom.grid(True, which="major", alpha=0.3)
@@ -184,7 +189,8 @@ def _handles_axes(fig: Figure, systems: list[str]) -> Axes:
 
 def _agent0_xyz(run: SimulationRun) -> Figure:
     """Fig. 8: agent 0's x, y, z over time (reference dashed on top), and beside each the
-    difference to the reference (what the overlay cannot show)."""
+    size of the difference to the reference on a log axis (what the overlay cannot show: fixed
+    gains drift by metres while DOB, ISC and MRAC stay within centimetres)."""
     traj, lay = run.trajectory, run.trajectory.layout
     d = lay.dimension
     fig = _figure(12, 2.3 * d + 0.8)
@@ -194,14 +200,19 @@ def _agent0_xyz(run: SimulationRun) -> Figure:
         path = positions(traj.states, lay, system)[:, 0, :]
         for c in range(d):
             _line(axes[c, 0], system, traj.times, path[:, c])
-            _line(axes[c, 1], system, traj.times, path[:, c] - ref[:, c], linestyle="-",
-                  linewidth=0.9)
+            gap = np.abs(path[:, c] - ref[:, c])
+            _line(axes[c, 1], system, traj.times, np.where(gap > 0.0, gap, np.nan),
+                  linewidth=STYLES[system].width * 0.6)
     for c in range(d):
         _line(axes[c, 0], "reference", traj.times, ref[:, c])
         axes[c, 0].set_ylabel(f"${'xyz'[c]}_0$ {POS}")
-        axes[c, 1].set_ylabel(f"${'xyz'[c]}_0 - {'xyz'[c]}_{{\\mathrm{{ref}},0}}$ {POS}")
+        axes[c, 1].set_ylabel(f"$|{'xyz'[c]}_0 - {'xyz'[c]}_{{\\mathrm{{ref}},0}}|$ {POS}")
+        axes[c, 1].set_yscale("log")
+        low, high = axes[c, 1].get_ylim()  # four decades: the zero crossings' dips cut short
+        axes[c, 1].set_ylim(max(low, high * 1e-4), high)
+        axes[c, 1].grid(True, which="major", alpha=0.3)
     axes[0, 0].set_title("Agent 0: position components")
-    axes[0, 1].set_title("Agent 0: difference to the reference")
+    axes[0, 1].set_title("Agent 0: size of the difference to the reference (log scale)")
     axes[-1, 0].set_xlabel("t (s)")
     axes[-1, 1].set_xlabel("t (s)")
     _legend_below(fig, _handles_axes(fig, list(lay.systems)), ncol=len(lay.systems))
@@ -316,36 +327,62 @@ def _critical_path(ctx: DesignContext, run: SimulationRun, system: str,
     return np.array(paths)
 
 
+def _time_marks(times: NDArray[np.float64]) -> list[float]:
+    """Times worth marking on an eigenvalue path: 0.1, 1, 10, ... s within the run, and its end."""
+    t_end = float(times[-1])
+    marks = [10.0 ** k for k in range(-1, 7) if times[1] < 10.0 ** k < 0.95 * t_end]
+    return [*marks, t_end]
+
+
 def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
     """Fig. 11: the critical eigenvalues of A(theta(t)) under DOB and ISC, one column each
-    (shared limits), one row per mode (o start, x end, + the target i omega)."""
+    (shared limits), one row per mode (o start, x end, + the target i omega), with the times
+    0.1, 1, 10, ... s marked along each path and one legend for the figure."""
+    from matplotlib.lines import Line2D
+
     traj = run.trajectory
     last = traj.times.size - 1
     # Half the samples log-spaced from the start, where the angles converge fast.
     pick = np.unique(np.concatenate([np.linspace(0, last, EIGEN_SAMPLES // 2),
                                      np.geomspace(1, last, EIGEN_SAMPLES // 2)]).astype(int))
+    times = traj.times[pick]
+    marks = _time_marks(times)
+    at = [int(np.argmin(np.abs(times - t))) for t in marks]
     systems = [s for s in ("dob", "isc") if s in traj.layout.systems]
-    fig = _figure(4.8 * len(systems) + 0.6, 7.0)
+    fig = _figure(4.8 * len(systems) + 0.6, 7.6)
     axes = fig.subplots(2, len(systems), squeeze=False, sharex="row", sharey="row")
     targets = sorted(abs(w) for w in (run.pair.omega_a, run.pair.omega_b))
     for k, system in enumerate(systems):
-        path = _critical_path(ctx, run, system, traj.times[pick])
+        path = _critical_path(ctx, run, system, times)
         color = STYLES[system].color
         for mode in range(path.shape[1]):
             ax = axes[1 - mode, k]  # faster mode on top
-            ax.plot(path[:, mode].real, path[:, mode].imag, color=color, linewidth=1.0,
-                    label=STYLES[system].label)
-            ax.plot(path[0, mode].real, path[0, mode].imag, "o", color=color, fillstyle="none",
-                    label="start")
-            ax.plot(path[-1, mode].real, path[-1, mode].imag, "x", color=color, label="end")
-            ax.plot(0.0, targets[mode], "+", color="black", markersize=12,
-                    label=r"target $i|\omega|$")
+            z = path[:, mode]
+            ax.plot(z.real, z.imag, color=color, linewidth=1.0)
+            ax.plot(z[0].real, z[0].imag, "o", color=color, fillstyle="none")
+            ax.plot(z[-1].real, z[-1].imag, "x", color=color)
+            ax.plot(z[at].real, z[at].imag, ".", color="black", markersize=5, zorder=3)
+            for j, t in zip(at[:-1], marks[:-1], strict=True):
+                ax.annotate(f"{t:g} s", (z[j].real, z[j].imag), fontsize=7, color="dimgrey",
+                            xytext=(4, -8), textcoords="offset points")
+            ax.plot(0.0, targets[mode], "+", color="black", markersize=12)
             ax.axvline(0, color="grey", linewidth=0.8)
-            ax.set(title=f"{STYLES[system].label}: mode at |ω| = {targets[mode]:.4g} rad/s",
+            ax.set(title=rf"{STYLES[system].label}: mode at $|\omega|$ = {targets[mode]:.4g} "
+                         "rad/s",
                    xlabel=r"$\mathrm{Re}\,\lambda$ (1/s)",
                    ylabel=r"$\mathrm{Im}\,\lambda$ (rad/s)" if k == 0 else None)
             ax.xaxis.set_major_locator(MaxNLocator(5))
-            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
+    handles = [Line2D([], [], color=STYLES[s].color, label=STYLES[s].label) for s in systems]
+    handles += [Line2D([], [], color="grey", marker="o", fillstyle="none", linestyle="",
+                       label="start (t = 0)"),
+                Line2D([], [], color="grey", marker="x", linestyle="",
+                       label=f"end (t = {marks[-1]:g} s)"),
+                Line2D([], [], color="black", marker=".", linestyle="",
+                       label="t = 0.1, 1, 10, ... s"),
+                Line2D([], [], color="black", marker="+", markersize=10, linestyle="",
+                       label=r"target $i|\omega|$")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8,
+               frameon=False)
     fig.suptitle(r"Critical eigenvalues of $A(\theta(t))$ as the gain angles converge")
     return fig
 

@@ -9,10 +9,9 @@ the ``plots`` extra, imported only here and only when a plot is asked for.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from gtp.core.results import FIGURES
 from gtp.core.schemas.delay import DelayResponse
@@ -20,7 +19,7 @@ from gtp.core.schemas.margins import MarginsResponse, SweepPointOut
 from gtp.core.schemas.simulation import AnalyzeResponse, ControllerOut, SimulateResponse
 from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.schemas.synthesis import DesignResponse
-from gtp.figures.style import system_color
+from gtp.figures.style import system_color, system_label
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -28,6 +27,9 @@ if TYPE_CHECKING:
 
     from gtp.core.design import Design
 
+
+
+MU_RE, MU_IM = r"$\mathrm{Re}\,\mu$ (1/s)", r"$\mathrm{Im}\,\mu$ (1/s)"
 
 
 def new_figure(columns: int = 1, width: float = 5.5) -> tuple[Figure, list[Axes]]:
@@ -41,6 +43,13 @@ def new_figure(columns: int = 1, width: float = 5.5) -> tuple[Figure, list[Axes]
     return fig, list(axes)
 
 
+def _legend_below(ax: Axes, ncol: int = 2, handles: list[Any] | None = None) -> None:
+    """The legend under the axes, outside the data (it used to cover bars and points)."""
+    extra = {} if handles is None else {"handles": handles}
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=ncol, fontsize=7,
+              frameon=False, **extra)
+
+
 def _spectrum(ax: Axes, s: SpectrumResponse) -> None:
     mu = s.eigenvalues
     for r in s.rejected:
@@ -48,25 +57,29 @@ def _spectrum(ax: Axes, s: SpectrumResponse) -> None:
                 linestyle=":", linewidth=1)
     for p in s.pairs:
         ax.plot([p.mu_a.real, p.mu_b.real], [p.mu_a.imag, p.mu_b.imag], linewidth=2,
-                label=f"pair {p.index}: theta_f = {p.theta_f:.4f}, g_f = {p.g_f:.4f}")
-    ax.scatter(mu.real, mu.imag, color="tab:blue", zorder=3, label="eigenvalues of -L")
+                label=rf"pair {p.index}: $\theta_f$ = {p.theta_f:.4f} rad, "
+                      rf"$g_f$ = {p.g_f:.4f} 1/s")
+    ax.scatter(mu.real, mu.imag, color="tab:blue", zorder=3,
+               label=r"$\mu_i$ (eigenvalues of $-L$)")
     ax.axhline(0, color="grey", linewidth=0.5)
     ax.axvline(0, color="grey", linewidth=0.5)
-    ax.set(xlabel="Re mu (1/s)", ylabel="Im mu (1/s)",
-           title=f"Spectrum of -L ({len(s.pairs)} feasible pair(s); dotted: rejected)")
-    ax.legend(loc="best", fontsize=7)
+    ax.set(xlabel=MU_RE, ylabel=MU_IM,
+           title=rf"Spectrum of $-L$ ({len(s.pairs)} feasible pair(s); dotted: rejected)")
+    _legend_below(ax, ncol=1)
 
 
 def _sensitivity(ax: Axes, m: MarginsResponse) -> None:
     rates = m.sensitivity  # (n, 2)
     agents = np.arange(rates.shape[0])
     ax.bar(agents - 0.2, rates[:, 0], width=0.4, label="mode a")
-    ax.bar(agents + 0.2, rates[:, 1], width=0.4, label="mode b")
+    ax.bar(agents + 0.2, rates[:, 1], width=0.4, label="mode b", hatch="//")
     ax.axhline(0, color="grey", linewidth=0.5)
-    ax.set(xlabel="agent", ylabel="d Re(lambda_k) / d theta_i (1/s/rad)", xticks=agents,
-           title=f"Sensitivities (pair {m.pair}); alpha = {m.worst_case.alpha:.4g}, "
-                 f"eps* = {m.margin.bound:.3g}")
-    ax.legend(loc="best", fontsize=8)
+    ax.set(xlabel="agent $i$",
+           ylabel=r"$\partial\,\mathrm{Re}\,\lambda_k / \partial\theta_i$ (1/(s rad))",
+           xticks=agents,
+           title=rf"Sensitivities (pair {m.pair}): $\alpha$ = {m.worst_case.alpha:.4g} 1/s, "
+                 rf"$\varepsilon^*$ = {m.margin.bound:.3g} rad")
+    _legend_below(ax)
 
 
 def _metrics(ax: Axes, sim: SimulateResponse) -> None:
@@ -75,28 +88,37 @@ def _metrics(ax: Axes, sim: SimulateResponse) -> None:
     x = np.arange(len(names))
     effort = [c.relative_effort for c in ran.values()]
     error = [c.max_error for c in ran.values()]
-    ax.bar(x - 0.2, effort, width=0.4, label="relative effort")
+    bars = ax.bar(x - 0.2, effort, width=0.4, label="relative effort")
     twin = ax.twinx()
-    twin.bar(x + 0.2, error, width=0.4, color="tab:red", label="max error")
-    ax.set(xticks=x, xticklabels=[f"{n} ({'kept' if c.kept else 'lost'})"
+    errors = twin.bar(x + 0.2, error, width=0.4, color="tab:red", hatch="//",
+                      label="max position error (m)")
+    ax.set(xticks=x, xticklabels=[f"{system_label(n)}\n({'kept' if c.kept else 'lost'})"
                                   for n, c in ran.items()],
            ylabel="relative control effort", title="Controllers against the reference")
-    twin.set_ylabel("max position error")
-    ax.legend(loc="upper left", fontsize=8)
-    twin.legend(loc="upper right", fontsize=8)
+    twin.set_ylabel(r"max $|p_i - p_{\mathrm{ref},i}|$ (m)")
+    _legend_below(ax, handles=[bars, errors])
 
 
-def _paths(ax: Axes, series: dict[str, NDArray[np.float64]]) -> None:
-    for name, xs in series.items():
-        if name == "t":
-            continue
+def _paths(ax: Axes, sim: SimulateResponse) -> None:
+    """Every agent's path in the pattern plane (xi, eta: the plane orthogonal to the rotation
+    axis that the steady motion turns in), the reference dashed on top."""
+    from gtp.analysis.rotation import pattern_plane
+
+    series = sim.series
+    assert series is not None  # drawn only when the result has them
+    names = [n for n in series if n not in ("t", "reference")] + ["reference"]
+    basis = pattern_plane(np.asarray(sim.info.axis, dtype=np.float64),
+                          series["reference"].shape[2])
+    for name in names:
+        plane = series[name] @ basis.T  # (time, agent, 2)
         dashed = name == "reference"
-        for i in range(xs.shape[1]):
-            ax.plot(xs[:, i, 0], xs[:, i, 1], label=name if i == 0 else None,
-                    color=system_color(name), linestyle="--" if dashed else "-",
-                    linewidth=1.2 if dashed else 0.8)
-    ax.set(xlabel="x", ylabel="y", title="Agents' paths (x-y plane)", aspect="equal")
-    ax.legend(loc="best", fontsize=8)
+        for i in range(plane.shape[1]):
+            ax.plot(plane[:, i, 0], plane[:, i, 1], label=system_label(name) if i == 0
+                    else None, color=system_color(name), linestyle="--" if dashed else "-",
+                    linewidth=1.0 if dashed else 1.4, alpha=1.0 if dashed else 0.75)
+    ax.set(xlabel=r"$\xi$ (m)", ylabel=r"$\eta$ (m)", aspect="equal",
+           title="Agents' paths in the pattern plane")
+    _legend_below(ax, ncol=3)
 
 
 def _mode_drift(ax: Axes, sim: SimulateResponse) -> None:
@@ -113,7 +135,8 @@ def _mode_drift(ax: Axes, sim: SimulateResponse) -> None:
         rows = values  # NaN: mode not excited
         for k, style in ((0, "-"), (1, "--")):
             ax.plot(t, rows[:, k], color=color, linestyle=style, linewidth=0.9,
-                    label=(f"{name}: drift {c.drift:.2g} 1/s, {'holds' if c.holds else 'drifts'}"
+                    label=(f"{system_label(name)}: drift {c.drift:.2g} 1/s, "
+                           f"{'holds' if c.holds else 'drifts'}"
                            if k == 0 and c.drift is not None else None))
             line = modes.fit[name][k]
             if line is not None:
@@ -123,9 +146,9 @@ def _mode_drift(ax: Axes, sim: SimulateResponse) -> None:
             ax.axvline(c.transient_end, color=color, linestyle=":", linewidth=1)
     limits = {float(c.drift_limit) for n, c in sim.controllers.items()
               if isinstance(c, ControllerOut) and n in modes.log_ratio}
-    ax.set(xlabel="t (s)", ylabel="ln r_k (a solid, b dashed)",
-           title="ln r_k(t), drift limit " + ", ".join(f"{v:.2g}" for v in limits) + " 1/s")
-    ax.legend(loc="best", fontsize=7)
+    ax.set(xlabel="t (s)", ylabel=r"$\ln r_k$ ($a$ solid, $b$ dashed)",
+           title=r"$\ln r_k(t)$, drift limit " + ", ".join(f"{v:.2g}" for v in limits) + " 1/s")
+    _legend_below(ax, ncol=1)
 
 
 def _sweep(ax: Axes, points: Sequence[SweepPointOut], label: str = "",
@@ -134,9 +157,10 @@ def _sweep(ax: Axes, points: Sequence[SweepPointOut], label: str = "",
     eps = [q.bound for q in points]
     upper = [np.nan if q.alpha_upper is None else q.alpha_upper for q in points]
     ax.loglog(eps, [max(q.alpha, q.beta) for q in points], color=color, marker="o",
-              markersize=3, label=f"{label}max(alpha, beta)")
-    ax.loglog(eps, upper, color=color, linestyle="--", label=f"{label}alpha_upper (certified)")
-    ax.set(xlabel="uniform bound eps (rad)", ylabel="rate (1/s)")
+              markersize=3, label=rf"{label}$\max(\alpha, \beta)$")
+    ax.loglog(eps, upper, color=color, linestyle="--",
+              label=rf"{label}$\alpha_{{upper}}$ (certified)")
+    ax.set(xlabel=r"uniform bound $\varepsilon$ (rad)", ylabel="rate (1/s)")
 
 
 def spectrum_figure(s: SpectrumResponse) -> Figure:
@@ -155,9 +179,9 @@ def margins_figure(m: MarginsResponse) -> Figure:
     _sensitivity(left, m)
     _sweep(right, m.sweep)
     right.axhline(m.margin.rate_limit, color="black", linewidth=0.8,
-                  label=f"rate limit ln(1 + tau) / T = {m.margin.rate_limit:.3g} 1/s")
-    right.set(title=f"Margin curve; eps* = {m.margin.bound:.3g} rad")
-    right.legend(loc="best", fontsize=7)
+                  label=rf"rate limit $\ln(1 + \tau) / T$ = {m.margin.rate_limit:.3g} 1/s")
+    right.set(title=rf"Margin curve; $\varepsilon^*$ = {m.margin.bound:.3g} rad")
+    _legend_below(right)
     return fig
 
 
@@ -169,9 +193,9 @@ def simulation_figure(sim: SimulateResponse) -> Figure:
     if sim.modes is None:
         fig, (left, right) = new_figure(2)
     else:
-        fig, (left, right, drift) = new_figure(3, width=5.0)
+        fig, (left, right, drift) = new_figure(3, width=5.6)
         _mode_drift(drift, sim)
-    _paths(left, sim.series)
+    _paths(left, sim)
     _metrics(right, sim)
     return fig
 
@@ -187,9 +211,10 @@ def analysis_figure(a: AnalyzeResponse) -> Figure:
 def _designed_spectrum(ax: Axes, design: Design, label: str, color: str) -> None:
     mu = design.context.spectrum.eigenvalues  # eigenvalues of the design's -L (numpy)
     p = design.context.pair()
-    ax.scatter(mu.real, mu.imag, color=color, zorder=3, s=18, label=f"{label}: eigenvalues")
+    ax.scatter(mu.real, mu.imag, color=color, zorder=3, s=18, label=rf"{label}: $\mu_i$")
     ax.plot([p.mu_a.real, p.mu_b.real], [p.mu_a.imag, p.mu_b.imag], color=color, linewidth=2,
-            label=f"{label}: pair {p.index}, omega = [{p.omega_a:.4g}, {p.omega_b:.4g}]")
+            label=rf"{label}: pair {p.index}, $\omega$ = [{p.omega_a:.4g}, {p.omega_b:.4g}] "
+                  "rad/s")
 
 
 def design_figure(r: DesignResponse) -> Figure:
@@ -200,21 +225,22 @@ def design_figure(r: DesignResponse) -> Figure:
     _designed_spectrum(left, r.after_design, "after", "tab:orange")
     left.axhline(0, color="grey", linewidth=0.5)
     left.axvline(0, color="grey", linewidth=0.5)
-    left.set(xlabel="Re mu (1/s)", ylabel="Im mu (1/s)",
-             title=f"Spectrum of -L, slow |omega| = {min(np.abs(r.after.omega)):.4g} rad/s kept")
-    left.legend(loc="best", fontsize=7)
+    left.set(xlabel=MU_RE, ylabel=MU_IM,
+             title=rf"Spectrum of $-L$, slow $|\omega|$ = {min(np.abs(r.after.omega)):.4g} "
+                   "rad/s kept")
+    _legend_below(left, ncol=1)
     x = np.arange(2)
     for k, (name, color) in enumerate((("before", "tab:blue"), ("after", "tab:orange"))):
         marg = (r.before if name == "before" else r.after).margin
         values = [marg.bound, np.nan if marg.guaranteed_bound is None else marg.guaranteed_bound]
         right.bar(x + (k - 0.5) * 0.4, values, width=0.4, color=color, label=name)
     basis = "guaranteed" if r.improvement_basis == "guaranteed_bound" else "attained"
-    improved = "" if r.improvement is None else f" ({basis} x{r.improvement:.3g})"
-    right.set(xticks=x, xticklabels=["eps* attained", "eps* guaranteed"], yscale="log",
-              ylabel="margin eps* (rad)",
-              title=f"Margins: eps* {r.before.margin.bound:.3g} -> {r.after.margin.bound:.3g} "
-                    f"rad{improved}")
-    right.legend(loc="best", fontsize=7)
+    improved = "" if r.improvement is None else f" ({basis} ×{r.improvement:.3g})"
+    right.set(xticks=x, xticklabels=[r"$\varepsilon^*$ attained", r"$\varepsilon^*$ guaranteed"],
+              yscale="log", ylabel=r"margin $\varepsilon^*$ (rad)",
+              title=rf"Margins: $\varepsilon^*$ {r.before.margin.bound:.3g} → "
+                    f"{r.after.margin.bound:.3g} rad{improved}")
+    _legend_below(right)
     return fig
 
 
@@ -235,16 +261,16 @@ def delay_figure(r: DelayResponse) -> Figure:
         ax.plot(hs, [p.growth for p in r.curve], "o-", color="black", ms=3,
                 label="rightmost root (computed)")
     ax.plot([r.bound], [r.growth], "s", color="black", label=f"at bound: mode {r.mode}")
-    ax.axhline(limit, color="tab:red", lw=1, label=f"ln(1 + tau) / T = {limit:.3g} 1/s")
+    ax.axhline(limit, color="tab:red", lw=1, label=rf"$\ln(1 + \tau) / T$ = {limit:.3g} 1/s")
     if h_star is not None:
-        ax.axvline(h_star, color="tab:red", ls=":", label=f"h* = {h_star:.4g} s")
+        ax.axvline(h_star, color="tab:red", ls=":", label=rf"$h^*$ = {h_star:.4g} s")
     ax.set_xscale("log")
     growths = [r.growth, *(p.growth for p in r.curve or [])]
     if min(growths) > 0 and min(r.slope) > 0:  # all growing: straight lines on log-log axes
         ax.set_yscale("log")
     ax.set_xlim(low, high)
-    ax.set_xlabel("uniform delay h (s)")
-    ax.set_ylabel("growth: max Re s (1/s)")
+    ax.set_xlabel(r"uniform delay $h$ (s)")
+    ax.set_ylabel(r"growth: $\max\,\mathrm{Re}\,s$ (1/s)")
     ax.set_title(f"communication delay ({r.model} model), pair {r.pair}")
     ax.legend(fontsize=7)
     return fig

@@ -43,7 +43,7 @@ def test_delay_plot_marks_h_star() -> None:
     fig = r.plot()
     (ax,) = fig.axes
     labels = [line.get_label() for line in ax.get_lines()]
-    assert any(label.startswith("h* = ") for label in labels)
+    assert any(label.startswith("$h^*$ = ") for label in labels)  # mathtext, as every label
     assert ax.get_xscale() == "log"
 
 

@@ -91,17 +91,64 @@ def test_figures_draw_every_series() -> None:
     controllers = ["DOB", "ISC", "MRAC", "fixed gains"]
     pattern = figures["fig07_agent0_pattern.png"].axes
     for k, name in enumerate(controllers):
-        assert _labels(pattern[k]) == [name, "reference"]  # the reference drawn on top
+        # The reference beneath, the controller above it (a DOB on the reference stays seen).
+        assert _labels(pattern[k]) == ["reference", name]
+        ref, own = pattern[k].get_lines()
+        assert own.get_zorder() > ref.get_zorder() and (own.get_alpha() or 1.0) < 1
         assert _labels(pattern[len(controllers) + k]) == [name]  # its error below
     # Shared limits: every overlay shows the same window.
     assert len({ax.get_xlim() for ax in pattern[:len(controllers)]}) == 1
     components = figures["fig08_agent0_components.png"].axes
     assert set(_labels(components[0])) == {*controllers, "reference"}
+    # The difference column on a log axis, every system in its own dash (as in the legend).
+    from gtp.figures.style import STYLES
+
+    for ax in components[1::2]:
+        assert ax.get_yscale() == "log"
+        fixed = next(line for line in ax.get_lines() if line.get_label() == "fixed gains")
+        assert fixed.get_linestyle() != "-"
+        assert fixed.get_color() == STYLES["fixed"].color
     effort = figures["fig10_theta_effort.png"].axes
     assert _labels(effort[2]) == ["DOB", "ISC"] and _labels(effort[3]) == ["MRAC"]
-    migration = figures["fig11_eigen_migration.png"].axes
-    assert [_labels(ax)[0] for ax in migration] == ["DOB", "ISC", "DOB", "ISC"]
+    migration_figure = figures["fig11_eigen_migration.png"]
+    migration = migration_figure.axes
+    assert [ax.get_lines()[0].get_color() for ax in migration] == [
+        STYLES[s].color for s in ("dob", "isc", "dob", "isc")]
+    # One legend for the figure, and the times marked along every path.
+    assert len(migration_figure.legends) == 1 and all(ax.get_legend() is None
+                                                      for ax in migration)
+    legend = [t.get_text() for t in migration_figure.legends[0].get_texts()]
+    assert legend[:2] == ["DOB", "ISC"] and "t = 0.1, 1, 10, ... s" in legend
+    assert all("0.1 s" in [t.get_text() for t in ax.texts] for ax in migration)
     for fig in figures.values():  # units on every labelled axis
         for ax in fig.axes:
             for label in (ax.get_xlabel(), ax.get_ylabel()):
                 assert not label or label.endswith(")"), label
+
+
+def test_plot_draws_the_pattern_plane_with_mathtext_labels() -> None:
+    """SimulationResult.plot() draws the paths in the pattern plane (xi, eta), not x-y; every
+    plot() labels its axes in mathtext with units, and its legends sit below the data."""
+    import gtp
+    from gtp.analysis.rotation import pattern_plane
+
+    doc = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 0.5, "dt": 1e-3, "controllers": ["dob", "fixed"]}
+    sim = gtp.simulate(doc, series=10)
+    fig = sim.plot()
+    paths = fig.axes[0]
+    basis = pattern_plane(np.asarray(sim.info.axis), 3)
+    first = paths.get_lines()[0]
+    assert first.get_label() == "DOB"
+    assert sim.series is not None
+    np.testing.assert_allclose(np.c_[first.get_xdata(), first.get_ydata()],
+                               sim.series["dob"][:, 0, :] @ basis.T)
+    assert (paths.get_xlabel(), paths.get_ylabel()) == (r"$\xi$ (m)", r"$\eta$ (m)")
+    spectrum = gtp.spectrum(doc).plot().axes[0]
+    assert spectrum.get_xlabel() == r"$\mathrm{Re}\,\mu$ (1/s)"
+    hull_legend = spectrum.get_legend()
+    assert hull_legend is not None
+    assert any(r"$\theta_f$" in t.get_text() for t in hull_legend.get_texts())
+    for ax in (paths, spectrum, fig.axes[1]):
+        legend = ax.get_legend()
+        assert legend is not None and legend.get_bbox_to_anchor().y1 < ax.bbox.y0 + 1

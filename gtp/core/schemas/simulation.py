@@ -77,6 +77,8 @@ class RunInfo(Result):
     initial_positions: str = Field(description="where x(0) came from")
     tolerance: float = Field(description="uncertainty.tolerance used by `kept` and `holds`")
     horizon: float = Field(description="uncertainty.horizon used by `holds` (s)")
+    axis: list[float] = Field(
+        description="the unit rotation axis: the pattern turns in the plane orthogonal to it")
     mrac_stable_dt: float | None = Field(
         None, description="largest stable RK4 step of the MRAC loop at x(0) (s)")
 

@@ -88,7 +88,7 @@ def response(ctx: DesignContext, run: SimulationRun, with_series: bool) -> Simul
         pair=run.pair.index, t_sim=sim.t_sim, dt=sim.dt, steps=run.trajectory.steps,
         seed=sim.seed,
         initial_positions=run.positions_source, tolerance=ctx.design.uncertainty.tolerance,
-        horizon=ctx.design.uncertainty.horizon,
+        horizon=ctx.design.uncertainty.horizon, axis=ctx.network.axis.tolist(),
         mrac_stable_dt=run.stable_dt,
     )
     return SimulateResponse(controllers=results, series=_series(run) if with_series else None,
