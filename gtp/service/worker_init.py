@@ -16,6 +16,7 @@ from gtp.service.workers import watch_parent
 
 watch_parent()  # first: the imports below take seconds, kill -9 may come during them
 
+from contextlib import suppress  # noqa: E402
 from importlib import import_module  # noqa: E402
 
 from gtp.core.tasks import TASKS  # noqa: E402
@@ -25,3 +26,7 @@ for _task in TASKS.values():
     for _reference in (_task.runner, _task.response):
         import_module(_reference.partition(":")[0])
 import_module("gtp.core.loading")
+# Job figures and reports render in the synchronous workers: warm, like the tasks.
+for _module in ("gtp.figures.paper", "gtp.figures.report"):
+    with suppress(ImportError):  # an install without the plots/report extras: the routes say so
+        import_module(_module)

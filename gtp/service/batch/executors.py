@@ -103,6 +103,16 @@ def run_body(task: Task, raw: bytes, options: dict[str, Any], limits: DesignLimi
     return _replying(task.name, run)
 
 
+def run_render(render: Callable[..., Any], *args: Any) -> Reply:
+    """A job item's figures or report rendered in a synchronous worker (the HTTP process never
+    renders): an empty result once they are on disk, or the error."""
+    def run() -> str:
+        render(*args)
+        return ""
+
+    return _replying(getattr(render, "__name__", "render"), run)
+
+
 def _replying(task: str, run: Callable[[], str]) -> Reply:
     """The one runner of a worker call: the document's JSON text, or the error as a Reply."""
     try:

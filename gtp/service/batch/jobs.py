@@ -58,8 +58,16 @@ _MAX_CRASHES = 3
 _POLL = 0.25
 
 
-_RENDER_LOCK = threading.Lock()  # pyplot keeps global state: render one figure set at a time
 _MANIFEST = "plots.json"
+
+
+@dataclass(frozen=True)
+class Rendering:
+    """A figure set or report of a job item: where it is, and the call that renders it there
+    (``(function, *args)`` for a worker process) while it is not rendered yet."""
+
+    path: Path
+    call: tuple[Any, ...] | None
 
 
 def render_plots(design: str, directory: Path) -> list[str]:
@@ -453,42 +461,44 @@ class JobService:
                                           f"'analyze' result; {what} come from the analyze task")
         return found
 
-    def report(self, job_id: str, k: int, owner: str | None) -> Path | None:
-        """Design ``k``'s HTML report, rendered on first request from its stored analyze item
-        (re-simulated once, then served from disk)."""
+    def report(self, job_id: str, k: int, owner: str | None) -> Rendering | None:
+        """Design ``k``'s HTML report: its path and, until it is on disk, the worker call that
+        renders it from the stored analyze item (re-simulated once, then served from disk).
+        Keyed by the item's content key, so each (job, item) is rendered once."""
         found = self._analyzed(job_id, k, owner, "reports")
         if found is None:
             return None
         key, design = found
         path = self.plots_root / f"{key}.report.html"
-        with _RENDER_LOCK:
-            if not path.exists():
-                item = self.store.result(job_id, k, "analyze")
-                assert item is not None and item.result is not None
-                path.parent.mkdir(parents=True, exist_ok=True)
-                render_report(design, item.result, path)
-        return path
+        if path.exists():
+            return Rendering(path, None)
+        item = self.store.result(job_id, k, "analyze")
+        assert item is not None and item.result is not None
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return Rendering(path, (render_report, design, item.result, path))
 
-    def plots(self, job_id: str, k: int, owner: str | None) -> tuple[Path, list[str]] | None:
-        """Directory and file names of design ``k``'s figures, rendered on first request from
-        its stored analyze item (re-simulated once, then served from disk)."""
+    def plots(self, job_id: str, k: int, owner: str | None) -> Rendering | None:
+        """Design ``k``'s figures directory and, until they are on disk, the worker call that
+        renders them (as :meth:`report`)."""
         found = self._analyzed(job_id, k, owner, "figures")
         if found is None:
             return None
         key, design = found
         directory = self.plots_root / key
-        with _RENDER_LOCK:
-            if not (directory / _MANIFEST).exists():
-                directory.parent.mkdir(parents=True, exist_ok=True)
-                render_plots(design, directory)
-        files: list[str] = json.loads((directory / _MANIFEST).read_text())
-        return directory, files
+        if (directory / _MANIFEST).exists():
+            return Rendering(directory, None)
+        directory.parent.mkdir(parents=True, exist_ok=True)
+        return Rendering(directory, (render_plots, design, directory))
 
-    def plot_file(self, job_id: str, k: int, name: str, owner: str | None) -> Path | None:
-        found = self.plots(job_id, k, owner)
-        if found is None:
-            return None
-        directory, files = found
+    @staticmethod
+    def figure_files(directory: Path) -> list[str]:
+        """The figures a rendered directory holds (its manifest)."""
+        files: list[str] = json.loads((directory / _MANIFEST).read_text())
+        return files
+
+    @classmethod
+    def plot_file(cls, directory: Path, k: int, name: str) -> Path:
+        files = cls.figure_files(directory)
         if f"{name}.png" not in files:
             available = ", ".join(f.removesuffix(".png") for f in files)
             raise JobRefused("not_found",

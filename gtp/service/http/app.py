@@ -106,6 +106,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(GtpError, _on_domain)
     app.add_exception_handler(SolverFailure, _on_solver)  # the more specific class wins
     app.add_exception_handler(JobRefused, _on_refused)
+    app.add_exception_handler(jobs_routes._Answered, jobs_routes.answered)
 
     app.include_router(health_routes.router)
     # Every /v1 router: bearer auth (when tokens are set) and the documented error bodies.

@@ -23,8 +23,10 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
+from pathlib import Path
 from types import FrameType
 from typing import Any
+from weakref import WeakValueDictionary
 
 from fastapi import Request, Response
 from fastapi.responses import JSONResponse
@@ -33,7 +35,8 @@ from starlette.types import Receive
 from gtp import errors
 from gtp.core.tasks import TASK_OBSERVERS, Task, run_task
 from gtp.errors import GtpError
-from gtp.service.batch.executors import Reply, run_body, run_document
+from gtp.service.batch.executors import Reply, run_body, run_document, run_render
+from gtp.service.batch.jobs import Rendering
 from gtp.service.cost import SyncCaps, check_cost
 from gtp.service.http.limits import DesignInput
 from gtp.service.http.results_cache import SYNC_RESULTS
@@ -66,6 +69,8 @@ class SyncRunner:
         self._draining = False
         self._stop: asyncio.Event | None = None
         self._restore: Callable[[], None] | None = None
+        # One lock per item being rendered (dropped with its last waiter).
+        self._render_locks: WeakValueDictionary[Path, asyncio.Lock] = WeakValueDictionary()
 
     @property
     def pool(self) -> WorkerPool:
@@ -125,7 +130,7 @@ class SyncRunner:
         kind, design = task.name, given.document
         if design is None:  # a large body: everything in the worker
             call: tuple[Any, ...] = (run_body, task, given.raw, options, given.limits, self.caps)
-            reply = await self._in_worker(request, task, call, started)
+            reply = await self._in_worker(request, kind, f"{kind} analysis", call, started)
             return reply if isinstance(reply, Response) else Response(reply, media_type=JSON)
         check_cost(self.caps, kind, design, options)
         key = SYNC_RESULTS.key(kind, design, options)
@@ -137,7 +142,7 @@ class SyncRunner:
         else:
             # The validated document itself (pickled with its Laplacian): the worker trusts it.
             call = (run_document, task, design, options)
-            reply = await self._in_worker(request, task, call, started)
+            reply = await self._in_worker(request, kind, f"{kind} analysis", call, started)
             if isinstance(reply, Response):
                 return reply
             text = reply
@@ -150,9 +155,25 @@ class SyncRunner:
         waiter.cancel()
         self.pool.abort(future)
 
-    async def _in_worker(self, request: Request, task: Task, call: tuple[Any, ...],
+    async def render(self, request: Request, rendering: Rendering) -> Response | None:
+        """Render a job item's figures or report in a worker, under the same deadline and
+        disconnect rules as the analyses; None once it is on disk, else the refusal. One render
+        per item at a time (a second request for it waits, then finds it on disk); different
+        items render side by side, one per worker."""
+        started = time.monotonic()
+        if rendering.call is None:
+            return None
+        lock = self._render_locks.setdefault(rendering.path, asyncio.Lock())
+        async with lock:
+            if rendering.path.exists():  # rendered while this request waited
+                return None
+            call = (run_render, *rendering.call)
+            reply = await self._in_worker(request, "render", "rendering", call, started)
+        return reply if isinstance(reply, Response) else None
+
+    async def _in_worker(self, request: Request, kind: str, what: str, call: tuple[Any, ...],
                          started: float) -> str | Response:
-        kind, deadline = task.name, self.settings.sync_timeout
+        deadline = self.settings.sync_timeout
         future = self.pool.submit(*call)
         result = asyncio.wrap_future(future)
         gone = asyncio.ensure_future(_disconnected(request.receive))
@@ -178,7 +199,7 @@ class SyncRunner:
                 return _error(503, "the server is shutting down and stopped this analysis; "
                                    "retry shortly or submit it as a batch job: POST /v1/jobs",
                               retry_after=5)
-            return _error(503, f"the {kind} analysis did not finish within this server's "
+            return _error(503, f"the {what} did not finish within this server's "
                                f"synchronous deadline of {deadline:g} s (GTP_SYNC_TIMEOUT) and was "
                                "stopped; submit it as a batch job: POST /v1/jobs")
         try:
@@ -187,7 +208,7 @@ class SyncRunner:
             return _error(503, "the server is shutting down; retry shortly", retry_after=5)
         except Exception:
             _observe(kind, seconds, RuntimeError())
-            return _error(500, f"internal error while running task {kind!r}; the worker process "
+            return _error(500, f"internal error during the {what}; the worker process "
                                "ended unexpectedly (the server log has the details)")
         if reply.result is not None:
             _observe(kind, seconds, None)

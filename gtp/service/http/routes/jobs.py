@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+from pathlib import Path as FilePath
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Response
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse
 from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
 
-from gtp.service.batch.jobs import JobService
+from gtp.service.batch.jobs import JobService, Rendering
 from gtp.service.http.body import document_body, parse_json, read_body
+from gtp.service.http.sync import SyncRunner
 from gtp.service.schemas.jobs import (
     JobPage,
     JobPlots,
@@ -111,35 +114,61 @@ def delete_job(job_id: str, request: Request) -> Response:
     return Response(status_code=204)
 
 
-@router.get("/jobs/{job_id}/results/{k}/plots", response_model=JobPlots)
-def list_plots(job_id: str, request: Request, k: int = DesignIndex) -> JobPlots:
-    """The figures of design ``k`` (needs the analyze task); rendered on first request."""
-    found = jobs(request).plots(job_id, k, principal(request))
+async def _rendered(request: Request, job_id: str, found: Rendering | None) -> FilePath:
+    """The rendered item's path, rendered first in a stoppable worker when needed."""
     if found is None:
         raise _not_found(job_id)
+    runner: SyncRunner = request.app.state.sync
+    refused = await runner.render(request, found)
+    if refused is not None:
+        raise _Answered(refused)
+    return found.path
+
+
+class _Answered(Exception):
+    """The render's own answer (503 past the deadline, 499 when the client left)."""
+
+    def __init__(self, response: Response) -> None:
+        super().__init__(response.status_code)
+        self.response = response
+
+
+async def answered(_: Request, exc: Exception) -> Response:
+    assert isinstance(exc, _Answered)
+    return exc.response
+
+
+@router.get("/jobs/{job_id}/results/{k}/plots", response_model=JobPlots)
+async def list_plots(job_id: str, request: Request, k: int = DesignIndex) -> JobPlots:
+    """The figures of design ``k`` (needs the analyze task); rendered on first request, in a
+    worker under the synchronous deadline."""
+    service, who = jobs(request), principal(request)
+    directory = await _rendered(request, job_id,
+                                await run_in_threadpool(service.plots, job_id, k, who))
     base = f"/v1/jobs/{job_id}/results/{k}/plots"
-    names = [f.removesuffix(".png") for f in found[1]]
+    names = [f.removesuffix(".png") for f in service.figure_files(directory)]
     return JobPlots(design=k, plots=[PlotLink(name=n, url=f"{base}/{n}.png") for n in names])
 
 
 @router.get("/jobs/{job_id}/results/{k}/plots/{name}.png", response_class=FileResponse,
             responses={200: {"content": {"image/png": {}}, "description": "the figure"}})
-def get_plot(job_id: str, name: str, request: Request, k: int = DesignIndex) -> FileResponse:
+async def get_plot(job_id: str, name: str, request: Request,
+                   k: int = DesignIndex) -> FileResponse:
     """One figure of design ``k`` as PNG (the paper's figures from its analyze result)."""
-    path = jobs(request).plot_file(job_id, k, name, principal(request))
-    if path is None:
-        raise _not_found(job_id)
-    return FileResponse(path, media_type="image/png")
+    service, who = jobs(request), principal(request)
+    directory = await _rendered(request, job_id,
+                                await run_in_threadpool(service.plots, job_id, k, who))
+    return FileResponse(service.plot_file(directory, k, name), media_type="image/png")
 
 
 # FileResponse (no media type of its own), so the error bodies stay documented as JSON.
 @router.get("/jobs/{job_id}/results/{k}/report.html", response_class=FileResponse,
             responses={200: {"content": {"text/html": {}},
                              "description": "the self-contained HTML report"}})
-def get_report(job_id: str, request: Request, k: int = DesignIndex) -> FileResponse:
-    """Design ``k``'s interactive report (needs the analyze task; rendered on first request):
-    one self-contained HTML file that opens offline."""
-    path = jobs(request).report(job_id, k, principal(request))
-    if path is None:
-        raise _not_found(job_id)
+async def get_report(job_id: str, request: Request, k: int = DesignIndex) -> FileResponse:
+    """Design ``k``'s interactive report (needs the analyze task; rendered on first request, in
+    a worker under the synchronous deadline): one self-contained HTML file that opens offline."""
+    service, who = jobs(request), principal(request)
+    path = await _rendered(request, job_id,
+                           await run_in_threadpool(service.report, job_id, k, who))
     return FileResponse(path, media_type="text/html")
