@@ -12,15 +12,18 @@ the gain matrices it reads from the state; :func:`mrac_normalizer` is its one sc
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Literal, TypeVar, get_args
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import solve_continuous_lyapunov
 
 from gtp.analysis.rotation import rotation
 from gtp.errors import InvalidDesign, NotApplicable
 
+# The one list of the controllers, in the step model's order (gtp.analysis.simulation lays out
+# their state blocks in it; the design document's schema takes its names from here).
+ControllerName = Literal["dob", "isc", "mrac", "fixed"]
+CONTROLLERS: tuple[ControllerName, ...] = get_args(ControllerName)
 HURWITZ_TOL = 1e-9  # relative: A_ref eigenvalues closer than this to the axis are not Hurwitz
 # One agent's float (inside the kernel) or a length-n array (tests, vectorised evaluation).
 V = TypeVar("V", float, NDArray[np.float64])
@@ -134,6 +137,8 @@ def mrac_reference(lap: NDArray[np.float64], theta_f: float, g_f: float,
                 f"MRAC is not applicable: the reference model A_ref of agent {i} is not Hurwitz "
                 f"(eigenvalue real part {worst:.6g} >= 0; needs g_f + L_ii cos(theta_f) > 0)",
             )
+    from scipy.linalg import solve_continuous_lyapunov  # only MRAC runs need scipy.linalg
+
     lyap = np.array([solve_continuous_lyapunov(a.T, -q * eye) for a in a_ref])
     return MracReference(a_ref, rot, 0.5 * (lyap + lyap.transpose(0, 2, 1)))
 

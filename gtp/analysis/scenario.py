@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.controllers import CONTROLLERS
 from gtp.analysis.disturbance import Disturbance
 from gtp.errors import InvalidDesign, NotApplicable
 
@@ -30,8 +31,7 @@ if TYPE_CHECKING:  # the step model pulls in scipy: imported when a run is assem
     from gtp.analysis.simulation import ModelParams
 
 PerAgent = float | Sequence[float]
-# In the step model's order (gtp.analysis.simulation.CONTROLLERS).
-CONTROLLERS = ("dob", "isc", "mrac", "fixed")
+
 
 # The paper's 5-agent values (section 4); theta(0) as offsets from its theta_f = 3.0772951, so
 # another design keeps the same initial gain errors.

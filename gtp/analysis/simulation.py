@@ -20,11 +20,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.controllers import DobParams, IscParams, MracParams, PdGains
+from gtp.analysis.controllers import CONTROLLERS, DobParams, IscParams, MracParams, PdGains
 from gtp.analysis.disturbance import Disturbance
 from gtp.analysis.pattern import Pair
 
-CONTROLLERS = ("dob", "isc", "mrac", "fixed")
 QUADRATURES = ("effort", "gain_variation", "error2", "window2")
 WINDOW_FRACTION = 0.2  # radius_ratio looks at the last 20 % of the run
 SNAP = 1e-9  # a switch closer than SNAP * dt to a grid point is that grid point
@@ -37,6 +36,12 @@ _BLOCKS: dict[str, tuple[tuple[str, str], ...]] = {
     "mrac": (("p", "p"), ("p_ref", "p"), ("k_p", "k"), ("k_v", "k")),
     "fixed": (("p", "p"),),
 }
+
+
+# Controllers whose gain angle is a state (theta'' = u + d, eq. 16a) and those that run at the
+# uncorrected angle theta_u (fixed gains; MRAC corrects the velocity instead).
+ANGLE_STATE = tuple(c for c in CONTROLLERS if ("theta", "1") in _BLOCKS[c])
+UNCORRECTED = tuple(c for c in CONTROLLERS if c not in ANGLE_STATE)
 
 
 @dataclass(frozen=True)

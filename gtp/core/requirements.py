@@ -33,9 +33,10 @@ from dataclasses import dataclass
 from html import escape
 from typing import Any
 
+from gtp.analysis.controllers import ControllerName
 from gtp.analysis.metrics import kept_band
 from gtp.analysis.modes import rate_limit
-from gtp.core.schemas.design import ControllerName, DesignDocument
+from gtp.core.schemas.design import DesignDocument
 from gtp.core.schemas.margins import MarginsResponse
 from gtp.core.schemas.simulation import ControllerOut, NotApplicableOut, SimulateResponse
 from gtp.core.tasks import run_task

@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from gtp.analysis.metrics import gain_matrices, positions
 from gtp.analysis.network import gain_for_angle
 from gtp.analysis.rotation import pattern_plane
+from gtp.analysis.simulation import ANGLE_STATE, UNCORRECTED
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
 from gtp.figures.style import DRAW_ORDER, STYLES, matplotlib_style
@@ -279,7 +280,7 @@ def _theta_effort(run: SimulationRun) -> Figure:
     for system in angle_systems:
         theta = gain_angles(run, system, traj.times)[:, 0]
         label = STYLES[system].label
-        if system in ("fixed", "mrac") and {"fixed", "mrac"} <= set(lay.systems):
+        if system in UNCORRECTED and set(UNCORRECTED) <= set(lay.systems):
             label = r"fixed gains and MRAC (uncorrected $\theta_u$)"
         _line(angle, system, traj.times, theta, label=label, linewidth=STYLES[system].width * 0.6)
         gap = np.abs(theta - theta_f)
@@ -288,7 +289,7 @@ def _theta_effort(run: SimulationRun) -> Figure:
     angle.set(ylabel=r"$\theta_0$ (rad)", title=r"Agent 0's gain angle $\theta_0$")
     distance.set(ylabel=r"$|\theta_0 - \theta_f|$ (rad)", yscale="log",
                  title=r"Distance to $\theta_f$ (log scale)")
-    for system in (s for s in ("dob", "isc") if s in lay.systems):
+    for system in (s for s in ANGLE_STATE if s in lay.systems):
         _line(effort, system, traj.times, traj.states[lay.slices[(system, "effort")]][0])
     effort.set(xlabel="t (s)", ylabel=r"$\int_0^t u_0^2\,dt$ (rad$^2$/s$^3$)",
                title="Accumulated angle input (DOB, ISC)")
@@ -348,7 +349,7 @@ def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
     times = traj.times[pick]
     marks = _time_marks(times)
     at = [int(np.argmin(np.abs(times - t))) for t in marks]
-    systems = [s for s in ("dob", "isc") if s in traj.layout.systems]
+    systems = [s for s in ANGLE_STATE if s in traj.layout.systems]
     fig = _figure(4.8 * len(systems) + 0.6, 7.6)
     axes = fig.subplots(2, len(systems), squeeze=False, sharex="row", sharey="row")
     targets = sorted(abs(w) for w in (run.pair.omega_a, run.pair.omega_b))

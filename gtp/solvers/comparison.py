@@ -30,7 +30,14 @@ from gtp.analysis.metrics import (
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.scenario import Scenario, SimulationParameters, assemble
-from gtp.analysis.simulation import ModelParams, initial_state, layout, time_grid
+from gtp.analysis.simulation import (
+    ANGLE_STATE,
+    UNCORRECTED,
+    ModelParams,
+    initial_state,
+    layout,
+    time_grid,
+)
 from gtp.errors import InvalidDesign
 from gtp.solvers.integrator import Trajectory, simulate
 
@@ -138,7 +145,7 @@ def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory,
     t_end = np.array([traj.times[-1]])
     out = {}
     for system in sc.controllers:
-        uncorrected = system in ("fixed", "mrac")
+        uncorrected = system in UNCORRECTED
         jumps = (angle_jump_variation(dist, prm.theta0, prm.k_p, pair.mu_a, prm.lii, net.axis,
                                       net.dimension) if uncorrected else np.zeros(net.n))
         if uncorrected:
@@ -170,7 +177,7 @@ def gain_angles(run: SimulationRun, system: str, times: NDArray[np.float64]
     """theta_i(t) each agent uses, shape (len(times), n): the state for DOB/ISC, the uncorrected
     ``theta(0) + d(t) / k_p`` for fixed and MRAC, theta_f for the reference."""
     prm, lay = run.params, run.trajectory.layout
-    if system in ("dob", "isc"):
+    if system in ANGLE_STATE:
         states = run.trajectory.states
         idx = np.searchsorted(run.trajectory.times, times)
         return np.asarray(states[lay.slices[(system, "theta")]][:, idx].T)

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from gtp.analysis.controllers import CONTROLLERS
 from gtp.analysis.network import Network
 from gtp.analysis.scenario import (
-    CONTROLLERS,
     PAPER_POSITIONS,
     PAPER_THETA0,
     PAPER_THETA_F,
@@ -18,16 +18,22 @@ from gtp.analysis.scenario import (
     initial_positions,
     per_agent,
 )
-from gtp.analysis.simulation import CONTROLLERS as STEP_MODEL_CONTROLLERS
+from gtp.analysis.simulation import layout
 from gtp.core.fields import SIMULATION_FIELDS, document_field
+from gtp.core.schemas.design import DesignDocument
 from gtp.errors import InvalidDesign
 from gtp.solvers.comparison import simulate_comparison
 from tests.helpers import PAPER_AXIS, PAPER_PAIR, random_design
 from tests.helpers import PAPER_NETWORK as PAPER_NET
 
 
-def test_controllers_in_the_step_models_order() -> None:
-    assert CONTROLLERS == STEP_MODEL_CONTROLLERS
+def test_every_controller_has_state_blocks_in_the_step_model() -> None:
+    """The one list of controllers: each has its blocks in the step model's layout, in order,
+    and the document schema offers exactly these names."""
+    lay = layout(CONTROLLERS, 3, 2)
+    assert lay.systems == ("reference", *CONTROLLERS)
+    schema = DesignDocument.model_json_schema()["$defs"]["SimulationSpec"]
+    assert schema["properties"]["controllers"]["items"]["enum"] == list(CONTROLLERS)
 
 
 def test_per_agent_values() -> None:

@@ -22,6 +22,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
+from gtp.analysis.controllers import CONTROLLERS, ControllerName
 from gtp.analysis.graph import (
     MAX_DENSE_BYTES,
     MAX_WEIGHT,
@@ -58,8 +59,7 @@ from gtp.solvers.probabilistic import (
     MAX_SAMPLES,
 )
 
-ControllerName = Literal["dob", "isc", "mrac", "fixed"]
-ALL_CONTROLLERS: tuple[ControllerName, ...] = ("dob", "isc", "mrac", "fixed")
+ALL_CONTROLLERS = CONTROLLERS
 
 
 def _invalid(err: InvalidDesign) -> PydanticCustomError:

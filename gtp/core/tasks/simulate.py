@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.controllers import CONTROLLERS
 from gtp.analysis.metrics import Metrics, relative_efforts
-from gtp.analysis.simulation import CONTROLLERS
 from gtp.core.fields import SIMULATION_FIELDS, document_fields
 from gtp.core.schemas.simulation import (
     ControllerOut,
