@@ -35,5 +35,5 @@ def analyze_with_files(ctx: DesignContext, series: int | None = None,
     files = None if plots is None else paper.write_figures(ctx, run, Path(plots))
     if html is not None:
         report.write_report(Path(html), report.build_report(ctx, run, result.spectrum,
-                                                            result.margins))
+                                                            result.margins, result.delay))
     return result.model_copy(update={"plots": files, "report": html})

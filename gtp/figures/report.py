@@ -120,19 +120,29 @@ def _grid(count: int) -> tuple[int, int]:
     return math.ceil(count / cols), cols
 
 
-def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any, int]:
-    """Per agent: the annulus and every trajectory in the pattern plane; and the distance to the
-    reference over time (log scale: the controllers differ by orders of magnitude)."""
+def sensitive_first(rates: NDArray[np.float64], count: int) -> list[int]:
+    """The ``count`` agents whose gain moves a critical mode most (max |d Re lambda_k / d
+    theta_i|), most sensitive first: with many agents the panels show those that matter."""
+    order = np.argsort(-np.abs(rates).max(axis=1), kind="stable")
+    return [int(i) for i in order[:count]]
+
+
+def trajectory_figures(ctx: DesignContext, run: SimulationRun,
+                       agents: list[int] | None = None) -> tuple[Any, Any, int]:
+    """Per agent (``agents``, default the first ones): the annulus and every trajectory in the
+    pattern plane; and the distance to the reference over time (log scale: the controllers
+    differ by orders of magnitude)."""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
     traj, lay, net = run.trajectory, run.trajectory.layout, ctx.network
-    shown = min(lay.n, REPORT_AGENTS)
+    agents = list(range(min(lay.n, REPORT_AGENTS))) if agents is None else agents
+    shown = len(agents)
     basis = pattern_plane(net.axis, net.dimension)
     x0 = positions(traj.states[:, 0], lay, "reference")
     radii = annulus_radii(critical_modes(net.laplacian, run.pair, net.axis, net.dimension), x0)
     rows, cols = _grid(shown)
-    titles = [f"agent {i}" for i in range(shown)]
+    titles = [f"agent {i}" for i in agents]
     plane = make_subplots(rows=rows, cols=cols, subplot_titles=titles,
                           horizontal_spacing=0.09, vertical_spacing=0.12)
     error = make_subplots(rows=rows, cols=cols, subplot_titles=titles, shared_yaxes="all",
@@ -141,13 +151,13 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
     circle = np.exp(1j * np.linspace(0.0, 2.0 * math.pi, 121))
     # Drawn from the worst (fixed gains) to the reference, so the closest lines end on top.
     systems = [s for s in reversed(SYSTEMS) if s in lay.systems]
-    for i in range(shown):
-        row, col = i // cols + 1, i % cols + 1
+    for panel, i in enumerate(agents):
+        row, col = panel // cols + 1, panel % cols + 1
         for radius, edge in ((radii.outer[i], "outer"), (radii.inner[i], "inner")):
             plane.add_trace(go.Scatter(
                 x=radius * circle.real, y=radius * circle.imag, mode="lines",
                 line={"color": "#bbbbbb", "width": 6}, opacity=0.6, name="annulus (predicted)",
-                legendgroup="annulus", showlegend=i == 0 and edge == "outer",
+                legendgroup="annulus", showlegend=panel == 0 and edge == "outer",
                 hovertemplate=f"{edge} radius {radius:.4g} m<extra>agent {i}</extra>"),
                 row=row, col=col)
         for system in systems:
@@ -155,7 +165,7 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
             path = positions(traj.states, lay, system)[:, i, :] @ basis.T
             plane.add_trace(go.Scatter(
                 x=path[:, 0], y=path[:, 1], mode="lines", name=style.label,
-                legendgroup=system, showlegend=i == 0,
+                legendgroup=system, showlegend=panel == 0,
                 line={"color": style.color, "width": 1.0 if system == "reference" else 1.3,
                       "dash": "dot" if system == "reference" else "solid"},
                 hovertemplate="ξ = %{x:.4g} m, η = %{y:.4g} m<extra>" + style.label
@@ -167,13 +177,13 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
             distance[distance <= 0.0] = np.nan  # x(0) is shared: no point on a log axis
             error.add_trace(go.Scatter(
                 x=traj.times, y=distance, mode="lines", name=style.label,
-                legendgroup=system, showlegend=i == 0,
+                legendgroup=system, showlegend=panel == 0,
                 line={"color": style.color, "dash": style.dash, "width": style.error_width},
                 hovertemplate="t = %{x:.4g} s, |p − p_ref| = %{y:.3g} m<extra>" + style.label
                               + f", agent {i}</extra>"), row=row, col=col)
         plane.update_xaxes(title_text="ξ (m)", row=row, col=col)
-        plane.update_yaxes(title_text="η (m)", scaleanchor=f"x{i + 1 if i else ''}", row=row,
-                           col=col)
+        plane.update_yaxes(title_text="η (m)", scaleanchor=f"x{panel + 1 if panel else ''}",
+                           row=row, col=col)
         error.update_xaxes(title_text="t (s)", row=row, col=col)
     error.update_yaxes(type="log", exponentformat="power")
     error.update_yaxes(title_text="|p_i − p_ref,i| (m)", title_standoff=4, col=1)
@@ -188,10 +198,15 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun) -> tuple[Any, Any
 
 
 def margin_figure(curve: MarginCurve, margin: MarginOut) -> Any:
-    """alpha, beta, alpha_upper against eps (log-log), the rate limit ln(1 + tau)/T and eps*."""
+    """Top: alpha, beta and alpha_upper against eps (log-log) with the rate limit ln(1 + tau)/T;
+    eps* (attained, where max(alpha, beta) meets the limit) and the guaranteed margin (where
+    alpha_upper meets it) marked and labelled at those points. Bottom: the gap alpha_upper /
+    alpha, which the parallel lines of a log-log plot hide."""
     import plotly.graph_objects as go
+    from plotly.subplots import make_subplots
 
-    fig = go.Figure()
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, row_heights=[0.68, 0.32],
+                        vertical_spacing=0.06)
     # beta often equals alpha: drawn first and wider, so both stay visible.
     series = (("β (worst-case decay)", curve.beta, "#8fbbe0", "solid", 6, "square"),
               ("α (worst-case growth)", curve.alpha, "#d62728", "solid", 2, "circle"),
@@ -202,29 +217,41 @@ def margin_figure(curve: MarginCurve, margin: MarginOut) -> Any:
                                  line={"color": color, "dash": dash, "width": width},
                                  marker={"symbol": symbol, "size": 7},
                                  hovertemplate="ε = %{x:.3g} rad<br>" + name.split(" ")[0]
-                                               + " = %{y:.4g} 1/s<extra></extra>"))
+                                               + " = %{y:.4g} 1/s<extra></extra>"), row=1, col=1)
     limit = margin.rate_limit
     fig.add_trace(go.Scatter(x=[curve.eps[0], curve.eps[-1]], y=[limit, limit], mode="lines",
-                             name=f"ln(1+τ)/T = {limit:.3g} 1/s",
-                             line={"color": "#555555", "width": 1}))
-    marks = [("ε* (attained)", margin.bound, "#d62728", "top left"),
-             ("ε* guaranteed (from α_upper)", margin.guaranteed_bound, "#9467bd",
-              "bottom right")]
-    for name, eps, color, where in marks:
+                             name=f"rate limit ln(1+τ)/T = {limit:.3g} 1/s",
+                             line={"color": "#555555", "width": 1}), row=1, col=1)
+    marks = [("ε* attained", margin.bound, "#d62728", -40),
+             ("ε* guaranteed", margin.guaranteed_bound, "#9467bd", 40)]
+    for name, eps, color, dy in marks:
         if eps is None:
             continue
-        fig.add_vline(x=eps, line={"color": color, "dash": "dot", "width": 1})
-        fig.add_trace(go.Scatter(x=[eps], y=[limit], mode="markers+text", name=name,
-                                 text=[f"{name.split(' (')[0]} = {eps:.3g} rad"],
-                                 textposition=where, marker={"size": 13, "color": color,
-                                                             "symbol": "x"},
-                                 hovertemplate=f"{name}: {eps:.4g} rad<extra></extra>"))
+        # On the rate limit, where the curve crosses it: the label points at its own marker.
+        fig.add_trace(go.Scatter(x=[eps], y=[limit], mode="markers", name=f"{name} = "
+                                 f"{eps:.3g} rad", marker={"size": 13, "color": color,
+                                                           "symbol": "x"},
+                                 hovertemplate=f"{name}: {eps:.4g} rad<extra></extra>"),
+                      row=1, col=1)
+        fig.add_annotation(x=math.log10(eps), y=math.log10(limit), text=f"{name}<br>{eps:.3g} rad",
+                           showarrow=True, arrowhead=2, arrowcolor=color, ax=0, ay=dy,
+                           font={"color": color, "size": 12}, row=1, col=1)
+    gap = [None if u is None or a <= 0 else u / a for u, a in
+           zip(curve.alpha_upper, curve.alpha, strict=True)]
+    fig.add_trace(go.Scatter(x=curve.eps, y=gap, mode="lines+markers", name="gap α_upper / α",
+                             line={"color": "#444444"}, marker={"size": 6},
+                             hovertemplate="ε = %{x:.3g} rad<br>gap = %{y:.4g}<extra></extra>"),
+                  row=2, col=1)
+    fig.add_hline(y=1.0, line={"color": "#aaaaaa", "dash": "dot"}, row=2, col=1)
+    fig.update_xaxes(type="log", exponentformat="power", row=1, col=1)
+    fig.update_xaxes(type="log", exponentformat="power", title="uniform bound ε on |Δθ_i| (rad)",
+                     row=2, col=1)
+    fig.update_yaxes(title="rate (1/s)", type="log", exponentformat="power", row=1, col=1)
+    fig.update_yaxes(title="gap (α_upper / α)", row=2, col=1)
     fig.update_layout(title=f"Margin curve (T = {margin.horizon:g} s, τ = "
-                            f"{margin.tolerance:g})",
-                      xaxis={"title": "uniform bound ε on |Δθ_i| (rad)", "type": "log",
-                             "exponentformat": "power"},
-                      yaxis={"title": "rate (1/s)", "type": "log", "exponentformat": "power"},
-                      height=460, legend={"orientation": "h", "y": -0.22})
+                            f"{margin.tolerance:g}) and the certificate's gap",
+                      height=620, legend={"orientation": "h", "y": -0.14},
+                      margin={"l": 90})
     return fig
 
 
@@ -239,9 +266,202 @@ def sensitivity_figure(rates: NDArray[np.float64], omega: NDArray[np.float64]) -
         for k, (m, c, p) in enumerate((("a", "#1f77b4", ""), ("b", "#ff7f0e", "/")))
     ])
     fig.update_layout(title="Sensitivity of the critical modes to each agent's gain angle",
-                      barmode="group", yaxis_title="∂Re λ_k / ∂θ_i (1/(s·rad))", height=380,
-                      legend={"orientation": "h", "y": -0.2})
+                      barmode="group", yaxis={"title": "∂Re λ_k / ∂θ_i (1/(s·rad))",
+                                              "automargin": True},
+                      height=380, margin={"l": 90}, legend={"orientation": "h", "y": -0.2})
     return fig
+
+
+def digraph_figure(ctx: DesignContext, rates: NDArray[np.float64]) -> Any:
+    """The weighted digraph: agents on a circle (shaded by their largest sensitivity), an arrow
+    j -> i for every edge (agent i pursues agent j) labelled with its weight a_ij."""
+    import plotly.graph_objects as go
+
+    lap = ctx.network.laplacian
+    n = lap.shape[0]
+    angle = 2.0 * math.pi * np.arange(n) / n
+    xy = np.c_[np.cos(angle), np.sin(angle)]
+    weight = np.abs(rates).max(axis=1)
+    fig = go.Figure()
+    targets, sources = np.nonzero(-lap * (1 - np.eye(n)) > 0)
+    for i, j in zip(targets.tolist(), sources.tolist(), strict=True):
+        start, end = xy[j], xy[i]
+        fig.add_annotation(x=end[0] * 0.93 + start[0] * 0.07, y=end[1] * 0.93 + start[1] * 0.07,
+                           ax=start[0], ay=start[1], xref="x", yref="y", axref="x", ayref="y",
+                           showarrow=True, arrowhead=3, arrowsize=1.2, arrowwidth=1.4,
+                           arrowcolor="#666666", text="")
+        mid = (start + end) / 2 + 0.06 * np.array([-(end - start)[1], (end - start)[0]])
+        fig.add_annotation(x=mid[0], y=mid[1], text=f"{-lap[i, j]:.3g}", showarrow=False,
+                           font={"size": 11, "color": "#333333"}, bgcolor="rgba(255,255,255,0.7)")
+    fig.add_trace(go.Scatter(
+        x=xy[:, 0].tolist(), y=xy[:, 1].tolist(), mode="markers+text",
+        text=[str(i) for i in range(n)],
+        textfont={"color": "white"}, name="agents",
+        marker={"size": 26, "color": weight, "colorscale": "Reds", "cmin": 0,
+                "line": {"color": "#333333", "width": 1},
+                "colorbar": {"title": "max |∂Re λ/∂θ_i|", "thickness": 12}},
+        hovertemplate="agent %{text}<br>max |∂Re λ_k/∂θ_i| = %{marker.color:.3g} 1/(s·rad)"
+                      "<extra></extra>"))
+    fig.update_layout(title="The weighted digraph: an arrow j → i means agent i pursues agent j "
+                            "with weight a_ij", height=480, showlegend=False,
+                      xaxis={"visible": False}, yaxis={"visible": False, "scaleanchor": "x"})
+    return fig
+
+
+def witness_figure(margins: MarginsResponse) -> Any:
+    """The worst case's gain errors per agent inside the box |dtheta_i| <= eps_i."""
+    import plotly.graph_objects as go
+
+    wc = margins.worst_case
+    witness = np.asarray(wc.delta_theta, dtype=np.float64)
+    bound = np.broadcast_to(np.asarray(margins.bound, dtype=np.float64), witness.shape)
+    agents = [f"agent {i}" for i in range(witness.size)]
+    fig = go.Figure([
+        go.Bar(x=agents, y=witness, name="Δθ_i of the worst case (witness)",
+               marker={"color": "#d62728"},
+               hovertemplate="%{x}: Δθ = %{y:.4g} rad<extra></extra>"),
+        go.Scatter(x=agents, y=bound, mode="lines", name="+ε_i", line={"color": "#555555",
+                                                                        "dash": "dot"}),
+        go.Scatter(x=agents, y=-bound, mode="lines", name="−ε_i", line={"color": "#555555",
+                                                                         "dash": "dot"}),
+    ])
+    fig.update_layout(title=f"Worst case: α = {wc.alpha:.4g} 1/s (mode {wc.mode}) at these "
+                            "gain errors", yaxis={"title": "Δθ_i (rad)", "automargin": True},
+                      height=360, margin={"l": 90}, legend={"orientation": "h", "y": -0.2})
+    return fig
+
+
+MOTION_SAMPLES = 120  # random points of the box whose eigenvalues the motion view draws
+MOTION_STEPS = 21  # points on the straight path from the nominal gains to the witness
+MOTION_AGENTS = 200  # the view's dense eigenvalue problems (3n x 3n) are drawn up to this size
+
+
+def _followed(steps: list[NDArray[np.complex128]]) -> NDArray[np.complex128]:
+    """Eigenvalues of successive small steps, (steps, n), each column one eigenvalue followed by
+    matching every step's to the previous one (least total distance), so a line is one mode."""
+    from scipy.optimize import linear_sum_assignment
+
+    out = [steps[0]]
+    for lam in steps[1:]:
+        _, order = linear_sum_assignment(np.abs(out[-1][:, None] - lam[None, :]))
+        out.append(lam[order])
+    return np.array(out)
+
+
+def eigenvalue_motion_figure(ctx: DesignContext, margins: MarginsResponse) -> Any:
+    """Root-locus-like: the eigenvalues of A(theta_f + dtheta) near the imaginary axis as dtheta
+    moves from 0 to the witness (lines), and for seeded random points of the box (dots)."""
+    import plotly.graph_objects as go
+
+    net, pair = ctx.network, ctx.pair(margins.pair)
+    witness = np.asarray(margins.worst_case.delta_theta, dtype=np.float64)
+    bound = np.broadcast_to(np.asarray(margins.bound, dtype=np.float64), witness.shape)
+    nominal = np.linalg.eigvals(net.uncertain_system_matrix(pair.mu_a, pair.theta_f,
+                                                            np.zeros_like(witness)))
+    # The slow part of the spectrum: the critical modes and whatever else is near the axis.
+    keep = nominal.real >= 5.0 * float(np.sort(nominal.real)[-min(8, nominal.size)])
+    rng = np.random.default_rng(0)
+    samples = min(MOTION_SAMPLES, max(10, 40_000 // max(1, witness.size) ** 2))
+    cloud = np.concatenate([np.linalg.eigvals(net.uncertain_system_matrix(
+        pair.mu_a, pair.theta_f, rng.uniform(-bound, bound))) for _ in range(samples)])
+    window = cloud.real >= nominal.real[keep].min() - 1e-9
+    path = _followed([np.linalg.eigvals(net.uncertain_system_matrix(
+        pair.mu_a, pair.theta_f, s * witness)).astype(np.complex128)
+        for s in np.linspace(0.0, 1.0, MOTION_STEPS)])
+    fig = go.Figure()
+    fig.add_trace(go.Scatter(x=cloud.real[window], y=cloud.imag[window], mode="markers",
+                             name=f"{samples} random points of the box", opacity=0.35,
+                             marker={"size": 4, "color": "#1f77b4"},
+                             hovertemplate="λ = %{x:.4g} %{y:+.4g}i<extra>box</extra>"))
+    near = [k for k in range(path.shape[1]) if path[0, k].real >= nominal.real[keep].min() - 1e-9]
+    for n_line, k in enumerate(near):
+        fig.add_trace(go.Scatter(x=path[:, k].real, y=path[:, k].imag, mode="lines",
+                                 line={"color": "#d62728", "width": 2}, name="0 → witness",
+                                 showlegend=n_line == 0, legendgroup="path",
+                                 hovertemplate="λ = %{x:.4g} %{y:+.4g}i<extra>path</extra>"))
+    fig.add_trace(go.Scatter(x=nominal.real[keep], y=nominal.imag[keep], mode="markers",
+                             name="nominal (Δθ = 0)", marker={"size": 10, "symbol": "circle-open",
+                                                              "color": "#000000"}))
+    fig.add_vline(x=0.0, line={"color": "#888888", "width": 1})
+    fig.update_layout(title="Eigenvalue motion across the uncertainty box (the slow part of the "
+                            "spectrum of A(θ_f + Δθ))",
+                      xaxis_title="Re λ (1/s)", yaxis={"title": "Im λ (rad/s)",
+                                                       "automargin": True},
+                      height=480, legend={"orientation": "h", "y": -0.2})
+    return fig
+
+
+def pairs_table(ctx: DesignContext, spectrum: SpectrumResponse, chosen: int,
+                margins: MarginsResponse) -> str:
+    """Every feasible pair side by side: its gains and frequencies, and its margins (the other
+    pairs' margins computed here, up to :data:`PAIR_MARGINS` pairs)."""
+    from gtp.core.tasks import run_task
+
+    header = ["pair", "μ_a", "μ_b", "θ_f (rad)", "g_f (1/s)", "ω_a, ω_b (rad/s)", "ratio",
+              "mirror of", "ε* attained (rad)", "ε* guaranteed (rad)"]
+    rows = []
+    for p in spectrum.pairs:
+        if p.index == chosen:
+            m: MarginsResponse | None = margins
+        elif p.index < PAIR_MARGINS and ctx.network.n <= PAIR_MARGINS_AGENTS:
+            result = run_task("margins", ctx, pair=p.index)
+            m = result if isinstance(result, MarginsResponse) else None
+        else:
+            m = None
+        eps = "—" if m is None else f"{m.margin.bound:.4g}"
+        guaranteed = ("—" if m is None or m.margin.guaranteed_bound is None
+                      else f"{m.margin.guaranteed_bound:.4g}")
+        label = f"<b>{p.index} (chosen)</b>" if p.index == chosen else str(p.index)
+        rows.append([label, _fmt(p.mu_a), _fmt(p.mu_b), f"{p.theta_f:.6g}", f"{p.g_f:.6g}",
+                     f"{p.omega[0]:.5g}, {p.omega[1]:.5g}", f"{p.pattern.ratio:.4g}",
+                     "—" if p.mirror_of is None else str(p.mirror_of), eps, guaranteed])
+    return _table(header, rows)
+
+
+PAIR_MARGINS = 6  # pairs whose margins the per-pair table computes ...
+PAIR_MARGINS_AGENTS = 50  # ... up to this size (a margins run is seconds there, a minute at 1000)
+
+
+def requirements_table(ctx: DesignContext) -> str:
+    """The design's requirements evaluated as `gtp check` does."""
+    from gtp.core.requirements import check_design
+
+    req = ctx.design.requirements
+    if not any(v for v in req.model_dump().values()):
+        return '<p class="note">The design states no requirements.</p>'
+    report = check_design(ctx.design, ctx.design.name or "design")
+    if report.error is not None:
+        return f'<p class="bad">{html.escape(report.error)}</p>'
+    rows = [[html.escape(c.requirement), _verdict(c.passed), html.escape(c.measured_text),
+             html.escape(c.required_text)] for c in report.checks]
+    return _table(["requirement", "holds", "measured", "required"], rows)
+
+
+def delay_section(delay: Any) -> str:
+    """The communication-delay result, when the analysis has one."""
+    m = delay.margin
+    h_star = "none found" if m.h_star is None else f"{m.h_star:.4g} s"
+    rows = [["model", html.escape(str(delay.model))],
+            ["growth at h = " + f"{delay.bound:.3g} s", f"{delay.growth:.4g} 1/s (mode "
+                                                         f"{html.escape(str(delay.mode))})"],
+            ["first-order slope Re(ds/dh), modes a, b",
+             ", ".join(f"{v:.4g}" for v in np.asarray(delay.slope).ravel()) + " 1/s²"],
+            ["delay margin h*", h_star]]
+    return _table(None, [[f"<b>{html.escape(a)}</b>", b] for a, b in rows])
+
+
+def _meta(ctx: DesignContext) -> str:
+    """gtp's version, the design's content hash and the date: what a sign-off cites."""
+    import datetime
+    import hashlib
+
+    import gtp
+    from gtp.core.content import canonical_json
+
+    digest = hashlib.sha256(canonical_json(ctx.design).encode()).hexdigest()[:16]
+    now = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    return (f'<p class="meta" id="meta">gtp {html.escape(gtp.__version__)} · design hash '
+            f'<code>{digest}</code> (SHA-256 of the document with its defaults) · {now}</p>')
 
 
 # --- page ------------------------------------------------------------------------------------
@@ -356,6 +576,7 @@ margin-top:1.6em}
 table{border-collapse:collapse;margin:0.6em 0;font-size:0.92em}
 td,th{border:1px solid #ccc;padding:0.25em 0.6em;text-align:left;vertical-align:top}
 th{background:#f2f2f2}.ok{color:#1a7f37}.bad{color:#b42318}.note{color:#555;font-size:0.9em}
+.meta{color:#555;margin-top:0}
 .plot{page-break-inside:avoid;break-inside:avoid}
 @media print{body{max-width:none;padding:0}.modebar-container{display:none!important}
 h2{page-break-after:avoid}section{page-break-inside:auto}}
@@ -373,7 +594,7 @@ window.addEventListener('afterprint', gtpResize);
 
 
 def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: MarginsResponse,
-                curve: MarginCurve, run: SimulationRun) -> str:
+                curve: MarginCurve, run: SimulationRun, delay: Any = None) -> str:
     """The whole page as one string (plotly.js inlined once), titled with the design's name."""
     import plotly.io as pio
     from plotly.offline import get_plotlyjs
@@ -385,9 +606,12 @@ def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: Margins
 
     title = ctx.design.name or "design"
     pair = run.pair.index
-    plane, error, shown = trajectory_figures(ctx, run)
-    more = (f'<p class="note">Agents 0–{shown - 1} of {run.trajectory.layout.n} are drawn.</p>'
-            if shown < run.trajectory.layout.n else "")
+    agents = sensitive_first(margins.sensitivity, REPORT_AGENTS)
+    plane, error, shown = trajectory_figures(ctx, run, agents)
+    more = (f'<p class="note">The {shown} most sensitive of {run.trajectory.layout.n} agents '
+            f"are drawn, most sensitive first ({', '.join(map(str, agents))}).</p>"
+            if shown < run.trajectory.layout.n else
+            '<p class="note">Agents in order of sensitivity, most sensitive first.</p>')
     info = run.trajectory
     sim_note = (f"t_sim = {info.times[-1]:g} s, {info.steps} RK4 steps, positions sampled at "
                 f"{info.times.size} times; initial positions: {html.escape(run.positions_source)}")
@@ -395,13 +619,25 @@ def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: Margins
 
     controllers = response(ctx, run, with_series=False).controllers
     sections = [
-        f"<h1>gtp report: {html.escape(title)}</h1>", _summary(spectrum, margins, pair),
+        f"<h1>gtp report: {html.escape(title)}</h1>", _meta(ctx),
+        _summary(spectrum, margins, pair),
+        '<section id="requirements"><h2>Requirements</h2>', requirements_table(ctx),
+        "</section>",
+        '<section id="digraph-section"><h2>The weighted digraph</h2>',
+        plot(digraph_figure(ctx, margins.sensitivity), "digraph"), "</section>",
         "<section><h2>Spectrum and feasible pairs</h2>",
-        plot(spectrum_figure(spectrum, pair), "spectrum"), "</section>",
+        plot(spectrum_figure(spectrum, pair), "spectrum"),
+        '<div id="pairs">', pairs_table(ctx, spectrum, pair, margins), "</div></section>",
         "<section><h2>Annuli and trajectories</h2>", f'<p class="note">{sim_note}</p>', more,
         plot(plane, "trajectories"), plot(error, "errors"), "</section>",
         "<section><h2>Robustness margin</h2>", plot(margin_figure(curve, margins.margin),
                                                      "margin-curve"),
+        '<h3 id="witness-title">The worst case</h3>', plot(witness_figure(margins), "witness"),
+        '<h3>How the eigenvalues move across the box</h3>',
+        plot(eigenvalue_motion_figure(ctx, margins), "eigen-motion")
+        if ctx.network.n <= MOTION_AGENTS else
+        f'<p class="note">Not drawn above {MOTION_AGENTS} agents (one dense eigenvalue '
+        "problem per point).</p>",
         "</section><section><h2>Sensitivities</h2>",
         plot(sensitivity_figure(margins.sensitivity, spectrum.pairs[pair].omega),
              "sensitivity"),
@@ -414,6 +650,9 @@ def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: Margins
         " stays within ln(1+τ): a one-time rescaling while the angle errors settle is "
         "allowed.</p>", plot(mode_drift_figure(run), "mode-drift"), "</section>",
     ]
+    if delay is not None:
+        sections += ['<section id="delay"><h2>Communication delay</h2>', delay_section(delay),
+                     "</section>"]
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>gtp report: {html.escape(title)}</title><style>{STYLE}</style>"
             f"<script>{get_plotlyjs()}</script></head><body>" + "".join(sections)
@@ -421,9 +660,10 @@ def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: Margins
 
 
 def build_report(ctx: DesignContext, run: SimulationRun, spectrum: SpectrumResponse,
-                 margins: MarginsResponse) -> str:
+                 margins: MarginsResponse, delay: Any = None) -> str:
+    """The report; ``delay``: the analysis's delay result, shown when given."""
     curve = margin_curve(ctx, margins.margin.bound)
-    return render_html(ctx, spectrum, margins, curve, run)
+    return render_html(ctx, spectrum, margins, curve, run, delay)
 
 
 def report_html(design: DesignDocument | DesignContext) -> str:

@@ -48,8 +48,9 @@ def test_report_is_one_self_contained_file(report: Path) -> None:
     assert not re.search(r"""<(script|link|img|iframe)[^>]+(src|href)\s*=\s*["']?(https?:)?//""",
                          text)
     assert text.count("<script") >= 6 and "Plotly.newPlot" in text
-    for section in ("Spectrum and feasible pairs", "Annuli and trajectories", "Robustness margin",
-                    "Sensitivities", "Controller comparison"):
+    for section in ("Requirements", "The weighted digraph", "Spectrum and feasible pairs",
+                    "Annuli and trajectories", "Robustness margin", "Sensitivities",
+                    "Controller comparison", "Communication delay"):
         assert f"<h2>{section}</h2>" in text
     assert "paper-short.json" in text  # the design's label titles the report
     # ln r_k(t) with the transient and the drift lines, and the holds column beside kept.
@@ -74,13 +75,21 @@ def _traces(page: Any, div: str) -> list[dict[str, Any]]:
 @pytest.mark.slow
 @pytest.mark.integration
 def test_report_in_headless_chromium(report: Path) -> None:
-    with headless_page(1280, 900) as browser:
+    with headless_page(1400, 900) as browser:
         page = browser.page
         page.goto(report.as_uri())
-        page.wait_for_function("document.querySelectorAll('.main-svg').length >= 10")
+        page.wait_for_function("document.querySelectorAll('.main-svg').length >= 14")
         spectrum = _traces(page, "spectrum")
         margin = _traces(page, "margin-curve")
         errors_plot = _traces(page, "errors")
+        digraph = _traces(page, "digraph")
+        arrows = page.evaluate("document.getElementById('digraph').layout.annotations"
+                               ".filter(a => a.showarrow).length")
+        witness = _traces(page, "witness")
+        motion = _traces(page, "eigen-motion")
+        titles = page.evaluate("Array.from(document.querySelectorAll('#trajectories "
+                               ".gtitle, #trajectories .annotation-text')).map(e => e.textContent)")
+        texts = {k: page.inner_text(f"#{k}") for k in ("requirements", "pairs", "meta")}
         drawn_paths = page.evaluate("document.querySelectorAll('#spectrum .scatterlayer path')"
                                     ".length")
         ARTIFACTS.mkdir(parents=True, exist_ok=True)
@@ -99,6 +108,21 @@ def test_report_in_headless_chromium(report: Path) -> None:
     assert len(curve["α"]["x"]) >= 5
     assert {t["name"] for t in errors_plot} == {"DOB", "ISC", "MRAC", "fixed gains"}
     assert (ARTIFACTS / "report.png").stat().st_size > 50_000
+    # A sign-off's items (issue 21): the requirements as gtp check evaluates them, ...
+    assert "min_margin" in texts["requirements"] and "yes" in texts["requirements"]
+    # ... the digraph with its 7 weighted edges, the worst case's witness, the eigenvalue
+    # motion across the box, every feasible pair side by side, version, hash and date, ...
+    assert len(digraph[0]["x"]) == 5 and arrows == 7
+    assert witness[0]["name"].startswith("Δθ_i of the worst case") and len(witness[0]["x"]) == 5
+    assert {t["name"] for t in motion} >= {"0 → witness", "nominal (Δθ = 0)"}
+    assert "0 (chosen)" in texts["pairs"] and "\n1\t" in texts["pairs"]
+    assert re.search(r"gtp \d+\.\d+\.\d+ · design hash [0-9a-f]{16}", texts["meta"])
+    assert re.search(r"\d{4}-\d\d-\d\d \d\d:\d\d UTC", texts["meta"])
+    # ... the most sensitive agent's panel first, and the gap panel beside the margin curve.
+    # The paper's largest |d Re lambda_k / d theta_i| per agent: 0.82, 0.32, 0.30, 0.04, 0.
+    panels = [t for t in titles if t.startswith("agent ")]
+    assert panels == ["agent 0", "agent 3", "agent 1", "agent 2", "agent 4"]
+    assert curve["gap"]["name"] == "gap α_upper / α"
 
 
 @pytest.fixture

@@ -87,6 +87,7 @@ def render_plots(design: str, directory: Path) -> list[str]:
 
 def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
     """Write an analyze item's HTML report (its stored spectrum and margins, re-simulated)."""
+    from gtp.core.schemas.delay import DelayResponse
     from gtp.core.schemas.margins import MarginsResponse
     from gtp.core.schemas.spectrum import SpectrumResponse
     from gtp.core.tasks.context import DesignContext
@@ -99,7 +100,9 @@ def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
     # the stored results, read back into their result classes (the store holds JSON)
     spectrum = SpectrumResponse.model_validate(analyzed["spectrum"])
     margins = MarginsResponse.model_validate(analyzed["margins"])
-    scratch.write_text(report.build_report(ctx, run, spectrum, margins), encoding="utf-8")
+    delay = (DelayResponse.model_validate(analyzed["delay"]) if analyzed.get("delay") is not None
+             else None)
+    scratch.write_text(report.build_report(ctx, run, spectrum, margins, delay), encoding="utf-8")
     scratch.rename(path)
 
 
