@@ -185,50 +185,67 @@ def nominal_modes(network: Network, pair: Pair) -> NominalModes:
 
 @dataclass(frozen=True)
 class Separation:
-    """Bauer-Fike data of the nominal plane block ``M0 = V Lambda V^-1`` for following the critical
-    modes without continuation: every eigenvalue of ``M0 + E`` lies within ``r = cond(V) ||E||``
-    of a nominal one, so when ``r < gap / 4`` (``gap`` = the smallest distance from i omega_a or
-    i omega_b to any other nominal plane eigenvalue) the disc around each critical eigenvalue
-    holds exactly one eigenvalue all along ``t d`` (t in [0, 1], ``|d_i| <= pi/2``), and the
-    nearest eigenvalue at ``d`` is the one continuation follows, step by step."""
+    """Gershgorin discs of the plane block in the nominal eigenbasis, for following the critical
+    modes without continuation.
 
-    condition: float
-    gap: float
-    norm_m0: float
-    norm_n0: float
+    With ``M0 = V Lambda W`` (``W = V^-1``, V the eigenvectors of L) and
+    ``M(d) - M0 = diag(c) M0 + diag(s) N0`` (``c = cos d - 1``, ``s = sin d``), the matrix
+    ``W M(d) V = Lambda + F``, ``F = W diag(c) M0 V + W diag(s) N0 V``, has its eigenvalues in the
+    discs centred at ``lambda_i`` of radius ``rho_i`` = the absolute row sum of F, bounded by
+    ``sum_l |W_il| (|c_l| m_l + |s_l| n_l)`` (``m``, ``n`` the absolute row sums of ``M0 V``,
+    ``N0 V``), and also in those of the column sums, bounded by
+    ``sum_l w_l (|c_l| |M0 V|_lj + |s_l| |N0 V|_lj)`` (``w`` the column sums of ``|W|``): O(n^2)
+    per sample. The radii only shrink along ``t d`` (t in [0, 1], ``|d_i| <= pi/2``). When,
+    for both critical modes k, ``|lambda_k - lambda_i| > 3 rho_k + rho_i`` for every other i
+    (rows or columns), disc k holds exactly one eigenvalue all along the path and every other
+    eigenvalue stays farther from it than one step can move it: the nearest eigenvalue at d is
+    the one continuation follows."""
 
-    def radius(self, deltas: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Bauer-Fike radius for each row d: ``cond(V) (max|cos d - 1| ||M0|| + max|sin d| ||N0||)``
-        (``M(d) - M0 = diag(cos d - 1) M0 + diag(sin d) N0``)."""
+    nominal: NDArray[np.complex128]
+    critical: tuple[int, int]
+    left_abs: NDArray[np.float64]  # |W|
+    m0v_abs: NDArray[np.float64]  # |M0 V|
+    n0v_abs: NDArray[np.float64]  # |N0 V|
+
+    def radii(self, deltas: NDArray[np.float64]) -> tuple[NDArray[np.float64],
+                                                           NDArray[np.float64]]:
+        """Row and column disc radii for each row d of ``deltas`` (S, n): two (S, n) arrays."""
         d = np.asarray(deltas, dtype=np.float64)
-        change = (np.abs(np.cos(d) - 1.0).max(axis=-1) * self.norm_m0
-                  + np.abs(np.sin(d)).max(axis=-1) * self.norm_n0)
-        out: NDArray[np.float64] = self.condition * change
-        return out
+        c, s = np.abs(np.cos(d) - 1.0), np.abs(np.sin(d))
+        rows = (c * self.m0v_abs.sum(axis=1) + s * self.n0v_abs.sum(axis=1)) @ self.left_abs.T
+        w = self.left_abs.sum(axis=0)
+        columns = (c * w) @ self.m0v_abs + (s * w) @ self.n0v_abs
+        return rows, columns
+
+    def _isolated(self, rho: NDArray[np.float64]) -> NDArray[np.bool_]:
+        free = np.ones(rho.shape[0], dtype=np.bool_)
+        for k in self.critical:
+            others = np.arange(self.nominal.size) != k
+            gap = np.abs(self.nominal - self.nominal[k])[others]
+            free &= np.all(gap > 3.0 * rho[:, [k]] + rho[:, others], axis=1)
+        return free
 
     def continuation_free(self, deltas: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Rows where ``mode_rates(..., steps=(1.0,))`` equals the continued answer exactly."""
-        d = np.asarray(deltas, dtype=np.float64)
-        out: NDArray[np.bool_] = ((self.radius(d) < self.gap / 4.0)
-                                  & (np.abs(d).max(axis=-1) <= math.pi / 2))
+        d = np.atleast_2d(np.asarray(deltas, dtype=np.float64))
+        rows, columns = self.radii(d)
+        out: NDArray[np.bool_] = ((np.abs(d).max(axis=-1) <= math.pi / 2)
+                                  & (self._isolated(rows) | self._isolated(columns)))
         return out
 
 
 def separation(network: Network, pair: Pair) -> Separation:
-    """:class:`Separation` of the design (eigenvectors of L, O(n^3) once; a defective or
-    ill-conditioned L gives an infinite or huge condition number: continuation everywhere)."""
+    """:class:`Separation` of the design (eigenvectors of L, O(n^3) once; with a defective L
+    the inverse is not finite and every row is continued)."""
     modes = nominal_modes(network, pair)
     n = network.n
-    plane = modes.eigenvalues[:n]
-    gaps = []
-    for k in modes.critical:
-        others = np.abs(np.delete(plane, k) - plane[k])
-        gaps.append(float(others.min()) if others.size else math.inf)
     th = np.full(n, pair.theta_f)
     m0 = circular_block(network.laplacian, pair.mu_a, th)
     n0 = circular_block_derivative(network.laplacian, pair.mu_a, th)
-    right = modes.right[:, :n]
+    right, left = modes.right[:, :n], modes.left[:n, :]
     with np.errstate(all="ignore"):
-        condition = float(np.linalg.cond(right)) if np.all(np.isfinite(right)) else math.inf
-    return Separation(condition if math.isfinite(condition) else math.inf, min(gaps),
-                      float(np.linalg.norm(m0, 2)), float(np.linalg.norm(n0, 2)))
+        left_abs = np.abs(left)
+        if not np.all(np.isfinite(left_abs)):
+            left_abs = np.full((n, n), np.inf)
+    return Separation(modes.eigenvalues[:n].copy(), modes.critical, left_abs,
+                      np.abs(m0 @ right), np.abs(n0 @ right))

@@ -89,8 +89,9 @@ class LossModel:
         """Which rows of ``deltas`` (S, n) lose the pattern: the all-mode criterion of
         :func:`gtp.analysis.modes.mode_rates`. One eigenvalue problem per row decides it where
         continuation cannot change the answer: a mode grows too fast already (the abscissa
-        does not depend on how the critical modes are followed), or the Bauer-Fike discs prove
-        the nearest eigenvalues are the continued ones; the other rows are continued."""
+        does not depend on how the critical modes are followed), or the Gershgorin discs of
+        :class:`gtp.analysis.modes.Separation` prove the nearest eigenvalues are the continued
+        ones; the other rows are continued."""
         rates = mode_rates(self.network, self.pair, deltas, steps=(1.0,))
         lost = rates.lost(self.rate_limit)
         redo = (rates.abscissa <= self.rate_limit) & ~self.separation.continuation_free(deltas)

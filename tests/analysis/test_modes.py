@@ -88,7 +88,7 @@ def test_a_third_mode_counts() -> None:
 
 @pytest.mark.parametrize("design", list(corpus(7, seed=3)), ids=lambda d: d.name)
 def test_continuation_free_rows_give_the_continued_critical_modes(design: object) -> None:
-    """Where the Bauer-Fike discs certify it, the nearest eigenvalue at d (no continuation)
+    """Where the Gershgorin discs certify it, the nearest eigenvalue at d (no continuation)
     is exactly what continuation follows; bigger errors are not certified."""
     net, pair = design.network, design.pair  # type: ignore[attr-defined]
     sep = separation(net, pair)
@@ -101,12 +101,11 @@ def test_continuation_free_rows_give_the_continued_critical_modes(design: object
         fast = mode_rates(net, pair, deltas[free], steps=(1.0,))
         slow = mode_rates(net, pair, deltas[free])
         np.testing.assert_array_equal(fast.critical, slow.critical)
-        assert np.all(sep.radius(deltas[free]) < sep.gap / 4)
     assert not sep.continuation_free(np.full((1, net.n), 2.0)).any()
 
 
 def test_paper_design_needs_no_continuation_at_its_margin() -> None:
     net = Network(PAPER_L, AXIS, 3)
     sep = separation(net, PAPER_PAIR)
-    assert math.isfinite(sep.condition) and sep.gap == pytest.approx(0.2221199, abs=1e-6)
     assert sep.continuation_free(np.full((1, net.n), 1e-3)).all()
+    assert not sep.continuation_free(np.full((1, net.n), 0.5)).any()

@@ -66,7 +66,7 @@ def test_loss_criterion_agrees_with_the_full_system_matrix(paper: tuple[Network,
 
 @pytest.mark.parametrize("design", list(corpus(5, seed=9, high=20)), ids=lambda d: d.name)
 def test_losses_are_the_all_mode_criterion_of_the_margins(design: Any) -> None:
-    """The sampler's shortcut (no continuation where Bauer-Fike proves it unneeded) gives
+    """The sampler's shortcut (no continuation where the Gershgorin discs prove it unneeded) gives
     exactly gtp.analysis.modes.pattern_lost, at spreads where both paths are taken."""
     net, pair = design.network, design.pair
     model = _model(net, pair, 200)
