@@ -206,6 +206,22 @@ class Separation:
     left_abs: NDArray[np.float64]  # |W|
     m0v_abs: NDArray[np.float64]  # |M0 V|
     n0v_abs: NDArray[np.float64]  # |N0 V|
+    right_rows: NDArray[np.float64]  # absolute row sums of V
+    gain_vector: complex  # c0 = mu_a e^{i theta_f}: g_i - g_f = Re(c0 (e^{i d_i} - 1))
+    axis_real: NDArray[np.float64] | None  # Re(mu_j) - g_f: the axis block at d = 0 (3-D)
+
+    def axis_bound(self, deltas: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Upper bound on the axis block's largest real part for each row d (3-D): in the
+        eigenbasis of L, ``-diag(g) - L = V (diag(mu) - g_f) W - diag(g - g_f)``, so by
+        Gershgorin every eigenvalue has ``Re <= max_j (Re mu_j - g_f + sum_l |W_jl|
+        |g_l - g_f| v_l)``, ``v_l`` the absolute row sums of V. O(n^2) per sample."""
+        if self.axis_real is None:
+            raise ValueError("a 2-D design has no axis block")
+        d = np.atleast_2d(np.asarray(deltas, dtype=np.float64))
+        shift = np.abs(np.real(self.gain_vector * np.expm1(1j * d)))
+        rho = (shift * self.right_rows) @ self.left_abs.T
+        out: NDArray[np.float64] = (self.axis_real + rho).max(axis=1)
+        return out
 
     def radii(self, deltas: NDArray[np.float64]) -> tuple[NDArray[np.float64],
                                                            NDArray[np.float64]]:
@@ -247,5 +263,7 @@ def separation(network: Network, pair: Pair) -> Separation:
         left_abs = np.abs(left)
         if not np.all(np.isfinite(left_abs)):
             left_abs = np.full((n, n), np.inf)
+    axis_real = (modes.eigenvalues[n:].real.copy() if network.dimension == 3 else None)
     return Separation(modes.eigenvalues[:n].copy(), modes.critical, left_abs,
-                      np.abs(m0 @ right), np.abs(n0 @ right))
+                      np.abs(m0 @ right), np.abs(n0 @ right), np.abs(right).sum(axis=1),
+                      complex(pair.mu_a * np.exp(1j * pair.theta_f)), axis_real)

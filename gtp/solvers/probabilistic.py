@@ -52,6 +52,7 @@ BATCH_ELEMENTS = 1 << 21  # complex entries per stacked eigvals call (~32 MB): b
 GRID_POINTS = 17  # degradation curve: log-spaced eps ...
 GRID_SPAN = 32.0  # ... from eps*/2 up to GRID_SPAN * eps* (or the bound)
 REFINE_POINTS = 6  # second pass between eps_q and the next grid point (~4 % resolution)
+EVALUATIONS = 1 + GRID_POINTS + 1 + REFINE_POINTS  # spreads per sample: bound, grid, eps*, refine
 MAX_SAMPLES = 10_000_000
 DEFAULT_ACCURACY = 0.02  # Chernoff accuracy when no sample count is given (N = 6623 at 0.99)
 DEFAULT_CONFIDENCE = 0.99
@@ -87,18 +88,34 @@ class LossModel:
 
     def lost(self, deltas: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Which rows of ``deltas`` (S, n) lose the pattern: the all-mode criterion of
-        :func:`gtp.analysis.modes.mode_rates`. One eigenvalue problem per row decides it where
-        continuation cannot change the answer: a mode grows too fast already (the abscissa
-        does not depend on how the critical modes are followed), or the Gershgorin discs of
-        :class:`gtp.analysis.modes.Separation` prove the nearest eigenvalues are the continued
-        ones; the other rows are continued."""
-        rates = mode_rates(self.network, self.pair, deltas, steps=(1.0,))
-        lost = rates.lost(self.rate_limit)
-        redo = (rates.abscissa <= self.rate_limit) & ~self.separation.continuation_free(deltas)
-        if redo.any():
-            lost[redo] = mode_rates(self.network, self.pair, deltas[redo],
-                                    steps=CONTINUATION_STEPS).lost(self.rate_limit)
+        :func:`gtp.analysis.modes.mode_rates`, with the work it cannot need left out:
+
+        - in 3-D, the axis block's eigenvalues where its Gershgorin bound is already within the
+          limit (``Separation.axis_bound``: it cannot decide ``max(...) > limit`` there);
+        - the continuation steps where a mode grows too fast already (the abscissa does not
+          depend on how the critical modes are followed) or where the Gershgorin discs of
+          :class:`gtp.analysis.modes.Separation` prove the nearest eigenvalues are the
+          continued ones. The other rows are continued."""
+        lost = np.empty(deltas.shape[0], dtype=np.bool_)
+        abscissa = np.empty(deltas.shape[0])
+        axis_needed = (self.separation.axis_bound(deltas) > self.rate_limit
+                       if self.network.dimension == 3 else np.zeros(deltas.shape[0], np.bool_))
+        for rows, network in ((axis_needed, self.network), (~axis_needed, self.plane_only)):
+            if rows.any():
+                rates = mode_rates(network, self.pair, deltas[rows], steps=(1.0,))
+                lost[rows], abscissa[rows] = rates.lost(self.rate_limit), rates.abscissa
+        redo = (abscissa <= self.rate_limit) & ~self.separation.continuation_free(deltas)
+        for rows, network in ((redo & axis_needed, self.network),
+                              (redo & ~axis_needed, self.plane_only)):
+            if rows.any():
+                lost[rows] = mode_rates(network, self.pair, deltas[rows],
+                                        steps=CONTINUATION_STEPS).lost(self.rate_limit)
         return lost
+
+    @property
+    def plane_only(self) -> Network:
+        """The design without its axis block (the plane block's modes alone)."""
+        return Network(self.network.laplacian, self.network.axis, 2)
 
 
 def loss_model(network: Network, pair: Pair, horizon: float, tolerance: float,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from gtp.analysis.modes import (
+    axis_blocks,
     mode_rates,
     nominal_modes,
     pattern_lost,
@@ -109,3 +110,18 @@ def test_paper_design_needs_no_continuation_at_its_margin() -> None:
     sep = separation(net, PAPER_PAIR)
     assert sep.continuation_free(np.full((1, net.n), 1e-3)).all()
     assert not sep.continuation_free(np.full((1, net.n), 0.5)).any()
+
+
+@pytest.mark.parametrize("design", [d for d in corpus(9, seed=4) if d.network.dimension == 3],
+                         ids=lambda d: d.name)
+def test_axis_bound_is_above_the_axis_block_abscissa(design: object) -> None:
+    net, pair = design.network, design.pair  # type: ignore[attr-defined]
+    sep = separation(net, pair)
+    rng = np.random.default_rng(6)
+    for scale in (1e-4, 1e-2, 0.3):
+        deltas = scale * rng.uniform(-1.0, 1.0, (40, net.n))
+        actual = np.linalg.eigvals(axis_blocks(net, pair, deltas)).real.max(axis=1)
+        bound = sep.axis_bound(deltas)
+        assert np.all(bound >= actual - 1e-12)
+    nominal = np.linalg.eigvals(axis_blocks(net, pair, np.zeros((1, net.n)))).real.max()
+    assert sep.axis_bound(np.zeros((1, net.n)))[0] == pytest.approx(nominal, abs=1e-9)
