@@ -37,6 +37,7 @@ from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 
 CONTINUATION_STEPS = (0.25, 0.5, 0.75, 1.0)
+EXACT_BATCH_ELEMENTS = 1 << 20  # complex entries of the per-step products at a time (~16 MB)
 
 
 def rate_limit(horizon: float, tolerance: float) -> float:
@@ -203,6 +204,9 @@ class Separation:
 
     nominal: NDArray[np.complex128]
     critical: tuple[int, int]
+    left: NDArray[np.complex128]  # W = V^-1
+    m0v: NDArray[np.complex128]  # M0 V
+    n0v: NDArray[np.complex128]  # N0 V
     left_abs: NDArray[np.float64]  # |W|
     m0v_abs: NDArray[np.float64]  # |M0 V|
     n0v_abs: NDArray[np.float64]  # |N0 V|
@@ -241,13 +245,51 @@ class Separation:
             free &= np.all(gap > 3.0 * rho[:, [k]] + rho[:, others], axis=1)
         return free
 
-    def continuation_free(self, deltas: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Rows where ``mode_rates(..., steps=(1.0,))`` equals the continued answer exactly."""
+    def continuation_free(self, deltas: NDArray[np.float64],
+                          steps: tuple[float, ...] = CONTINUATION_STEPS) -> NDArray[np.bool_]:
+        """Rows where ``mode_rates(..., steps=(1.0,))`` equals ``mode_rates(..., steps)``
+        exactly: first the O(n^2) bound on the discs along the whole path, then, for the rows
+        it leaves, the discs of the exact F at each step (one n x n product per step)."""
         d = np.atleast_2d(np.asarray(deltas, dtype=np.float64))
         rows, columns = self.radii(d)
         out: NDArray[np.bool_] = ((np.abs(d).max(axis=-1) <= math.pi / 2)
                                   & (self._isolated(rows) | self._isolated(columns)))
+        left = np.flatnonzero(~out)
+        per_batch = max(1, EXACT_BATCH_ELEMENTS // (self.nominal.size ** 2))
+        for start in range(0, left.size, per_batch):
+            rows_here = left[start:start + per_batch]
+            out[rows_here] = self._steps_isolated(d[rows_here], steps)
         return out
+
+    def _steps_isolated(self, d: NDArray[np.float64], steps: tuple[float, ...]
+                        ) -> NDArray[np.bool_]:
+        """Exact Gershgorin discs of ``Lambda + F(t d)`` (centres ``lambda_i + F_ii``, radii the
+        off-diagonal row sums) at each step t: for each critical mode k, disc k is apart from
+        every other disc and, with the previous step's eigenvalue anywhere in the previous disc
+        k, every eigenvalue in disc k is nearer to it than any eigenvalue of another disc; at
+        the last step the same holds from the nominal eigenvalue (the single nearest pick)."""
+        ok = np.ones(d.shape[0], dtype=np.bool_)
+        nominal = self.nominal
+        for k in self.critical:
+            prev_centre = np.full(d.shape[0], nominal[k])
+            prev_radius = np.zeros(d.shape[0])
+            for t in steps:
+                f = self.left @ ((np.cos(t * d) - 1.0)[:, :, None] * self.m0v
+                                 + np.sin(t * d)[:, :, None] * self.n0v)
+                diag = np.diagonal(f, axis1=1, axis2=2)
+                centres = nominal + diag
+                radii = np.abs(f).sum(axis=2) - np.abs(diag)
+                others = np.arange(nominal.size) != k
+                ck, rk = centres[:, k], radii[:, k]
+                co, ro = centres[:, others], radii[:, others]
+                apart = np.abs(co - ck[:, None]) > ro + rk[:, None]
+                reach = np.abs(ck - prev_centre) + rk + prev_radius
+                nearest = np.abs(co - prev_centre[:, None]) - ro - prev_radius[:, None]
+                ok &= apart.all(axis=1) & (reach[:, None] < nearest).all(axis=1)
+                prev_centre, prev_radius = ck, rk
+            final = np.abs(centres[:, others] - nominal[k]) - radii[:, others]
+            ok &= ((np.abs(ck - nominal[k]) + rk)[:, None] < final).all(axis=1)
+        return ok
 
 
 def separation(network: Network, pair: Pair) -> Separation:
@@ -264,6 +306,7 @@ def separation(network: Network, pair: Pair) -> Separation:
         if not np.all(np.isfinite(left_abs)):
             left_abs = np.full((n, n), np.inf)
     axis_real = (modes.eigenvalues[n:].real.copy() if network.dimension == 3 else None)
-    return Separation(modes.eigenvalues[:n].copy(), modes.critical, left_abs,
-                      np.abs(m0 @ right), np.abs(n0 @ right), np.abs(right).sum(axis=1),
+    m0v, n0v = m0 @ right, n0 @ right
+    return Separation(modes.eigenvalues[:n].copy(), modes.critical, left, m0v, n0v, left_abs,
+                      np.abs(m0v), np.abs(n0v), np.abs(right).sum(axis=1),
                       complex(pair.mu_a * np.exp(1j * pair.theta_f)), axis_real)

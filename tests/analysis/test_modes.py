@@ -125,3 +125,19 @@ def test_axis_bound_is_above_the_axis_block_abscissa(design: object) -> None:
         assert np.all(bound >= actual - 1e-12)
     nominal = np.linalg.eigvals(axis_blocks(net, pair, np.zeros((1, net.n)))).real.max()
     assert sep.axis_bound(np.zeros((1, net.n)))[0] == pytest.approx(nominal, abs=1e-9)
+
+
+def test_exact_discs_certify_what_the_cheap_bound_cannot() -> None:
+    """A 40-agent digraph at 1e-3 rad: the O(n^2) bound certifies no row, the per-step exact
+    discs certify them, and those rows give exactly the continued critical modes."""
+    design = next(d for d in corpus(30, seed=8, low=40, high=40)
+                  if d.family == "medium" and d.network.dimension == 2)
+    net, pair = design.network, design.pair
+    sep = separation(net, pair)
+    deltas = 1e-3 * np.random.default_rng(1).uniform(-1.0, 1.0, (30, net.n))
+    rows, columns = sep.radii(deltas)
+    assert not (sep._isolated(rows) | sep._isolated(columns)).any()
+    free = sep.continuation_free(deltas)
+    assert free.mean() > 0.5
+    np.testing.assert_array_equal(mode_rates(net, pair, deltas[free], steps=(1.0,)).critical,
+                                  mode_rates(net, pair, deltas[free]).critical)
