@@ -51,18 +51,19 @@ if TYPE_CHECKING:
 # Public name -> the module that defines it (imported when the name is first used).
 _EXPORTS = {
     **dict.fromkeys(("Design", "load_design", "spectrum", "margins", "simulate", "analyze",
-                     "check", "design", "delay"), "gtp.api"),
+                     "check", "design", "delay", "probabilistic"), "gtp.api"),
     **dict.fromkeys(("SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult",
-                     "CheckResult", "DesignResult", "DelayResult"), "gtp.results"),
+                     "CheckResult", "DesignResult", "DelayResult",
+                     "ProbabilisticResult"), "gtp.results"),
     **dict.fromkeys(("GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable",
                      "SolverFailure"), "gtp.errors"),
 }
 __all__ = [  # noqa: RUF022 (grouped as above, not sorted)
     "__version__",
     "Design", "load_design", "spectrum", "margins", "simulate", "analyze", "check", "design",
-    "delay",
+    "delay", "probabilistic",
     "SpectrumResult", "MarginsResult", "SimulationResult", "AnalysisResult", "CheckResult",
-    "DesignResult", "DelayResult",
+    "DesignResult", "DelayResult", "ProbabilisticResult",
     "GtpError", "InvalidDesign", "InfeasibleRequest", "NotApplicable", "SolverFailure",
 ]
 

@@ -29,12 +29,13 @@ from gtp.results import (
     DelayResult,
     DesignResult,
     MarginsResult,
+    ProbabilisticResult,
     SimulationResult,
     SpectrumResult,
 )
 
 __all__ = ["Design", "analyze", "check", "delay", "design", "load_design", "margins",
-           "simulate", "spectrum"]
+           "probabilistic", "simulate", "spectrum"]
 
 _plot.register()  # plot() of every result: drawn by gtp.figures, a layer above the core
 
@@ -356,6 +357,46 @@ def design(design: DesignLike, *, axis: AxisLike | None = None, dimension: Liter
         design = as_design(design, axis, dimension).updated(synthesis=synthesis)
         axis, dimension = None, 3
     return _run(DesignResult, "design", design, axis, dimension)
+
+
+def probabilistic(design: DesignLike, *, samples: int | None = None,
+                  confidence: float | None = None, risk: float | None = None,
+                  axis: AxisLike | None = None,
+                  dimension: Literal[2, 3] = 3) -> ProbabilisticResult:
+    """How likely the pattern is lost under random gain errors (SPEC section 11).
+
+    Parameters
+    ----------
+    design : Design, dict, path or array
+        A design (see :func:`load_design`) or a Laplacian L (n x n). The errors' spread is
+        ``uncertainty.bound``, their law ``uncertainty.distribution`` (uniform or normal).
+    samples : int, optional
+        Number of seeded samples N; default ``probabilistic.samples`` of the document, or the
+        Chernoff count for ``probabilistic.accuracy`` (0.02: 6623 samples).
+    confidence : float, optional
+        Confidence of the Clopper-Pearson intervals; default ``probabilistic.confidence`` (0.99).
+    risk : float, optional
+        eps_q is the largest eps whose upper bound is <= risk; default ``probabilistic.risk``
+        (0.01).
+    axis, dimension
+        For a Laplacian, as in :func:`spectrum`.
+
+    Returns
+    -------
+    ProbabilisticResult
+        ``loss_probability`` (``estimate``, ``lower``, ``upper``) at the bound, ``curve`` (the
+        degradation curve), ``eps_q`` beside the worst-case ``eps_star``; ``to_dict()`` is
+        ``gtp probabilistic``'s JSON and ``plot()`` draws the curve.
+
+    Examples
+    --------
+    >>> import gtp
+    >>> p = gtp.probabilistic("examples/paper.json", samples=1000)  # doctest: +SKIP
+    >>> p.eps_q >= p.eps_star  # doctest: +SKIP
+    True
+    """
+    return _run(ProbabilisticResult, "probabilistic", design, axis, dimension, samples=samples,
+                confidence=confidence, risk=risk)
 
 
 def check(design: DesignLike, *, axis: AxisLike | None = None,

@@ -11,10 +11,11 @@ from __future__ import annotations
 from gtp.core.requirements import DesignReport as CheckResult
 from gtp.core.schemas.delay import DelayResponse as DelayResult
 from gtp.core.schemas.margins import MarginsResponse as MarginsResult
+from gtp.core.schemas.probabilistic import ProbabilisticResponse as ProbabilisticResult
 from gtp.core.schemas.simulation import AnalyzeResponse as AnalysisResult
 from gtp.core.schemas.simulation import SimulateResponse as SimulationResult
 from gtp.core.schemas.spectrum import SpectrumResponse as SpectrumResult
 from gtp.core.schemas.synthesis import DesignResponse as DesignResult
 
 __all__ = ["AnalysisResult", "CheckResult", "DelayResult", "DesignResult", "MarginsResult",
-           "SimulationResult", "SpectrumResult"]
+           "ProbabilisticResult", "SimulationResult", "SpectrumResult"]

@@ -9,6 +9,8 @@ Each requirement becomes one :class:`Check` (the two controller requirements one
 - ``min_delay_margin``: the delay margin h* (``delay`` task, ``margin.h_star``: the first uniform
   communication delay at which a root's growth or a critical root's decay, times T, reaches
   ln(1 + tau)) >= the minimum (s).
+- ``max_loss_probability``: the upper Clopper-Pearson bound of the loss probability at
+  ``uncertainty.bound`` (``probabilistic`` task, ``loss_probability.upper``) <= the maximum.
 - ``controllers_keep_formation``: the controller keeps both critical modes (``simulate`` task,
   ``controllers.<name>.kept``: mode amplitude ratios within [1/(1+tau), 1+tau] at t_sim).
 - ``controllers_hold_formation``: the controller holds the pattern (``controllers.<name>.holds``:
@@ -38,6 +40,7 @@ from gtp.analysis.metrics import kept_band
 from gtp.analysis.modes import rate_limit
 from gtp.core.schemas.design import DesignDocument
 from gtp.core.schemas.margins import MarginsResponse
+from gtp.core.schemas.probabilistic import ProbabilisticResponse
 from gtp.core.schemas.simulation import ControllerOut, NotApplicableOut, SimulateResponse
 from gtp.core.tasks import run_task
 from gtp.core.tasks.context import DesignContext
@@ -159,6 +162,9 @@ def check_design(design: DesignDocument, source: str) -> DesignReport:
             checks.append(_timed(lambda: _margin(ctx, float(req.min_margin or 0.0))))
         if req.min_delay_margin is not None:
             checks.append(_timed(lambda: _delay_margin(ctx, float(req.min_delay_margin or 0.0))))
+        if req.max_loss_probability is not None:
+            checks.append(_timed(lambda: _loss_probability(ctx, float(
+                req.max_loss_probability if req.max_loss_probability is not None else 1.0))))
         if req.controllers_keep_formation or req.controllers_hold_formation:
             checks += _formation(design, list(dict.fromkeys(req.controllers_keep_formation or [])),
                                  list(dict.fromkeys(req.controllers_hold_formation or [])))
@@ -224,6 +230,25 @@ def _delay_margin(ctx: DesignContext, minimum: float) -> Check:
                      f"no delay margin: {doc['margin']['reason']}", required_text, context)
     return Check("min_delay_margin", h_star >= minimum, float(h_star), minimum,
                  f"delay margin h* = {h_star:.4g} s", required_text, context)
+
+
+def _loss_probability(ctx: DesignContext, maximum: float) -> Check:
+    """The upper confidence bound of P_lost at uncertainty.bound must be <= the maximum: with
+    the confidence c the pattern is lost with probability at most that."""
+    unc, spec = ctx.design.uncertainty, ctx.design.probabilistic
+    context = (f"pair {ctx.design.pair}, {unc.distribution} errors, bound {unc.bound}, "
+               f"confidence {spec.confidence:g}, T = {unc.horizon:g} s, tolerance "
+               f"{unc.tolerance:g}")
+    required_text = f"upper bound <= {maximum:.4g}"
+    try:
+        result = run_task("probabilistic", ctx)
+    except GtpError as err:
+        return _unavailable("max_loss_probability", maximum, required_text, err, context)
+    assert isinstance(result, ProbabilisticResponse)
+    loss = result.loss_probability
+    return Check("max_loss_probability", loss.upper <= maximum, loss.upper, maximum,
+                 f"loss probability {loss.estimate:.4g} in [{loss.lower:.4g}, {loss.upper:.4g}] "
+                 f"from {result.samples} samples", required_text, context)
 
 
 def _formation(design: DesignDocument, keep: list[ControllerName],

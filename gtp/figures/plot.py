@@ -16,6 +16,7 @@ import numpy as np
 from gtp.core.results import FIGURES
 from gtp.core.schemas.delay import DelayResponse
 from gtp.core.schemas.margins import MarginsResponse, SweepPointOut
+from gtp.core.schemas.probabilistic import ProbabilisticResponse
 from gtp.core.schemas.simulation import AnalyzeResponse, ControllerOut, SimulateResponse
 from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.schemas.synthesis import DesignResponse
@@ -185,6 +186,28 @@ def margins_figure(m: MarginsResponse) -> Figure:
     return fig
 
 
+def probabilistic_figure(p: ProbabilisticResponse) -> Figure:
+    """The degradation curve: P_lost against eps with its Clopper-Pearson band, eps* and eps_q."""
+    fig, (ax,) = new_figure(width=6.5)
+    eps = np.array([c.eps for c in p.curve])
+    ax.fill_between(eps, [c.lower for c in p.curve], [c.upper for c in p.curve], alpha=0.3,
+                    color="tab:blue", label=f"{p.confidence:g} confidence band")
+    ax.plot(eps, [c.estimate for c in p.curve], marker=".", color="tab:blue",
+            label=f"P lost ({p.samples} {p.distribution} samples)")
+    ax.axvline(p.eps_star, color="tab:red", linestyle="--",
+               label=f"eps* = {p.eps_star:.3g} (worst case)")
+    if p.eps_q is not None:
+        ax.axvline(p.eps_q, color="tab:green", linestyle="-.",
+                   label=f"eps_q = {p.eps_q:.3g} (upper bound <= {p.risk:g})")
+    ax.axhline(p.risk, color="grey", linewidth=0.7, linestyle=":")
+    ax.set_xscale("log")
+    ax.set(xlabel="eps (rad)", ylabel="P(pattern lost)", ylim=(-0.02, 1.02),
+           title=f"Degradation curve (pair {p.pair}): P = {p.loss_probability.estimate:.3g} "
+                 f"at the bound")
+    ax.legend(loc="best", fontsize=8)
+    return fig
+
+
 def simulation_figure(sim: SimulateResponse) -> Figure:
     if sim.series is None:
         fig, (ax,) = new_figure()
@@ -280,4 +303,5 @@ def register() -> None:
     """Make these the ``plot()`` of the results (:data:`gtp.core.results.FIGURES`)."""
     FIGURES.update({SpectrumResponse: spectrum_figure, MarginsResponse: margins_figure,
                     SimulateResponse: simulation_figure, AnalyzeResponse: analysis_figure,
-                    DesignResponse: design_figure, DelayResponse: delay_figure})
+                    DesignResponse: design_figure, DelayResponse: delay_figure,
+                    ProbabilisticResponse: probabilistic_figure})

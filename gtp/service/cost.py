@@ -29,6 +29,10 @@ _SERIES_VALUE = 5e-8
 # A sweep point is a worst case and a certificate of its own: at least 0.15 s even at n = 5
 # (measured 0.24 CPU-s per point on the paper design), whatever the n^3 terms say.
 _SWEEP_POINT = 0.15
+# One sample's two n x n eigenvalue problems take at least ~4 us even at n = 5 (numpy's per-call
+# overhead: 40 us measured at load 11 in bench/results/probabilistic.md); eps* is ~10 worst cases.
+_SAMPLE_FLOOR = 4e-6
+_MARGIN_SEARCH = 10
 
 
 @dataclass(frozen=True)
@@ -72,7 +76,27 @@ def estimate(kind: str, design: DesignDocument, options: dict[str, Any]) -> tupl
         if kind == "analyze":
             seconds += estimate("margins", design, {})[0]
         return seconds, "simulation"
+    if kind == "probabilistic":
+        return _probabilistic(design, options)
     return 0.0, "graph"  # a task without a cost model: only the deadline applies
+
+
+def _probabilistic(design: DesignDocument, options: dict[str, Any]) -> tuple[float, str]:
+    """Every sample is evaluated at the bound and each eps of the curve: two n x n eigenvalue
+    problems (complex ~4x real) each, at least ``_SAMPLE_FLOOR``; plus eps*'s worst cases."""
+    from gtp.analysis.probabilistic import chernoff_samples
+    from gtp.solvers.probabilistic import EVALUATIONS
+
+    n, spec = design.graph.agents, design.probabilistic
+    option = options.get("samples")
+    given = option if option is not None else spec.samples
+    confidence = options.get("confidence") or spec.confidence
+    samples = given if given is not None else chernoff_samples(spec.accuracy, confidence)
+    per_sample = EVALUATIONS * max(_SAMPLE_FLOOR, 5 * _EIG * n**3)
+    seconds = _MARGIN_SEARCH * _WORST_CASE * n**3 + samples * per_sample
+    field = "samples" if option is not None else (
+        "probabilistic.samples" if spec.samples is not None else "probabilistic.accuracy")
+    return seconds, field
 
 
 def check_cost(caps: SyncCaps, kind: str, design: DesignDocument,

@@ -69,6 +69,7 @@ from gtp.core.results import Result
 from gtp.core.schemas.design import DesignDocument
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
+from gtp.solvers.probabilistic import MAX_SAMPLES
 
 
 def resolve(reference: str) -> Any:
@@ -232,6 +233,23 @@ TASKS: dict[str, Task] = {
         runner="gtp.core.tasks.simulate:run",
         response="gtp.core.schemas.simulation:SimulateResponse",
         options=(SERIES,), progress=True,
+    ),
+    "probabilistic": Task(
+        "probabilistic", "loss probability under random gain errors, degradation curve, eps_q",
+        runner="gtp.core.tasks.probabilistic:run",
+        response="gtp.core.schemas.probabilistic:ProbabilisticResponse",
+        options=(
+            Option("samples", "--samples", "number of samples N (overrides "
+                   "probabilistic.samples; default: the Chernoff count for its accuracy)",
+                   annotation=Annotated[int, Field(ge=1, le=MAX_SAMPLES)], value=int,
+                   metavar="N"),
+            Option("confidence", "--confidence", "confidence C of the Clopper-Pearson "
+                   "intervals, in (0, 1) (overrides probabilistic.confidence)",
+                   annotation=Annotated[float, Field(gt=0, lt=1)], value=float, metavar="C"),
+            Option("risk", "--risk", "risk Q: eps_q is the largest eps whose upper bound is "
+                   "<= Q, in (0, 1) (overrides probabilistic.risk)",
+                   annotation=Annotated[float, Field(gt=0, lt=1)], value=float, metavar="Q"),
+        ),
     ),
     "analyze": Task(
         "analyze", "spectrum + margins + simulation in one document",

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, PairAnalysis, feasible_pairs
@@ -11,9 +13,17 @@ from gtp.analysis.spectrum import Spectrum, spectrum
 from gtp.core.schemas.design import DesignDocument
 
 
+def _in_process(function: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
+    return map(function, items)
+
+
 @dataclass
 class DesignContext:
+    """``chunk_map`` runs a task's independent chunks (``map(function, items)``, results in
+    order): here by default; a Dask worker passes one that spreads them over the cluster."""
+
     design: DesignDocument
+    chunk_map: Callable[[Callable[[Any], Any], Iterable[Any]], Iterable[Any]] = _in_process
 
     @property
     def network(self) -> Network:

@@ -13,10 +13,11 @@ from __future__ import annotations
 import json
 import logging
 import os
+import sys
 import traceback
 import uuid
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from concurrent.futures import Executor, Future, InvalidStateError
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -71,12 +72,39 @@ def run_item(task: Task, design: str, options: str | None = None) -> Reply:
     too. Errors never escape: a bad design or a failing solver fails this item only."""
     from gtp.core.loading import stored_design
     from gtp.core.tasks import run_task
+    from gtp.core.tasks.context import DesignContext
 
     def run() -> str:
-        doc = run_task(task, stored_design(design), **(json.loads(options) if options else {}))
+        ctx = DesignContext(stored_design(design))
+        spread = dask_chunk_map()
+        if spread is not None:
+            ctx.chunk_map = spread
+        doc = run_task(task, ctx, **(json.loads(options) if options else {}))
         return json.dumps(doc.model_dump(mode="json"), separators=(",", ":"))
 
     return _replying(task.name, run)
+
+
+def _dask_map(function: Callable[[Any], Any], items: Iterable[Any]) -> list[Any]:
+    """A task's chunks as tasks of the cluster this item runs on (results in order)."""
+    from distributed import worker_client
+
+    with worker_client() as client:
+        return list(client.gather(client.map(function, list(items), pure=False)))
+
+
+def dask_chunk_map() -> Callable[[Callable[[Any], Any], Iterable[Any]], list[Any]] | None:
+    """Inside a Dask worker: a map that spreads a task's chunks over the cluster (the
+    probabilistic task's samples); None elsewhere (the chunks run in this process)."""
+    if "distributed" not in sys.modules:  # a local pool worker never imports it
+        return None
+    from distributed import get_worker
+
+    try:
+        get_worker()
+    except ValueError:
+        return None
+    return _dask_map
 
 
 def run_document(task: Task, design: DesignDocument, options: dict[str, Any]) -> Reply:
