@@ -62,14 +62,15 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
-from scipy.special import lambertw
 
 from gtp.errors import InvalidDesign
 
 DelayModel = Literal["neighbours", "relative"]
 MODELS: tuple[DelayModel, ...] = ("neighbours", "relative")
+MAX_DELAY = 100.0  # s: the largest delay the document takes and the margin search looks at
+# scipy is imported inside the functions: the design document's schema imports this module for
+# MAX_DELAY, and every command validates a document (scipy.linalg costs ~0.3 s to import).
 NEWTON_TOL = 1e-14  # relative step at which Newton on Delta stops
 NEWTON_ITERATIONS = 40
 MIN_NODES = 6
@@ -189,6 +190,8 @@ def lambert_rightmost(nu: NDArray[np.complex128], gain: float, h: float, first: 
     for each nu: ``s = -g + W_m(nu h e^{g h}) / h``; ``nu = 0`` gives ``s = -g`` and ``h = 0``
     gives ``s = nu - g`` (the principal branch; ``first = 1`` then has no root: -inf). The walk
     over branches stops at the bound of the module docstring."""
+    from scipy.special import lambertw
+
     nu = np.asarray(nu, dtype=np.complex128)
     if h == 0.0:
         if first > 0:
@@ -246,6 +249,8 @@ def refine_root(block: DelayBlock, delays: Delays, s0: complex,
     (Ruhe 1973; the bordered Newton step solved by one LU of Delta(s)):
     ``x = Delta(s)^{-1} Delta'(s) v``, ``s <- s - 1 / (c^H x)``, ``v <- x / (c^H x)``. The last
     LU also gives the left null vector ``w`` (one inverse iteration with ``Delta(s)^H``)."""
+    import scipy.linalg
+
     c = v0 / np.vdot(v0, v0)
     v, s = v0.astype(np.complex128), complex(s0)
     converged, it = False, 0
@@ -284,6 +289,8 @@ def null_vectors(delta: NDArray[np.complex128], guess: NDArray[np.complex128]
                  ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """Unit right and left null vectors of a matrix singular to rounding, by two inverse
     iterations each from one LU (a relative shift of 1e-13 keeps the LU finite)."""
+    import scipy.linalg
+
     shift = 1e-13 * max(float(np.abs(delta).max()), 1e-300)
     lu = scipy.linalg.lu_factor(delta + shift * np.eye(delta.shape[0]), check_finite=False)
     out = []
@@ -367,6 +374,8 @@ class CollocatedRoots:
 
 def collocated_roots(block: DelayBlock, h: float, count: int, nodes: int) -> CollocatedRoots:
     """Rightmost ``count`` generator eigenvalues (dense eigendecomposition)."""
+    import scipy.linalg
+
     values, vectors = scipy.linalg.eig(generator_matrix(block, h, nodes), check_finite=False)
     finite = np.isfinite(values)
     values, vectors = values[finite], vectors[:, finite]

@@ -37,6 +37,7 @@ from scipy.optimize import brentq, minimize
 from scipy.special import lambertw
 
 from gtp.analysis.delay import (
+    MAX_DELAY,
     DelayBlock,
     DelayModel,
     RefinedRoot,
@@ -61,7 +62,6 @@ COLLOCATION_MAX_SIZE = 600  # n (N + 1): above, continuation (dense eig is O((n 
 COLLOCATED = 8  # generator eigenvalues refined per block
 TRACKED_OTHERS = {"plane": 3, "axis": 1}  # non-critical roots followed per block at scale
 MATCH_TOL = 1e-7  # relative: a root this close to a critical root's continuation is that mode
-MAX_DELAY = 100.0  # s: a larger margin is reported as "at least MAX_DELAY"
 MIN_DELAY = 1e-15  # s: below this the margin search gives up
 MARGIN_RTOL = 1e-10
 BRACKET_STEP = 1.5

@@ -23,6 +23,7 @@ from pydantic import (
 from pydantic_core import PydanticCustomError
 
 from gtp.analysis.controllers import CONTROLLERS, ControllerName
+from gtp.analysis.delay import MAX_DELAY
 from gtp.analysis.graph import (
     MAX_DENSE_BYTES,
     MAX_WEIGHT,
@@ -51,7 +52,6 @@ from gtp.core.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.core.limits import check_agents, check_steps, limits_in
 from gtp.core.schemas.common import Count, Real, StrictModel, Text, integer
 from gtp.errors import InvalidDesign
-from gtp.solvers.delay import MAX_DELAY
 from gtp.solvers.probabilistic import (
     DEFAULT_ACCURACY,
     DEFAULT_CONFIDENCE,
