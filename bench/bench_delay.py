@@ -20,6 +20,7 @@ import argparse
 import json
 import math
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -137,10 +138,13 @@ def scaling(sizes: tuple[int, ...], repeats: int = 1) -> list[dict[str, Any]]:
             with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as fh:
                 json.dump(doc, fh)
             cmd = [sys.executable, "-m", "gtp", "delay", fh.name]
+            before = resource.getrusage(resource.RUSAGE_CHILDREN)
             run = median_run(cmd, repeats)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime) / repeats
             answer = json.loads(subprocess.run(cmd, capture_output=True, text=True).stdout)
             Path(fh.name).unlink()
-            row = {"n": design.network.n, "model": model, "wall": run.wall,
+            row = {"n": design.network.n, "model": model, "wall": run.wall, "cpu": cpu,
                    "peak_rss_mib": run.peak_rss_mib, "h_star": answer["margin"]["h_star"],
                    "growth": answer["growth"]}
             print(json.dumps(row), flush=True)
@@ -181,11 +185,13 @@ def report(result: dict[str, Any], fine: dict[str, Any], rows: list[dict[str, An
         f"largest relative difference of the rightmost root {fine['max_rel_error']:.1e}, "
         f"median {fine['median_rel_error']:.1e} (target 1e-6).", "",
         "## Whole process `gtp delay FILE` (OPENBLAS_NUM_THREADS=1)", "",
-        "| n | model | wall (s) | target (s, quiet machine) | peak RSS (MiB) |",
-        "|---|---|---|---|---|",
+        "| n | model | wall (s) | CPU (s) | target (s, quiet machine) | peak RSS (MiB) |",
+        "|---|---|---|---|---|---|",
     ]
-    lines += [f"| {r['n']} | {r['model']} | {r['wall']:.1f} | {TARGETS.get(r['n'], '-')} | "
-              f"{r['peak_rss_mib']:.0f} |" for r in rows]
+    lines += [f"| {r['n']} | {r['model']} | {r['wall']:.1f} | {r['cpu']:.1f} | "
+              f"{TARGETS.get(r['n'], '-')} | {r['peak_rss_mib']:.0f} |" for r in rows]
+    lines += ["", "CPU is user + system time of the process (`getrusage` of the children): on "
+              "the shared 2-core machine the wall time is the CPU time stretched by the load."]
     return "\n".join(lines) + "\n"
 
 
