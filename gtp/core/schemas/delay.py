@@ -70,8 +70,36 @@ class DelayNominalOut(Result):
 
 
 class DelayResponse(Result):
-    # gtp.DelayResult: growth, slopes and delay margin h* under communication delay, with the
-    # curve, the per-edge worst case and the delay-aware gains when asked for.
+    """``gtp.DelayResult``: growth, slopes and delay margin h* under communication delay, with
+    the curve, the per-edge worst case and the delay-aware gains when asked for (``gtp delay``,
+    ``POST /v1/delay``).
+
+    Attributes
+    ----------
+    pair : int
+    model : str
+        ``"neighbours"`` (own position at once, neighbours heard late) or ``"relative"``.
+    bound : float
+        The uniform delay h (s) of ``growth``.
+    growth : float
+        Largest real part of every characteristic root at ``bound`` (1/s); ``mode`` reaches it
+        (``"a"``, ``"b"`` or ``"other"``).
+    slope : numpy.ndarray, shape (2,)
+        ``[dRe s_a/dh, dRe s_b/dh]`` at h = 0 (1/s per s).
+    margin : DelayMarginOut
+        ``h_star`` (s, also ``r.h_star``), ``horizon``, ``tolerance``, ``rate_limit``,
+        ``at_least``, ``reason``.
+    curve : list of DelayPointOut or None
+        ``h``, ``growth``, ``mode`` at log-spaced delays (with ``sweep``).
+    worst_case : DelayWorstCaseOut or None
+        ``growth``, ``delays`` (the witness per edge), ``mode``, ``status``, ``reason`` (with
+        ``delay.edges``).
+    nominal : DelayNominalOut or None
+        ``h``, ``theta_f``, ``g_f``, ``omega`` (array), ``feasible``, ``reason`` (with
+        ``delay.nominal``).
+    """
+
+    docstring_for_python = True
     title = "DelayResult"
 
     pair: int = Field(description="index of the feasible pair")
