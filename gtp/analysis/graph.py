@@ -181,7 +181,9 @@ def strongly_connected_components(lap: NDArray[np.float64]) -> list[NDArray[np.i
     """Vertex sets of the strongly connected components of the digraph of ``lap`` (each sorted),
     sinks of the condensation first. Permuting L to follow them makes it block (upper)
     triangular, so its eigenvalues are those of the blocks ``L[C, C]``."""
-    _, label = _component_labels(*_edges(lap))
+    speakers, listeners, n = _edges(lap)
+    label = (_small_component_labels(speakers, listeners, n) if n <= SMALL_GRAPH
+             else _component_labels(speakers, listeners, n)[1])
     order = np.argsort(label, kind="stable")  # stable: each component's agents stay sorted
     bounds = np.flatnonzero(np.diff(label[order])) + 1
     return [np.asarray(c, dtype=np.int64) for c in np.split(order, bounds)]
@@ -211,9 +213,52 @@ def unreachable_agents(graph: Digraph) -> tuple[int, list[int]]:
     return root, np.flatnonzero(~reached).tolist()
 
 
+# Up to this many agents a spanning tree is confirmed by boolean path doubling (log2 n products
+# of n x n matrices: microseconds at n = 5, where scipy's graph routines cost ~1 ms per request).
+SMALL_GRAPH = 64
+
+
+def _reachability(speakers: NDArray[np.int64], listeners: NDArray[np.int64], n: int
+                  ) -> NDArray[np.bool_]:
+    """reach[i, j]: agent i reaches j along ``from -> to`` (itself included), by repeated
+    squaring of (I + A): paths of length up to 2^k after k squarings."""
+    reach = np.eye(n, dtype=np.uint8)
+    reach[speakers, listeners] = 1
+    for _ in range(max(1, int(np.ceil(np.log2(max(n, 2)))))):
+        reach = (reach @ reach > 0).astype(np.uint8)
+    return reach.astype(bool)
+
+
+def _some_root_reaches_all(speakers: NDArray[np.int64], listeners: NDArray[np.int64],
+                           n: int) -> bool:
+    """Whether one agent reaches every other along ``from -> to``."""
+    return bool(_reachability(speakers, listeners, n).all(axis=1).any())
+
+
+def _small_component_labels(speakers: NDArray[np.int64], listeners: NDArray[np.int64],
+                            n: int) -> NDArray[np.int64]:
+    """:func:`_component_labels`' labels from the reachability matrix (small n): agents that
+    reach each other share a component; a component reaches strictly more agents than any it
+    feeds, so ranking by that count puts the condensation's sinks first, as scipy does."""
+    reach = _reachability(speakers, listeners, n)
+    mutual = reach & reach.T
+    first = np.argmax(mutual, axis=1)  # each agent's component: its smallest member
+    count = reach.sum(axis=1)
+    roots = np.unique(first)
+    ranked = roots[np.lexsort((roots, count[roots]))]
+    label = np.empty(n, dtype=np.int64)
+    label_of_root = np.empty(n, dtype=np.int64)
+    label_of_root[ranked] = np.arange(ranked.size)
+    label[:] = label_of_root[first]
+    return label
+
+
 def require_spanning_tree(graph: Digraph) -> None:
     """Raise :class:`InvalidDesign` unless the digraph (a Laplacian or an edge list) has a
     directed spanning tree."""
+    speakers, listeners, n = _edges(graph)
+    if n <= SMALL_GRAPH and _some_root_reaches_all(speakers, listeners, n):
+        return
     root, missing = unreachable_agents(graph)
     if missing:
         shown = ", ".join(str(i) for i in missing[:20]) + (" ..." if len(missing) > 20 else "")

@@ -159,3 +159,41 @@ def test_dense_budget_is_checked_before_allocating() -> None:
         EdgeList(MAX_DENSE_AGENTS + 1, *(np.zeros(0, dtype=np.int64),) * 2,
                  np.zeros(0)).laplacian()
     assert MAX_DENSE_AGENTS == 8192
+
+
+def test_the_small_graph_path_agrees_with_the_component_search() -> None:
+    """require_spanning_tree's path doubling (n <= SMALL_GRAPH) against scipy's components and
+    BFS (unreachable_agents) on seeded random digraphs, sparse to dense, with and without a
+    spanning tree."""
+    from gtp.analysis.graph import SMALL_GRAPH, _edges, _some_root_reaches_all, unreachable_agents
+
+    rng = np.random.default_rng(22)
+    seen = set()
+    for _ in range(400):
+        n = int(rng.integers(1, 12)) if rng.random() < 0.9 else SMALL_GRAPH
+        adjacency = (rng.random((n, n)) < rng.uniform(0.02, 0.5)).astype(float)
+        np.fill_diagonal(adjacency, 0.0)
+        lap = np.diag(adjacency.sum(axis=1)) - adjacency
+        expected = unreachable_agents(lap)[1] == []
+        seen.add(expected)
+        assert _some_root_reaches_all(*_edges(lap)) == expected
+    assert seen == {True, False}
+
+
+def test_small_components_are_scipys() -> None:
+    """The small-n component labels give scipy's partition, sinks of the condensation first (a
+    listener's label never above its speaker's)."""
+    from gtp.analysis.graph import _component_labels, _edges, _small_component_labels
+
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        n = int(rng.integers(1, 14))
+        adjacency = (rng.random((n, n)) < rng.uniform(0.05, 0.4)).astype(float)
+        np.fill_diagonal(adjacency, 0.0)
+        lap = np.diag(adjacency.sum(axis=1)) - adjacency
+        speakers, listeners, _ = _edges(lap)
+        ours = _small_component_labels(speakers, listeners, n)
+        theirs = _component_labels(speakers, listeners, n)[1]
+        same = ours[:, None] == ours[None, :]
+        assert np.array_equal(same, theirs[:, None] == theirs[None, :])
+        assert np.all(ours[listeners] <= ours[speakers])
