@@ -48,10 +48,10 @@ D_T, D_RATE, SIN_U, COS_U, RATE_U = range(5)
 
 
 def _laws_version() -> str:
-    """Digest of the compiled-in sources: numba's cache only watches the file of the cached
-    function, so machine code compiled from an older :mod:`gtp.analysis.controllers` or
-    :mod:`gtp.analysis.network` must not be reused."""
-    source = inspect.getsource(laws) + inspect.getsource(network)
+    """Digest of the compiled-in functions' source (:data:`COMPILED_IN`): numba's cache only
+    watches the file of the cached function, so machine code compiled from an older law must not
+    be reused; edits elsewhere in those modules keep the cache."""
+    source = "".join(inspect.getsource(f) for f in COMPILED_IN)
     return hashlib.sha256(source.encode()).hexdigest()[:16]
 
 
@@ -74,6 +74,9 @@ def _cache_dir() -> str:
     return ""
 
 
+# The functions of gtp.analysis compiled into the loop (inlined below).
+COMPILED_IN = (laws.pd_law, laws.dob_law, laws.sliding_surface, laws.isc_law,
+               laws.uncertain_angle, laws.mrac_normalizer, network.gain_from_sin_cos)
 CACHE_DIR = _cache_dir()
 numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]  # read at decoration
 _jit = numba.njit(cache=bool(CACHE_DIR), error_model="numpy", nogil=True)
