@@ -258,11 +258,13 @@ def design_figure(r: DesignResponse) -> Figure:
         values = [marg.bound, np.nan if marg.guaranteed_bound is None else marg.guaranteed_bound]
         right.bar(x + (k - 0.5) * 0.4, values, width=0.4, color=color, label=name)
     basis = "guaranteed" if r.improvement_basis == "guaranteed_bound" else "attained"
-    improved = "" if r.improvement is None else f" ({basis} ×{r.improvement:.3g})"
+    improved = "" if r.improvement is None else f" (×{r.improvement:.3g})"
+    # The margins the improvement compares (guaranteed or attained), not a mix of both.
+    shown = [getattr(p.margin, r.improvement_basis) for p in (r.before, r.after)]
     right.set(xticks=x, xticklabels=[r"$\varepsilon^*$ attained", r"$\varepsilon^*$ guaranteed"],
               yscale="log", ylabel=r"margin $\varepsilon^*$ (rad)",
-              title=rf"Margins: $\varepsilon^*$ {r.before.margin.bound:.3g} → "
-                    f"{r.after.margin.bound:.3g} rad{improved}")
+              title=rf"{basis.capitalize()} $\varepsilon^*$ {shown[0]:.3g} → {shown[1]:.3g} rad"
+                    f"{improved}\nfrequency ratio {r.before.ratio:.3g} → {r.after.ratio:.3g}")
     _legend_below(right)
     return fig
 
