@@ -100,6 +100,17 @@ def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:
     return out
 
 
+def all_mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:
+    """Largest real part over EVERY eigenvalue of the full dn x dn A at each row of ``deltas``
+    (plain numpy, no block split: the independent all-mode brute force)."""
+    out = np.empty(len(deltas))
+    for row, delta in enumerate(deltas):
+        th = pair.theta_f + delta
+        out[row] = np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th))
+                                     ).real.max()
+    return out
+
+
 # --- A fresh interpreter -----------------------------------------------------------------------
 
 

@@ -3,23 +3,29 @@ radius within ``[1/(1+tau), 1+tau]`` over the mission horizon T, i.e.
 
     ``max(alpha(eps), beta(eps)) * T <= ln(1 + tau)``.
 
-The attained margin uses the worst case (:mod:`gtp.solvers.worst_case`); the guaranteed margin uses
+The attained margin uses the worst case over every mode (:mod:`gtp.solvers.worst_case`: alpha is
+the worst spectral abscissa, beta the critical modes' decay); the guaranteed margin uses
 the structured certified growth bound ``alpha_upper`` (:mod:`gtp.solvers.structured`, valid for
 time-varying errors, O(n^3) once per design and cheap per eps) in place of alpha. The certificate
 bounds growth only, so the decay side of the guaranteed margin still rests on the attained beta
 (nondecreasing in eps, so it holds below eps*). The rates grow about linearly with eps, so the
-root searches start from the first-order estimate and need only a few evaluations.
+root searches start from the first-order estimate and need only a few evaluations. Every worst case
+of a search starts from the witnesses of the ones before (a witness of a box lies in every larger
+box), so the rate the search sees never falls as eps grows, and the returned eps* is re-checked
+with every start: at eps* no constant dtheta the search knows of loses the pattern.
 
 :func:`sweep` gives alpha, beta and alpha_upper at log-spaced bounds: the curve eps* is read from.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.optimize import brentq
 
 from gtp.analysis.modes import rate_limit
@@ -29,7 +35,7 @@ from gtp.analysis.sensitivity import Sensitivity, sensitivities
 from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.structured import ModalSplit
-from gtp.solvers.worst_case import DEFAULT_STARTS, worst_case
+from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, worst_case
 
 REL_TOL = 1e-3  # relative accuracy of the attained margin
 GUARANTEED_REL_TOL = 1e-3  # cheap: the structured bound is O(n^2) per eps after its set-up
@@ -37,6 +43,8 @@ UNCERTIFIED = 1e300  # the rate an uncertifiable box is treated as having
 MIN_BOUND = 1e-12  # rad: below this the search gives up (reported as "no margin")
 MAX_BOUND = 1.0  # rad: a larger margin is reported as "at least MAX_BOUND"
 BRACKET_STEP = 1.25
+RECHECKS = 6  # rounds of "re-check with every start, search lower if it fails"
+WARM_KEPT = 24  # witnesses passed on between the worst cases of one search
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,33 @@ class Margin:
     evaluations: int
     certificates: int
     guaranteed_reason: str | None = None
+    binding: str | None = None  # what reaches the limit at eps*: "growth of mode b", ...
+
+
+@dataclass
+class _Warm:
+    """Worst cases of one search: each starts from the witnesses found so far."""
+
+    network: Network
+    pair: Pair
+    witnesses: list[NDArray[np.float64]] = field(default_factory=list)
+    last: dict[float, WorstCase] = field(default_factory=dict)
+
+    def __call__(self, eps: float, starts: int = 0) -> WorstCase:
+        wc = worst_case(self.network, self.pair, np.full(self.network.n, eps), starts=starts,
+                        warm=self.witnesses[-WARM_KEPT:])
+        self.witnesses += [wc.delta_theta, wc.beta_delta_theta]
+        self.last[eps] = wc
+        return wc
+
+
+def binding(wc: WorstCase) -> str:
+    """Which side of the criterion is the larger at this worst case."""
+    if wc.alpha >= wc.beta:
+        name = f"mode {wc.mode}" if wc.mode != "other" else \
+            f"another mode (nominal {wc.nominal.real:.6g}{wc.nominal.imag:+.6g}i)"
+        return f"growth of {name}"
+    return f"decay of mode {wc.beta_mode}"
 
 
 def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol: float,
@@ -81,7 +116,10 @@ def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol
         if eps < MIN_BOUND:
             return 0.0, calls
     root = brentq(excess, lo, hi, xtol=rel_tol * lo, rtol=rel_tol)
-    return max(lo, float(root) * (1.0 - rel_tol)), calls  # on the safe side of the tolerance
+    safe = max(lo, float(root) * (1.0 - rel_tol))  # on the safe side of the tolerance
+    if safe != lo and excess(safe) > 0.0:  # checked, not interpolated
+        safe = lo
+    return safe, calls
 
 
 def margin(
@@ -101,33 +139,38 @@ def margin(
         raise InvalidDesign("horizon", "must be > 0 (s)")
     if not tolerance > 0:
         raise InvalidDesign("tolerance", "must be > 0")
-    n = network.n
     limit = rate_limit(horizon, tolerance)
     sens = sensitivity if sensitivity is not None else sensitivities(
         network.laplacian, pair, network.axis, network.dimension)
     slope = float(np.abs(sens.rate).sum(axis=0).max())
     guess = limit / slope if slope > 0 else MAX_BOUND
+    search = _Warm(network, pair)
 
     def attained(eps: float, starts: int = 0) -> float:
-        wc = worst_case(network, pair, np.full(n, eps), starts=starts)
+        wc = search(eps, starts)
         return max(wc.alpha, wc.beta)
 
-    # The search uses the sensitivity-vertex start only; the answer is re-checked with the
-    # random multi-starts too, and searched again with them if they find a worse rate.
+    # The search uses the sensitivity-vertex starts only; the answer is re-checked with the
+    # random multi-starts too, and searched again with them if they find a worse rate, until
+    # the check holds (each round only shrinks the bound).
     bound, calls = _largest(attained, limit, guess, REL_TOL, BRACKET_STEP)
-    if bound > 0:
+    for _ in range(RECHECKS):
+        if bound <= 0:
+            break
         calls += 1
-        if attained(bound, DEFAULT_STARTS) > limit:
-            bound, more = _largest(lambda eps: attained(eps, DEFAULT_STARTS), limit, bound,
-                                   REL_TOL, BRACKET_STEP)
-            calls += more
+        if attained(bound, DEFAULT_STARTS) <= limit:
+            break
+        bound, more = _largest(lambda eps: attained(eps, DEFAULT_STARTS), limit,
+                               bound / BRACKET_STEP, REL_TOL, BRACKET_STEP)
+        calls += more
+    bind = binding(search.last[bound]) if bound in search.last else None
     if not guaranteed:
-        return Margin(bound, horizon, tolerance, limit, None, calls, 0)
+        return Margin(bound, horizon, tolerance, limit, None, calls, 0, binding=bind)
     if bound <= 0:
         return Margin(bound, horizon, tolerance, limit, None, calls, 0,
                       f"no bound above {MIN_BOUND:g} rad keeps the attained rate within the limit")
     found, certs, reason = _guaranteed(network, pair, bound, limit, split)
-    return Margin(bound, horizon, tolerance, limit, found, calls, certs, reason)
+    return Margin(bound, horizon, tolerance, limit, found, calls, certs, reason, bind)
 
 
 def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
@@ -164,27 +207,40 @@ def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
 @dataclass(frozen=True)
 class SweepPoint:
     """alpha, beta (worst case) and alpha_upper (certified; None when not certifiable) at one
-    uniform bound."""
+    uniform bound; ``mode`` reaches alpha."""
 
     bound: float
     alpha: float
     beta: float
     alpha_upper: float | None
+    mode: str = "a"
 
 
 def sweep(network: Network, pair: Pair, eps_min: float, eps_max: float, count: int,
           *, split: ModalSplit | None = None) -> tuple[SweepPoint, ...]:
     """alpha, beta and alpha_upper at ``count`` log-spaced uniform bounds in
-    ``[eps_min, eps_max]`` (SPEC section 4, the curve a designer reads eps* from)."""
+    ``[eps_min, eps_max]`` (SPEC section 4, the curve a designer reads eps* from).
+
+    Monotone by construction: each worst case starts from the smaller bounds' witnesses (they
+    lie in its box), so alpha and beta never fall; a certificate for a box also holds for every
+    smaller box, so alpha_upper at each bound is the smallest certified at it or above."""
     if not 0 < eps_min <= eps_max < math.pi:
         raise InvalidDesign("sweep", f"needs 0 < EPS_MIN <= EPS_MAX < pi, got {eps_min:g}, "
                                      f"{eps_max:g}")
     if count < 1:
         raise InvalidDesign("sweep", f"needs K >= 1 bounds, got {count}")
     split = split if split is not None else ModalSplit(network, pair)
+    search = _Warm(network, pair)
     points = []
     for eps in np.geomspace(eps_min, eps_max, count):
-        wc = worst_case(network, pair, float(eps))
+        wc = search(float(eps), DEFAULT_STARTS)
         cert = certified_bound(network, pair, float(eps), lower=wc.alpha, split=split)
-        points.append(SweepPoint(float(eps), wc.alpha, wc.beta, cert.alpha_upper))
+        points.append(SweepPoint(float(eps), wc.alpha, wc.beta, cert.alpha_upper, wc.mode))
+    best: float | None = None
+    for k in range(len(points) - 1, -1, -1):
+        upper = points[k].alpha_upper
+        if upper is not None and (best is None or upper < best):
+            best = upper
+        if best is not None and best != upper:
+            points[k] = dataclasses.replace(points[k], alpha_upper=best)
     return tuple(points)

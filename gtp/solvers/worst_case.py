@@ -1,31 +1,41 @@
-"""Worst-case drift of the critical modes over a box of gain-angle errors (CasADi + IPOPT).
+"""Worst-case growth of every mode and decay of the critical modes over a box of gain-angle errors.
 
-For each critical mode k and each direction (max / min) we solve the eigenpair NLP
+``alpha`` is the worst spectral abscissa over ``|dtheta_i| <= eps_i``: the largest real part of ANY
+eigenvalue of ``A(theta_f + dtheta)``, computed from the exact split of A into the complex n x n
+plane block ``M(d) = diag(cos d) M0 + diag(sin d) N0`` and (3-D) the real axis block
+``-diag(g) - L`` (:mod:`gtp.analysis.modes`). ``beta`` is the largest decay rate of the two critical
+modes, each followed by continuation from its nominal eigenvalue.
+
+The abscissa is a maximum over branches and nonsmooth where they cross, but
+``max_box max_j Re lambda_j = max_j max_box Re lambda_j``: each branch j (the critical pair and the
+slowest other modes, ranked by their first-order reach over the box) is maximised on its own, where
+it is smooth, by the eigenpair NLP
 
     max  +-Re(lambda)   over dtheta, v in C^n, lambda in C
-    s.t. M(theta_f + dtheta) v = lambda v,   u_k^H v = 1,   |dtheta_i| <= eps_i,
+    s.t. M(theta_f + dtheta) v = lambda v,   u^H v = 1,   |dtheta_i| <= eps_i
 
-with ``M(theta_f + dtheta) = diag(cos dtheta) M0 + diag(sin dtheta) N0`` the n x n complex block of
-A on ``C^n (x) r`` (see :mod:`gtp.analysis.sensitivity`): the same eigenvalues as the dn x dn real
-A, so the NLP is 3n + 2 real unknowns in 2-D and 3-D alike. The normalisation ``u_k^H v = 1`` (u_k
-the nominal eigenvector) follows the mode by continuation. The NLP depends on n only (the design
-enters as parameters), so it is built once per n and reused. Starts: the box vertex the first-order
-sensitivities point to, then seeded random points. Every candidate is polished (clipped to the box,
-near-bound coordinates tried on the bound) and ranked by numpy eigenvalues of the n x n block; the
-winner is re-evaluated with numpy on the full A, the number reported.
+(u the branch's eigenvector at the start: the normalisation follows the branch). Every witness,
+every start, every box vertex the sensitivities of the slow modes point to, the uniform vertices
+(the axis block's worst case) and the caller's ``warm`` witnesses (a smaller box's answers, which
+lie in this box) are then ranked by the all-mode abscissa; from the best one the branch on top
+there is ascended again (an active-branch step: where two branches cross, the one on top is the
+one to push), until the abscissa stops rising. So the answer is never below a vertex, a start or a
+warm witness, and a sweep that passes its witnesses along never falls.
 
-Above ``IPOPT_MAX_AGENTS`` the NLP's dense n x n data make IPOPT's KKT factorisations and the
-CasADi graph too costly (n = 50: seconds per solve; n = 1000: out of reach), so the same problem
-is solved by L-BFGS-B on ``Re lambda_k(dtheta)`` itself from the same starts: the eigentriple
-follows the mode by inverse iteration (one LU of the n x n block per evaluation) and the
-analytic gradient is ``d lambda / d dtheta_i = conj(w_i) (dM/d dtheta_i v)_i / (w^H v)``. The
-reported eigenvalue is checked on the full A by its residual ``||A (v (x) r) - lambda v (x) r||``
-(Bauer-Fike) instead of a dn x dn eigendecomposition.
+Up to ``IPOPT_MAX_AGENTS`` the NLP is solved by CasADi + IPOPT (built once per n, the design as
+parameters); above, its dense n x n data make IPOPT too costly, and the same branch problem is
+solved by L-BFGS-B on ``Re lambda_j(dtheta)`` itself: the eigentriple follows the branch by inverse
+iteration (one LU of the n x n block per evaluation), the analytic gradient is
+``d lambda / d dtheta_i = conj(w_i) (dM/d dtheta_i v)_i / (w^H v)``. The reported rate is numpy's on
+the full dn x dn A up to ``IPOPT_MAX_AGENTS``, the blocks' numpy eigenvalues (the same spectrum) up
+to ``DENSE_MAX_AGENTS``, and above that the top branch's eigenvalue checked on the full A by its
+residual ``||A (v (x) r) - lambda v (x) r||`` (Bauer-Fike).
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -35,30 +45,33 @@ from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import minimize
 
+from gtp.analysis.modes import NominalModes, mode_rates, nominal_modes
 from gtp.analysis.network import Network, gain_for_angle
-from gtp.analysis.pattern import Pair, critical_modes
+from gtp.analysis.pattern import Pair
 from gtp.analysis.rotation import rotation_eigenvector
-from gtp.analysis.sensitivity import (
-    Sensitivity,
-    circular_block,
-    circular_block_derivative,
-    sensitivities,
-)
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 from gtp.errors import InvalidDesign
 from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 
 MODES = ("a", "b")
-DEFAULT_STARTS = 2  # random starts per (mode, direction), after the sensitivity vertex
+DEFAULT_STARTS = 2  # random starts per (branch, direction), after the sensitivity vertex
 IPOPT_MAX_AGENTS = 20  # above: L-BFGS-B on the eigenvalue (see the module docstring)
+DENSE_MAX_AGENTS = 400  # up to: every mode from numpy eigenvalues of the blocks at each candidate
 LARGE_STARTS_MAX_AGENTS = 200  # above: the sensitivity vertex only (one LU costs ~0.1-0.5 s)
+OTHER_BRANCHES = 3  # slowest other modes (by first-order reach) maximised on their own
+POOL_OTHERS = 12  # other modes whose sensitivity vertices join the candidate pool (small n)
+POLISH_ROUNDS = 3  # active-branch ascents from the best candidate
+EXACT_CHECKED = 3  # candidates whose every mode is computed (above IPOPT_MAX_AGENTS)
 GRADIENT_ITERATIONS = 60
 RESIDUAL_TOL = 1e-8  # relative residual on the full A for a reported eigenvalue
 SNAP_TOL = 1e-6  # relative: an IPOPT coordinate this close to a bound is tried on the bound
+CLUSTER_REACH = 2.0  # an eigenvalue within this many first-order reaches of a critical one
 
 
 @dataclass(frozen=True)
 class Extreme:
-    """One (mode, direction) result: the real part reached at ``delta_theta`` (numpy-evaluated)."""
+    """One (branch, direction) result: the branch's real part at ``delta_theta``. ``mode`` is
+    "a", "b" or "other" (then ``nominal`` says which: its eigenvalue at dtheta = 0)."""
 
     mode: str
     direction: str  # "max" or "min"
@@ -66,12 +79,16 @@ class Extreme:
     eigenvalue: complex
     delta_theta: NDArray[np.float64]
     status: SolverStatus
+    nominal: complex = 0j
 
 
 @dataclass(frozen=True)
 class WorstCase:
-    """``alpha`` = largest growth rate over modes, reached at ``delta_theta`` by mode ``mode``;
-    ``beta`` = largest decay rate ``-min Re(lambda_k)``, reached at ``beta_delta_theta``."""
+    """``alpha`` = worst spectral abscissa over the box (every mode), reached at ``delta_theta``
+    by ``mode`` ("a", "b" or "other"; ``nominal`` its eigenvalue at dtheta = 0, ``eigenvalue`` at
+    the witness); ``beta`` = largest decay rate ``-min Re(lambda_k)`` of the critical modes
+    (followed by continuation), reached at ``beta_delta_theta``; ``reason`` names a near-degenerate
+    cluster around a critical mode (None when there is none)."""
 
     alpha: float
     beta: float
@@ -82,6 +99,15 @@ class WorstCase:
     status: SolverStatus
     extremes: tuple[Extreme, ...]
     bound: NDArray[np.float64]
+    eigenvalue: complex = 0j
+    nominal: complex = 0j
+    reason: str | None = None
+
+    @property
+    def witnesses(self) -> tuple[NDArray[np.float64], ...]:
+        """Every witness found: warm starts for a larger box (they lie inside it)."""
+        return (self.delta_theta, self.beta_delta_theta,
+                *(e.delta_theta for e in self.extremes))
 
 
 Bound = float | list[float] | NDArray[np.float64]
@@ -137,139 +163,90 @@ class _Problem:
     eps: NDArray[np.float64]
     m0: NDArray[np.complex128]
     n0: NDArray[np.complex128]
-    lam0: NDArray[np.complex128]  # nominal i omega_a, i omega_b
-    u: NDArray[np.complex128]  # (2, n) nominal right vectors of M
-    y: NDArray[np.complex128]  # (2, n) nominal left vectors of M
-    sens: Sensitivity
+    modes: NominalModes
 
     @property
     def n(self) -> int:
         return self.network.n
 
+    @property
+    def critical(self) -> tuple[int, int]:
+        return self.modes.critical
+
     def block(self, delta: NDArray[np.float64]) -> NDArray[np.complex128]:
         return np.cos(delta)[:, None] * self.m0 + np.sin(delta)[:, None] * self.n0
 
-    def full_eigenvalues(self, delta: NDArray[np.float64]) -> NDArray[np.complex128]:
-        """Eigenvalues of the dn x dn real A(theta_f + delta), plain numpy."""
+    def right(self, j: int) -> NDArray[np.complex128]:
+        v = self.modes.right[:, j]
+        return v / np.linalg.norm(v)
+
+    def left(self, j: int) -> NDArray[np.complex128]:
+        """w with ``w^H M0 = lambda_j w^H`` (a row of V^{-1}, conjugated)."""
+        w = self.modes.left[j, :].conj()
+        return w / np.linalg.norm(w)
+
+    def label(self, j: int) -> str:
+        a, b = self.critical
+        return "a" if j == a else "b" if j == b else "other"
+
+    def predicted(self, j: int, delta: NDArray[np.float64]) -> complex:
+        return complex(self.modes.eigenvalues[j] + self.modes.sensitivity[:, j] @ delta)
+
+    def system(self, delta: NDArray[np.float64]) -> NDArray[np.float64]:
         th = self.pair.theta_f + delta
-        a = self.network.system_matrix(th, gain_for_angle(self.pair.mu_a, th))
-        return np.linalg.eigvals(a).astype(np.complex128)
+        return self.network.system_matrix(th, gain_for_angle(self.pair.mu_a, th))
 
 
 # The eps-independent part of the last problem: a margin search solves the same design at
-# several eps, and at n = 300 the critical modes and sensitivities (8 inverses) cost ~0.8 s.
+# several eps, and at n = 300 the modal data cost ~0.5 s.
 _LAST: list[tuple[Network, Pair, _Problem]] = []
 
 
-def _problem(network: Network, pair: Pair, eps: NDArray[np.float64],
-             sens: Sensitivity | None = None) -> _Problem:
-    """``sens``: the caller's sensitivities of (network, pair), when it has them already."""
+def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem:
     last = _LAST[0] if _LAST else None  # one read: other threads may replace the entry
     if last is not None and last[0] is network and last[1] is pair:
         return dataclasses.replace(last[2], eps=eps)
-    lap, axis, dim = network.laplacian, network.axis, network.dimension
+    lap = network.laplacian
     th = np.full(network.n, pair.theta_f)
-    modes = critical_modes(lap, pair, axis, dim)
     prob = _Problem(
         network=network, pair=pair, eps=eps,
         m0=circular_block(lap, pair.mu_a, th), n0=circular_block_derivative(lap, pair.mu_a, th),
-        lam0=modes.eigenvalues, u=modes.agent_right,
-        y=modes.left.reshape(2, network.n, dim) @ rotation_eigenvector(axis, dim).conj(),
-        sens=sens if sens is not None else sensitivities(lap, pair, axis, dim),
+        modes=nominal_modes(network, pair),
     )
     _LAST[:] = [(network, pair, prob)]  # a slice assignment: atomic under the GIL
     return prob
+
+
+def _plane_others(prob: _Problem, count: int) -> list[int]:
+    """The ``count`` non-critical plane modes with the largest first-order reach over the box."""
+    n = prob.n
+    reach = prob.modes.reach(prob.eps)[:n]
+    order = [int(j) for j in np.argsort(-reach, kind="stable") if j not in prob.critical]
+    return order[:count]
+
+
+def _vertex(prob: _Problem, j: int, sign: float) -> NDArray[np.float64]:
+    """The box vertex branch j's first-order rates point to (agents with zero rate at 0)."""
+    return sign * np.sign(prob.modes.sensitivity[:, j].real) * prob.eps
 
 
 def _nearest(values: NDArray[np.complexfloating[Any, Any]], target: complex) -> complex:
     return complex(values[int(np.argmin(np.abs(values - target)))])
 
 
-def _starts(prob: _Problem, k: int, sign: float, count: int, rng: np.random.Generator
-            ) -> list[NDArray[np.float64]]:
-    """The vertex the first-order rates point to (agents with zero rate at 0), then random."""
-    vertex = sign * np.sign(prob.sens.rate[:, k]) * prob.eps
-    return [vertex] + [rng.uniform(-prob.eps, prob.eps) for _ in range(count)]
-
-
 CONTINUATION_STEPS = (0.25, 0.5, 0.75, 1.0)
 
 
-def _evaluate(prob: _Problem, k: int, delta: NDArray[np.float64]) -> tuple[float, complex]:
-    """Rate of mode k at ``delta`` from the n x n block (same eigenvalues as A, a fraction of the
-    cost: candidates are ranked with it), following mode k from its nominal eigenvalue along
-    the segment t delta. IPOPT's own eigenvalue (``guess``) can belong to another mode: its
-    normalisation u_k^H v = 1 does not pin the mode at large eps (one n = 30 design at
-    eps = 0.01 reported a decay of 0.48 where mode b itself grows at 0.14)."""
-    lam = complex(prob.lam0[k])
+def _follow(prob: _Problem, j: int, delta: NDArray[np.float64]) -> complex:
+    """Branch j's eigenvalue at ``delta``: from its nominal eigenvalue along ``t delta`` (numpy
+    eigenvalues of the block for small n; inverse iteration from the first-order prediction
+    above ``IPOPT_MAX_AGENTS``)."""
+    if prob.n > IPOPT_MAX_AGENTS:
+        return _eigentriple(prob, delta, prob.predicted(j, delta), prob.right(j), prob.left(j))[0]
+    lam = complex(prob.modes.eigenvalues[j])
     for t in CONTINUATION_STEPS:
         lam = _nearest(np.linalg.eigvals(prob.block(t * delta)), lam)
-    return lam.real, lam
-
-
-def _reported(prob: _Problem, best: Extreme) -> Extreme:
-    """The winner re-evaluated with numpy on the full dn x dn A: the number reported."""
-    lam = _nearest(prob.full_eigenvalues(best.delta_theta), best.eigenvalue)
-    return Extreme(best.mode, best.direction, lam.real, lam, best.delta_theta, best.status)
-
-
-def _eigenpair_guess(prob: _Problem, k: int, start: NDArray[np.float64]
-                     ) -> tuple[NDArray[np.complex128], complex]:
-    """(v, lambda) of mode k at ``start`` by two inverse iterations from the nominal vector,
-    shifted at the first-order prediction, normalised ``u_k^H v = 1``."""
-    m, u = prob.block(start), prob.u[k]
-    lam = _predicted(prob, k, start)
-    try:
-        lu = lu_factor(m - lam * np.eye(prob.n))
-        v = u.copy()
-        for _ in range(2):
-            v = lu_solve(lu, v)
-            v = v / np.vdot(u, v)
-    except (np.linalg.LinAlgError, ValueError):
-        return u, lam
-    if not np.all(np.isfinite(v)):
-        return u, lam
-    return v, complex(np.vdot(u, m @ v))
-
-
-def _predicted(prob: _Problem, k: int, delta: NDArray[np.float64]) -> complex:
-    return complex(prob.lam0[k] + prob.sens.eigenvalue[:, k] @ delta)
-
-
-def _solve_from(prob: _Problem, k: int, sign: float, start: NDArray[np.float64]
-                ) -> tuple[NDArray[np.float64], complex, SolverStatus]:
-    """One IPOPT run from ``start``, seeded with mode k's eigenpair there."""
-    n = prob.n
-    u = prob.u[k]
-    v, lam = _eigenpair_guess(prob, k, start)
-    x0 = np.concatenate([start, v.real, v.imag, [lam.real, lam.imag]])
-    params = np.concatenate([
-        prob.m0.real.ravel(order="F"), prob.m0.imag.ravel(order="F"),
-        prob.n0.real.ravel(order="F"), prob.n0.imag.ravel(order="F"),
-        u.real, u.imag, [sign],
-    ])
-    inf = np.full(2 * n + 2, np.inf)
-    solver = _eigenpair_nlp(n)
-    sol = solver(x0=x0, p=params, lbx=np.concatenate([-prob.eps, -inf]),
-                 ubx=np.concatenate([prob.eps, inf]), lbg=0.0, ubg=0.0)
-    status = IPOPT_STATUS.get(solver.stats()["return_status"], SolverStatus.FAILED)
-    x = np.asarray(sol["x"], dtype=np.float64).ravel()
-    return x[:n], complex(x[3 * n], x[3 * n + 1]), status
-
-
-def _polished(prob: _Problem, k: int, sign: float, delta: NDArray[np.float64]
-              ) -> tuple[float, complex, NDArray[np.float64]]:
-    """Clip to the box, also try coordinates near a bound on the bound; keep the better one."""
-    clipped = np.clip(delta, -prob.eps, prob.eps)
-    snapped = np.where(np.abs(clipped) >= prob.eps * (1 - SNAP_TOL),
-                       np.sign(clipped) * prob.eps, clipped)
-    best: tuple[float, complex, NDArray[np.float64]] | None = None
-    for cand in (clipped, snapped):
-        rate, value = _evaluate(prob, k, cand)
-        if best is None or sign * rate > sign * best[0]:
-            best = (rate, value, cand)
-    assert best is not None
-    return best
+    return lam
 
 
 def _eigentriple(prob: _Problem, delta: NDArray[np.float64], guess: complex,
@@ -289,76 +266,208 @@ def _eigentriple(prob: _Problem, delta: NDArray[np.float64], guess: complex,
     return complex(np.vdot(w, m @ v) / np.vdot(w, v)), v, w
 
 
-def _gradient_extreme(prob: _Problem, k: int, direction: str, starts: int,
-                      rng: np.random.Generator) -> Extreme:
-    """L-BFGS-B on ``sign Re lambda_k`` over the box from each start (large designs)."""
-    sign = 1.0 if direction == "max" else -1.0
-    u0, y0 = prob.u[k], prob.y[k]
-    best: Extreme | None = None
-    bounds = list(zip(-prob.eps, prob.eps, strict=True))
-    for start in _starts(prob, k, sign, starts, rng):
-        state = {"lam": _predicted(prob, k, start), "v": u0, "w": y0}
+def _abscissa(prob: _Problem, deltas: Sequence[NDArray[np.float64]], branches: Sequence[int]
+              ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+    """All-mode abscissa (a lower bound where marked below) and the eigenvalue on top at each
+    delta. Up to ``IPOPT_MAX_AGENTS``: every eigenvalue of both blocks (numpy) everywhere.
+    Above: the tracked ``branches`` by inverse iteration rank the candidates (one LU each), and
+    the ``EXACT_CHECKED`` best get every mode (numpy eigenvalues of both blocks up to
+    ``DENSE_MAX_AGENTS``; beyond, the branches plus the axis block where its bound
+    ``-min g_i`` could reach the top). Exact values are >= the branches' ones, so the largest
+    returned value is an exact abscissa."""
+    stack = np.array(deltas, dtype=np.float64).reshape(-1, prob.n)
+    if prob.n <= IPOPT_MAX_AGENTS:
+        rates = mode_rates(prob.network, prob.pair, stack, steps=(1.0,))
+        return rates.abscissa, rates.top
+    tops = np.array([max((_eigentriple(prob, d, prob.predicted(j, d), prob.right(j),
+                                       prob.left(j))[0] for j in branches),
+                         key=lambda lam: lam.real) for d in stack], dtype=np.complex128)
+    best = np.argsort(-tops.real, kind="stable")[:EXACT_CHECKED]
+    if prob.n <= DENSE_MAX_AGENTS:
+        exact = mode_rates(prob.network, prob.pair, stack[best], steps=(1.0,)).top
+    else:
+        exact = np.array([_with_axis(prob, stack[k], complex(tops[k])) for k in best])
+    tops[best] = exact
+    return tops.real.copy(), tops
 
-        def objective(delta: NDArray[np.float64], state: dict[str, Any] = state
-                      ) -> tuple[float, NDArray[np.float64]]:
-            lam, v, w = _eigentriple(prob, delta, state["lam"], state["v"], state["w"])
-            state.update(lam=lam, v=v, w=w)
-            rows = -np.sin(delta) * (prob.m0 @ v) + np.cos(delta) * (prob.n0 @ v)
-            grad = (np.conj(w) * rows / np.vdot(w, v)).real
-            return -sign * lam.real, -sign * grad
 
-        status = SolverStatus.OPTIMAL
+def _with_axis(prob: _Problem, delta: NDArray[np.float64], top: complex) -> complex:
+    """``top`` or the axis block's largest eigenvalue, whichever is larger (the block's numpy
+    eigenvalues only when its bound ``-min g_i`` exceeds ``top``: Metzler, row sums -g_i)."""
+    if prob.network.dimension != 3:
+        return top
+    gains = gain_for_angle(prob.pair.mu_a, prob.pair.theta_f + delta)
+    if -float(gains.min()) <= top.real:
+        return top
+    axis = np.linalg.eigvals(-prob.network.laplacian - np.diag(gains))
+    return max(top, complex(axis[int(np.argmax(axis.real))]), key=lambda z: z.real)
+
+
+def _eigenpair_at(prob: _Problem, delta: NDArray[np.float64], lam: complex
+                  ) -> tuple[complex, NDArray[np.complex128], NDArray[np.complex128]]:
+    """Right and left eigenvectors of the block at ``delta`` for its eigenvalue ``lam``."""
+    rng = np.random.default_rng(0)
+    start = rng.normal(size=prob.n) + 1j * rng.normal(size=prob.n)
+    start = start / np.linalg.norm(start)
+    return _eigentriple(prob, delta, lam, start.astype(np.complex128),
+                        start.conj().astype(np.complex128))
+
+
+def _solve_from(prob: _Problem, u: NDArray[np.complex128], v: NDArray[np.complex128],
+                lam: complex, sign: float, start: NDArray[np.float64]
+                ) -> tuple[NDArray[np.float64], complex, SolverStatus]:
+    """One IPOPT run from ``start`` seeded with the eigenpair (v, lam), normalised u^H v = 1."""
+    n = prob.n
+    scale = np.vdot(u, v)
+    v = v / scale if abs(scale) > 1e-300 else u / np.vdot(u, u)
+    x0 = np.concatenate([start, v.real, v.imag, [lam.real, lam.imag]])
+    params = np.concatenate([
+        prob.m0.real.ravel(order="F"), prob.m0.imag.ravel(order="F"),
+        prob.n0.real.ravel(order="F"), prob.n0.imag.ravel(order="F"),
+        u.real, u.imag, [sign],
+    ])
+    inf = np.full(2 * n + 2, np.inf)
+    solver = _eigenpair_nlp(n)
+    sol = solver(x0=x0, p=params, lbx=np.concatenate([-prob.eps, -inf]),
+                 ubx=np.concatenate([prob.eps, inf]), lbg=0.0, ubg=0.0)
+    status = IPOPT_STATUS.get(solver.stats()["return_status"], SolverStatus.FAILED)
+    x = np.asarray(sol["x"], dtype=np.float64).ravel()
+    return x[:n], complex(x[3 * n], x[3 * n + 1]), status
+
+
+def _snapped(prob: _Problem, delta: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """The optimiser's point clipped to the box, and with near-bound coordinates on the bound."""
+    clipped = np.clip(delta, -prob.eps, prob.eps)
+    snapped = np.where(np.abs(clipped) >= prob.eps * (1 - SNAP_TOL),
+                       np.sign(clipped) * prob.eps, clipped)
+    return [clipped, snapped]
+
+
+def _ascend(prob: _Problem, start: NDArray[np.float64], sign: float, lam: complex,
+            v: NDArray[np.complex128], w: NDArray[np.complex128]
+            ) -> tuple[list[NDArray[np.float64]], SolverStatus]:
+    """Push the branch through (lam, v, w) at ``start`` up (sign +1) or down (-1) over the box:
+    IPOPT's eigenpair NLP (small n) or L-BFGS-B on the eigenvalue. Returns in-box candidates."""
+    if prob.n <= IPOPT_MAX_AGENTS:
         try:
-            res = minimize(objective, start, jac=True, method="L-BFGS-B", bounds=bounds,
-                           options={"maxiter": GRADIENT_ITERATIONS, "ftol": 1e-15,
-                                    "gtol": 1e-14})
-            delta = np.clip(res.x, -prob.eps, prob.eps)
-            if not res.success:
-                status = SolverStatus.MAX_ITERATIONS if res.nit >= GRADIENT_ITERATIONS \
-                    else SolverStatus.INACCURATE
-        except (np.linalg.LinAlgError, ValueError):
-            delta, status = start, SolverStatus.FAILED
-        for cand in (delta, start):  # never worse than the start
-            lam, _, _ = _eigentriple(prob, cand, _predicted(prob, k, cand), u0, y0)
-            if best is None or sign * lam.real > sign * best.rate:
-                best = Extreme(MODES[k], direction, lam.real, lam, cand, status)
+            delta, found, status = _solve_from(prob, v, v, lam, sign, start)
+        except RuntimeError:  # CasADi raises on an evaluation error (NaN in the NLP)
+            return [], SolverStatus.FAILED
+        if not (np.all(np.isfinite(delta)) and np.isfinite(found)):
+            return [], SolverStatus.FAILED
+        return _snapped(prob, delta), status
+    state = [(lam, v, w)]  # the last eigentriple: the next evaluation's starting point
+
+    def objective(delta: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        value, vv, ww = _eigentriple(prob, delta, *state[0])
+        state[0] = (value, vv, ww)
+        rows = -np.sin(delta) * (prob.m0 @ vv) + np.cos(delta) * (prob.n0 @ vv)
+        grad = (np.conj(ww) * rows / np.vdot(ww, vv)).real
+        return -sign * value.real, -sign * grad
+
+    try:
+        res = minimize(objective, start, jac=True, method="L-BFGS-B",
+                       bounds=list(zip(-prob.eps, prob.eps, strict=True)),
+                       options={"maxiter": GRADIENT_ITERATIONS, "ftol": 1e-15, "gtol": 1e-14})
+    except (np.linalg.LinAlgError, ValueError):
+        return [], SolverStatus.FAILED
+    status = SolverStatus.OPTIMAL
+    if not res.success:
+        status = SolverStatus.MAX_ITERATIONS if res.nit >= GRADIENT_ITERATIONS \
+            else SolverStatus.INACCURATE
+    return [np.clip(res.x, -prob.eps, prob.eps)], status
+
+
+def _starts(prob: _Problem, j: int, sign: float, count: int, rng: np.random.Generator
+            ) -> list[NDArray[np.float64]]:
+    return [_vertex(prob, j, sign)] + [rng.uniform(-prob.eps, prob.eps) for _ in range(count)]
+
+
+def _branch_extreme(prob: _Problem, j: int, direction: str, starts: list[NDArray[np.float64]]
+                    ) -> tuple[Extreme, list[NDArray[np.float64]]]:
+    """Branch j pushed up or down from each start; the best point by the branch's own rate
+    (followed from its nominal eigenvalue) and every candidate seen (for the all-mode pool)."""
+    sign = 1.0 if direction == "max" else -1.0
+    best: Extreme | None = None
+    seen: list[NDArray[np.float64]] = []
+    for start in starts:
+        lam, v, w = _eigentriple(prob, start, prob.predicted(j, start), prob.right(j),
+                                 prob.left(j))
+        found, status = _ascend(prob, start, sign, lam, v, w)
+        for cand in [*found, start]:  # the start too: never worse than the vertex
+            seen.append(cand)
+            value = _follow(prob, j, cand)
+            if best is None or sign * value.real > sign * best.rate:
+                best = Extreme(prob.label(j), direction, value.real, value, cand,
+                               status,
+                               complex(prob.modes.eigenvalues[j]))
     assert best is not None
-    return _reported_by_residual(prob, k, best)
+    return best, seen
 
 
-def _reported_by_residual(prob: _Problem, k: int, best: Extreme) -> Extreme:
-    """The winner's eigenpair checked on the full A: ``A (v (x) r) = lambda (v (x) r)`` up to
-    a relative residual RESIDUAL_TOL, else FAILED (the rate is still the block's eigenvalue)."""
-    lam, v, _ = _eigentriple(prob, best.delta_theta, best.eigenvalue, prob.u[k], prob.u[k])
-    th = prob.pair.theta_f + best.delta_theta
-    a = prob.network.system_matrix(th, gain_for_angle(prob.pair.mu_a, th))
+def _cluster_reason(prob: _Problem) -> str | None:
+    """A nominal eigenvalue of the plane block within CLUSTER_REACH first-order reaches of a
+    critical one: the labels rest on continuation there (said, never silent)."""
+    n, lam = prob.n, prob.modes.eigenvalues[:prob.n]
+    reach = np.abs(prob.modes.sensitivity[:, :n]).T @ prob.eps
+    notes = []
+    for k in prob.critical:
+        dist = np.abs(lam - lam[k])
+        dist[k] = np.inf
+        near = int(np.argmin(dist))
+        if dist[near] <= CLUSTER_REACH * (reach[k] + reach[near]):
+            notes.append(f"mode {prob.label(k)} ({_fmt(lam[k])}) has {_fmt(lam[near])} "
+                         f"within the perturbation's reach (distance {dist[near]:.3g})")
+    if not notes:
+        return None
+    return ("near-degenerate cluster: " + "; ".join(notes)
+            + ": critical modes followed by continuation from their nominal eigenvalues")
+
+
+def _fmt(z: complex) -> str:
+    return f"{z.real:.6g}{z.imag:+.6g}i"
+
+
+def _label_top(prob: _Problem, delta: NDArray[np.float64], top: complex,
+               branches: Sequence[int]) -> tuple[str, complex]:
+    """Which nominal mode the eigenvalue on top at ``delta`` continues: plane modes followed
+    along ``t delta`` (all of them up to DENSE_MAX_AGENTS, else the tracked branches); an
+    eigenvalue of the axis block is "other" with its nominal ``mu_j - g_f``."""
+    n = prob.n
+    if n <= DENSE_MAX_AGENTS:
+        plane = np.linalg.eigvals(prob.block(delta))
+        if np.abs(plane - top).min() > 1e-9 * max(1.0, abs(top)):  # the axis block's
+            axis_nominal = prob.modes.eigenvalues[n:]
+            j = int(np.argmin(np.abs(axis_nominal - top)))
+            return "other", complex(axis_nominal[j])
+        targets = prob.modes.eigenvalues[:n].copy()
+        for t in CONTINUATION_STEPS:
+            values = np.linalg.eigvals(prob.block(t * delta))
+            targets = values[np.argmin(np.abs(values[None, :] - targets[:, None]), axis=1)]
+        j = int(np.argmin(np.abs(targets - top)))
+    else:
+        j = min(branches, key=lambda b: abs(_follow(prob, b, delta) - top))
+    return prob.label(j), complex(prob.modes.eigenvalues[j])
+
+
+def _reported(prob: _Problem, delta: NDArray[np.float64], top: complex
+              ) -> tuple[float, complex, bool]:
+    """The winner's rate as reported: numpy on the full dn x dn A (small n), the blocks' numpy
+    eigenvalues (the same spectrum, moderate n), or the residual check on the full A (large n).
+    The flag is False when the residual check fails."""
+    if prob.n <= IPOPT_MAX_AGENTS:
+        ev = np.linalg.eigvals(prob.system(delta)).astype(np.complex128)
+        lam = _nearest(ev, top)  # the same eigenvalue, not its conjugate
+        return lam.real, lam, True
+    if prob.n <= DENSE_MAX_AGENTS:
+        return top.real, top, True
+    lam, v, _ = _eigenpair_at(prob, delta, top)
+    if abs(lam - top) > 1e-6 * max(1.0, abs(top)):  # the axis block's (numpy eigenvalues)
+        return top.real, top, True
+    a = prob.system(delta)
     x = np.outer(v, rotation_eigenvector(prob.network.axis, prob.network.dimension)).ravel()
     residual = np.linalg.norm(a @ x - lam * x) / (np.linalg.norm(a, 1) * np.linalg.norm(x))
-    status = best.status if residual <= RESIDUAL_TOL else SolverStatus.FAILED
-    return Extreme(best.mode, best.direction, lam.real, lam, best.delta_theta, status)
-
-
-def _extreme(prob: _Problem, k: int, direction: str, starts: int, rng: np.random.Generator
-             ) -> Extreme:
-    sign = 1.0 if direction == "max" else -1.0
-    best: Extreme | None = None
-    for start in _starts(prob, k, sign, starts, rng):
-        candidates = []
-        status = SolverStatus.FAILED
-        try:
-            delta, lam, status = _solve_from(prob, k, sign, start)
-        except RuntimeError:  # CasADi raises on an evaluation error (NaN in the NLP)
-            pass
-        else:
-            if np.all(np.isfinite(delta)) and np.isfinite(lam):
-                candidates.append(_polished(prob, k, sign, delta))
-        # The start itself is a candidate too: the answer is never worse than the vertex.
-        candidates.append((*_evaluate(prob, k, start), start))
-        for rate, lam_c, delta_c in candidates:
-            if best is None or sign * rate > sign * best.rate:
-                best = Extreme(MODES[k], direction, rate, lam_c, delta_c, status)
-    assert best is not None
-    return _reported(prob, best)
+    return lam.real, lam, bool(residual <= RESIDUAL_TOL)
 
 
 def worst_case(
@@ -368,27 +477,65 @@ def worst_case(
     *,
     starts: int = DEFAULT_STARTS,
     seed: int = 0,
-    sensitivity: Sensitivity | None = None,
+    warm: Sequence[NDArray[np.float64]] = (),
 ) -> WorstCase:
-    """Largest and smallest real part of each critical mode over ``|dtheta_i| <= eps_i``
-    (SPEC section 4): ``alpha = max_k max Re(lambda_k)``, ``beta = max_k -min Re(lambda_k)``.
-    Reported rates are numpy eigenvalues of A at the returned (in-box) witnesses; ``status`` is
-    the IPOPT status of the run that produced the alpha witness. ``sensitivity``: those of
-    (network, pair) when the caller has computed them (they steer the starts)."""
+    """Worst spectral abscissa over every mode (``alpha``) and largest critical decay (``beta``)
+    over ``|dtheta_i| <= eps_i`` (SPEC section 4), with in-box witnesses. ``warm``: earlier
+    witnesses (e.g. a smaller box's), clipped to this box and counted as candidates, so the
+    answer is never below them. ``status``: the optimiser's status at the alpha witness."""
     eps = per_agent(bound, network.n)
-    prob = _problem(network, pair, eps, sensitivity)
+    prob = _problem(network, pair, eps)
     rng = np.random.default_rng(seed)
-    if network.n <= IPOPT_MAX_AGENTS:
-        extremes = tuple(_extreme(prob, k, direction, starts, rng)
-                         for k in range(2) for direction in ("max", "min"))
-    else:
-        count = starts if network.n <= LARGE_STARTS_MAX_AGENTS else 0
-        extremes = tuple(_gradient_extreme(prob, k, direction, count, rng)
-                         for k in range(2) for direction in ("max", "min"))
-    top = max((e for e in extremes if e.direction == "max"), key=lambda e: e.rate)
-    low = min((e for e in extremes if e.direction == "min"), key=lambda e: e.rate)
+    count = starts if network.n <= LARGE_STARTS_MAX_AGENTS else 0
+    warm_in = [np.clip(np.asarray(w, dtype=np.float64), -eps, eps) for w in warm
+               if np.shape(w) == (network.n,)]
+    others = _plane_others(prob, OTHER_BRANCHES)
+    branches = [*prob.critical, *others]
+    extremes: list[Extreme] = []
+    pool: list[NDArray[np.float64]] = [*warm_in, eps.copy(), -eps]  # uniform: the axis's worst
+    for j in branches:
+        best, seen = _branch_extreme(prob, j, "max", _starts(prob, j, 1.0, count, rng))
+        extremes.append(best)
+        pool += seen
+    if network.n <= IPOPT_MAX_AGENTS:  # cheap: vertices of more slow modes, both signs
+        pool += [_vertex(prob, j, s) for j in _plane_others(prob, POOL_OTHERS) for s in (1, -1)]
+    lows = []
+    for j in prob.critical:
+        low, _ = _branch_extreme(prob, j, "min",
+                                 _starts(prob, j, -1.0, count, rng) + warm_in)
+        extremes.append(low)
+        lows.append(low)
+    delta, top, status = _polished(prob, pool, branches)
+    alpha, eigenvalue, verified = _reported(prob, delta, top)
+    if not verified:
+        status = SolverStatus.FAILED
+    mode, nominal = _label_top(prob, delta, eigenvalue, branches)
+    low = min(lows, key=lambda e: e.rate)
     return WorstCase(
-        alpha=top.rate, beta=-low.rate, mode=top.mode, delta_theta=top.delta_theta,
-        beta_mode=low.mode, beta_delta_theta=low.delta_theta, status=top.status,
-        extremes=extremes, bound=eps,
+        alpha=alpha, beta=-low.rate, mode=mode, delta_theta=delta,
+        beta_mode=low.mode, beta_delta_theta=low.delta_theta, status=status,
+        extremes=tuple(extremes), bound=eps, eigenvalue=eigenvalue, nominal=nominal,
+        reason=_cluster_reason(prob),
     )
+
+
+def _polished(prob: _Problem, pool: list[NDArray[np.float64]], branches: Sequence[int]
+              ) -> tuple[NDArray[np.float64], complex, SolverStatus]:
+    """The best candidate by the all-mode abscissa, then the branch on top there ascended
+    again until the abscissa stops rising (active-branch steps; see the module docstring)."""
+    values, tops = _abscissa(prob, pool, branches)
+    k = int(np.argmax(values))
+    delta, value, top, status = pool[k], float(values[k]), complex(tops[k]), SolverStatus.OPTIMAL
+    if not np.any(prob.eps > 0):
+        return delta, top, status
+    for _ in range(POLISH_ROUNDS):
+        lam, v, w = _eigenpair_at(prob, delta, top)
+        found, st = _ascend(prob, delta, 1.0, lam, v, w)
+        if not found:
+            break
+        more, more_tops = _abscissa(prob, found, branches)
+        best = int(np.argmax(more))
+        if not more[best] > value * (1 + 1e-12) + 1e-15:
+            break
+        delta, value, top, status = found[best], float(more[best]), complex(more_tops[best]), st
+    return delta, top, status

@@ -20,25 +20,32 @@ from gtp.analysis.sensitivity import circular_block, sensitivities
 from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.worst_case import WorstCase, worst_case
 from tests.corpus import CorpusDesign, corpus, issue_designs
-from tests.helpers import mode_rates_on
+from tests.helpers import all_mode_rates_on, mode_rates_on
 
 MAX_VERTEX_AGENTS = 12
+
+
+def brute_points(design: CorpusDesign, eps: float, samples: int) -> np.ndarray:
+    """Every vertex of the box (n <= 12) and seeded uniform samples."""
+    n = design.network.n
+    rng = np.random.default_rng(len(design.name))
+    points = [rng.uniform(-eps, eps, (samples, n))]
+    if n <= MAX_VERTEX_AGENTS:
+        points.append(np.array(list(itertools.product([-eps, eps], repeat=n))))
+    return np.vstack(points)
 
 
 def _checked(design: CorpusDesign, eps: float, samples: int = 200
              ) -> tuple[WorstCase, Certificate]:
     net, pair = design.network, design.pair
     wc = worst_case(net, pair, eps)
-    rng = np.random.default_rng(len(design.name))
-    points = [rng.uniform(-eps, eps, (samples, net.n))]
-    if net.n <= MAX_VERTEX_AGENTS:
-        points.append(np.array(list(itertools.product([-eps, eps], repeat=net.n))))
-    sampled = mode_rates_on(net, pair, np.vstack(points))
-    assert wc.alpha >= sampled.max() - 1e-10 * max(1.0, abs(wc.alpha)), design.name
+    points = brute_points(design, eps, samples)
+    tol = 1e-10 * max(1.0, abs(wc.alpha))
+    assert wc.alpha >= all_mode_rates_on(net, pair, points).max() - tol, design.name
+    sampled = mode_rates_on(net, pair, points[:samples])
     assert wc.beta >= -sampled.min() - 1e-10 * max(1.0, abs(wc.beta)), design.name
     assert np.all(np.abs(wc.delta_theta) <= eps)
-    k = "ab".index(wc.mode)
-    again = mode_rates_on(net, pair, wc.delta_theta[None, :])[0, k]
+    again = all_mode_rates_on(net, pair, wc.delta_theta[None, :])[0]
     assert again == pytest.approx(wc.alpha, abs=1e-8), design.name
     cert = certified_bound(net, pair, eps, lower=wc.alpha)
     assert cert.alpha_upper is not None, (design.name, cert.reason)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 
@@ -96,3 +97,27 @@ def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPat
     assert cert["status"] == "failed" and cert["alpha_upper"] is None and cert["gap"] is None
     assert "structured bound unavailable" in cert["reason"] and "SDP" in cert["reason"]
     assert doc["margin"]["guaranteed_bound"] is None and doc["margin"]["guaranteed_reason"]
+
+
+def test_sweep_never_falls_and_its_upper_bound_is_monotone() -> None:
+    """Each bound starts from the smaller bounds' witnesses: alpha and beta never fall; a larger
+    box's certificate covers the smaller ones: alpha_upper never falls either."""
+    from gtp.solvers.margin import sweep
+
+    points = sweep(PAPER, PAPER_PAIR, 1e-3, 3e-2, 5)
+    for low, high in itertools.pairwise(points):
+        assert high.alpha >= low.alpha and high.beta >= low.beta
+        assert low.alpha_upper is not None and high.alpha_upper is not None
+        assert high.alpha_upper >= low.alpha_upper
+    assert all(p.alpha_upper is not None and p.alpha_upper >= p.alpha for p in points)
+
+
+def test_margin_names_what_binds_and_no_constant_error_beats_it() -> None:
+    from gtp.analysis.modes import mode_rates
+
+    m = margin(PAPER, PAPER_PAIR, 100.0, 0.1, guaranteed=False)
+    assert m.binding is not None and m.binding.startswith(("growth of", "decay of"))
+    rng = np.random.default_rng(2)
+    box = np.vstack([np.array(list(itertools.product([-1.0, 1.0], repeat=5))),
+                     rng.uniform(-1.0, 1.0, (300, 5))]) * m.bound
+    assert not mode_rates(PAPER, PAPER_PAIR, box).lost(m.rate_limit).any()

@@ -14,7 +14,7 @@ from gtp.errors import InvalidDesign
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.worst_case import _eigenpair_nlp, worst_case
 from tests.helpers import PAPER_AXIS as AXIS
-from tests.helpers import PAPER_L, PAPER_PAIR, mode_rates_on, random_design
+from tests.helpers import PAPER_L, PAPER_PAIR, all_mode_rates_on, mode_rates_on, random_design
 from tests.helpers import PAPER_NETWORK as PAPER
 
 
@@ -55,12 +55,12 @@ def test_random_digraphs_beat_vertices_and_samples(seed: int, n: int, dim: int, 
     points = np.vstack([np.array(list(itertools.product([-eps, eps], repeat=n))),
                         rng.uniform(-eps, eps, (500, n))])
     sampled = mode_rates(lap, pair, points, dim)
-    assert wc.alpha >= sampled.max() - 1e-12
+    net = Network(lap, AXIS, dim)
+    assert wc.alpha >= all_mode_rates_on(net, pair, points).max() - 1e-12
     assert wc.beta >= -sampled.min() - 1e-12
     assert np.all(np.abs(wc.delta_theta) <= eps)
     assert np.all(np.abs(wc.beta_delta_theta) <= eps)
-    k = "ab".index(wc.mode)
-    again = mode_rates(lap, pair, wc.delta_theta[None, :], dim)[0, k]
+    again = all_mode_rates_on(net, pair, wc.delta_theta[None, :])[0]
     assert again == pytest.approx(wc.alpha, abs=1e-8)
 
 
@@ -89,3 +89,21 @@ def test_nlp_is_built_once_per_size() -> None:
     after = _eigenpair_nlp.cache_info()
     assert after.misses == before.misses
     assert after.hits > before.hits
+
+
+def test_warm_witnesses_make_a_larger_box_at_least_as_bad() -> None:
+    """A smaller box's witnesses are candidates in the larger box: alpha and beta cannot fall."""
+    lap, pair = random_design(13, 6)
+    net = Network(lap, AXIS, 3)
+    small = worst_case(net, pair, 0.01)
+    large = worst_case(net, pair, 0.0101, starts=0, warm=small.witnesses)
+    assert large.alpha >= small.alpha - 1e-12
+    assert large.beta >= small.beta - 1e-12
+
+
+def test_mode_names_and_nominal_eigenvalue() -> None:
+    wc = worst_case(PAPER, PAPER_PAIR, 0.01)
+    assert wc.nominal == pytest.approx(1j * PAPER_PAIR.omega_b, abs=1e-9)
+    assert wc.eigenvalue.real == pytest.approx(wc.alpha, abs=1e-15)
+    assert {e.mode for e in wc.extremes} >= {"a", "b"}
+    assert wc.reason is None

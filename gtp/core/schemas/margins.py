@@ -11,33 +11,45 @@ from gtp.core.results import Result, short
 from gtp.core.schemas.common import ComplexNumber, FloatArray, FloatMatrix
 
 ModeName = Literal["a", "b"]
+AnyMode = Literal["a", "b", "other"]
 
 
 class ExtremeOut(Result):
     title = "ExtremeResult"
 
-    mode: ModeName = Field(description="critical mode (a or b)")
+    mode: AnyMode = Field(description="the branch: critical mode a or b, or another slow mode")
+    nominal: ComplexNumber = Field(description="the branch's eigenvalue at dtheta = 0")
     direction: Literal["max", "min"] = Field(
         description="max: largest Re(lambda_k) on the box; min: smallest")
-    rate: float = Field(description="Re(lambda_k) at delta_theta (numpy eigenvalue of A)")
+    rate: float = Field(description="Re(lambda_k) of the branch at delta_theta (followed from "
+                                    "its nominal eigenvalue)")
     delta_theta: FloatArray = Field(
         description="the maximising (or minimising) dtheta per agent (rad)")
-    status: str = Field(description="IPOPT status of the run that found it")
+    status: str = Field(description="optimiser status (IPOPT or L-BFGS-B) of that run")
 
 
 class WorstCaseOut(Result):
     title = "WorstCaseResult"
 
-    alpha: float = Field(description="largest growth rate max_k max Re(lambda_k) on the box (1/s)")
-    beta: float = Field(description="largest decay rate max_k -min Re(lambda_k) on the box (1/s)")
+    alpha: float = Field(description="worst spectral abscissa: the largest real part of ANY "
+                                     "eigenvalue of A(theta_f + dtheta) on the box (1/s)")
+    beta: float = Field(description="largest decay rate -min Re(lambda_k) of the two critical "
+                                    "modes on the box, followed by continuation (1/s)")
     delta_theta: FloatArray = Field(description="witness of alpha (rad), inside the box")
-    mode: ModeName = Field(description="critical mode reaching alpha")
-    omega: float = Field(description="nominal frequency of that mode (rad/s)")
+    mode: AnyMode = Field(description="the mode reaching alpha: critical a or b, or 'other' "
+                                      "(see `nominal`)")
+    nominal: ComplexNumber = Field(description="that mode's eigenvalue at dtheta = 0")
+    omega: float | None = Field(description="nominal frequency of that mode when critical "
+                                            "(rad/s); null for another mode")
     eigenvalue: ComplexNumber = Field(description="eigenvalue of A at the witness (Re = alpha)")
     beta_mode: ModeName = Field(description="critical mode reaching beta")
     beta_delta_theta: FloatArray = Field(description="witness of beta (rad)")
-    status: str = Field(description="IPOPT status of the run that produced alpha")
-    extremes: list[ExtremeOut] = Field(description="max and min of Re(lambda_k) for each mode")
+    status: str = Field(description="optimiser status of the run that produced alpha")
+    extremes: list[ExtremeOut] = Field(
+        description="max of each branch followed (a, b and the slowest others), min of a and b")
+    reason: str | None = Field(None, description="a near-degenerate cluster around a critical "
+                                                 "mode (its labels rest on continuation); null "
+                                                 "when there is none")
 
 
 class CertifiedOut(Result):

@@ -23,15 +23,14 @@ from gtp.solvers.worst_case import WorstCase, per_agent, worst_case
 
 
 def _worst_case_out(wc: WorstCase, omega: dict[str, float]) -> WorstCaseOut:
-    top = next(e for e in wc.extremes if e.direction == "max" and e.mode == wc.mode
-               and e.rate == wc.alpha)
     return WorstCaseOut(
         alpha=wc.alpha, beta=wc.beta, delta_theta=wc.delta_theta, mode=wc.mode,
-        omega=omega[wc.mode], eigenvalue=top.eigenvalue, beta_mode=wc.beta_mode,
-        beta_delta_theta=wc.beta_delta_theta, status=wc.status.value,
-        extremes=[ExtremeOut(mode=e.mode, direction=e.direction, rate=e.rate,
-                             delta_theta=e.delta_theta, status=e.status.value)
+        nominal=wc.nominal, omega=omega.get(wc.mode), eigenvalue=wc.eigenvalue,
+        beta_mode=wc.beta_mode, beta_delta_theta=wc.beta_delta_theta, status=wc.status.value,
+        extremes=[ExtremeOut(mode=e.mode, nominal=e.nominal, direction=e.direction,
+                             rate=e.rate, delta_theta=e.delta_theta, status=e.status.value)
                   for e in wc.extremes],
+        reason=wc.reason,
     )
 
 
@@ -82,7 +81,7 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
     # Computed once for the request: the worst case's starts, the margin's first guess and the
     # reported sensitivities (the sweep's worst cases reuse the worst case's modal data).
     sens = sensitivities(net.laplacian, chosen, net.axis, net.dimension)
-    wc = worst_case(net, chosen, eps, sensitivity=sens)
+    wc = worst_case(net, chosen, eps)
     curve = _sweep_out(ctx, chosen, sweep, split) if sweep is not None else None
     cert = certified_bound(net, chosen, eps, lower=wc.alpha, split=split)
     marg = margin(net, chosen, unc.horizon, unc.tolerance, split=split, sensitivity=sens)
