@@ -18,8 +18,9 @@ from scipy.linalg import expm
 
 from gtp.analysis.sensitivity import circular_block, sensitivities
 from gtp.solvers.certificate import Certificate, certified_bound
+from gtp.solvers.margin import margin, sweep
 from gtp.solvers.worst_case import WorstCase, worst_case
-from tests.corpus import CorpusDesign, corpus, issue_designs
+from tests.corpus import HARD_NAMES, CorpusDesign, corpus, hard_corpus, issue_designs
 from tests.helpers import all_mode_rates_on, mode_rates_on
 
 MAX_VERTEX_AGENTS = 12
@@ -170,3 +171,80 @@ def test_same_answer_with_one_and_two_blas_threads() -> None:
     assert a1 == pytest.approx(a2, rel=1e-9) and b1 == pytest.approx(b2, rel=1e-9)
     assert u1 == pytest.approx(u2, rel=1e-6)
     np.testing.assert_allclose(w1, w2, atol=1e-9)
+
+
+# --- issue 18's six families (tests/corpus.py hard_corpus) -----------------------------------
+
+
+def _no_constant_error_loses_the_pattern(design: CorpusDesign, eps: float, limit: float,
+                                         samples: int) -> None:
+    """At the reported eps*: no vertex (n <= 12) or sample of the box makes any mode of the full
+    A grow, or a critical mode decay, faster than the limit."""
+    net, pair = design.network, design.pair
+    points = np.vstack([brute_points(design, eps, samples), np.full((1, net.n), eps),
+                        np.full((1, net.n), -eps)])
+    grow = all_mode_rates_on(net, pair, points)
+    assert grow.max() <= limit * (1 + 1e-9), (design.name, grow.max(), limit)
+    decay = -mode_rates_on(net, pair, points[:samples]).min()
+    assert decay <= limit * (1 + 1e-9), (design.name, decay, limit)
+
+
+def _sweep_is_monotone(design: CorpusDesign, low: float, high: float, count: int) -> None:
+    points = sweep(design.network, design.pair, low, high, count)
+    for small, large in itertools.pairwise(points):
+        assert large.alpha >= small.alpha and large.beta >= small.beta, design.name
+        if small.alpha_upper is not None and large.alpha_upper is not None:
+            assert large.alpha_upper >= small.alpha_upper, design.name
+
+
+def test_hard_families_one_small_design_each() -> None:
+    """One design per family (n <= 8) at eps = 1e-3: all-mode brute force, witness on the
+    full A, certificate above alpha; the margin never beaten by a constant error."""
+    seen: dict[str, CorpusDesign] = {}
+    for design in hard_corpus(60, high=8):
+        seen.setdefault(design.family, design)
+    assert set(seen) == set(HARD_NAMES)
+    for k, design in enumerate(seen.values()):
+        wc, cert = _checked(design, 1e-3, samples=60)
+        if k == 0:
+            _adversaries(design, wc, cert, 1e-3)
+        m = margin(design.network, design.pair, 100.0, 0.1, guaranteed=False)
+        if m.bound > 0:
+            _no_constant_error_loses_the_pattern(design, m.bound, m.rate_limit, 60)
+
+
+def test_a_third_mode_is_counted_on_a_follower_design() -> None:
+    """A follower delta inside the critical edge: at a wide box its own mode is the fastest, and
+    the worst case says so (mode 'other', nominal eigenvalue off the axis)."""
+    design = next(d for d in hard_corpus(40, high=10) if d.family == "follower_edge")
+    wc = worst_case(design.network, design.pair, 1e-2)
+    rates = all_mode_rates_on(design.network, design.pair, wc.delta_theta[None, :])[0]
+    assert rates == pytest.approx(wc.alpha, abs=1e-8)
+    critical = mode_rates_on(design.network, design.pair, wc.delta_theta[None, :])[0].max()
+    if wc.mode == "other":
+        assert abs(wc.nominal.real) > 0 and wc.alpha > critical
+    else:
+        assert wc.alpha == pytest.approx(critical, abs=1e-8)
+
+
+@pytest.mark.slow
+def test_hard_corpus_sample() -> None:
+    """Every 4th of 48 designs (5-60 agents, six families, 2-D and 3-D): all-mode brute force at
+    1e-3 and 1e-2, a monotone sweep, no constant error beating eps*, adversaries on small ones."""
+    designs = list(itertools.islice(hard_corpus(48), 0, 48, 4))
+    assert {d.family for d in designs} == set(HARD_NAMES)
+    for design in designs:
+        for eps in (1e-3, 1e-2):
+            wc, cert = _checked(design, eps, samples=60)
+            if design.network.n <= 8 and eps == 1e-3:
+                _adversaries(design, wc, cert, eps)
+        _sweep_is_monotone(design, 1e-4, 3e-2, 5)
+        m = margin(design.network, design.pair, 100.0, 0.1, guaranteed=False)
+        if m.bound > 0:
+            _no_constant_error_loses_the_pattern(design, m.bound, m.rate_limit, 100)
+
+
+@pytest.mark.slow
+def test_old_corpus_sweeps_never_fall() -> None:
+    for design in itertools.islice(corpus(300), 0, 300, 30):
+        _sweep_is_monotone(design, 1e-4, 3e-2, 5)
