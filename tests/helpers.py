@@ -86,13 +86,14 @@ def ring_design(n: int, skew: float = 0.0) -> dict[str, Any]:
     return {"graph": {"edges": edges, "n": n}, "dimension": 3, "axis": [1, 2, 3]}
 
 
-def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:
+def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray, steps: int = 4) -> np.ndarray:
     """Re(lambda_k) of both critical modes at each row of ``deltas`` (plain numpy on full A),
-    following each mode from the nominal eigenvalue along the segment from 0."""
+    following each mode from the nominal eigenvalue along the segment from 0 (``steps``: 4 do
+    for a small box; a near-degenerate cluster needs more)."""
     out = np.empty((len(deltas), 2))
     for row, delta in enumerate(deltas):
         targets = np.array([1j * pair.omega_a, 1j * pair.omega_b])
-        for step in np.linspace(0.25, 1.0, 4):  # continuation: the box is small, 4 steps do
+        for step in np.linspace(1.0 / steps, 1.0, steps):
             th = pair.theta_f + step * delta
             ev = np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th)))
             targets = np.array([ev[np.argmin(np.abs(ev - t))] for t in targets])

@@ -235,6 +235,7 @@ def _nearest(values: NDArray[np.complexfloating[Any, Any]], target: complex) -> 
 
 
 CONTINUATION_STEPS = (0.25, 0.5, 0.75, 1.0)
+CLUSTER_STEPS = 32
 
 
 def _follow(prob: _Problem, j: int, delta: NDArray[np.float64]) -> complex:
@@ -244,9 +245,16 @@ def _follow(prob: _Problem, j: int, delta: NDArray[np.float64]) -> complex:
     if prob.n > IPOPT_MAX_AGENTS:
         return _eigentriple(prob, delta, prob.predicted(j, delta), prob.right(j), prob.left(j))[0]
     lam = complex(prob.modes.eigenvalues[j])
-    for t in CONTINUATION_STEPS:
+    for t in _continuation_steps(prob):
         lam = _nearest(np.linalg.eigvals(prob.block(t * delta)), lam)
     return lam
+
+
+def _continuation_steps(prob: _Problem) -> tuple[float, ...] | NDArray[np.float64]:
+    """Four steps along ``t delta``, or CLUSTER_STEPS where a near-degenerate cluster makes
+    coarse steps jump between branches."""
+    return CONTINUATION_STEPS if _cluster_reason(prob) is None else \
+        np.linspace(1.0 / CLUSTER_STEPS, 1.0, CLUSTER_STEPS)
 
 
 def _eigentriple(prob: _Problem, delta: NDArray[np.float64], guess: complex,
@@ -441,7 +449,7 @@ def _label_top(prob: _Problem, delta: NDArray[np.float64], top: complex,
             j = int(np.argmin(np.abs(axis_nominal - top)))
             return "other", complex(axis_nominal[j])
         targets = prob.modes.eigenvalues[:n].copy()
-        for t in CONTINUATION_STEPS:
+        for t in _continuation_steps(prob):
             values = np.linalg.eigvals(prob.block(t * delta))
             targets = values[np.argmin(np.abs(values[None, :] - targets[:, None]), axis=1)]
         j = int(np.argmin(np.abs(targets - top)))

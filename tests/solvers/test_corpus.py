@@ -43,7 +43,7 @@ def _checked(design: CorpusDesign, eps: float, samples: int = 200
     points = brute_points(design, eps, samples)
     tol = 1e-10 * max(1.0, abs(wc.alpha))
     assert wc.alpha >= all_mode_rates_on(net, pair, points).max() - tol, design.name
-    sampled = mode_rates_on(net, pair, points[:samples])
+    sampled = mode_rates_on(net, pair, points[:samples], 4 if wc.reason is None else 32)
     assert wc.beta >= -sampled.min() - 1e-10 * max(1.0, abs(wc.beta)), design.name
     assert np.all(np.abs(wc.delta_theta) <= eps)
     again = all_mode_rates_on(net, pair, wc.delta_theta[None, :])[0]
@@ -185,7 +185,7 @@ def _no_constant_error_loses_the_pattern(design: CorpusDesign, eps: float, limit
                         np.full((1, net.n), -eps)])
     grow = all_mode_rates_on(net, pair, points)
     assert grow.max() <= limit * (1 + 1e-9), (design.name, grow.max(), limit)
-    decay = -mode_rates_on(net, pair, points[:samples]).min()
+    decay = -mode_rates_on(net, pair, points[:samples], 32).min()
     assert decay <= limit * (1 + 1e-9), (design.name, decay, limit)
 
 
@@ -220,7 +220,7 @@ def test_a_third_mode_is_counted_on_a_follower_design() -> None:
     wc = worst_case(design.network, design.pair, 1e-2)
     rates = all_mode_rates_on(design.network, design.pair, wc.delta_theta[None, :])[0]
     assert rates == pytest.approx(wc.alpha, abs=1e-8)
-    critical = mode_rates_on(design.network, design.pair, wc.delta_theta[None, :])[0].max()
+    critical = mode_rates_on(design.network, design.pair, wc.delta_theta[None, :], 64)[0].max()
     if wc.mode == "other":
         assert abs(wc.nominal.real) > 0 and wc.alpha > critical
     else:
