@@ -4,9 +4,13 @@
     .venv/bin/python bench/bench_margins.py --corpus 300    # corpus statistics only (JSON lines)
     .venv/bin/python bench/bench_margins.py --scaling       # whole-process times only
 
-Corpus: for each design, the attained and guaranteed margins (T = 100 s, tau = 0.1), then the
-worst case and the certificate at eps = eps* and at eps = 1e-2: success (exit-0 answer, status
-certified), gap alpha_upper / alpha, guaranteed / attained margin. Scaling: the whole
+Corpus: the old families (every STRIDE-th design of tests/corpus.py corpus()) and issue 18's six
+(hard_corpus(), n = 5-60, plus a few of 100-300 agents). For each design, the attained and
+guaranteed margins (T = 100 s, tau = 0.1), then the worst case and the certificate at eps = eps*
+and at eps = 1e-2: success (exit-0 answer, status certified), gap alpha_upper / alpha (alpha over
+every mode), guaranteed / attained margin; a 5-point sweep 1e-4..3e-2 (does alpha, beta or
+alpha_upper ever fall?); and at eps* the constant-dtheta check: every vertex (n <= 12) and 300
+seeded samples of the box, every mode of both blocks, against ln(1 + tau) / T. Scaling: the whole
 `gtp margins FILE` process (imports, worst case, certificate, both margins) on one seeded
 digraph per size under ``/usr/bin/time -v`` (wall time, peak RSS), fitted exponent of time in n.
 """
@@ -14,6 +18,7 @@ digraph per size under ``/usr/bin/time -v`` (wall time, peak RSS), fitted expone
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -31,18 +36,39 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tests.corpus import CorpusDesign, corpus, large  # noqa: E402
+from tests.corpus import CorpusDesign, corpus, hard_corpus, large  # noqa: E402
 
 SIZES = (5, 10, 20, 50, 100, 200, 500, 1000)
 HORIZON, TOLERANCE = 100.0, 0.1
 WIDE = 1e-2
 NOTES = "## README notes"
-TARGETS = {10: 3.0, 100: 10.0, 1000: 120.0}  # issue 9: whole process, seconds
+TARGETS = {10: 1.5, 100: 5.0, 1000: 60.0}  # issue 18: whole process (quiet), seconds
+STRIDE = 6  # every 6th design of the old corpus
+HARD_COUNT = 48  # issue 18's six families, n = 5-60
+HARD_LARGE = 4  # and n = 100-300
+SWEEP = (1e-4, 3e-2, 5)
+CONSTANT_SAMPLES = 300
+MAX_VERTEX_AGENTS = 12
+
+
+def _constant_violation(design: CorpusDesign, eps: float, limit: float) -> float:
+    """Largest max(abscissa, decay) / limit over the box's vertices (n <= 12), its uniform
+    corners and seeded samples: > 1 means a constant dtheta in the box loses the pattern."""
+    from gtp.analysis.modes import mode_rates
+
+    n = design.network.n
+    rng = np.random.default_rng(len(design.name))
+    points = [rng.uniform(-eps, eps, (CONSTANT_SAMPLES, n)), np.full((1, n), eps),
+              np.full((1, n), -eps)]
+    if n <= MAX_VERTEX_AGENTS:
+        points.append(np.array(list(itertools.product([-eps, eps], repeat=n))))
+    worst = mode_rates(design.network, design.pair, np.vstack(points)).worst()
+    return float(worst.max() / limit)
 
 
 def _one_design(design: CorpusDesign) -> dict[str, Any]:
     from gtp.solvers.certificate import certified_bound
-    from gtp.solvers.margin import margin
+    from gtp.solvers.margin import margin, sweep
     from gtp.solvers.structured import ModalSplit
     from gtp.solvers.worst_case import worst_case
 
@@ -54,13 +80,23 @@ def _one_design(design: CorpusDesign) -> dict[str, Any]:
         split = ModalSplit(net, pair)
         m = margin(net, pair, HORIZON, TOLERANCE, split=split)
         row.update(eps_star=m.bound, guaranteed=m.guaranteed_bound,
-                   guaranteed_reason=m.guaranteed_reason)
+                   guaranteed_reason=m.guaranteed_reason, binding=m.binding)
+        if m.bound > 0:
+            row["constant_ratio"] = _constant_violation(design, m.bound, m.rate_limit)
+        points = sweep(net, pair, *SWEEP, split=split)
+        row["sweep"] = [[p.bound, p.alpha, p.beta, p.alpha_upper, p.mode] for p in points]
+        row["falling"] = any(
+            b.alpha < a.alpha or b.beta < a.beta
+            or (a.alpha_upper is not None and b.alpha_upper is not None
+                and b.alpha_upper < a.alpha_upper)
+            for a, b in itertools.pairwise(points))
         for tag, eps in (("star", m.bound), ("wide", WIDE)):
             if not eps > 0:
                 continue
             wc = worst_case(net, pair, eps)
             cert = certified_bound(net, pair, eps, lower=wc.alpha, split=split)
             row[f"alpha_{tag}"] = wc.alpha
+            row[f"mode_{tag}"] = wc.mode
             row[f"upper_{tag}"] = cert.alpha_upper
             row[f"method_{tag}"] = cert.method
             row[f"reason_{tag}"] = cert.reason
@@ -71,9 +107,15 @@ def _one_design(design: CorpusDesign) -> dict[str, Any]:
     return row
 
 
+def designs(count: int) -> list[CorpusDesign]:
+    old = list(corpus(count))[::STRIDE]
+    return (old + list(hard_corpus(HARD_COUNT))
+            + list(hard_corpus(HARD_LARGE, seed=81, low=100, high=300)) + list(large((200,))))
+
+
 def run_corpus(count: int) -> list[dict[str, Any]]:
     rows = []
-    for design in list(corpus(count)) + list(large((200,))):
+    for design in designs(count):
         row = _one_design(design)
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -145,16 +187,32 @@ def _f(x: Any, fmt: str = ".3g") -> str:
 
 def report(rows: list[dict[str, Any]], scaling: list[dict[str, Any]], load: str) -> str:
     ok = [r for r in rows if "error" not in r]
+    ratios_c = [r["constant_ratio"] for r in ok if "constant_ratio" in r]
+    other_star = sum(r.get("mode_star") == "other" for r in ok)
+    other_wide = sum(r.get("mode_wide") == "other" for r in ok)
+    other_bind = sum("another mode" in (r.get("binding") or "") for r in ok)
     lines = [
         "# Robustness margins benchmark (`bench/bench_margins.py`)",
         "",
         f"Load while running: `{load}` (2 cores shared by 8 engineers: times are noisy; BLAS "
         "single-threaded, see the notes).",
         "",
-        f"## Corpus ({len(rows)} designs: `tests/corpus.py`, n = 3-60 plus one n = 200)",
+        f"## Corpus ({len(rows)} designs: every {STRIDE}th of `tests/corpus.py` corpus(), "
+        f"{HARD_COUNT} + {HARD_LARGE} of hard_corpus() (issue 18's six families, n = 5-60 and "
+        "100-300), one n = 200)",
         "",
-        "T = 100 s, tau = 0.1. eps* = attained margin; the certificate at eps* and at "
-        "eps = 1e-2.",
+        "T = 100 s, tau = 0.1. eps* = attained margin (alpha over every mode); the certificate "
+        "at eps* and at eps = 1e-2.",
+        "",
+        f"- falling sweeps (alpha, beta or alpha_upper lower at a larger bound, 5 bounds "
+        f"{SWEEP[0]:g}..{SWEEP[1]:g}): {sum(bool(r.get('falling')) for r in ok)} / "
+        f"{sum('falling' in r for r in ok)}",
+        f"- constant-dtheta violations at the reported eps* (some vertex or sample of the box "
+        f"makes a mode grow or a critical mode decay faster than ln(1 + tau) / T): "
+        f"{sum(x > 1 + 1e-9 for x in ratios_c)} / {len(ratios_c)} (largest ratio to the limit "
+        f"{_f(max(ratios_c, default=None), '.6f')})",
+        f"- alpha reached by a non-critical mode: at eps* {other_star}, at 1e-2 {other_wide} "
+        f"designs; eps* bound by another mode's growth: {other_bind}",
         "",
         "| quantity | at eps* | at 1e-2 |",
         "|---|---|---|",

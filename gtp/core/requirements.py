@@ -158,8 +158,13 @@ def check_design(design: DesignDocument, source: str) -> DesignReport:
     try:
         if req.min_feasible_pairs is not None:
             checks.append(_timed(lambda: _feasible_pairs(ctx, req.min_feasible_pairs or 0)))
+        margins: dict[str, Any] = {}  # one margins run serves both margin requirements
         if req.min_margin is not None:
-            checks.append(_timed(lambda: _margin(ctx, float(req.min_margin or 0.0))))
+            checks.append(_timed(lambda: _margin(ctx, float(req.min_margin or 0.0), "bound",
+                                                 margins)))
+        if req.min_guaranteed_margin is not None:
+            checks.append(_timed(lambda: _margin(ctx, float(req.min_guaranteed_margin or 0.0),
+                                                 "guaranteed_bound", margins)))
         if req.min_delay_margin is not None:
             checks.append(_timed(lambda: _delay_margin(ctx, float(req.min_delay_margin or 0.0))))
         if req.max_loss_probability is not None:
@@ -201,18 +206,32 @@ def _feasible_pairs(ctx: DesignContext, minimum: int) -> Check:
                  f"{count} feasible pair(s)", f">= {minimum}")
 
 
-def _margin(ctx: DesignContext, minimum: float) -> Check:
+MARGIN_REQUIREMENTS = {"bound": ("min_margin", "attained margin eps*"),
+                       "guaranteed_bound": ("min_guaranteed_margin", "guaranteed margin")}
+
+
+def _margin(ctx: DesignContext, minimum: float, key: str, cache: dict[str, Any]) -> Check:
+    """min_margin (key "bound") or min_guaranteed_margin ("guaranteed_bound"); the detail names
+    what binds at eps* (the growth of a mode, or a critical mode's decay)."""
+    name, label = MARGIN_REQUIREMENTS[key]
     unc = ctx.design.uncertainty
     context = f"pair {ctx.design.pair}, horizon T = {unc.horizon:g} s, tolerance {unc.tolerance:g}"
     required_text = f">= {minimum:.4g} rad"
     try:
-        margins = run_task("margins", ctx)
+        if "margins" not in cache:
+            cache["margins"] = run_task("margins", ctx)
     except GtpError as err:
-        return _unavailable("min_margin", minimum, required_text, err, context)
+        return _unavailable(name, minimum, required_text, err, context)
+    margins = cache["margins"]
     assert isinstance(margins, MarginsResponse)
-    attained = margins.margin.bound
-    return Check("min_margin", attained >= minimum, attained, minimum,
-                 f"attained margin eps* = {attained:.4g} rad", required_text, context)
+    marg = margins.margin
+    binds = f" (binds: {marg.binding})" if marg.binding else ""
+    value = marg.bound if key == "bound" else marg.guaranteed_bound
+    if value is None:
+        why = marg.guaranteed_reason or "not certified"
+        return Check(name, False, None, minimum, f"no {label} ({why})", required_text, context)
+    return Check(name, value >= minimum, value, minimum, f"{label} = {value:.4g} rad{binds}",
+                 required_text, context)
 
 
 def _delay_margin(ctx: DesignContext, minimum: float) -> Check:

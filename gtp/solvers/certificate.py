@@ -65,6 +65,8 @@ STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
 # designs, and only where the structured bound leaves a gap worth the time.
 SDP_MAX_AGENTS = 7
 SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
+SDP_DIGITS = 3  # significant digits of an SDP bound (bisection to REL_TOL = 1e-2)
+STRUCTURED_DIGITS = 6  # of the structured bound (deterministic up to rounding)
 ARC_VERTICES_MAX_N = 10  # exact vertex check of the cos-term up to 2^10 vertices
 
 _CLARABEL_STATUS = {
@@ -344,7 +346,19 @@ def certified_bound(
         return Certificate(None, None, axis, None, "; ".join(reasons) or "no bound", structured,
                            solved, split)
     upper = max(circular, axis) if axis is not None else circular
+    upper = round_up(upper, SDP_DIGITS if method == "sdp" else STRUCTURED_DIGITS)
     return Certificate(upper, circular, axis, method, None, structured, solved, split)
+
+
+def round_up(value: float, digits: int) -> float:
+    """``value`` rounded up to ``digits`` significant digits: still an upper bound, and the same
+    number from process to process (the last digits of a bisection or of an SDP solve differ
+    with BLAS threading and the solver's path; only the digits its tolerance supports are
+    kept)."""
+    if not math.isfinite(value) or value == 0.0:
+        return value
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(abs(value))))
+    return math.ceil(value * scale * (1 - 1e-15)) / scale
 
 
 def _structured(split: ModalSplit, eps: NDArray[np.float64]

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from gtp.analysis.modes import rate_limit
+from gtp.analysis.modes import mode_rates, nominal_modes, rate_limit
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import Sensitivity, sensitivities
@@ -39,6 +39,7 @@ from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, worst_case
 
 REL_TOL = 1e-3  # relative accuracy of the attained margin
 GUARANTEED_REL_TOL = 1e-3  # cheap: the structured bound is O(n^2) per eps after its set-up
+GUARANTEED_DIGITS = 3  # significant digits reported (the search's tolerance supports them)
 UNCERTIFIED = 1e300  # the rate an uncertifiable box is treated as having
 MIN_BOUND = 1e-12  # rad: below this the search gives up (reported as "no margin")
 MAX_BOUND = 1.0  # rad: a larger margin is reported as "at least MAX_BOUND"
@@ -189,7 +190,7 @@ def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
 
     first = upper(attained)
     if first <= limit:
-        return attained, calls, None
+        return attained, calls, None  # eps* itself: never above the attained margin
     # eps* fails, so the root is bracketed from above by it; the linear guess from below
     hi = attained
     lo = attained * limit / first if first < UNCERTIFIED else attained / 10.0
@@ -201,7 +202,10 @@ def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
     root = brentq(lambda eps: upper(eps) - limit, lo, hi, xtol=GUARANTEED_REL_TOL * lo,
                   rtol=GUARANTEED_REL_TOL)
     found = max(lo, float(root) * (1.0 - GUARANTEED_REL_TOL))
-    return (found if upper(found) <= limit else lo), calls, None  # certified, not interpolated
+    found = found if upper(found) <= limit else lo  # certified, not interpolated
+    # the digits the tolerance supports, rounded down: a smaller box, still certified (the
+    # Lyapunov function of a box holds in every box inside it)
+    return round_down(found, GUARANTEED_DIGITS), calls, None
 
 
 @dataclass(frozen=True)
@@ -244,3 +248,88 @@ def sweep(network: Network, pair: Pair, eps_min: float, eps_max: float, count: i
         if best is not None and best != upper:
             points[k] = dataclasses.replace(points[k], alpha_upper=best)
     return tuple(points)
+
+
+PER_AGENT_MAX_AGENTS = 60  # above: not computed (2n block eigenproblems per search step)
+PER_AGENT_TOP = 3.0  # rad: an agent tolerating this alone is reported as not mattering
+PER_AGENT_STEPS = (0.5, 1.0)  # continuation of the critical modes along one coordinate
+PER_AGENT_BISECTIONS = 10  # a factor-2 bracket to about 7e-4 relative
+
+
+@dataclass(frozen=True)
+class AgentTolerance:
+    """``bound`` = eps_i*: the largest |dtheta_i| with only agent i perturbed that keeps the
+    pattern (None when no error below PER_AGENT_TOP loses it, or when not computed: then
+    ``reason`` says why)."""
+
+    bound: float | None
+    reason: str | None = None
+
+
+def per_agent_tolerances(network: Network, pair: Pair, limit: float
+                         ) -> tuple[AgentTolerance, ...]:
+    """eps_i* for every agent (SPEC section 4), all agents at once: both signs of
+    ``dtheta = +-e e_i`` are tested against ``max(abscissa, decay) <= limit`` (every mode,
+    :mod:`gtp.analysis.modes`); e grows by factors 2 from the first-order estimate
+    ``limit / max_k |d Re lambda_k / d theta_i|`` (or shrinks) to a bracket, then geometric
+    bisection."""
+    n = network.n
+    if n > PER_AGENT_MAX_AGENTS:
+        why = (f"per-agent tolerances are computed up to {PER_AGENT_MAX_AGENTS} agents "
+               f"(this design has {n})")
+        return tuple(AgentTolerance(None, why) for _ in range(n))
+    nominal = nominal_modes(network, pair)
+    slope = np.abs(nominal.sensitivity[:, list(nominal.critical)].real).max(axis=1)
+    guess = np.clip(np.where(slope > 0, limit / np.maximum(slope, 1e-300), 1e-2), 1e-9,
+                    PER_AGENT_TOP)
+
+    def lost(agents: NDArray[np.intp], size: NDArray[np.float64]) -> NDArray[np.bool_]:
+        k = len(agents)
+        d = np.zeros((2 * k, n))
+        d[np.arange(k), agents] = size
+        d[k + np.arange(k), agents] = -size
+        worst = mode_rates(network, pair, d, steps=PER_AGENT_STEPS).worst()
+        out: NDArray[np.bool_] = np.maximum(worst[:k], worst[k:]) > limit
+        return out
+
+    lo = np.zeros(n)
+    hi = np.full(n, np.inf)
+    size = guess.copy()
+    open_ = np.arange(n)
+    while len(open_):  # bracket: lo kept, hi lost (or lo at the top)
+        bad = lost(open_, size[open_])
+        hi[open_[bad]] = size[open_[bad]]
+        lo[open_[~bad]] = size[open_[~bad]]
+        done = np.isfinite(hi[open_]) & (lo[open_] > 0) | (~bad & (size[open_] >= PER_AGENT_TOP))
+        done |= bad & (size[open_] <= 1e-12)
+        open_ = open_[~done]
+        size[open_] = np.where(np.isfinite(hi[open_]), size[open_] / 2.0,
+                               np.minimum(size[open_] * 2.0, PER_AGENT_TOP))
+    finite = np.flatnonzero(np.isfinite(hi) & (lo > 0))
+    for _ in range(PER_AGENT_BISECTIONS):
+        if not len(finite):
+            break
+        mid = np.sqrt(lo[finite] * hi[finite])
+        bad = lost(finite, mid)
+        hi[finite[bad]] = mid[bad]
+        lo[finite[~bad]] = mid[~bad]
+    out = []
+    for i in range(n):
+        if np.isfinite(hi[i]):
+            out.append(AgentTolerance(float(lo[i])))
+        elif slope[i] == 0:
+            out.append(AgentTolerance(None, f"agent {i}'s gain does not matter: no error below "
+                                            f"{PER_AGENT_TOP:g} rad on it alone loses the pattern "
+                                            "(zero first-order sensitivity)"))
+        else:
+            out.append(AgentTolerance(None, f"no error below {PER_AGENT_TOP:g} rad on agent {i} "
+                                            "alone loses the pattern"))
+    return tuple(out)
+
+
+def round_down(value: float, digits: int) -> float:
+    """``value`` rounded down to ``digits`` significant digits."""
+    if not math.isfinite(value) or value <= 0.0:
+        return value
+    scale = 10.0 ** (digits - 1 - math.floor(math.log10(value)))
+    return math.floor(value * scale * (1 + 1e-15)) / scale

@@ -12,7 +12,7 @@ from gtp.analysis.network import Network, gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.sensitivity import circular_block
 from gtp.analysis.spectrum import spectrum
-from gtp.solvers.certificate import Certificate, certified_bound
+from gtp.solvers.certificate import SDP_DIGITS, Certificate, certified_bound, round_up
 from gtp.solvers.worst_case import worst_case
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR, random_design
@@ -39,7 +39,8 @@ def test_paper_bound_is_above_alpha_with_a_small_gap(paper: tuple[float, Certifi
     assert cert.sdp.lower >= alpha * (1 - 1e-9)
     g = gain_for_angle(PAPER_PAIR.mu_a, PAPER_PAIR.theta_f + np.array([-EPS, EPS]))
     assert cert.axis == pytest.approx(-g.min(), rel=1e-12)
-    assert cert.alpha_upper == cert.circular  # the axis part decays at about -g_f
+    assert cert.circular is not None  # the axis part decays at about -g_f
+    assert cert.alpha_upper == round_up(cert.circular, SDP_DIGITS)
 
 
 def test_lyapunov_inequality_holds_on_vertices_and_samples(paper: tuple[float, Certificate]
@@ -158,3 +159,14 @@ def test_a_solver_panic_is_a_failed_step_not_a_crash(monkeypatch: pytest.MonkeyP
     alpha = worst_case(PAPER, pair, 0.01).alpha
     cert = certified_bound(PAPER, pair, 0.01, lower=alpha, sdp=True)
     assert calls["n"] >= 3 and cert.sdp is not None and cert.sdp.circular >= alpha
+
+
+def test_reported_digits_are_the_ones_the_tolerance_supports() -> None:
+    """Two processes' SDP bounds 0.0144646 and 0.0144720 (the same bisection to 1 %) print the
+    same number, rounded up: still upper bounds."""
+    from gtp.solvers.certificate import SDP_DIGITS, round_up
+    from gtp.solvers.margin import round_down
+
+    first, second = round_up(0.0144646, SDP_DIGITS), round_up(0.0144720, SDP_DIGITS)
+    assert first == second == 0.0145
+    assert round_up(0.0145, SDP_DIGITS) == 0.0145 and round_down(7.349e-4, 3) == 7.34e-4

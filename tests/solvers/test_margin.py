@@ -121,3 +121,27 @@ def test_margin_names_what_binds_and_no_constant_error_beats_it() -> None:
     box = np.vstack([np.array(list(itertools.product([-1.0, 1.0], repeat=5))),
                      rng.uniform(-1.0, 1.0, (300, 5))]) * m.bound
     assert not mode_rates(PAPER, PAPER_PAIR, box).lost(m.rate_limit).any()
+
+
+def test_per_agent_tolerances() -> None:
+    """+-eps_i* on agent i alone keeps the pattern and 1 % more loses it (one sign). Agent 4
+    (the fifth) has zero first-order sensitivity: the critical modes ignore it, but at 0.17 rad
+    its own follower mode grows past the limit (every mode counts), far above the others."""
+    from gtp.analysis.modes import mode_rates
+    from gtp.solvers.margin import per_agent_tolerances
+
+    limit = math.log(1.1) / 100.0
+    tolerances = per_agent_tolerances(PAPER, PAPER_PAIR, limit)
+    assert all(t.bound is not None and t.reason is None for t in tolerances)
+    assert (tolerances[4].bound or 0.0) > 5 * max(t.bound or 0.0 for t in tolerances[:4])
+    for i, tol in enumerate(tolerances):
+        assert tol.bound is not None and tol.reason is None
+        assert tol.bound is not None
+        rows = np.zeros((4, 5))
+        rows[:, i] = [tol.bound, -tol.bound, 1.01 * tol.bound, -1.01 * tol.bound]
+        lost = mode_rates(PAPER, PAPER_PAIR, rows).lost(limit)
+        assert not lost[:2].any() and lost[2:].any(), (i, tol.bound)
+    # one agent alone tolerates more than the uniform margin
+    uniform = margin(PAPER, PAPER_PAIR, 100.0, 0.1, guaranteed=False).bound
+    assert min(t.bound or 0.0 for t in tolerances) > uniform
+

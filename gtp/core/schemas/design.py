@@ -288,6 +288,9 @@ class RequirementsSpec(StrictModel):
         None, description="attained margin eps* (rad)")
     min_delay_margin: Annotated[Real, Field(gt=0)] | None = Field(
         None, description="delay margin h* (s, `gtp delay`: margin.h_star)")
+    min_guaranteed_margin: Annotated[Real, Field(gt=0)] | None = Field(
+        None, description="guaranteed margin (rad): the certified eps*, valid for time-varying "
+        "errors (what a safety case cites)")
     max_loss_probability: Annotated[Real, Field(ge=0, le=1)] | None = Field(
         None, description="upper confidence bound of the loss probability at "
         "uncertainty.bound (`gtp probabilistic`)")

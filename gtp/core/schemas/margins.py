@@ -8,7 +8,7 @@ from typing import Literal
 from pydantic import Field
 
 from gtp.core.results import Result, short
-from gtp.core.schemas.common import ComplexNumber, FloatArray, FloatMatrix
+from gtp.core.schemas.common import ComplexNumber, FloatArray, FloatMatrix, MaybeFloatArray
 
 ModeName = Literal["a", "b"]
 AnyMode = Literal["a", "b", "other"]
@@ -93,16 +93,38 @@ class MarginOut(Result):
                     "time-varying errors; the decay side uses the attained beta); null when no "
                     "bound could be certified (see `guaranteed_reason`)")
     guaranteed_reason: str | None = Field(None, description="why guaranteed_bound is null")
+    normalized: float = Field(
+        description="eps* / bound, bound the largest per-agent bound analysed (>= 1: the bound "
+                    "is tolerated; the normalised margin MATLAB's robstab reports)")
+    guaranteed_normalized: float | None = Field(
+        description="guaranteed_bound / bound (null with guaranteed_bound)")
+    per_agent: MaybeFloatArray = Field(
+        description="eps_i*: the largest |dtheta_i| with only agent i perturbed that keeps the "
+                    "pattern (rad); null when no error below 3 rad on agent i loses it or when "
+                    "not computed (see `per_agent_reason`)")
+    per_agent_reason: list[str | None] = Field(
+        description="why per_agent[i] is null (null where it is a number)")
+    binding: str | None = Field(
+        None, description="what reaches the rate limit at eps*: the growth of mode a, b or "
+                          "another mode (its nominal eigenvalue), or the decay of mode a or b")
 
 
 class SweepPointOut(Result):
     title = "SweepPointResult"
 
     bound: float = Field(description="uniform bound eps (rad)")
-    alpha: float = Field(description="worst-case growth rate at eps (1/s)")
+    alpha: float = Field(description="worst-case growth rate at eps, every mode (1/s)")
+    mode: AnyMode = Field("a", description="the mode reaching alpha")
     beta: float = Field(description="worst-case decay rate at eps (1/s)")
     alpha_upper: float | None = Field(
         description="certified growth bound at eps (1/s); null where nothing was certified")
+
+
+class OtherModeOut(Result):
+    title = "OtherModeResult"
+
+    nominal: ComplexNumber = Field(description="its eigenvalue at dtheta = 0 (1/s)")
+    rate: FloatArray = Field(description="dRe(lambda)/dtheta_i per agent (1/s/rad)")
 
 
 class MarginsResponse(Result):
@@ -139,6 +161,9 @@ class MarginsResponse(Result):
     sensitivity: FloatMatrix = Field(
         description="agent-major: [dRe(lambda_a)/dtheta_i, dRe(lambda_b)/dtheta_i] per agent")
     most_sensitive_agent: int = Field(description="agent with the largest |sensitivity|")
+    sensitivity_other: OtherModeOut | None = Field(
+        None, description="the slowest non-critical mode: its nominal eigenvalue and "
+                          "dRe(lambda)/dtheta_i per agent")
     sweep: list[SweepPointOut] | None = Field(
         None, description="with --sweep EPS_MIN EPS_MAX [K]: alpha, beta and alpha_upper at K "
                           "log-spaced uniform bounds (the curve eps* is read from); else null")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gtp.analysis.modes import nominal_modes
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import sensitivities
 from gtp.core.schemas.margins import (
@@ -11,13 +12,15 @@ from gtp.core.schemas.margins import (
     ExtremeOut,
     MarginOut,
     MarginsResponse,
+    OtherModeOut,
     SweepPointOut,
     WorstCaseOut,
 )
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import Certificate, certified_bound
-from gtp.solvers.margin import margin, sweep
+from gtp.solvers.margin import margin as attained_margin
+from gtp.solvers.margin import per_agent_tolerances, sweep
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import WorstCase, per_agent, worst_case
 
@@ -62,8 +65,8 @@ def _sweep_out(ctx: DesignContext, chosen: Pair, given: list[float], split: Moda
         raise InvalidDesign("sweep", f"K must be a whole number in [1, {MAX_SWEEP_POINTS}], "
                                      f"got {count:g}")
     points = sweep(ctx.network, chosen, given[0], given[1], int(count), split=split)
-    return [SweepPointOut(bound=p.bound, alpha=p.alpha, beta=p.beta, alpha_upper=p.alpha_upper)
-            for p in points]
+    return [SweepPointOut(bound=p.bound, alpha=p.alpha, mode=p.mode, beta=p.beta,
+                          alpha_upper=p.alpha_upper) for p in points]
 
 
 def run(ctx: DesignContext, bound: float | list[float] | None = None,
@@ -84,7 +87,10 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
     wc = worst_case(net, chosen, eps)
     curve = _sweep_out(ctx, chosen, sweep, split) if sweep is not None else None
     cert = certified_bound(net, chosen, eps, lower=wc.alpha, split=split)
-    marg = margin(net, chosen, unc.horizon, unc.tolerance, split=split, sensitivity=sens)
+    marg = attained_margin(net, chosen, unc.horizon, unc.tolerance, split=split,
+                           sensitivity=sens)
+    tolerances = per_agent_tolerances(net, chosen, marg.rate_limit)
+    top = float(eps.max())
     rates = sens.rate
     return MarginsResponse(
         pair=chosen.index,
@@ -93,8 +99,26 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
         certified=_certified_out(cert, wc.alpha),
         margin=MarginOut(bound=marg.bound, horizon=marg.horizon, tolerance=marg.tolerance,
                          rate_limit=marg.rate_limit, guaranteed_bound=marg.guaranteed_bound,
-                         guaranteed_reason=marg.guaranteed_reason),
+                         guaranteed_reason=marg.guaranteed_reason,
+                         normalized=marg.bound / top,
+                         guaranteed_normalized=None if marg.guaranteed_bound is None
+                         else marg.guaranteed_bound / top,
+                         per_agent=np.array([np.nan if t.bound is None else t.bound
+                                             for t in tolerances]),
+                         per_agent_reason=[t.reason for t in tolerances], binding=marg.binding),
         sensitivity=rates,
         most_sensitive_agent=int(np.argmax(np.abs(rates).max(axis=1))),
+        sensitivity_other=_slowest_other(ctx, chosen),
         sweep=curve,
     )
+
+
+def _slowest_other(ctx: DesignContext, chosen: Pair) -> OtherModeOut | None:
+    """The non-critical mode (either block) with the largest nominal real part."""
+    modes = nominal_modes(ctx.network, chosen)
+    rest = [j for j in range(len(modes.eigenvalues)) if j not in modes.critical]
+    if not rest:
+        return None
+    j = max(rest, key=lambda k: float(modes.eigenvalues[k].real))
+    return OtherModeOut(nominal=complex(modes.eigenvalues[j]),
+                        rate=np.array(modes.sensitivity[:, j].real))

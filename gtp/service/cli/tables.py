@@ -50,11 +50,31 @@ def margins(doc: MarginsResponse) -> str:
         + (f" ({cert.reason})" if cert.reason else ""),
         f"margin:     eps* = {m.bound:.6g} rad attained, {guaranteed} guaranteed "
         f"(T = {m.horizon:g} s, tolerance {m.tolerance:g}, rate limit {m.rate_limit:.4g} 1/s)",
-        f"  {'agent':>5}  {'witness dtheta':>14}  {'dRe(l_a)/dtheta':>15}  {'dRe(l_b)/dtheta':>15}",
+        f"            normalised eps*/bound = {m.normalized:.4g} attained, "
+        + ("-" if m.guaranteed_normalized is None else f"{m.guaranteed_normalized:.4g}")
+        + " guaranteed" + (f"; binds: {m.binding}" if m.binding else ""),
     ]
+    if wc.reason:
+        lines.append(f"note:       {wc.reason}")
+    other = doc.sensitivity_other
+    head = (f"  {'agent':>5}  {'witness dtheta':>14}  {'dRe(l_a)/dtheta':>15}  "
+            f"{'dRe(l_b)/dtheta':>15}  {'other':>10}  {'eps_i* (rad)':>12}")
+    lines.append(head)
     for i, (d, (s_a, s_b)) in enumerate(zip(wc.delta_theta, doc.sensitivity, strict=True)):
         mark = "  <- most sensitive" if i == doc.most_sensitive_agent else ""
-        lines.append(f"  {i:>5}  {d:>14.6g}  {s_a:>15.6g}  {s_b:>15.6g}{mark}")
+        s_o = "-" if other is None else f"{other.rate[i]:.4g}"
+        tol = float(m.per_agent[i])
+        lines.append(f"  {i:>5}  {d:>14.6g}  {s_a:>15.6g}  {s_b:>15.6g}  {s_o:>10}  "
+                     f"{'-' if np.isnan(tol) else f'{tol:.4g}':>12}{mark}")
+    if other is not None:
+        lines.append(f"  other: the slowest non-critical mode, nominal {_c(other.nominal)}")
+    if doc.sweep:
+        lines.append(f"sweep:  {'eps (rad)':>10}  {'alpha':>11}  {'mode':>5}  {'beta':>11}  "
+                     f"{'alpha_upper':>11}")
+        for p in doc.sweep:
+            upper = "-" if p.alpha_upper is None else f"{p.alpha_upper:.5g}"
+            lines.append(f"        {p.bound:>10.4g}  {p.alpha:>11.5g}  {p.mode:>5}  "
+                         f"{p.beta:>11.5g}  {upper:>11}")
     return "\n".join(lines)
 
 

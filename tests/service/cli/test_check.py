@@ -257,3 +257,23 @@ def test_hold_and_keep_are_judged_apart_with_the_shortfall(
     assert f"{fixed['measured'] / fixed['required']:.4g}x the limit" in fixed["detail"]
     assert "beyond the band" in checks["controllers_keep_formation[fixed]"]["detail"]
     assert err.count("FAIL ") == 2
+
+
+def test_guaranteed_margin_gates_beside_the_attained_one(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    """The paper's design: attained eps* ~7.4e-4 >= 5e-4 holds; the certified margin (below
+    the attained one) fails a 7.3e-4 requirement; both details name what binds at eps*."""
+    design = _write(tmp_path, "paper.json", {**PAPER, "requirements": {
+        "min_margin": 5e-4, "min_guaranteed_margin": 7.3e-4}})
+    code, doc, err = _check(capsys, design)
+    assert code == 1
+    checks = {c["requirement"]: c for c in doc["designs"][0]["checks"]}
+    attained, guaranteed = checks["min_margin"], checks["min_guaranteed_margin"]
+    assert attained["passed"] and not guaranteed["passed"]
+    assert guaranteed["measured"] < attained["measured"]
+    assert guaranteed["required"] == 7.3e-4
+    for check in (attained, guaranteed):
+        assert "binds: growth of mode b" in check["detail"] or \
+            "binds: decay of mode" in check["detail"], check["detail"]
+    assert err.count("FAIL ") == 1 and "min_guaranteed_margin" in err

@@ -152,7 +152,7 @@ def test_cli_sweep(capsys: pytest.CaptureFixture[str]) -> None:
     curve = doc["sweep"]
     assert [p["bound"] for p in curve] == pytest.approx([1e-4, 1e-3, 1e-2])
     for p in curve:
-        assert {"bound", "alpha", "beta", "alpha_upper"} == set(p)
+        assert {"bound", "alpha", "mode", "beta", "alpha_upper"} == set(p)
         assert p["alpha_upper"] >= p["alpha"] > 0
     # the rates grow about linearly in eps: a designer reads eps* off this curve
     assert curve[2]["alpha"] / curve[0]["alpha"] == pytest.approx(100.0, rel=0.01)

@@ -27,10 +27,28 @@ def test_margins_table(paper_margins: dict[str, Any]) -> None:
     assert lines[0] == f"pair 0, bound eps = {doc['bound']} rad"
     assert f"alpha = {doc['worst_case']['alpha']:.6g} 1/s" in lines[1]
     assert f"eps* = {doc['margin']['bound']:.6g} rad attained" in lines[3]
-    rows = lines[5:]
-    assert len(rows) == 5 and rows[0].endswith("<- most sensitive")
+    assert "normalised eps*/bound" in lines[4] and "binds: " in lines[4]
+    assert lines[5].split()[-3:] == ["other", "eps_i*", "(rad)"]
+    rows = lines[6:11]
+    assert rows[0].endswith("<- most sensitive")
     assert [float(r.split()[2]) for r in rows] == pytest.approx(
         [s[0] for s in doc["sensitivity"]], rel=1e-5, abs=1e-12)
+    assert [float(r.split()[5]) for r in rows] == pytest.approx(
+        doc["margin"]["per_agent"], rel=1e-3)
+    assert lines[11].startswith("  other: the slowest non-critical mode")
+
+
+def test_margins_table_prints_the_sweep(capsys: pytest.CaptureFixture[str]) -> None:
+    doc = json.loads(_run(capsys, "margins", str(PAPER_JSON), "--sweep", "1e-3", "1e-2", "2"))
+    lines = _run(capsys, "margins", str(PAPER_JSON), "--sweep", "1e-3", "1e-2", "2",
+                 "--format", "table").splitlines()
+    start = next(k for k, line in enumerate(lines) if line.startswith("sweep:"))
+    rows = [line.split() for line in lines[start + 1:start + 3]]
+    assert [float(r[0]) for r in rows] == pytest.approx([p["bound"] for p in doc["sweep"]],
+                                                        rel=1e-3)
+    assert [float(r[1]) for r in rows] == pytest.approx([p["alpha"] for p in doc["sweep"]],
+                                                        rel=1e-4)
+    assert [r[2] for r in rows] == [p["mode"] for p in doc["sweep"]]
 
 
 def test_simulate_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
