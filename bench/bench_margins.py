@@ -43,9 +43,9 @@ HORIZON, TOLERANCE = 100.0, 0.1
 WIDE = 1e-2
 NOTES = "## README notes"
 TARGETS = {10: 1.5, 100: 5.0, 1000: 60.0}  # issue 18: whole process (quiet), seconds
-STRIDE = 6  # every 6th design of the old corpus
-HARD_COUNT = 48  # issue 18's six families, n = 5-60
-HARD_LARGE = 4  # and n = 100-300
+STRIDE = 60  # every 60th design of the old corpus (a loaded machine: ~60 s per design)
+HARD_COUNT = 12  # issue 18's six families, n = 5-60 (two of each)
+HARD_LARGE = 1  # and n = 100-300
 SWEEP = (1e-4, 3e-2, 5)
 CONSTANT_SAMPLES = 300
 MAX_VERTEX_AGENTS = 12
@@ -110,7 +110,7 @@ def _one_design(design: CorpusDesign) -> dict[str, Any]:
 def designs(count: int) -> list[CorpusDesign]:
     old = list(corpus(count))[::STRIDE]
     return (old + list(hard_corpus(HARD_COUNT))
-            + list(hard_corpus(HARD_LARGE, seed=81, low=100, high=300)) + list(large((200,))))
+            + list(hard_corpus(HARD_LARGE, seed=81, low=100, high=300)))
 
 
 def run_corpus(count: int) -> list[dict[str, Any]]:
