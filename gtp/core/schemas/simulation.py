@@ -33,13 +33,14 @@ class MetricsOut(Result):
     kept: bool = Field(description="both mode ratios within [1/(1+tol), 1+tol] at t_sim (the "
                        "paper's end-state test: a one-time rescaling fails it)")
     drift: float | None = Field(
-        description="1/s: the largest |least-squares slope| of ln r_k(t) over the last half of "
-                    "the run, both critical modes (null: no mode excited)")
+        None, description="1/s: the largest |least-squares slope| of ln r_k(t) over the last "
+                          "half of the run, both critical modes (null: no mode excited)")
     drift_limit: float = Field(
         description="ln(1 + tolerance) / horizon (1/s): the largest drift that holds")
+    # Null keys are dropped from the simulate JSON, so every nullable field has a default.
     transient_end: float | None = Field(
-        description="s: when every angle error has settled within 2 % of the largest initial "
-                    "one (null: never)")
+        None, description="s: when every angle error has settled within 2 % of the largest "
+                          "initial one (null: never)")
     rescale: MaybeFloatArray = Field(
         description="[r_a, r_b] at transient_end: the one-time rescaling of the transient")
     holds: bool = Field(
