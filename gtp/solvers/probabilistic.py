@@ -247,7 +247,10 @@ def probabilistic(
 def _no_margin_reason(samples: int, confidence: float, risk: float, smallest: float) -> str:
     floor = float(clopper_pearson(0, samples, confidence).upper)
     if floor > risk:
+        # A risk near the smallest float needs a count no float (let alone a run) can hold.
+        needed = math.log(2 / (1 - confidence)) / risk
+        count = f"at least {math.ceil(needed)}" if math.isfinite(needed) else "more than any run's"
         return (f"{samples} samples cannot show a loss probability <= {risk:g} at confidence "
                 f"{confidence:g} (with no loss the upper bound is {floor:.3g}); "
-                f"give at least {math.ceil(math.log(2 / (1 - confidence)) / risk)} samples")
+                f"give {count} samples")
     return f"the upper confidence bound exceeds {risk:g} already at eps = {smallest:.3g} rad"

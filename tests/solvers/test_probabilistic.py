@@ -27,7 +27,7 @@ from gtp.solvers.probabilistic import (
     total_losses,
 )
 from tests.corpus import corpus
-from tests.helpers import PAPER_L
+from tests.helpers import PAPER_JSON, PAPER_L
 
 HORIZON, TOLERANCE = 100.0, 0.1
 LIMIT = math.log1p(TOLERANCE) / HORIZON
@@ -185,3 +185,12 @@ def test_eps_q_is_at_least_eps_star_on_corpus_designs() -> None:
         assert result.loss.losses == 0, design.name
         assert result.eps_q is not None and result.eps_q >= eps_star, design.name
 
+
+
+def test_a_risk_below_any_sample_count_is_an_answer_not_a_crash() -> None:
+    """Found by the schema fuzzer: risk = 5e-324 made the sample-count advice overflow (HTTP 500);
+    no run can show so small a loss probability, so there is no eps_q."""
+    import gtp
+
+    result = gtp.probabilistic(gtp.load_design(PAPER_JSON), samples=2000, risk=5e-324)
+    assert result.eps_q is None
