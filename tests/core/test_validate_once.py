@@ -38,7 +38,7 @@ def test_one_margins_request_computes_the_sensitivities_once(
         calls.append(args)
         return inner(*args)
 
-    for module in ("gtp.core.tasks.margins", "gtp.solvers.margin", "gtp.solvers.worst_case"):
+    for module in ("gtp.core.tasks.margins", "gtp.solvers.margin"):  # every importer of it
         monkeypatch.setattr(f"{module}.sensitivities", counted)
     # a fresh network object: the worst case's modal data are cached per network
     run_task("margins", validate_design(paper_document))

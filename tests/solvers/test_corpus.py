@@ -229,9 +229,10 @@ def test_a_third_mode_is_counted_on_a_follower_design() -> None:
 
 @pytest.mark.slow
 def test_hard_corpus_sample() -> None:
-    """Every 4th of 48 designs (5-60 agents, six families, 2-D and 3-D): all-mode brute force at
-    1e-3 and 1e-2, a monotone sweep, no constant error beating eps*, adversaries on small ones."""
-    designs = list(itertools.islice(hard_corpus(48), 0, 48, 4))
+    """Every 5th of 48 designs (5-60 agents; the six families come in turn, so a step coprime with
+    six meets each of them; 2-D and 3-D): all-mode brute force at 1e-3 and 1e-2, a monotone
+    sweep, no constant error beating eps*, adversaries on small ones."""
+    designs = list(itertools.islice(hard_corpus(48), 0, 48, 5))
     assert {d.family for d in designs} == set(HARD_NAMES)
     for design in designs:
         for eps in (1e-3, 1e-2):

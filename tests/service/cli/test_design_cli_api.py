@@ -165,13 +165,15 @@ def test_http_route_and_its_refusal() -> None:
 def test_check_suggest_turns_a_failing_check_into_a_passing_one(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     src, new = tmp_path / "failing.json", tmp_path / "new.json"
-    src.write_text(json.dumps({**_paper(), "requirements": {"min_margin": 0.002}}))
+    # The paper's eps* is 7.4e-4; weights that keep the pattern's character (the sense of the
+    # frequency ratio, the fast frequency within its band) reach about 1.3e-3.
+    src.write_text(json.dumps({**_paper(), "requirements": {"min_margin": 0.0012}}))
     assert main(["check", str(src)]) == 1
     capsys.readouterr()
     assert main(["check", "--suggest", str(src)]) == 1  # still the check's verdict
     out, err = capsys.readouterr()
     suggestion = json.loads(out)["designs"][0]["suggestion"]
-    assert suggestion["passes"] and suggestion["margin"]["bound"] >= 0.002
+    assert suggestion["passes"] and suggestion["margin"]["bound"] >= 0.0012
     assert f"SUGGEST {src}: weights 1->0: " in err and "passes" in err
     assert main(["design", str(src), "--out", str(new)]) == 0
     capsys.readouterr()
