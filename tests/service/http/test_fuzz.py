@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import io
 import json
+import math
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -72,7 +73,8 @@ def _budget() -> dict[str, int]:
 
     weights = {op: WEIGHTS.get(op, 1.0) for op in OPERATIONS if takes_input(op)}
     scale = FUZZ_CASES / sum(weights.values())
-    return {op: round(weights[op] * scale) if op in weights else 1 for op in OPERATIONS}
+    # Rounded up, so the budgets add up to at least FUZZ_CASES whatever the number of routes.
+    return {op: math.ceil(weights[op] * scale) if op in weights else 1 for op in OPERATIONS}
 
 
 BUDGET = _budget()
