@@ -24,8 +24,12 @@ the growth rate is the logarithmic norm ``max_{|y| = 1} y^H H(dtheta) y``,
 
 Then for unit y, ``y^H H y <= v^T N v <= lambda_max(N)`` with ``v = (|y_c|, |y_j|...)`` and N the
 symmetric comparison matrix (Schur complement form: the coupling enters at second order in eps,
-divided by each mode's own decay rate). rho is searched on a log grid; the weights d_j balance each
-mode's coupling to the critical pair. The number reported is ``lambda_max(N)`` from one final
+divided by each mode's own decay rate). rho is searched on a log grid. The node weights (d_j, and
+kappa for the fast block) are the D-scales of the comparison matrix: N is the symmetric part of
+``D M D^{-1}`` for a Metzler matrix M of unweighted couplings, and the Perron vectors of M give
+the D that makes lambda_max(N) the Perron root of M, the least any diagonal scaling reaches
+(the balance of each mode's coupling to the critical pair, with a kappa grid, is kept as a
+second candidate; the smaller wins). The number reported is ``lambda_max(N)`` from one final
 symmetric eigenvalue problem, plus a relative rounding margin.
 """
 
@@ -327,62 +331,128 @@ class _Bounds:
               ) -> tuple[float, float]:
         return _norm(self.c_half[:, None] * mv), _norm(self.s_half[:, None] * nv)
 
-    def matrix(self, k: int, rho: float, gamma_c: float, kappa: float) -> NDArray[np.float64]:
-        """Comparison matrix: critical node, the k slowest stable modes, then the fast block."""
+    def comparison(self, k: int, rho: float, gamma_c: float) -> Comparison:
+        """Unweighted comparison data: critical node, the k slowest stable modes, the fast
+        block (see :class:`Comparison`)."""
         split, b = self.split, self.b
         a, bb = split.critical
         slow = split.stable_order[:k]
-        d = _weights(b, a, bb, rho, slow)
-        sd = np.sqrt(d)
-        size = 1 + k + (1 if k < len(split.stable_order) else 0)
+        fast = self.fast(k)
+        size = 1 + k + (1 if fast is not None else 0)
         out = np.zeros((size, size))
         out[0, 0] = gamma_c
-        ratio = sd[:, None] / sd[None, :]
-        bs = b[np.ix_(slow, slow)]
-        out[1:k + 1, 1:k + 1] = (ratio * bs + ratio.T * bs.T) / 2.0
+        out[1:k + 1, 1:k + 1] = b[np.ix_(slow, slow)]
         out[np.arange(1, k + 1), np.arange(1, k + 1)] = self.diag[slow]
-        n_a = (b[a, slow] / sd + sd * b[slow, a]) / 2.0
-        n_b = (math.sqrt(rho) * b[bb, slow] / sd + sd / math.sqrt(rho) * b[slow, bb]) / 2.0
-        out[0, 1:k + 1] = out[1:k + 1, 0] = np.hypot(n_a, n_b)
-        fast = self.fast(k)
+        sr = math.sqrt(rho)
+        into_c = np.stack([b[a, slow], sr * b[bb, slow]])  # (2, k): mode j into y_a, y_b
+        out_c = np.stack([b[slow, a], b[slow, bb] / sr])
+        out[0, 1:k + 1], out[1:k + 1, 0] = np.hypot(*into_c), np.hypot(*out_c)
         if fast is None:
-            return out
+            return Comparison(out, into_c, out_c, 0.0)
         _, w, mv, nv, _ = split.basis
-        scale = np.array([1.0, math.sqrt(rho)])
-        sk = math.sqrt(kappa)
-        res = fast.leak * max(sk, 1.0 / sk) * max(1.0, float(sd.max(initial=1.0)),
-                                                     float((1.0 / sd).max(initial=1.0)),
-                                                     math.sqrt(rho), 1.0 / math.sqrt(rho))
+        scale = np.array([1.0, sr])
         wc_cos, wc_sin = self._rows(scale[:, None] * w[list(split.critical), :])
         mc_cos, nc_sin = self._cols(mv[:, list(split.critical)] / scale,
                                     nv[:, list(split.critical)] / scale)
-        into = (wc_cos * fast.mv_cos + wc_sin * fast.nv_sin) / sk
-        out_of = sk * (fast.w_cos * mc_cos + fast.w_sin * nc_sin)
-        out[0, -1] = out[-1, 0] = (into + out_of) / 2.0 + res
+        out[0, -1] = wc_cos * fast.mv_cos + wc_sin * fast.nv_sin
+        out[-1, 0] = fast.w_cos * mc_cos + fast.w_sin * nc_sin
         if k:
             wj_cos = np.linalg.norm(w[slow, :] * self.c_half, axis=1)
             wj_sin = np.linalg.norm(w[slow, :] * self.s_half, axis=1)
             mj_cos = np.linalg.norm(self.c_half[:, None] * mv[:, slow], axis=0)
             nj_sin = np.linalg.norm(self.s_half[:, None] * nv[:, slow], axis=0)
-            into_j = sd / sk * (wj_cos * fast.mv_cos + wj_sin * fast.nv_sin)
-            out_j = sk / sd * (fast.w_cos * mj_cos + fast.w_sin * nj_sin)
-            out[1:k + 1, -1] = out[-1, 1:k + 1] = (into_j + out_j) / 2.0 + res
+            out[1:k + 1, -1] = wj_cos * fast.mv_cos + wj_sin * fast.nv_sin
+            out[-1, 1:k + 1] = fast.w_cos * mj_cos + fast.w_sin * nj_sin
         out[-1, -1] = fast.top + fast.own
+        leak = fast.leak * max(1.0, math.sqrt(rho), 1.0 / math.sqrt(rho))
+        return Comparison(out, into_c, out_c, leak)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The comparison data of one (k, rho) before the node weights: ``metzler[i, l]`` bounds
+    how strongly node l drives node i in unit weights (the diagonal: each node's own rate), so
+    with node scales s (s_0 = 1 for the critical node) the symmetric comparison matrix is
+    ``(s_i / s_l M_il + s_l / s_i M_li) / 2``; the critical node's couplings are the exact
+    2-norms of their a and b parts (``into``, ``out_of``: (2, k)), at most the Metzler entries;
+    ``leak`` (fast block only) the nominal's rounding residual, scaled by the largest ratio."""
+
+    metzler: NDArray[np.float64]
+    into: NDArray[np.float64]
+    out_of: NDArray[np.float64]
+    leak: float
+
+    def weighted(self, scales: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The symmetric comparison matrix for node scales (scales[0] = 1)."""
+        m = self.metzler
+        ratio = scales[:, None] / scales[None, :]
+        out: NDArray[np.float64] = (ratio * m + (ratio * m).T) / 2.0
+        np.fill_diagonal(out, m.diagonal())
+        k = self.into.shape[1]
+        sd = scales[1:k + 1]
+        out[0, 1:k + 1] = out[1:k + 1, 0] = np.hypot(*((self.into / sd + sd * self.out_of) / 2.0))
+        if self.leak:
+            res = self.leak * float(max(ratio.max(), 1.0))
+            out[-1, :-1] += res
+            out[:-1, -1] += res
         return out
+
+    def perron_scales(self) -> NDArray[np.float64]:
+        """The node scales that minimise lambda_max of the Metzler bound's symmetric part: for a
+        Metzler M with Perron vectors ``M x = s x``, ``y^T M = s y^T``, ``P = diag(y / x)``
+        gives ``M^T P + P M <= 2 s P``, i.e. lambda_max = s(M), the least any diagonal scaling
+        reaches. A tiny coupling floor keeps M irreducible (positive Perron vectors)."""
+        m = self.metzler
+        off = m - np.diag(m.diagonal())
+        m = m + PERRON_FLOOR * max(float(off.max(initial=0.0)), 1e-300) * (1.0 - np.eye(len(m)))
+        x = _perron_vector(m)
+        y = _perron_vector(m.T)
+        p = np.clip((y / x) / (y[0] / x[0]), 1.0 / WEIGHT_RANGE, WEIGHT_RANGE)
+        scales: NDArray[np.float64] = np.sqrt(p)
+        return scales
+
+
+PERRON_FLOOR = 1e-9  # relative coupling added everywhere when computing the Perron scales
+
+
+def _perron_vector(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    vals, vecs = np.linalg.eig(m)
+    x = np.abs(vecs[:, int(np.argmax(vals.real))].real)
+    out: NDArray[np.float64] = np.maximum(x, 1e-300 + 1e-12 * x.max())
+    return out
 
 
 KAPPA_GRID = np.logspace(-6.0, 6.0, 13)
 
 
+@dataclass(frozen=True)
+class _Scored:
+    """lambda_max of one weighting, the weights d_j and the fast block's kappa behind it."""
+
+    value: float
+    weights: NDArray[np.float64]
+    kappa: float
+
+
 def _value(bounds: _Bounds, k: int, rho: float, gamma_c: float,
-           kappas: NDArray[np.float64] = KAPPA_GRID) -> tuple[float, float]:
-    """(min over kappa of lambda_max of the comparison matrix, that kappa)."""
-    if bounds.fast(k) is None:
-        return float(np.linalg.eigvalsh(bounds.matrix(k, rho, gamma_c, 1.0))[-1]), 1.0
-    values = [float(np.linalg.eigvalsh(bounds.matrix(k, rho, gamma_c, float(kap)))[-1])
-              for kap in kappas]
-    best = int(np.argmin(values))
-    return values[best], float(kappas[best])
+           kappas: NDArray[np.float64] = KAPPA_GRID) -> _Scored:
+    """The smaller of two weightings of the comparison matrix: the Perron scales of its Metzler
+    bound, and the per-mode balance of the couplings to the critical pair (closed form) with
+    kappa searched on ``kappas``."""
+    comp = bounds.comparison(k, rho, gamma_c)
+    split = bounds.split
+    a, bb = split.critical
+    d = _weights(bounds.b, a, bb, rho, split.stable_order[:k])
+    has_fast = bounds.fast(k) is not None
+    options = []
+    for kap in (kappas if has_fast else [1.0]):
+        scales = np.concatenate([[1.0], np.sqrt(d), [math.sqrt(kap)] if has_fast else []])
+        options.append(_Scored(float(np.linalg.eigvalsh(comp.weighted(scales))[-1]), d,
+                               float(kap)))
+    perron = comp.perron_scales()
+    options.append(_Scored(float(np.linalg.eigvalsh(comp.weighted(perron))[-1]),
+                           perron[1:k + 1] ** 2, float(perron[-1] ** 2) if has_fast else 1.0))
+    return min(options, key=lambda o: o.value)
 
 
 ALL_NODES_MAX = 64  # up to this many stable modes, also try each as its own node (no block)
@@ -410,21 +480,19 @@ def structured_bound(split: ModalSplit, eps: NDArray[np.float64]) -> StructuredB
     coarse = [critical_gamma(split, eps, float(r), SPHERE_COARSE) for r in RHO_GRID]
     rho = float(RHO_GRID[int(np.argmin(coarse))])
     gamma_c = min(coarse)
-    scored = [(_value(bounds, k, rho, gamma_c), k) for k in _slow_counts(len(split.stable_order))]
-    (value, kappa), k = min(scored)
+    best, k = min(((_value(bounds, k, rho, gamma_c), k)
+                   for k in _slow_counts(len(split.stable_order))), key=lambda s: s[0].value)
     step = float(RHO_GRID[1] / RHO_GRID[0])
     for r in _local(rho, step, RHO_REFINE):
         gc = critical_gamma(split, eps, float(r), SPHERE_COARSE)
-        v, kap = _value(bounds, k, float(r), gc)
-        if v < value:
-            value, kappa, rho = v, kap, float(r)
+        found = _value(bounds, k, float(r), gc)
+        if found.value < best.value:
+            best, rho = found, float(r)
     gamma_c = critical_gamma(split, eps, rho, SPHERE_FINE)
     kstep = float(KAPPA_GRID[1] / KAPPA_GRID[0])
-    value, kappa = _value(bounds, k, rho, gamma_c, _local(kappa, kstep, 9))
-    a, bb = split.critical
-    weights = _weights(bounds.b, a, bb, rho, split.stable_order[:k])
-    return StructuredBound(value + ROUNDING * max(abs(value), abs(gamma_c)), gamma_c, rho, k,
-                           weights, kappa)
+    best = _value(bounds, k, rho, gamma_c, _local(best.kappa, kstep, 9))
+    return StructuredBound(best.value + ROUNDING * max(abs(best.value), abs(gamma_c)), gamma_c,
+                           rho, k, best.weights, best.kappa)
 
 
 def lyapunov_matrix(split: ModalSplit, bound: StructuredBound) -> NDArray[np.complex128]:

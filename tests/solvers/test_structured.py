@@ -56,3 +56,41 @@ def test_lyapunov_inequality_at_vertices_and_samples() -> None:
         m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
         assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= found.circular
     assert found.critical <= found.circular
+
+
+def test_perron_scales_reach_the_perron_root_of_the_metzler_bound() -> None:
+    """lambda_max of the comparison matrix weighted by the Perron scales equals the Perron root of
+    its Metzler bound (the critical couplings, exact 2-norms, may only lower it), and no random
+    diagonal scaling does better than that root."""
+    from gtp.solvers.structured import _Bounds
+
+    design = next(d for d in corpus(40) if 10 <= d.network.n <= 20)
+    split = ModalSplit(design.network, design.pair)
+    bounds = _Bounds(split, np.full(design.network.n, 3e-3))
+    comp = bounds.comparison(4, 1.0, 0.0)
+    root = float(np.linalg.eigvals(comp.metzler).real.max())
+    best = float(np.linalg.eigvalsh(comp.weighted(comp.perron_scales()))[-1])
+    assert best <= root * (1 + 1e-9) + 1e-15
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        scales = np.exp(rng.normal(size=len(comp.metzler)))
+        scales /= scales[0]
+        m = comp.metzler
+        ratio = scales[:, None] / scales[None, :]
+        metzler_sym = (ratio * m + (ratio * m).T) / 2.0
+        assert np.linalg.eigvalsh(metzler_sym)[-1] >= root * (1 - 1e-9) - 1e-15
+
+
+def test_follower_near_the_critical_edge_is_tight_at_eps_star_size() -> None:
+    """A follower whose mode sits 1e-4..1e-2 inside the critical edge (issue 18): the balance
+    weights alone left the structured bound 42x above alpha at 4.3e-5 rad on this design; the
+    Perron D-scales bring it within 10 %."""
+    from gtp.solvers.worst_case import worst_case
+    from tests.corpus import hard_corpus
+
+    design = next(d for d in hard_corpus(12) if d.name == "follower_edge-n26-d2-s1800058")
+    eps = 4.33e-5
+    found = structured_bound(ModalSplit(design.network, design.pair),
+                             np.full(design.network.n, eps))
+    alpha = worst_case(design.network, design.pair, eps).alpha
+    assert alpha <= found.circular <= 1.1 * alpha
