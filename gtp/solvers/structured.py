@@ -4,10 +4,11 @@
 ``E(dtheta) = sum_i e_i [(cos dtheta_i - 1) m_i + sin dtheta_i n_i]`` (m_i, n_i rows i of M0, N0;
 see :mod:`gtp.analysis.sensitivity`). M0 = -g_f I - e^{i theta_f} L has L's eigenvectors V, so in
 ``w = W z`` (W = V^{-1}) the nominal is diagonal: the two critical modes ``i omega_a, i omega_b``
-and n - 2 decaying ones. The Lyapunov function is ``z^H P z = sum_j d_j |w_j|^2`` with
-``d = (1, rho)`` on the critical pair and per-mode weights d_j on the others: in ``y = D^{1/2} w``
-the growth rate is the logarithmic norm ``max_{|y| = 1} y^H H(dtheta) y``,
-``H = Herm(D^{1/2} W M(dtheta) V D^{-1/2})``, for every dtheta(t) in the box. It is bounded by
+and n - 2 decaying ones. The Lyapunov function is ``z^H P z = |T w_c|^2 + sum_j d_j |w_j|^2``
+with ``T = [[1, c], [0, sqrt(rho)]]`` on the critical pair (:class:`CriticalTransform`) and
+per-mode weights d_j on the others: in ``y = (T w_c, d_j^{1/2} w_j)`` the growth rate is the
+logarithmic norm ``max_{|y| = 1} y^H H(dtheta) y``, H the Hermitian part of the modal M(dtheta)
+in y, for every dtheta(t) in the box. It is bounded by
 
 - the critical node ``gamma_c``: the exact maximum over unit ``u in C^2`` and the box of
   ``u^H H_cc u``. For fixed u the agents separate: agent i adds
@@ -24,13 +25,15 @@ the growth rate is the logarithmic norm ``max_{|y| = 1} y^H H(dtheta) y``,
 
 Then for unit y, ``y^H H y <= v^T N v <= lambda_max(N)`` with ``v = (|y_c|, |y_j|...)`` and N the
 symmetric comparison matrix (Schur complement form: the coupling enters at second order in eps,
-divided by each mode's own decay rate). rho is searched on a log grid. The node weights (d_j, and
-kappa for the fast block) are the D-scales of the comparison matrix: N is the symmetric part of
-``D M D^{-1}`` for a Metzler matrix M of unweighted couplings, and the Perron vectors of M give
-the D that makes lambda_max(N) the Perron root of M, the least any diagonal scaling reaches
-(the balance of each mode's coupling to the critical pair, with a kappa grid, is kept as a
-second candidate; the smaller wins). The number reported is ``lambda_max(N)`` from one final
-symmetric eigenvalue problem, plus a relative rounding margin.
+divided by each mode's own decay rate). rho is searched on a log grid around
+``(|W_a| / |W_b|)^2`` (far from 1 when a critical mode is nearly parallel to another mode), then
+(rho, c) by Nelder-Mead on the critical node's bound, which is exact for every T. The node
+weights (d_j, and kappa for the fast block) are the D-scales of the comparison matrix: N is the
+symmetric part of ``D M D^{-1}`` for a Metzler matrix M of unweighted couplings, and the Perron
+vectors of M give the D that makes lambda_max(N) the Perron root of M, the least any diagonal
+scaling reaches (the balance of each mode's coupling to the critical pair, with a kappa grid, is
+kept as a second candidate; the smaller wins). The number reported is ``lambda_max(N)`` from
+one final symmetric eigenvalue problem, plus a relative rounding margin.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import solve_continuous_lyapunov
+from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
 from gtp.analysis.network import Network
@@ -107,6 +111,32 @@ class StructuredBound:
     slow: int  # stable modes kept as their own nodes (the others form the fast block)
     weights: NDArray[np.float64]  # d_j of those modes
     kappa: float  # weight of the fast block
+    coupling: complex = 0j  # c of the critical transform (see :class:`CriticalTransform`)
+
+
+@dataclass(frozen=True)
+class CriticalTransform:
+    """``y_c = T w_c`` on the critical pair, ``T = [[1, c], [0, sqrt(rho)]]``: rho weighs mode b
+    against mode a, c mixes b into a (it can absorb the part of the a-b coupling that the box's
+    worst corner shares with the modes' own shifts; c = 0 is the diagonal weighting)."""
+
+    rho: float
+    coupling: complex = 0j
+
+    @cached_property
+    def matrix(self) -> NDArray[np.complex128]:
+        return np.array([[1.0, self.coupling], [0.0, math.sqrt(self.rho)]], dtype=np.complex128)
+
+    @cached_property
+    def inverse(self) -> NDArray[np.complex128]:
+        sr = math.sqrt(self.rho)
+        return np.array([[1.0, -self.coupling / sr], [0.0, 1.0 / sr]], dtype=np.complex128)
+
+    @cached_property
+    def spread(self) -> float:
+        """max(1, ||T||, ||T^{-1}||): how much T can enlarge a rounding residual."""
+        return max(1.0, float(np.linalg.norm(self.matrix, 2)),
+                   float(np.linalg.norm(self.inverse, 2)))
 
 
 class ModalSplit:
@@ -186,25 +216,33 @@ class ModalSplit:
             b = (aw * (1.0 - np.cos(eps))) @ np.abs(mv) + (aw * np.sin(eps)) @ np.abs(nv)
         return b + self.residual
 
-    def critical_terms(self, rho: float) -> tuple[NDArray[np.float64], NDArray[np.float64],
-                                                  NDArray[np.float64]]:
-        """Bloch coefficients of the critical block in ``y_c = diag(1, sqrt rho) w_c``: nominal
-        (4,), per-agent cos directions (n, 4) and sin directions (n, 4)."""
+    @cached_property
+    def rho_centre(self) -> float:
+        """``(|W_a| / |W_b|)^2``: the rho that gives both critical rows the same size (far from
+        1 where one critical mode is nearly parallel to another mode)."""
+        _, w, _, _, _ = self.basis
+        a, b = self.critical
+        return float((np.linalg.norm(w[a]) / np.linalg.norm(w[b])) ** 2)
+
+    def critical_terms(self, t: CriticalTransform) -> tuple[NDArray[np.float64],
+                                                            NDArray[np.float64],
+                                                            NDArray[np.float64]]:
+        """Bloch coefficients of the critical block in ``y_c = T w_c``: nominal (4,), per-agent
+        cos directions (n, 4) and sin directions (n, 4)."""
         _, w, mv, nv, f0 = self.basis
         c = list(self.critical)
-        scale = np.array([1.0, math.sqrt(rho)])
-        alpha = w[c, :].T * scale  # (n, 2): C_c W[c, i]
-        beta = mv[:, c] / scale  # (n, 2): (M0 V)[i, c] C_c^{-1}
-        eta = nv[:, c] / scale
-        nominal = scale[:, None] * f0[np.ix_(c, c)] / scale[None, :]
+        alpha = (t.matrix @ w[c, :]).T  # (n, 2): T W[c, i]
+        beta = mv[:, c] @ t.inverse  # (n, 2): (M0 V)[i, c] T^{-1}
+        eta = nv[:, c] @ t.inverse
+        nominal = t.matrix @ f0[np.ix_(c, c)] @ t.inverse
         return (_bloch(nominal), _bloch(alpha[:, :, None] * beta[:, None, :]),
                 _bloch(alpha[:, :, None] * eta[:, None, :]))
 
 
-def critical_gamma(split: ModalSplit, eps: NDArray[np.float64], rho: float, points: int
-                   ) -> float:
+def critical_gamma(split: ModalSplit, eps: NDArray[np.float64], t: CriticalTransform,
+                   points: int) -> float:
     """The critical node's bound: max over the circumscribed polytope's vertices (see module)."""
-    nominal, cos_dir, sin_dir = split.critical_terms(rho)
+    nominal, cos_dir, sin_dir = split.critical_terms(t)
     verts = np.column_stack([np.ones(len(circumscribed_vertices(points))),
                              circumscribed_vertices(points)])  # (K, 4): [1, m]
     p = verts @ cos_dir.T  # (K, n)
@@ -331,7 +369,7 @@ class _Bounds:
               ) -> tuple[float, float]:
         return _norm(self.c_half[:, None] * mv), _norm(self.s_half[:, None] * nv)
 
-    def comparison(self, k: int, rho: float, gamma_c: float) -> Comparison:
+    def comparison(self, k: int, t: CriticalTransform, gamma_c: float) -> Comparison:
         """Unweighted comparison data: critical node, the k slowest stable modes, the fast
         block (see :class:`Comparison`)."""
         split, b = self.split, self.b
@@ -343,17 +381,17 @@ class _Bounds:
         out[0, 0] = gamma_c
         out[1:k + 1, 1:k + 1] = b[np.ix_(slow, slow)]
         out[np.arange(1, k + 1), np.arange(1, k + 1)] = self.diag[slow]
-        sr = math.sqrt(rho)
-        into_c = np.stack([b[a, slow], sr * b[bb, slow]])  # (2, k): mode j into y_a, y_b
-        out_c = np.stack([b[slow, a], b[slow, bb] / sr])
+        sr, c = math.sqrt(t.rho), abs(t.coupling)
+        # rows of T E_cj and columns of E_jc T^{-1}, entry by entry (triangle inequality)
+        into_c = np.stack([b[a, slow] + c * b[bb, slow], sr * b[bb, slow]])  # (2, k)
+        out_c = np.stack([b[slow, a], (c * b[slow, a] + b[slow, bb]) / sr])
         out[0, 1:k + 1], out[1:k + 1, 0] = np.hypot(*into_c), np.hypot(*out_c)
         if fast is None:
             return Comparison(out, into_c, out_c, 0.0)
         _, w, mv, nv, _ = split.basis
-        scale = np.array([1.0, sr])
-        wc_cos, wc_sin = self._rows(scale[:, None] * w[list(split.critical), :])
-        mc_cos, nc_sin = self._cols(mv[:, list(split.critical)] / scale,
-                                    nv[:, list(split.critical)] / scale)
+        crit = list(split.critical)
+        wc_cos, wc_sin = self._rows(t.matrix @ w[crit, :])
+        mc_cos, nc_sin = self._cols(mv[:, crit] @ t.inverse, nv[:, crit] @ t.inverse)
         out[0, -1] = wc_cos * fast.mv_cos + wc_sin * fast.nv_sin
         out[-1, 0] = fast.w_cos * mc_cos + fast.w_sin * nc_sin
         if k:
@@ -364,7 +402,7 @@ class _Bounds:
             out[1:k + 1, -1] = wj_cos * fast.mv_cos + wj_sin * fast.nv_sin
             out[-1, 1:k + 1] = fast.w_cos * mj_cos + fast.w_sin * nj_sin
         out[-1, -1] = fast.top + fast.own
-        leak = fast.leak * max(1.0, math.sqrt(rho), 1.0 / math.sqrt(rho))
+        leak = fast.leak * t.spread
         return Comparison(out, into_c, out_c, leak)
 
 
@@ -434,15 +472,15 @@ class _Scored:
     kappa: float
 
 
-def _value(bounds: _Bounds, k: int, rho: float, gamma_c: float,
+def _value(bounds: _Bounds, k: int, t: CriticalTransform, gamma_c: float,
            kappas: NDArray[np.float64] = KAPPA_GRID) -> _Scored:
     """The smaller of two weightings of the comparison matrix: the Perron scales of its Metzler
     bound, and the per-mode balance of the couplings to the critical pair (closed form) with
     kappa searched on ``kappas``."""
-    comp = bounds.comparison(k, rho, gamma_c)
+    comp = bounds.comparison(k, t, gamma_c)
     split = bounds.split
     a, bb = split.critical
-    d = _weights(bounds.b, a, bb, rho, split.stable_order[:k])
+    d = _weights(bounds.b, a, bb, t.rho, split.stable_order[:k])
     has_fast = bounds.fast(k) is not None
     options = []
     for kap in (kappas if has_fast else [1.0]):
@@ -473,37 +511,72 @@ def _local(center: float, ratio: float, count: int) -> NDArray[np.float64]:
     return np.geomspace(center / ratio, center * ratio, count)
 
 
+def _tuned(split: ModalSplit, eps: NDArray[np.float64], start: CriticalTransform
+           ) -> CriticalTransform:
+    """The critical transform minimising the critical node's coarse bound: Nelder-Mead on
+    (log rho, Re c, Im c) from ``start``, c in units of ``sqrt(rho_centre)`` (its natural
+    size). The node's bound is exact for every T, so any answer is safe, only more or less
+    tight."""
+    unit = math.sqrt(split.rho_centre)
+
+    def transform(x: NDArray[np.float64]) -> CriticalTransform:
+        return CriticalTransform(math.exp(float(x[0])), complex(x[1], x[2]) * unit)
+
+    def value(x: NDArray[np.float64]) -> float:
+        return critical_gamma(split, eps, transform(x), SPHERE_COARSE)
+
+    x0 = np.array([math.log(start.rho), 0.0, 0.0])
+    first = value(x0)
+    simplex = x0 + np.diag([0.0, TUNE_STEP[0], TUNE_STEP[1], TUNE_STEP[1]])[:, 1:]
+    found = minimize(value, x0, method="Nelder-Mead",
+                     options={"initial_simplex": simplex, "maxfev": TUNE_EVALUATIONS,
+                              "xatol": 1e-4, "fatol": 1e-4 * max(abs(first), 1e-300)})
+    return transform(found.x) if found.fun < first else start
+
+
+TUNE_STEP = (0.5, 1e-2)  # Nelder-Mead's first steps in log rho and in c / sqrt(rho_centre)
+TUNE_EVALUATIONS = 150
+
+
 def structured_bound(split: ModalSplit, eps: NDArray[np.float64]) -> StructuredBound:
     """Certified growth bound of the circular part for the box eps (see module): rho from the
-    critical node alone, the block split and kappa at that rho, then rho and kappa refined."""
+    critical node alone on a grid around ``rho_centre``, then the critical transform tuned;
+    the block split and kappa for the better of the two, then rho and kappa refined."""
     bounds = _Bounds(split, eps)
-    coarse = [critical_gamma(split, eps, float(r), SPHERE_COARSE) for r in RHO_GRID]
-    rho = float(RHO_GRID[int(np.argmin(coarse))])
-    gamma_c = min(coarse)
-    best, k = min(((_value(bounds, k, rho, gamma_c), k)
-                   for k in _slow_counts(len(split.stable_order))), key=lambda s: s[0].value)
+    grid = split.rho_centre * RHO_GRID
+    coarse = [critical_gamma(split, eps, CriticalTransform(float(r)), SPHERE_COARSE)
+              for r in grid]
+    diagonal = CriticalTransform(float(grid[int(np.argmin(coarse))]))
+    tuned = _tuned(split, eps, diagonal)
+    scored = []
+    for t in (diagonal, tuned) if tuned is not diagonal else (diagonal,):
+        gamma_c = critical_gamma(split, eps, t, SPHERE_COARSE)
+        scored += [(_value(bounds, k, t, gamma_c), k, t)
+                   for k in _slow_counts(len(split.stable_order))]
+    best, k, t = min(scored, key=lambda s: s[0].value)
     step = float(RHO_GRID[1] / RHO_GRID[0])
-    for r in _local(rho, step, RHO_REFINE):
-        gc = critical_gamma(split, eps, float(r), SPHERE_COARSE)
-        found = _value(bounds, k, float(r), gc)
+    for r in _local(t.rho, step, RHO_REFINE):
+        moved = CriticalTransform(float(r), t.coupling)
+        found = _value(bounds, k, moved, critical_gamma(split, eps, moved, SPHERE_COARSE))
         if found.value < best.value:
-            best, rho = found, float(r)
-    gamma_c = critical_gamma(split, eps, rho, SPHERE_FINE)
+            best, t = found, moved
+    gamma_c = critical_gamma(split, eps, t, SPHERE_FINE)
     kstep = float(KAPPA_GRID[1] / KAPPA_GRID[0])
-    best = _value(bounds, k, rho, gamma_c, _local(best.kappa, kstep, 9))
+    best = _value(bounds, k, t, gamma_c, _local(best.kappa, kstep, 9))
     return StructuredBound(best.value + ROUNDING * max(abs(best.value), abs(gamma_c)), gamma_c,
-                           rho, k, best.weights, best.kappa)
+                           t.rho, k, best.weights, best.kappa, t.coupling)
 
 
 def lyapunov_matrix(split: ModalSplit, bound: StructuredBound) -> NDArray[np.complex128]:
     """P on ``C^n (x) r`` with ``d/dt z^H P z <= 2 bound.circular z^H P z``: ``T^H T`` with T the
-    rows ``W_a, sqrt(rho) W_b, sqrt(d_j) W_j`` (the slow modes), ``sqrt(kappa) C X`` (fast)."""
+    rows ``T [W_a; W_b]`` (the critical transform), ``sqrt(d_j) W_j`` (the slow modes),
+    ``sqrt(kappa) C X`` (fast)."""
     _, w, _, _, _ = split.basis
     a, bb = split.critical
     slow = split.stable_order[:bound.slow]
-    rows = [w[[a], :], math.sqrt(bound.rho) * w[[bb], :],
-            np.sqrt(bound.weights)[:, None] * w[slow, :]]
+    t = CriticalTransform(bound.rho, bound.coupling)
+    rows = [t.matrix @ w[[a, bb], :], np.sqrt(bound.weights)[:, None] * w[slow, :]]
     if bound.slow < len(split.stable_order):
         rows.append(math.sqrt(bound.kappa) * split.fast_block(bound.slow).rows)
-    t = np.vstack(rows)
-    return (t.conj().T @ t).astype(np.complex128)
+    stacked = np.vstack(rows)
+    return (stacked.conj().T @ stacked).astype(np.complex128)

@@ -62,12 +62,12 @@ def test_perron_scales_reach_the_perron_root_of_the_metzler_bound() -> None:
     """lambda_max of the comparison matrix weighted by the Perron scales equals the Perron root of
     its Metzler bound (the critical couplings, exact 2-norms, may only lower it), and no random
     diagonal scaling does better than that root."""
-    from gtp.solvers.structured import _Bounds
+    from gtp.solvers.structured import CriticalTransform, _Bounds
 
     design = next(d for d in corpus(40) if 10 <= d.network.n <= 20)
     split = ModalSplit(design.network, design.pair)
     bounds = _Bounds(split, np.full(design.network.n, 3e-3))
-    comp = bounds.comparison(4, 1.0, 0.0)
+    comp = bounds.comparison(4, CriticalTransform(1.0), 0.0)
     root = float(np.linalg.eigvals(comp.metzler).real.max())
     best = float(np.linalg.eigvalsh(comp.weighted(comp.perron_scales()))[-1])
     assert best <= root * (1 + 1e-9) + 1e-15
@@ -94,3 +94,30 @@ def test_follower_near_the_critical_edge_is_tight_at_eps_star_size() -> None:
                              np.full(design.network.n, eps))
     alpha = worst_case(design.network, design.pair, eps).alpha
     assert alpha <= found.circular <= 1.1 * alpha
+
+
+def test_critical_transform_on_a_nearly_parallel_critical_mode() -> None:
+    """A follower mode nearly parallel to critical mode b (|W_b| ~ 3.5e3 |W_a|): the diagonal
+    weighting on the old rho grid (1e-3..1e3) left the critical node 17x above alpha and the
+    bound 1130x; centring rho on (|W_a| / |W_b|)^2 and tuning the transform's mixing term brings
+    the node within 5 % and the bound within 3x. The reported Lyapunov matrix still holds."""
+    from gtp.solvers.structured import CriticalTransform, _tuned, critical_gamma
+    from gtp.solvers.worst_case import worst_case
+    from tests.corpus import hard_corpus
+
+    design = next(d for d in hard_corpus(16) if d.name == "follower_edge-n10-d3-s1800064")
+    eps = np.full(design.network.n, 3.15e-4)
+    split = ModalSplit(design.network, design.pair)
+    alpha = worst_case(design.network, design.pair, eps).alpha
+    start = CriticalTransform(split.rho_centre)
+    tuned = _tuned(split, eps, start)
+    assert critical_gamma(split, eps, tuned, 4000) <= 1.05 * alpha
+    found = structured_bound(split, eps)
+    assert alpha <= found.circular <= 3.0 * alpha
+    p = lyapunov_matrix(split, found)
+    rng = np.random.default_rng(5)
+    lap, pair = design.network.laplacian, design.pair
+    for k in range(200):
+        delta = rng.choice([-1.0, 1.0], eps.size) * eps if k % 2 else rng.uniform(-eps, eps)
+        m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
+        assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= found.circular
