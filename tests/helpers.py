@@ -36,6 +36,12 @@ from gtp.analysis.spectrum import spectrum
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_JSON = ROOT / "examples" / "paper.json"
+# What adding a task or a controller touches, as tests/api/test_add_a_task.py and
+# tests/api/test_add_a_controller.py do it; the README states these counts (tests/test_readme.py).
+TASK_FILES = ("gtp/core/tasks/<task>.py (its result and runner)", "gtp/core/tasks/__init__.py",
+              "gtp/api.py", "gtp/__init__.py")
+CONTROLLER_FILES = ("gtp/analysis/controllers.py", "tests/solvers/numpy_model.py",
+                    "docs/maths.md")
 
 # --- The paper's design (section 4) ------------------------------------------------------------
 

@@ -9,7 +9,7 @@ import re
 
 import pytest
 
-from tests.helpers import ROOT
+from tests.helpers import CONTROLLER_FILES, ROOT, TASK_FILES
 
 README = ROOT / "README.md"
 MAX_LINES = 300
@@ -37,3 +37,12 @@ def test_readme_examples_run_as_shown(monkeypatch: pytest.MonkeyPatch) -> None:
     runner.run(test)
     assert runner.summarize(verbose=False).failed == 0
     assert len(test.examples) >= 15
+
+
+def test_readme_counts_the_files_the_extension_tests_touch() -> None:
+    """The sentence on adding a task or a controller says the counts of tests/helpers.py, which
+    tests/api/test_add_a_task.py and test_add_a_controller.py follow."""
+    text = " ".join(README.read_text(encoding="utf-8").split())
+    assert f"Adding a task touches {len(TASK_FILES)} files" in text
+    controllers = len(CONTROLLER_FILES)
+    assert f"adding a controller that acts on the gain angle touches {controllers}" in text

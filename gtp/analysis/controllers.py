@@ -1,18 +1,24 @@
-"""Gain-maintenance laws (paper section 3, SPEC section 5).
+"""Gain-maintenance laws (paper section 3, SPEC section 5) and the registry of the controllers.
 
 Each agent's gain angle is a state, ``theta_i'' = u_i + d_i(t)`` (eq. 16a), and the agent uses
 ``g_i = Re(mu_a e^{i theta_i})`` (eq. 16b). The per-agent laws below are the only statement of
 DOB, ISC and the nominal PD loop: :mod:`gtp.solvers.rk4_kernel` compiles these very functions
-into its RK4 loop (numba, inlined), so editing a law here changes what runs. They are written
-with arithmetic and numpy ufuncs only, so they take one agent's floats (the kernel) as well as
+into its RK4 loop (numba), so editing a law here changes what runs. They are written with
+arithmetic and numpy ufuncs only, so they take one agent's floats (the kernel) as well as
 length-n arrays (the tests). The MRAC correction is stated in the kernel (``_mrac``), next to
 the gain matrices it reads from the state; :func:`mrac_normalizer` is its one scalar factor.
+
+:data:`REGISTRY` is the one list of the controllers: it drives the state layout, the kernel's
+dispatch, the design document's ``controllers`` enum, the figures' styles and the tables. A
+controller whose law acts on the gain angle (kind ``angle``, as DOB and ISC) is added by one
+:func:`register` call with its :data:`AngleLaw`; nothing else in the package lists it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal, TypeVar, get_args
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,10 +26,6 @@ from numpy.typing import NDArray
 from gtp.analysis.rotation import rotation
 from gtp.errors import InvalidDesign, NotApplicable
 
-# The one list of the controllers, in the step model's order (gtp.analysis.simulation lays out
-# their state blocks in it; the design document's schema takes its names from here).
-ControllerName = Literal["dob", "isc", "mrac", "fixed"]
-CONTROLLERS: tuple[ControllerName, ...] = get_args(ControllerName)
 HURWITZ_TOL = 1e-9  # relative: A_ref eigenvalues closer than this to the axis are not Hurwitz
 # One agent's float (inside the kernel) or a length-n array (tests, vectorised evaluation).
 V = TypeVar("V", float, NDArray[np.float64])
@@ -73,6 +75,29 @@ def mrac_normalizer(p: tuple[float, ...], pj: tuple[float, ...], normalized: boo
             m2 += p[c] * p[c]
             m2 += pj[c] * pj[c]
     return m2
+
+
+def dob_step(theta: float, omega: float, q: float, u0: float, par: NDArray[np.float64], row: int,
+             i: int) -> tuple[float, float]:
+    """DOB as an :data:`AngleLaw`: parameters ``h_p, h_v`` at rows ``row, row + 1``."""
+    u, q_dot, _ = dob_law(theta, omega, q, u0, par[row, i], par[row + 1, i])
+    return u, q_dot
+
+
+def dob_initial(theta0: NDArray[np.float64], omega0: NDArray[np.float64],
+                par: tuple[NDArray[np.float64], ...]) -> NDArray[np.float64]:
+    """``q(0) = -(h_p theta(0) + h_v theta'(0))``: the estimate starts at ``d_hat(0) = 0``."""
+    h_p, h_v = par
+    return -(h_p * theta0 + h_v * omega0)
+
+
+def isc_step(theta: float, omega: float, z: float, u0: float, par: NDArray[np.float64], row: int,
+             i: int) -> tuple[float, float]:
+    """ISC as an :data:`AngleLaw`: parameters ``m, phi, theta'(0)`` (``phi`` 0: the pure sign);
+    its state is ``z`` with ``z' = u0``."""
+    phi = par[row + 1, i]
+    surface = sliding_surface(omega, par[row + 2, i], z)
+    return isc_law(surface, u0, par[row, i], phi, phi > 0.0), u0
 
 
 @dataclass(frozen=True)
@@ -199,3 +224,106 @@ def mrac_stable_dt(ref: MracReference, lap: NDArray[np.float64], positions: NDAr
         if dt < best:
             best, agent = dt, i
     return best, agent
+
+
+# An angle law: (theta, theta', own state, u0, parameter rows, its first row, agent) -> (u, own
+# state'); ``par[row + k, i]`` is agent i's value of the law's k-th parameter. The kernel compiles
+# it (and the plain functions it calls) for one agent's floats.
+AngleLaw = Callable[[float, float, float, float, NDArray[np.float64], int, int],
+                    tuple[float, float]]
+# The own state's value at t = 0 from theta(0), theta'(0) and the law's parameters (n each).
+InitialState = Callable[[NDArray[np.float64], NDArray[np.float64],
+                         tuple[NDArray[np.float64], ...]], NDArray[np.float64]]
+# Where a controller acts: on the gain angle through an AngleLaw (the registry's extension
+# point), on the velocity through MRAC's adaptation (the kernel's _mrac), or nowhere (fixed gains).
+Kind = Literal["angle", "mrac", "fixed"]
+
+
+@dataclass(frozen=True)
+class LineStyle:
+    """How every figure draws a system: a hex colour (matplotlib and plotly read it), matplotlib's
+    ``linestyle`` (a name or an (offset, on-off) pattern) and plotly's matching ``dash``, the
+    matplotlib width and plotly's in the report's distance panel; ``order``: lower is drawn
+    first (wide lines beneath narrow ones)."""
+
+    color: str
+    linestyle: str | tuple[float, tuple[float, ...]]
+    dash: str
+    width: float
+    error_width: float
+    order: int
+
+
+@dataclass(frozen=True)
+class Controller:
+    """One entry of :data:`REGISTRY`.
+
+    ``state`` names the blocks after the positions, each with its multiplicity ("p": d values per
+    agent, "k": d x d, "1": one); an ``angle`` controller has ``theta``, ``omega`` and its own
+    state. ``parameters`` are the per-agent values its law reads, in row order: one of
+    ``defaults`` (not settable from a design document), else a number of the step model
+    (``h_v``, ``m``, ``omega0``, ...), else a per-agent field of the simulation section.
+    """
+
+    name: str
+    label: str
+    kind: Kind
+    style: LineStyle
+    state: tuple[tuple[str, str], ...]
+    law: AngleLaw | None = None
+    initial: InitialState | None = None
+    parameters: tuple[str, ...] = ()
+    defaults: Mapping[str, float] = field(default_factory=dict)
+
+
+def _angle_state(own: str) -> tuple[tuple[str, str], ...]:
+    return (("theta", "1"), ("omega", "1"), (own, "1"))
+
+
+# The controllers in the step model's order (gtp.analysis.simulation lays out their state blocks
+# in it, every table lists them in it). DOB and ISC often coincide: DOB's wide line lies beneath
+# ISC's dots in the paper figures, ISC is drawn wide beneath DOB in the report.
+REGISTRY: dict[str, Controller] = {c.name: c for c in (
+    Controller("dob", "DOB", "angle", LineStyle("#1f77b4", "-", "solid", 2.6, 1.5, 2),
+               _angle_state("q"), dob_step, dob_initial, ("h_p", "h_v")),
+    Controller("isc", "ISC", "angle", LineStyle("#ff7f0e", (0, (1, 1.5)), "dot", 1.4, 4.5, 3),
+               _angle_state("z"), isc_step, parameters=("m", "phi", "omega0")),
+    Controller("mrac", "MRAC", "mrac", LineStyle("#2ca02c", "-.", "dashdot", 1.4, 1.5, 1),
+               (("p_ref", "p"), ("k_p", "k"), ("k_v", "k"))),
+    Controller("fixed", "fixed gains", "fixed",
+               LineStyle("#d62728", (0, (6, 2, 1, 2)), "longdash", 1.0, 1.5, 0), ()),
+)}
+# The paper's four: what a comparison runs when the document names none.
+CONTROLLERS: tuple[str, ...] = tuple(REGISTRY)
+
+
+def register(controller: Controller) -> None:
+    """Add a controller (an ``angle`` one: the kernel has no code of its own for another kind)."""
+    if controller.name in REGISTRY or controller.name == "reference":
+        raise ValueError(f"controller {controller.name!r} is registered already")
+    if controller.kind != "angle" or controller.law is None:
+        raise ValueError("only an angle controller with its law can be registered")
+    if controller.state[:2] != _angle_state("")[:2] or len(controller.state) != 3:
+        raise ValueError("an angle controller's state is theta, omega and one own state")
+    REGISTRY[controller.name] = controller
+
+
+def names() -> tuple[str, ...]:
+    """Every registered controller, in the step model's order."""
+    return tuple(REGISTRY)
+
+
+def of_kind(kind: Kind) -> tuple[str, ...]:
+    return tuple(name for name, c in REGISTRY.items() if c.kind == kind)
+
+
+def parameter_values(controller: Controller, values: Callable[[str], Any], n: int
+                     ) -> tuple[NDArray[np.float64], ...]:
+    """The law's parameters as n values each: ``values(name)`` (None: absent, 0) or, for a name
+    of ``defaults``, its default."""
+    out = []
+    for name in controller.parameters:
+        value = controller.defaults[name] if name in controller.defaults else values(name)
+        out.append(np.broadcast_to(np.asarray(0.0 if value is None else value,
+                                              dtype=np.float64), (n,)))
+    return tuple(out)

@@ -14,13 +14,13 @@ Errors name the parameter (``k_p``, ``dt``, ``x0``); where it sits in a design d
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.controllers import CONTROLLERS
+from gtp.analysis.controllers import CONTROLLERS, REGISTRY, names, parameter_values
 from gtp.analysis.disturbance import Disturbance
 from gtp.errors import InvalidDesign, NotApplicable
 
@@ -202,16 +202,16 @@ def assemble(net: Network, pair: Pair, params: SimulationParameters,
     from gtp.analysis.controllers import DobParams, IscParams, MracParams, PdGains
     from gtp.analysis.simulation import model_params
 
-    unknown = [c for c in params.controllers if c not in CONTROLLERS]
+    unknown = [c for c in params.controllers if c not in names()]
     if unknown:
         raise InvalidDesign("controllers", f"unknown controller {unknown[0]!r}; "
-                                           f"available: {', '.join(CONTROLLERS)}")
+                                           f"available: {', '.join(names())}")
     n = net.n
     start, source = initial_positions(x0, n, net.dimension, params.seed)
     dist = disturbance(params, n)
     mrac = MracParams(per_agent(params, "gamma_p", n), per_agent(params, "gamma_v", n), params.q,
                       params.normalized)
-    wanted = tuple(c for c in CONTROLLERS if c in params.controllers)
+    wanted = tuple(c for c in names() if c in params.controllers)
     not_applicable: dict[str, str] = {}
     lyap, stable = None, None
     if "mrac" in wanted:
@@ -227,6 +227,12 @@ def assemble(net: Network, pair: Pair, params: SimulationParameters,
                   None if params.phi is None else per_agent(params, "phi", n)),
         mrac, lyap, initial_angles(params, pair.theta_f, n), dist,
     )
+    # An angle law's parameters: the model's (h_v, m, ...), else the simulation section's.
+    def value(name: str) -> object:
+        return getattr(model, name) if hasattr(model, name) else per_agent(params, name, n)
+
+    model = replace(model, laws={c: parameter_values(REGISTRY[c], value, n) for c in wanted
+                                 if REGISTRY[c].kind == "angle"})
     return Scenario(params, model, dist, start, source,
                     tuple(c for c in wanted if c not in not_applicable), not_applicable, stable)
 

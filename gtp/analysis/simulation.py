@@ -14,13 +14,21 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.controllers import CONTROLLERS, DobParams, IscParams, MracParams, PdGains
+from gtp.analysis.controllers import (
+    REGISTRY,
+    DobParams,
+    IscParams,
+    MracParams,
+    PdGains,
+    of_kind,
+)
 from gtp.analysis.disturbance import Disturbance
 from gtp.analysis.pattern import Pair
 
@@ -29,19 +37,23 @@ WINDOW_FRACTION = 0.2  # radius_ratio looks at the last 20 % of the run
 SNAP = 1e-9  # a switch closer than SNAP * dt to a grid point is that grid point
 
 # Block name -> multiplicity: "p" holds d components, "k" d*d entries, "1" one value per agent.
-_BLOCKS: dict[str, tuple[tuple[str, str], ...]] = {
-    "reference": (("p", "p"), ("window2", "1")),
-    "dob": (("p", "p"), ("theta", "1"), ("omega", "1"), ("q", "1")),
-    "isc": (("p", "p"), ("theta", "1"), ("omega", "1"), ("z", "1")),
-    "mrac": (("p", "p"), ("p_ref", "p"), ("k_p", "k"), ("k_v", "k")),
-    "fixed": (("p", "p"),),
-}
+_REFERENCE = (("p", "p"), ("window2", "1"))
 
 
-# Controllers whose gain angle is a state (theta'' = u + d, eq. 16a) and those that run at the
-# uncorrected angle theta_u (fixed gains; MRAC corrects the velocity instead).
-ANGLE_STATE = tuple(c for c in CONTROLLERS if ("theta", "1") in _BLOCKS[c])
-UNCORRECTED = tuple(c for c in CONTROLLERS if c not in ANGLE_STATE)
+def blocks(system: str) -> tuple[tuple[str, str], ...]:
+    """The state blocks of the reference or of a registered controller (positions first)."""
+    return _REFERENCE if system == "reference" else (("p", "p"), *REGISTRY[system].state)
+
+
+def angle_state() -> tuple[str, ...]:
+    """Controllers whose gain angle is a state (theta'' = u + d, eq. 16a)."""
+    return of_kind("angle")
+
+
+def uncorrected() -> tuple[str, ...]:
+    """Controllers that run at the uncorrected angle theta_u (fixed gains; MRAC corrects the
+    velocity instead)."""
+    return tuple(c for c in REGISTRY if c not in angle_state())
 
 
 @dataclass(frozen=True)
@@ -71,6 +83,8 @@ class ModelParams:
     freq: Any
     normalized: bool
     dimension: int
+    # The parameters of every angle law that runs, in its order (n values each), by controller.
+    laws: Mapping[str, tuple[NDArray[np.float64], ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -87,15 +101,15 @@ class Layout:
 
 
 def layout(controllers: tuple[str, ...], n: int, dimension: int) -> Layout:
-    """State layout for the reference plus ``controllers`` (a subset of CONTROLLERS, in order)."""
+    """State layout for the reference plus ``controllers`` (registered, in the registry's order)."""
     mult = {"p": dimension, "k": dimension * dimension, "1": 1}
     systems = ("reference", *controllers)
     slices: dict[tuple[str, str], slice] = {}
     offset = 0
     for system in systems:
-        blocks = _BLOCKS[system] + (() if system == "reference"
-                                    else tuple((q, "1") for q in QUADRATURES))
-        for name, kind in blocks:
+        own = blocks(system) + (() if system == "reference"
+                                else tuple((q, "1") for q in QUADRATURES))
+        for name, kind in own:
             size = mult[kind] * n
             slices[(system, name)] = slice(offset, offset + size)
             offset += size
@@ -108,8 +122,9 @@ def layout(controllers: tuple[str, ...], n: int, dimension: int) -> Layout:
 
 
 def initial_state(prm: ModelParams, lay: Layout, x0: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Positions x0 (n, d) everywhere, theta(0) = theta0, theta'(0) = omega0, d_hat(0) = 0,
-    p_ref(0) = p(0), dK(0) = 0, integrals and maxima 0."""
+    """Positions x0 (n, d) everywhere, theta(0) = theta0, theta'(0) = omega0, an angle law's own
+    state as its ``initial`` says (0 without one: d_hat(0) = 0 for DOB), p_ref(0) = p(0),
+    dK(0) = 0, integrals and maxima 0."""
     x = np.zeros(lay.size)
     flat = np.asarray(x0, dtype=np.float64).T.reshape(-1)  # component-major
     for (_, name), sl in lay.slices.items():
@@ -119,8 +134,11 @@ def initial_state(prm: ModelParams, lay: Layout, x0: NDArray[np.float64]) -> NDA
             x[sl] = prm.theta0
         elif name == "omega":
             x[sl] = prm.omega0
-        elif name == "q":
-            x[sl] = -(prm.h_p * prm.theta0 + prm.h_v * prm.omega0)
+    for system in lay.systems[1:]:
+        entry = REGISTRY[system]
+        if entry.initial is not None:
+            own = entry.state[-1][0]
+            x[lay.slices[(system, own)]] = entry.initial(prm.theta0, prm.omega0, prm.laws[system])
     return x
 
 

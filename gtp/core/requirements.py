@@ -35,7 +35,6 @@ from dataclasses import dataclass
 from html import escape
 from typing import Any
 
-from gtp.analysis.controllers import ControllerName
 from gtp.analysis.metrics import kept_band
 from gtp.analysis.modes import rate_limit
 from gtp.core.schemas.design import DesignDocument
@@ -270,8 +269,8 @@ def _loss_probability(ctx: DesignContext, maximum: float) -> Check:
                  f"from {result.samples} samples", required_text, context)
 
 
-def _formation(design: DesignDocument, keep: list[ControllerName],
-               hold: list[ControllerName]) -> list[Check]:
+def _formation(design: DesignDocument, keep: list[str],
+               hold: list[str]) -> list[Check]:
     """One simulation of just the controllers the two requirements name; one check per
     (requirement, controller)."""
     unc = design.uncertainty

@@ -21,10 +21,11 @@ from numpy.typing import NDArray
 from gtp.analysis.metrics import gain_matrices, positions
 from gtp.analysis.network import gain_for_angle
 from gtp.analysis.rotation import pattern_plane
-from gtp.analysis.simulation import ANGLE_STATE, UNCORRECTED
+from gtp.analysis.simulation import angle_state, uncorrected
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
-from gtp.figures.style import DRAW_ORDER, STYLES, matplotlib_style
+from gtp.figures.style import draw_order, matplotlib_style
+from gtp.figures.style import style as system_style
 from gtp.solvers.comparison import SimulationRun, gain_angles
 
 EIGEN_SAMPLES = 300  # time samples of the eigenvalue migration (Fig. 11)
@@ -56,11 +57,11 @@ def _legend_below(fig: Figure, axes: Axes | None = None, ncol: int = 5) -> None:
 
 def _line(ax: Axes, system: str, *data: Any, **extra: Any) -> None:
     style = {k: v for k, v in matplotlib_style(system).items() if k not in extra}
-    ax.plot(*data, linewidth=extra.pop("linewidth", STYLES[system].width), **style, **extra)
+    ax.plot(*data, linewidth=extra.pop("linewidth", system_style(system).width), **style, **extra)
 
 
 def _drawn(systems: tuple[str, ...]) -> list[str]:
-    return [s for s in DRAW_ORDER if s in systems]
+    return draw_order(s for s in systems if s != "reference")
 
 
 def _edge(ax: Axes, a: complex, b: complex, **style: Any) -> None:
@@ -169,7 +170,7 @@ def _agent0_pattern(run: SimulationRun) -> Figure:
         _line(top, system, paths[system][:, 0], paths[system][:, 1], linewidth=2.0, alpha=0.7,
               zorder=3)
         top.set(xlim=(low[0] - pad, high[0] + pad), ylim=(low[1] - pad, high[1] + pad),
-                aspect="equal", title=f"agent 0: {STYLES[system].label}",
+                aspect="equal", title=f"agent 0: {system_style(system).label}",
                 xlabel=rf"$\xi$ {POS}", ylabel=rf"$\eta$ {POS}" if k == 0 else None)
         _line(bottom, system, run.trajectory.times, _distance(run, system, 0), linewidth=1.0)
         bottom.set(yscale="log", xlabel="t (s)",
@@ -203,7 +204,7 @@ def _agent0_xyz(run: SimulationRun) -> Figure:
             _line(axes[c, 0], system, traj.times, path[:, c])
             gap = np.abs(path[:, c] - ref[:, c])
             _line(axes[c, 1], system, traj.times, np.where(gap > 0.0, gap, np.nan),
-                  linewidth=STYLES[system].width * 0.6)
+                  linewidth=system_style(system).width * 0.6)
     for c in range(d):
         _line(axes[c, 0], "reference", traj.times, ref[:, c])
         axes[c, 0].set_ylabel(f"${'xyz'[c]}_0$ {POS}")
@@ -247,7 +248,7 @@ def _gain_matrix(run: SimulationRun) -> Figure:
         for r in range(d):
             for c in range(d):
                 _line(axes[r, c], system, traj.times, mats[:, r, c],
-                      linewidth=STYLES[system].width * 0.7)
+                      linewidth=system_style(system).width * 0.7)
     for r in range(d):
         for c in range(d):
             ax = axes[r, c]
@@ -274,22 +275,22 @@ def _theta_effort(run: SimulationRun) -> Figure:
     (angle, distance), (effort, velocity) = axes
     angle.axhline(theta_f, **{**matplotlib_style("reference"), "label": r"$\theta_f$"},
                   linewidth=1.0)
-    angle_systems: list[str] = [s for s in ("fixed", "dob", "isc") if s in lay.systems]
-    if "mrac" in lay.systems and "fixed" not in lay.systems:
-        angle_systems.insert(0, "mrac")
+    # MRAC's angle is fixed gains' (both theta_u): drawn once, as fixed gains when both ran.
+    angle_systems = [s for s in _drawn(lay.systems) if s != "mrac" or "fixed" not in lay.systems]
     for system in angle_systems:
         theta = gain_angles(run, system, traj.times)[:, 0]
-        label = STYLES[system].label
-        if system in UNCORRECTED and set(UNCORRECTED) <= set(lay.systems):
+        label = system_style(system).label
+        if system in uncorrected() and set(uncorrected()) <= set(lay.systems):
             label = r"fixed gains and MRAC (uncorrected $\theta_u$)"
-        _line(angle, system, traj.times, theta, label=label, linewidth=STYLES[system].width * 0.6)
+        _line(angle, system, traj.times, theta, label=label,
+              linewidth=system_style(system).width * 0.6)
         gap = np.abs(theta - theta_f)
         _line(distance, system, traj.times, np.where(gap > 0, gap, np.nan), label=label,
-              linewidth=STYLES[system].width * 0.6)
+              linewidth=system_style(system).width * 0.6)
     angle.set(ylabel=r"$\theta_0$ (rad)", title=r"Agent 0's gain angle $\theta_0$")
     distance.set(ylabel=r"$|\theta_0 - \theta_f|$ (rad)", yscale="log",
                  title=r"Distance to $\theta_f$ (log scale)")
-    for system in (s for s in ANGLE_STATE if s in lay.systems):
+    for system in (s for s in angle_state() if s in lay.systems):
         _line(effort, system, traj.times, traj.states[lay.slices[(system, "effort")]][0])
     effort.set(xlabel="t (s)", ylabel=r"$\int_0^t u_0^2\,dt$ (rad$^2$/s$^3$)",
                title="Accumulated angle input (DOB, ISC)")
@@ -349,13 +350,13 @@ def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
     times = traj.times[pick]
     marks = _time_marks(times)
     at = [int(np.argmin(np.abs(times - t))) for t in marks]
-    systems = [s for s in ANGLE_STATE if s in traj.layout.systems]
+    systems = [s for s in angle_state() if s in traj.layout.systems]
     fig = _figure(4.8 * len(systems) + 0.6, 7.6)
     axes = fig.subplots(2, len(systems), squeeze=False, sharex="row", sharey="row")
     targets = sorted(abs(w) for w in (run.pair.omega_a, run.pair.omega_b))
     for k, system in enumerate(systems):
         path = _critical_path(ctx, run, system, times)
-        color = STYLES[system].color
+        color = system_style(system).color
         for mode in range(path.shape[1]):
             ax = axes[1 - mode, k]  # faster mode on top
             z = path[:, mode]
@@ -368,12 +369,13 @@ def _eigen_migration(ctx: DesignContext, run: SimulationRun) -> Figure:
                             xytext=(4, -8), textcoords="offset points")
             ax.plot(0.0, targets[mode], "+", color="black", markersize=12)
             ax.axvline(0, color="grey", linewidth=0.8)
-            ax.set(title=rf"{STYLES[system].label}: mode at $|\omega|$ = {targets[mode]:.4g} "
+            ax.set(title=rf"{system_style(system).label}: mode at $|\omega|$ = {targets[mode]:.4g} "
                          "rad/s",
                    xlabel=r"$\mathrm{Re}\,\lambda$ (1/s)",
                    ylabel=r"$\mathrm{Im}\,\lambda$ (rad/s)" if k == 0 else None)
             ax.xaxis.set_major_locator(MaxNLocator(5))
-    handles = [Line2D([], [], color=STYLES[s].color, label=STYLES[s].label) for s in systems]
+    handles = [Line2D([], [], color=system_style(s).color, label=system_style(s).label)
+               for s in systems]
     handles += [Line2D([], [], color="grey", marker="o", fillstyle="none", linestyle="",
                        label="start (t = 0)"),
                 Line2D([], [], color="grey", marker="x", linestyle="",
@@ -407,7 +409,7 @@ def build_figures(ctx: DesignContext, run: SimulationRun) -> dict[str, Figure]:
                     "fig08_agent0_components.png": _agent0_xyz(run),
                     "fig09_agent0_gain_matrix.png": _gain_matrix(run),
                     "fig10_theta_effort.png": _theta_effort(run)}
-    if "dob" in systems or "isc" in systems:
+    if set(angle_state()) & set(systems):
         figures["fig11_eigen_migration.png"] = _eigen_migration(ctx, run)
     return figures
 

@@ -29,7 +29,8 @@ from gtp.core.schemas.simulation import ControllerOut, NotApplicableOut
 from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
-from gtp.figures.style import STYLES, SYSTEMS, system_color, system_label
+from gtp.figures.style import style as system_style
+from gtp.figures.style import system_color, system_label, systems
 from gtp.solvers.comparison import SimulationRun
 
 REPORT_SEGMENTS = 1000  # trajectory samples in the report (positions move at |omega| ~ 1 rad/s)
@@ -150,7 +151,7 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun,
     ref = positions(traj.states, lay, "reference")
     circle = np.exp(1j * np.linspace(0.0, 2.0 * math.pi, 121))
     # Drawn from the worst (fixed gains) to the reference, so the closest lines end on top.
-    systems = [s for s in reversed(SYSTEMS) if s in lay.systems]
+    drawn = [s for s in reversed(systems()) if s in lay.systems]
     for panel, i in enumerate(agents):
         row, col = panel // cols + 1, panel % cols + 1
         for radius, edge in ((radii.outer[i], "outer"), (radii.inner[i], "inner")):
@@ -160,8 +161,8 @@ def trajectory_figures(ctx: DesignContext, run: SimulationRun,
                 legendgroup="annulus", showlegend=panel == 0 and edge == "outer",
                 hovertemplate=f"{edge} radius {radius:.4g} m<extra>agent {i}</extra>"),
                 row=row, col=col)
-        for system in systems:
-            style = STYLES[system]
+        for system in drawn:
+            style = system_style(system)
             path = positions(traj.states, lay, system)[:, i, :] @ basis.T
             plane.add_trace(go.Scatter(
                 x=path[:, 0], y=path[:, 1], mode="lines", name=style.label,

@@ -31,12 +31,12 @@ from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.scenario import Scenario, SimulationParameters, assemble
 from gtp.analysis.simulation import (
-    ANGLE_STATE,
-    UNCORRECTED,
     ModelParams,
+    angle_state,
     initial_state,
     layout,
     time_grid,
+    uncorrected,
 )
 from gtp.errors import InvalidDesign
 from gtp.solvers.integrator import Trajectory, simulate
@@ -145,10 +145,10 @@ def _metrics(net: Network, pair: Pair, sc: Scenario, traj: Trajectory,
     t_end = np.array([traj.times[-1]])
     out = {}
     for system in sc.controllers:
-        uncorrected = system in UNCORRECTED
+        at_theta_u = system in uncorrected()
         jumps = (angle_jump_variation(dist, prm.theta0, prm.k_p, pair.mu_a, prm.lii, net.axis,
-                                      net.dimension) if uncorrected else np.zeros(net.n))
-        if uncorrected:
+                                      net.dimension) if at_theta_u else np.zeros(net.n))
+        if at_theta_u:
             theta_end = uncertain_angle(prm.theta0, dist(t_end)[0], prm.k_p)
         else:
             theta_end = traj.final[traj.layout.slices[(system, "theta")]]
@@ -177,7 +177,7 @@ def gain_angles(run: SimulationRun, system: str, times: NDArray[np.float64]
     """theta_i(t) each agent uses, shape (len(times), n): the state for DOB/ISC, the uncorrected
     ``theta(0) + d(t) / k_p`` for fixed and MRAC, theta_f for the reference."""
     prm, lay = run.params, run.trajectory.layout
-    if system in ANGLE_STATE:
+    if system in angle_state():
         states = run.trajectory.states
         idx = np.searchsorted(run.trajectory.times, times)
         return np.asarray(states[lay.slices[(system, "theta")]][:, idx].T)

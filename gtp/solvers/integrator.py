@@ -18,27 +18,31 @@ from __future__ import annotations
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
+from types import FunctionType
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.sparse import csr_matrix
 
+from gtp.analysis.controllers import REGISTRY
 from gtp.analysis.disturbance import Disturbance
 from gtp.analysis.simulation import (
     WINDOW_FRACTION,
     Layout,
     ModelParams,
     Segment,
+    blocks,
     layout,
 )
 from gtp.solvers import rk4_kernel as kernel
 from gtp.solvers.status import SolverStatus
 
-_COLUMNS = {"p": kernel.P, "theta": kernel.OWN1, "p_ref": kernel.OWN1, "omega": kernel.OWN2,
-            "k_p": kernel.OWN2, "q": kernel.OWN3, "z": kernel.OWN3, "k_v": kernel.OWN3,
-            "effort": kernel.EFFORT, "gain_variation": kernel.GAIN_VARIATION,
-            "error2": kernel.ERROR2, "window2": kernel.WINDOW2}
+# Kernel columns of a controller's blocks: the positions and up to three own states in the order
+# the registry lists them, then the integrals.
+_OWN = (kernel.P, kernel.OWN1, kernel.OWN2, kernel.OWN3)
+_QUADRATURES = {"effort": kernel.EFFORT, "gain_variation": kernel.GAIN_VARIATION,
+                "error2": kernel.ERROR2, "window2": kernel.WINDOW2}
 
 
 @dataclass(frozen=True)
@@ -98,14 +102,40 @@ class _Sampler:
 
 
 def _blocks(lay: Layout) -> NDArray[np.int64]:
-    """Offset of every (controller, block) in the state, -1 for absent controllers."""
-    blocks = np.full((len(kernel.SYSTEM_ROWS), kernel.MAX_ERROR + 1), -1, dtype=np.int64)
-    for (system, name), sl in lay.slices.items():
-        if system != "reference":
-            blocks[kernel.SYSTEM_ROWS[system], _COLUMNS[name]] = sl.start
-    for system, sl in lay.max_error.items():
-        blocks[kernel.SYSTEM_ROWS[system], kernel.MAX_ERROR] = sl.start
-    return blocks
+    """Offset of every (controller, block) in the state, one row per registered controller in
+    the registry's order, -1 for absent controllers."""
+    rows = {name: k for k, name in enumerate(REGISTRY)}
+    out = np.full((len(rows), kernel.MAX_ERROR + 1), -1, dtype=np.int64)
+    for system in lay.systems[1:]:
+        columns = {name: _OWN[k] for k, (name, _) in enumerate(blocks(system))} | _QUADRATURES
+        for name, column in columns.items():
+            out[rows[system], column] = lay.slices[(system, name)].start
+        out[rows[system], kernel.MAX_ERROR] = lay.max_error[system].start
+    return out
+
+
+def _angle_rows(prm: ModelParams, n: int) -> tuple[NDArray[np.int64], list[NDArray[np.float64]]]:
+    """Per registered angle controller its kernel row and the first ``vec`` row of its law's
+    parameters, with those parameter rows (after :data:`gtp.solvers.rk4_kernel.VEC_ROWS`)."""
+    rows: list[tuple[int, int]] = []
+    params: list[NDArray[np.float64]] = []
+    first = len(kernel.VEC_ROWS)
+    for k, (name, entry) in enumerate(REGISTRY.items()):
+        if entry.kind == "angle":  # one that does not run reads nothing: zeros
+            values = prm.laws.get(name, (np.zeros(n),) * len(entry.parameters))
+            rows.append((k, first + len(params)))
+            params += values
+    return np.array(rows, dtype=np.int64).reshape(-1, 2), params
+
+
+def _angle_laws() -> list[FunctionType]:
+    """The registered angle laws, in the rows' order of :func:`_angle_rows`."""
+    return [c.law for c in REGISTRY.values() if isinstance(c.law, FunctionType)]
+
+
+def _row(kind: str) -> int:
+    """The kernel row of the (one) controller of this kind, -1 when none is registered."""
+    return next((k for k, c in enumerate(REGISTRY.values()) if c.kind == kind), -1)
 
 
 def _per_agent(value: Any, n: int) -> NDArray[np.float64]:
@@ -118,22 +148,23 @@ def kernel_arguments(prm: ModelParams, lay: Layout) -> tuple[Any, ...]:
     lap = csr_matrix(np.asarray(prm.lap, dtype=np.float64))
     lap.eliminate_zeros()
     lap.sort_indices()
-    vec = np.stack([_per_agent(0.0 if getattr(prm, k) is None else getattr(prm, k), n)
-                    for k in kernel.VEC_ROWS])
+    angle, law_params = _angle_rows(prm, n)
+    vec = np.ascontiguousarray(np.stack(
+        [_per_agent(0.0 if getattr(prm, k) is None else getattr(prm, k), n)
+         for k in kernel.VEC_ROWS] + law_params))
     lyap = np.ascontiguousarray(np.asarray(prm.lyap, dtype=np.float64).reshape(-1))
     theta_f = float(prm.theta_f)
     sca = np.zeros(kernel.SCALARS)
     sca[kernel.MU_RE], sca[kernel.MU_IM] = prm.mu_re, prm.mu_im
     sca[kernel.THETA_F], sca[kernel.G_F] = theta_f, prm.g_f
     sca[kernel.NORMALIZED] = float(bool(prm.normalized))
-    sca[kernel.BOUNDARY_LAYER] = float(prm.phi is not None)
     sca[kernel.SIN_F], sca[kernel.COS_F] = np.sin(theta_f), np.cos(theta_f)
     # 2-D rotates about z with z = 0 (K v = a x v, K^2 = a a^T - I).
     sca[kernel.AXIS:] = np.asarray(prm.axis, dtype=np.float64) if d == 3 else (0.0, 0.0, 1.0)
     ref = lay.slices[("reference", "p")].start
     ref_w2 = lay.slices[("reference", "window2")].start
     return (lap.indptr.astype(np.int64), lap.indices.astype(np.int64), lap.data, vec, lyap, sca,
-            _blocks(lay), ref, ref_w2, lay.ode_size, d)
+            _blocks(lay), ref, ref_w2, lay.ode_size, d, angle, _row("mrac"), _row("fixed"))
 
 
 def simulate(
@@ -154,6 +185,9 @@ def simulate(
     intervals): O(rows n d) per sample, nothing stored but the projections."""
     lay = layout(controllers, int(np.asarray(prm.lii).size), prm.dimension)
     args = kernel_arguments(prm, lay)
+    angle = args[-3]
+    step = kernel.compiled(tuple((law, int(system), int(row)) for law, (system, row)
+                                 in zip(_angle_laws(), angle, strict=True)))
     window_start = (1.0 - WINDOW_FRACTION) * disturbance.t_sim
     x = np.array(initial, dtype=np.float64)
     states, times = [x.copy()], [0.0]
@@ -171,7 +205,7 @@ def simulate(
         cuts = np.linspace(0, t0.size, chunks + 1).round().astype(int)
         for a, b in itertools.pairwise(cuts):
             if b > a:
-                kernel.integrate(x, t0[a:b], h[a:b], d_pc[a:b], window[a:b], *args)
+                step(x, t0[a:b], h[a:b], d_pc[a:b], window[a:b], *args)
                 if sampler and h[a:b].any():
                     sampler.record(float(t0[b - 1] + h[b - 1]), x)
         states.append(x.copy())

@@ -3,28 +3,33 @@ no system C compiler is needed) and cached on disk.
 
 One loop over the agents per RK4 stage evaluates the reference and every requested controller,
 scalar by scalar: a CSR row of L per position block, the agent's sin/cos, a few states. The
-per-agent laws (PD, DOB, ISC, the uncorrected angle, MRAC's normaliser) are the functions of
+per-agent laws (PD, the uncorrected angle, MRAC's normaliser) are the functions of
 :mod:`gtp.analysis.controllers`, and the gain ``g(theta)`` that of :mod:`gtp.analysis.network`,
-compiled in here (inlined); this module holds the rest of the
-model: the formation dynamics, the reference model and the MRAC adaptation, the integrals.
+compiled in here (inlined); the angle laws of the registry (DOB, ISC and any registered one) are
+inlined into the loop that :func:`compiled` builds and caches per registry. This module holds
+the rest of the model: the formation dynamics, the reference model and the MRAC adaptation, the
+integrals.
 tests/solvers/numpy_model.py is the plain-numpy oracle it is tested against. Cost and memory are
 linear in nnz(L) + n.
 The time-only terms (the sine disturbance, the uncorrected angle theta_u and its sin/cos) are
 computed once per stage time and shared by the systems (and by stages 2 and 3, which share t).
 
-Block offsets come from the state :class:`~gtp.analysis.simulation.Layout` as ``blocks[system]``
-(rows DOB, ISC, MRAC, fixed; -1 when absent) with the columns below, so one compiled function
-serves every controller subset, dimension and size.
+Block offsets come from the state :class:`~gtp.analysis.simulation.Layout` as ``blocks[row]``
+(one row per registered controller, in the registry's order; -1 when absent) with the columns
+below, so one compiled function serves every controller subset, dimension and size.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import inspect
 import os
 import tempfile
+import types
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -34,14 +39,11 @@ from gtp.analysis import network
 
 # Columns of ``blocks``: positions, three own states, the four running integrals, the maxima.
 P, OWN1, OWN2, OWN3, EFFORT, GAIN_VARIATION, ERROR2, WINDOW2, MAX_ERROR = range(9)
-DOB, ISC, MRAC, FIXED = range(4)
-SYSTEM_ROWS = {"dob": DOB, "isc": ISC, "mrac": MRAC, "fixed": FIXED}
-# Rows of ``vec`` (one value per agent).
-VEC_ROWS = ("lii", "k_p", "k_v", "h_p", "h_v", "m", "phi", "gamma_p", "gamma_v", "theta0",
-            "omega0", "delta", "freq")
-LII, KP, KV, HP, HV, M, PHI, GAMMA_P, GAMMA_V, THETA0, OMEGA0, DELTA, FREQ = range(13)
+# Rows of ``vec`` (one value per agent) the kernel reads; the angle laws' parameters follow.
+VEC_ROWS = ("lii", "k_p", "k_v", "gamma_p", "gamma_v", "theta0", "delta", "freq")
+LII, KP, KV, GAMMA_P, GAMMA_V, THETA0, DELTA, FREQ = range(8)
 # Entries of ``sca``: the rotation axis takes three (z in 2-D).
-MU_RE, MU_IM, THETA_F, G_F, NORMALIZED, BOUNDARY_LAYER, SIN_F, COS_F, AXIS = range(9)
+MU_RE, MU_IM, THETA_F, G_F, NORMALIZED, SIN_F, COS_F, AXIS = range(8)
 SCALARS = AXIS + 3
 # Rows of the per-stage-time terms.
 D_T, D_RATE, SIN_U, COS_U, RATE_U = range(5)
@@ -75,21 +77,51 @@ def _cache_dir() -> str:
 
 
 # The functions of gtp.analysis compiled into the loop (inlined below).
-COMPILED_IN = (laws.pd_law, laws.dob_law, laws.sliding_surface, laws.isc_law,
-               laws.uncertain_angle, laws.mrac_normalizer, network.gain_from_sin_cos)
+COMPILED_IN = (laws.pd_law, laws.uncertain_angle, laws.mrac_normalizer,
+               network.gain_from_sin_cos)
 CACHE_DIR = _cache_dir()
 numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]  # read at decoration
 _jit = numba.njit(cache=bool(CACHE_DIR), error_model="numpy", nogil=True)
 _inline = numba.njit(cache=bool(CACHE_DIR), error_model="numpy", nogil=True, inline="always")
+# Inlined and never cached on its own: what depends on the registry's laws, which lives only in
+# the machine code of the loop compiled() caches per registry.
+_inline_here = numba.njit(error_model="numpy", nogil=True, inline="always")
 # The laws of gtp.analysis.controllers, compiled for one agent's floats.
 _Scalar = Callable[..., float]
 _pd_law: _Scalar = _inline(laws.pd_law)
-_dob_law: Callable[..., tuple[float, float, float]] = _inline(laws.dob_law)
-_sliding_surface: _Scalar = _inline(laws.sliding_surface)
-_isc_law: _Scalar = _inline(laws.isc_law)
 _uncertain_angle: _Scalar = _inline(laws.uncertain_angle)
 _mrac_normalizer: _Scalar = _inline(laws.mrac_normalizer)
 _gain: _Scalar = _inline(network.gain_from_sin_cos)  # g = Re(mu_a e^{i theta}), eq. 16b
+
+
+def _callees(fn: types.FunctionType) -> list[types.FunctionType]:
+    """The plain functions ``fn`` calls by a global name (numba compiles them with it)."""
+    found = [fn.__globals__.get(name) for name in fn.__code__.co_names]
+    return [f for f in found if isinstance(f, types.FunctionType)]
+
+
+def _source_digest(fn: types.FunctionType) -> str:
+    """Digest of ``fn``'s source and its callees', recursively (what its machine code is from)."""
+    parts = [inspect.getsource(fn), *(_source_digest(f) for f in _callees(fn))]
+    return hashlib.sha256("".join(parts).encode()).hexdigest()[:16]
+
+
+def _with_globals(fn: Callable[..., Any], **names: Any) -> types.FunctionType:
+    """A copy of ``fn`` that sees ``names`` among its globals (numba freezes them in)."""
+    assert isinstance(fn, types.FunctionType)
+    copy = types.FunctionType(fn.__code__, {**fn.__globals__, **names}, fn.__name__,
+                              fn.__defaults__, fn.__closure__)
+    copy.__qualname__ = fn.__qualname__
+    return copy
+
+
+@functools.cache
+def compile_law(law: types.FunctionType) -> Any:
+    """An angle law for one agent's floats, inlined where it is called, with every plain
+    function it calls compiled too: a law of gtp.analysis compiles as written while staying
+    plain Python in its own module. Not cached on its own: it lives in the loop's machine code."""
+    callees = {f.__name__: compile_law(f) for f in _callees(law)}
+    return _inline_here(_with_globals(law, **callees))
 
 
 @_jit
@@ -202,30 +234,24 @@ def _reference(y: np.ndarray, dy: np.ndarray, window: float, ptr: np.ndarray, id
         dy[ref_w2 + i] = window * (p0 * p0 + p1 * p1 + p2 * p2)
 
 
-@_jit
-def _maintained(system: int, y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float,
-                ptr: np.ndarray, idx: np.ndarray, val: np.ndarray, vec: np.ndarray,
-                sca: np.ndarray, b: np.ndarray, ref: int, d: int) -> None:
-    """DOB or ISC: the angle is a state, ``theta'' = u + d`` (eq. 16a), PD ``u0`` (eq. 21)."""
+@_inline_here
+def _maintained(law: Any, system: int, row: int, y: np.ndarray, dy: np.ndarray, tt: np.ndarray,
+                window: float, ptr: np.ndarray, idx: np.ndarray, val: np.ndarray,
+                vec: np.ndarray, sca: np.ndarray, b: np.ndarray, ref: int, d: int) -> None:
+    """An angle controller: the angle is a state, ``theta'' = u + d`` (eq. 16a), PD ``u0``
+    (eq. 21), ``u`` and its own state's rate from its law (parameters from ``vec[row]`` on)."""
     n = vec.shape[1]
     p, th, om, own = b[system, P], b[system, OWN1], b[system, OWN2], b[system, OWN3]
     theta_f = sca[THETA_F]
-    boundary = sca[BOUNDARY_LAYER] != 0.0
     for i in range(n):
         theta = y[th + i]
         omega = y[om + i]
-        state = y[own + i]
         s = np.sin(theta)
         c = np.cos(theta)
         p0, p1, p2, _, _, _ = _velocity(y, dy, p, i, n, d, s, c, ptr, idx, val, sca)
         u0 = _pd_law(theta, omega, theta_f, vec[KP, i], vec[KV, i])
-        if system == DOB:  # eqs. 22-24
-            u, q_dot, _ = _dob_law(theta, omega, state, u0, vec[HP, i], vec[HV, i])
-            dy[own + i] = q_dot
-        else:  # eq. 27 on the integral sliding surface
-            surface = _sliding_surface(omega, vec[OMEGA0, i], state)
-            u = _isc_law(surface, u0, vec[M, i], vec[PHI, i], boundary)
-            dy[own + i] = u0
+        u, own_rate = law(theta, omega, y[own + i], u0, vec, row, i)
+        dy[own + i] = own_rate
         dy[th + i] = omega
         dy[om + i] = u + tt[D_T, i]
         rate = np.sqrt(_gain_rate2(s, c, omega, vec[LII, i], d, sca))
@@ -233,16 +259,16 @@ def _maintained(system: int, y: np.ndarray, dy: np.ndarray, tt: np.ndarray, wind
 
 
 @_jit
-def _fixed(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.ndarray,
-           idx: np.ndarray, val: np.ndarray, vec: np.ndarray, sca: np.ndarray, b: np.ndarray,
-           ref: int, d: int) -> None:
+def _fixed(system: int, y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float,
+           ptr: np.ndarray, idx: np.ndarray, val: np.ndarray, vec: np.ndarray, sca: np.ndarray,
+           b: np.ndarray, ref: int, d: int) -> None:
     """No maintenance: every agent uses theta_u."""
     n = vec.shape[1]
     for i in range(n):
         s, c = tt[SIN_U, i], tt[COS_U, i]
-        p0, p1, p2, _, _, _ = _velocity(y, dy, b[FIXED, P], i, n, d, s, c, ptr, idx, val, sca)
+        p0, p1, p2, _, _, _ = _velocity(y, dy, b[system, P], i, n, d, s, c, ptr, idx, val, sca)
         rate = np.sqrt(_gain_rate2(s, c, tt[RATE_U, i], vec[LII, i], d, sca))
-        _quadratures(dy, b, FIXED, i, (p0, p1, p2), _get(y, ref, i, n, d), 0.0, rate, window)
+        _quadratures(dy, b, system, i, (p0, p1, p2), _get(y, ref, i, n, d), 0.0, rate, window)
 
 
 @_inline
@@ -258,14 +284,14 @@ def _matvec(a: np.ndarray, base: int, i: int, n: int, d: int, v0: float, v1: flo
 
 
 @_jit
-def _mrac(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.ndarray,
-          idx: np.ndarray, val: np.ndarray, vec: np.ndarray, lyap: np.ndarray, sca: np.ndarray,
-          b: np.ndarray, ref: int, d: int) -> None:
+def _mrac(system: int, y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float,
+          ptr: np.ndarray, idx: np.ndarray, val: np.ndarray, vec: np.ndarray, lyap: np.ndarray,
+          sca: np.ndarray, b: np.ndarray, ref: int, d: int) -> None:
     """Plant ``p' = A_i(theta_u) p + R(theta_u) pJ + u``, reference model
     ``p_ref' = A_ref p_ref + R(theta_f) pJ``, ``u = dK_p p + dK_v pJ`` and the adaptation
     ``dK' = -Gamma P e (.)^T / m2`` (eqs. 37-43)."""
     n = vec.shape[1]
-    p, p_ref, k_p, k_v = b[MRAC, P], b[MRAC, OWN1], b[MRAC, OWN2], b[MRAC, OWN3]
+    p, p_ref, k_p, k_v = b[system, P], b[system, OWN1], b[system, OWN2], b[system, OWN3]
     a0, a1, a2 = sca[AXIS], sca[AXIS + 1], sca[AXIS + 2]
     for i in range(n):
         lii = vec[LII, i]
@@ -308,23 +334,57 @@ def _mrac(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.
         pe2 = pe[0] * pe[0] + pe[1] * pe[1] + pe[2] * pe[2]
         total = (_gain_rate2(s, c, rate, lii, d, sca) + 2.0 * cross
                  + scale_p * scale_p * pe2 * (p0 * p0 + p1 * p1 + p2 * p2))
-        _quadratures(dy, b, MRAC, i, pos, _get(y, ref, i, n, d), u0 * u0 + u1 * u1 + u2 * u2,
+        _quadratures(dy, b, system, i, pos, _get(y, ref, i, n, d), u0 * u0 + u1 * u1 + u2 * u2,
                      np.sqrt(max(total, 0.0)), window)
 
 
-@_jit
+@_inline
+def _present(b: np.ndarray, row: int) -> bool:
+    """Whether controller row ``row`` (-1: not registered) runs."""
+    return row >= 0 and b[row, P] >= 0
+
+
+def _no_angle_controller(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float,
+                         ptr: np.ndarray, idx: np.ndarray, val: np.ndarray, vec: np.ndarray,
+                         sca: np.ndarray, b: np.ndarray, ref: int, d: int) -> None:
+    """The start of :func:`_angle_chain`: nothing to evaluate."""
+
+
+def _link(before: Any, law: Any, system: int, row: int) -> Any:
+    """``before``'s controllers, then the angle controller of kernel row ``system`` with its
+    compiled ``law`` (parameters from ``vec[row]`` on), all frozen in as constants."""
+
+    def link(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.ndarray,
+             idx: np.ndarray, val: np.ndarray, vec: np.ndarray, sca: np.ndarray, b: np.ndarray,
+             ref: int, d: int) -> None:
+        before(y, dy, tt, window, ptr, idx, val, vec, sca, b, ref, d)
+        if b[system, P] >= 0:
+            _maintained(law, system, row, y, dy, tt, window, ptr, idx, val, vec, sca, b, ref, d)
+
+    return _inline_here(link)
+
+
+def _angle_chain(entries: tuple[tuple[types.FunctionType, int, int], ...]) -> Any:
+    """One compiled function evaluating these angle controllers (law, kernel row, first
+    parameter row) in order, their laws inlined as if written here."""
+    chain = _inline_here(_no_angle_controller)
+    for law, system, row in entries:
+        chain = _link(chain, compile_law(law), system, row)
+    return chain
+
+
 def _rhs(y: np.ndarray, dy: np.ndarray, tt: np.ndarray, window: float, ptr: np.ndarray,
          idx: np.ndarray, val: np.ndarray, vec: np.ndarray, lyap: np.ndarray, sca: np.ndarray,
-         b: np.ndarray, ref: int, ref_w2: int, d: int) -> None:
-    """Time derivatives of every block (layout: :func:`gtp.analysis.simulation.layout`)."""
+         b: np.ndarray, ref: int, ref_w2: int, d: int, mrac: int, fixed: int) -> None:
+    """Time derivatives of every block (layout: :func:`gtp.analysis.simulation.layout`):
+    ``_angle_controllers`` is the registry's chain (:func:`compiled`); ``mrac`` and ``fixed``
+    are those controllers' rows (-1: not registered)."""
     _reference(y, dy, window, ptr, idx, val, sca, ref, ref_w2, vec.shape[1], d)
-    for system in (DOB, ISC):
-        if b[system, P] >= 0:
-            _maintained(system, y, dy, tt, window, ptr, idx, val, vec, sca, b, ref, d)
-    if b[MRAC, P] >= 0:
-        _mrac(y, dy, tt, window, ptr, idx, val, vec, lyap, sca, b, ref, d)
-    if b[FIXED, P] >= 0:
-        _fixed(y, dy, tt, window, ptr, idx, val, vec, sca, b, ref, d)
+    _angle_controllers(y, dy, tt, window, ptr, idx, val, vec, sca, b, ref, d)
+    if _present(b, mrac):
+        _mrac(mrac, y, dy, tt, window, ptr, idx, val, vec, lyap, sca, b, ref, d)
+    if _present(b, fixed):
+        _fixed(fixed, y, dy, tt, window, ptr, idx, val, vec, sca, b, ref, d)
 
 
 @_jit
@@ -341,21 +401,25 @@ def _update_maxima(x: np.ndarray, b: np.ndarray, ref: int, n: int, d: int) -> No
             x[top + i] = max(x[top + i], err)
 
 
-@_jit
 def integrate(x: np.ndarray, t0: np.ndarray, h: np.ndarray, dpc: np.ndarray,
               window: np.ndarray, ptr: np.ndarray, idx: np.ndarray, val: np.ndarray,
               vec: np.ndarray, lyap: np.ndarray, sca: np.ndarray, blocks: np.ndarray, ref: int,
-              ref_w2: int, ode_size: int, d: int) -> None:
+              ref_w2: int, ode_size: int, d: int, angle: np.ndarray, mrac: int,
+              fixed: int) -> None:
     """Classical RK4 over the intervals ``[t0_k, t0_k + h_k]`` (h = 0: padding, skipped), in place
-    on the full state ``x``; ``dpc[k]`` is the piecewise-constant disturbance on interval k."""
+    on the full state ``x``; ``dpc[k]`` is the piecewise-constant disturbance on interval k;
+    ``angle[k, 0]`` the rows of the angle controllers. Compiled per registry by
+    :func:`compiled`."""
     n = vec.shape[1]
     ks = np.empty((4, ode_size))
     y = np.empty(ode_size)
     t_a = np.zeros((5, n))
     t_b = np.zeros((5, n))
     t_c = np.zeros((5, n))
-    uncorrected = blocks[MRAC, P] >= 0 or blocks[FIXED, P] >= 0
-    timed = uncorrected or blocks[DOB, P] >= 0 or blocks[ISC, P] >= 0
+    uncorrected = _present(blocks, mrac) or _present(blocks, fixed)
+    timed = uncorrected
+    for a in range(angle.shape[0]):
+        timed = timed or blocks[angle[a, 0], P] >= 0
     for k in range(t0.size):
         hk = h[k]
         if hk == 0.0:
@@ -370,7 +434,8 @@ def integrate(x: np.ndarray, t0: np.ndarray, h: np.ndarray, dpc: np.ndarray,
             src = x if stage == 0 else y
             tt = t_a if stage == 0 else t_b if stage < 3 else t_c
             dy = ks[stage]
-            _rhs(src, dy, tt, window[k], ptr, idx, val, vec, lyap, sca, blocks, ref, ref_w2, d)
+            _rhs(src, dy, tt, window[k], ptr, idx, val, vec, lyap, sca, blocks, ref, ref_w2, d,
+                 mrac, fixed)
             if stage < 3:
                 step = hk if stage == 2 else half
                 for j in range(ode_size):
@@ -379,3 +444,26 @@ def integrate(x: np.ndarray, t0: np.ndarray, h: np.ndarray, dpc: np.ndarray,
         for j in range(ode_size):
             x[j] = x[j] + sixth * (ks[0, j] + 2 * ks[1, j] + 2 * ks[2, j] + ks[3, j])
         _update_maxima(x, blocks, ref, n, d)
+
+
+# The functions that _angle_controllers and _rhs name: frozen in by compiled().
+_angle_controllers = _no_angle_controller
+
+
+@functools.cache
+def compiled(entries: tuple[tuple[types.FunctionType, int, int], ...]) -> Any:
+    """:func:`integrate` compiled for these angle controllers (law, kernel row, first parameter
+    row), cached on disk below a folder named by their laws' sources and rows: numba's cache
+    keys a function by its own code, not by the functions it calls."""
+    key = "".join(f"{_source_digest(law)}:{system}:{row};" for law, system, row in entries)
+    folder = Path(CACHE_DIR) / f"registry-{hashlib.sha256(key.encode()).hexdigest()[:16]}" \
+        if CACHE_DIR else None
+    if folder is not None:
+        folder.mkdir(parents=True, exist_ok=True)
+        numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
+    try:
+        jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
+        rhs = jit(_with_globals(_rhs, _angle_controllers=_angle_chain(entries)))
+        return jit(_with_globals(integrate, _rhs=rhs))
+    finally:
+        numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]

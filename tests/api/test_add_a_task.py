@@ -1,5 +1,6 @@
 """Adding a task (the registry's docstring): a result, a runner, a registry entry and a Python
-function give the command, the route, the job task and ``gtp.<task>``, with the same answer."""
+function give the command, the route, the job task and ``gtp.<task>``, with the same answer. The
+files it touches are :data:`tests.helpers.TASK_FILES` (the README states their count)."""
 
 from __future__ import annotations
 

@@ -101,19 +101,19 @@ def test_figures_draw_every_series() -> None:
     components = figures["fig08_agent0_components.png"].axes
     assert set(_labels(components[0])) == {*controllers, "reference"}
     # The difference column on a log axis, every system in its own dash (as in the legend).
-    from gtp.figures.style import STYLES
+    from gtp.figures.style import style
 
     for ax in components[1::2]:
         assert ax.get_yscale() == "log"
         fixed = next(line for line in ax.get_lines() if line.get_label() == "fixed gains")
         assert fixed.get_linestyle() != "-"
-        assert fixed.get_color() == STYLES["fixed"].color
+        assert fixed.get_color() == style("fixed").color
     effort = figures["fig10_theta_effort.png"].axes
     assert _labels(effort[2]) == ["DOB", "ISC"] and _labels(effort[3]) == ["MRAC"]
     migration_figure = figures["fig11_eigen_migration.png"]
     migration = migration_figure.axes
     assert [ax.get_lines()[0].get_color() for ax in migration] == [
-        STYLES[s].color for s in ("dob", "isc", "dob", "isc")]
+        style(s).color for s in ("dob", "isc", "dob", "isc")]
     # One legend for the figure, and the times marked along every path.
     assert len(migration_figure.legends) == 1 and all(ax.get_legend() is None
                                                       for ax in migration)

@@ -5,20 +5,25 @@ It restates, vectorised over the agents and written independently of the kernel 
 gtp.analysis.controllers, the right-hand side of every block of the state laid out by
 :func:`gtp.analysis.simulation.layout`: the formation dynamics (eqs. 5, 6, 16), PD (eq. 21), DOB
 (eqs. 22-24), ISC (eq. 27), fixed gains at theta_u, MRAC with its reference model (eqs. 37-43),
-and the running integrals. tests/solvers/test_integrator.py runs it in a plain RK4 loop and
-requires the kernel's states to round-off.
+and the running integrals; a controller registered at run time brings its own numpy law
+(:data:`NumpyLaw`). :func:`numpy_rk4` runs it in a plain RK4 loop, and
+tests/solvers/test_integrator.py requires the kernel's states to equal it to round-off.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 
-from gtp.analysis.simulation import Layout, ModelParams
+from gtp.analysis.simulation import QUADRATURES, WINDOW_FRACTION, Layout, ModelParams, Segment
+from gtp.solvers.comparison import SimulationRun
 
 Vec = Any  # a length-n array
 Comp = list[Any]  # d component vectors
+# A registered angle law restated for the oracle: (theta, theta', own state, u0) -> (u, own').
+NumpyLaw = Callable[[Vec, Vec, Vec, Vec], tuple[Vec, Vec]]
 
 
 def split(x: Any, lay: Layout) -> dict[str, dict[str, Any]]:
@@ -128,10 +133,12 @@ def _quads(effort: Vec, gain_rate: Vec, p: Comp, p_ref: Comp, window: Any
     }
 
 
-def rhs(x: Any, t: Any, d_pc: Vec, window: Any, prm: ModelParams, lay: Layout
-        ) -> dict[str, dict[str, Any]]:
+def rhs(x: Any, t: Any, d_pc: Vec, window: Any, prm: ModelParams, lay: Layout,
+        laws: Mapping[str, NumpyLaw] | None = None) -> dict[str, dict[str, Any]]:
     """Time derivatives of every block. ``d_pc`` is the piecewise-constant part of the
-    disturbance (step + held noise) on this interval, ``window`` 1 inside the last 20 %."""
+    disturbance (step + held noise) on this interval, ``window`` 1 inside the last 20 %;
+    ``laws`` the registered angle controllers' laws by name."""
+    laws = laws or {}
     s = split(x, lay)
     ref_p = s["reference"]["p"]
     d_t = prm.delta * np.sin(prm.freq * t) + d_pc  # eq. 49
@@ -143,10 +150,14 @@ def rhs(x: Any, t: Any, d_pc: Vec, window: Any, prm: ModelParams, lay: Layout
     for system in lay.systems[1:]:
         st = s[system]
         p = st["p"]
-        if system in ("dob", "isc"):
+        if system in ("dob", "isc", *laws):
             theta, omega = st["theta"], st["omega"]
             u0 = -prm.k_p * (theta - prm.theta_f) - prm.k_v * omega  # eq. 21
-            if system == "dob":
+            if system in laws:
+                own_name = next(k for k in st if k not in ("p", "theta", "omega", *QUADRATURES))
+                u, own_rate = laws[system](theta, omega, st[own_name], u0)
+                own = {own_name: own_rate}
+            elif system == "dob":
                 d_hat = st["q"] + prm.h_p * theta + prm.h_v * omega  # eqs. 22-24
                 u = u0 - d_hat
                 own = {"q": -prm.h_v * d_hat - (prm.h_p * omega + prm.h_v * u)}
@@ -214,3 +225,31 @@ def position_errors(x: Any, lay: Layout, system: str) -> Vec:
     s = split(x, lay)
     p, ref = s[system]["p"], s["reference"]["p"]
     return np.sqrt(_norm2([p[c] - ref[c] for c in range(len(p))]))
+
+
+def numpy_rk4(run: SimulationRun, segments: list[Segment],
+              laws: Mapping[str, NumpyLaw] | None = None) -> Any:
+    """The model in a plain RK4 loop over the run's grid: the oracle of its final state."""
+    prm, lay, dist = run.params, run.trajectory.layout, run.disturbance
+    x = run.trajectory.states[:, 0].copy()
+    start = (1.0 - WINDOW_FRACTION) * dist.t_sim
+    for seg in segments:
+        for t, h in zip(seg.t0, seg.h, strict=True):
+            if h == 0.0:
+                continue
+            mid = t + h / 2
+            d_pc, window = dist.piecewise(np.array([mid]))[0], float(mid >= start)
+
+            def f(state: np.ndarray, time: float, d_pc: np.ndarray = d_pc,
+                  window: float = window) -> np.ndarray:
+                return np.concatenate(flatten(rhs(state, time, d_pc, window, prm, lay, laws), lay))
+
+            xo = x[:lay.ode_size]
+            k1 = f(x, t)
+            k2 = f(np.concatenate([xo + h / 2 * k1, x[lay.ode_size:]]), t + h / 2)
+            k3 = f(np.concatenate([xo + h / 2 * k2, x[lay.ode_size:]]), t + h / 2)
+            k4 = f(np.concatenate([xo + h * k3, x[lay.ode_size:]]), t + h)
+            x[:lay.ode_size] = xo + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            for system, sl in lay.max_error.items():
+                x[sl] = np.maximum(x[sl], position_errors(x, lay, system))
+    return x

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+from types import FunctionType
 from typing import Any
 
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from gtp.analysis.simulation import WINDOW_FRACTION, Segment, time_grid
+from gtp.analysis.simulation import time_grid
 from gtp.core.loading import validate_design
 from gtp.core.tasks.context import DesignContext
 from gtp.core.tasks.simulate import run_simulation
@@ -17,7 +18,7 @@ from gtp.solvers.comparison import SimulationRun
 from gtp.solvers.integrator import simulate
 from gtp.solvers.status import SolverStatus
 from tests.helpers import PAPER_JSON
-from tests.solvers.numpy_model import flatten, position_errors, rhs
+from tests.solvers.numpy_model import numpy_rk4
 
 
 def _run(segments: int, **simulation: Any) -> SimulationRun:
@@ -98,33 +99,6 @@ def test_noise_response_independent_of_dt() -> None:
         fine.metrics["dob"].overall.control_effort, rel=1e-3)
 
 
-def _numpy_rk4(run: SimulationRun, segments: list[Segment]) -> np.ndarray:
-    """The plain-numpy model (tests/solvers/numpy_model.py) in a plain RK4 loop: the oracle."""
-    prm, lay, dist = run.params, run.trajectory.layout, run.disturbance
-    x = run.trajectory.states[:, 0].copy()
-    start = (1.0 - WINDOW_FRACTION) * dist.t_sim
-    for seg in segments:
-        for t, h in zip(seg.t0, seg.h, strict=True):
-            if h == 0.0:
-                continue
-            mid = t + h / 2
-            d_pc, window = dist.piecewise(np.array([mid]))[0], float(mid >= start)
-
-            def f(state: np.ndarray, time: float, d_pc: np.ndarray = d_pc,
-                  window: float = window) -> np.ndarray:
-                return np.concatenate(flatten(rhs(state, time, d_pc, window, prm, lay), lay))
-
-            xo = x[:lay.ode_size]
-            k1 = f(x, t)
-            k2 = f(np.concatenate([xo + h / 2 * k1, x[lay.ode_size:]]), t + h / 2)
-            k3 = f(np.concatenate([xo + h / 2 * k2, x[lay.ode_size:]]), t + h / 2)
-            k4 = f(np.concatenate([xo + h * k3, x[lay.ode_size:]]), t + h)
-            x[:lay.ode_size] = xo + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            for system, sl in lay.max_error.items():
-                x[sl] = np.maximum(x[sl], position_errors(x, lay, system))
-    return x
-
-
 VARIANTS: list[tuple[str, dict[str, Any], int]] = [
     ("3-D, all controllers", {}, 3),
     ("2-D, boundary layer, raw MRAC", {"phi": 0.05, "normalized": False}, 2),
@@ -145,7 +119,7 @@ def test_compiled_loop_equals_the_model_formulas(name: str, simulation: dict[str
         doc["initial_positions"] = [row[:2] for row in doc["initial_positions"]]
     run = run_simulation(DesignContext(validate_design(doc)), 2)
     segments = time_grid(0.06, 1e-3, run.disturbance.switch_times(), 2)
-    expected = _numpy_rk4(run, segments)
+    expected = numpy_rk4(run, segments)
     got = run.trajectory.final
     assert np.max(np.abs(got - expected)) <= 1e-12 * max(1.0, float(np.abs(expected).max()))
 
@@ -193,18 +167,32 @@ def test_mode_samples_come_from_the_same_integration() -> None:
 
 
 def test_the_kernel_compiles_the_laws_of_the_analysis_layer() -> None:
-    """One source per law: the kernel's PD, DOB, ISC, theta_u and MRAC normaliser are the
-    functions of gtp.analysis.controllers and its g(theta) that of gtp.analysis.network
-    (compiled), and its disk cache is keyed by their source, so an edited law is recompiled
-    rather than served from an older cache."""
+    """One source per law: the kernel's PD, theta_u and MRAC normaliser are the functions of
+    gtp.analysis.controllers and its g(theta) that of gtp.analysis.network (compiled); the angle
+    laws it calls are the registry's (DOB, ISC), compiled with the laws they call; its disk
+    cache is keyed by their source, so an edited law is recompiled rather than served from an
+    older cache."""
     from gtp.analysis import controllers, network
     from gtp.solvers import rk4_kernel
 
-    compiled = {"pd_law": controllers, "dob_law": controllers, "sliding_surface": controllers,
-                "isc_law": controllers, "uncertain_angle": controllers,
+    compiled = {"pd_law": controllers, "uncertain_angle": controllers,
                 "mrac_normalizer": controllers, "gain": network}
     for name, module in compiled.items():
         source = getattr(module, "gain_from_sin_cos" if name == "gain" else name)
         assert getattr(rk4_kernel, f"_{name}").py_func is source
+    callees = {"dob": ("dob_law",), "isc": ("sliding_surface", "isc_law")}
+    for name, called in callees.items():
+        law = controllers.REGISTRY[name].law
+        assert isinstance(law, FunctionType)
+        kernel_law = rk4_kernel.compile_law(law)
+        assert kernel_law.py_func.__code__ is law.__code__
+        for callee in called:
+            inner = kernel_law.py_func.__globals__[callee]
+            assert inner.py_func.__code__ is getattr(controllers, callee).__code__
     if rk4_kernel.CACHE_DIR:
         assert rk4_kernel.CACHE_DIR.endswith(f"laws-{rk4_kernel._laws_version()}")
+        # The loop is cached per registry, in a folder named by its laws' sources and rows.
+        step = rk4_kernel.compiled(((controllers.dob_step, 0, 8),))
+        assert step.stats.cache_path.startswith(rk4_kernel.CACHE_DIR + "/registry-")
+        other = rk4_kernel.compiled(((controllers.isc_step, 0, 8),))
+        assert other.stats.cache_path != step.stats.cache_path

@@ -9,6 +9,7 @@ from typing import Annotated, Any, Literal, Self
 
 import numpy as np
 from pydantic import (
+    AfterValidator,
     BeforeValidator,
     ConfigDict,
     Field,
@@ -22,7 +23,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from gtp.analysis.controllers import CONTROLLERS, ControllerName
+from gtp.analysis.controllers import CONTROLLERS, names
 from gtp.analysis.delay import MAX_DELAY
 from gtp.analysis.graph import (
     MAX_DENSE_BYTES,
@@ -60,6 +61,26 @@ from gtp.solvers.probabilistic import (
 )
 
 ALL_CONTROLLERS = CONTROLLERS
+
+
+def _registered(name: str) -> str:
+    """A controller name of the registry (checked when a document is, so one registered at run
+    time is accepted); the message pydantic gives a Literal."""
+    if name not in names():
+        quoted = [repr(c) for c in names()]
+        raise PydanticCustomError("literal_error", "Input should be {expected}",
+                                  {"expected": ", ".join(quoted[:-1]) + f" or {quoted[-1]}"})
+    return name
+
+
+class _RegisteredNames:
+    """JSON schema of a controller name: the registry's names when the schema is made."""
+
+    def __get_pydantic_json_schema__(self, schema: Any, handler: Any) -> dict[str, Any]:
+        return {"enum": list(names()), "type": "string"}
+
+
+ControllerName = Annotated[str, AfterValidator(_registered), _RegisteredNames()]
 
 
 def _invalid(err: InvalidDesign) -> PydanticCustomError:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.controllers import CONTROLLERS
+from gtp.analysis.controllers import names
 from gtp.analysis.metrics import Metrics, relative_efforts
 from gtp.core.fields import SIMULATION_FIELDS, document_fields
 from gtp.core.schemas.simulation import (
@@ -74,7 +74,7 @@ def response(ctx: DesignContext, run: SimulationRun, with_series: bool) -> Simul
     overall = relative_efforts({k: m.overall.control_effort for k, m in run.metrics.items()})
     agent0 = relative_efforts({k: m.agent0.control_effort for k, m in run.metrics.items()})
     results: dict[str, ControllerOut | NotApplicableOut] = {}
-    for name in (c for c in CONTROLLERS if c in ctx.design.simulation.controllers):
+    for name in (c for c in names() if c in ctx.design.simulation.controllers):
         if name in run.not_applicable:
             results[name] = NotApplicableOut(reason=run.not_applicable[name])
             continue

@@ -1,0 +1,115 @@
+"""Adding a controller (gtp/analysis/controllers.py's docstring): an angle law and one registry
+entry give the design document's enum, the compiled kernel's dispatch, the figures' styles and
+the tables; the same answer from ``gtp.simulate`` and the CLI's JSON, equal to a plain-numpy
+RK4 of the law. The files a new controller touches are :data:`tests.helpers.CONTROLLER_FILES`."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+import gtp
+from gtp.analysis.controllers import REGISTRY, Controller, LineStyle, register
+from gtp.analysis.simulation import time_grid
+from gtp.core.loading import validate_design
+from gtp.core.schemas.design import SimulationSpec
+from gtp.core.schemas.simulation import ControllerOut
+from gtp.core.tasks.context import DesignContext
+from gtp.core.tasks.simulate import run_simulation
+from gtp.figures.style import style
+from gtp.service.cli.main import main
+from tests.helpers import CONTROLLER_FILES, PAPER_JSON, ROOT
+from tests.solvers.numpy_model import numpy_rk4
+
+K_I = 0.5
+
+
+# File 1, gtp/analysis/controllers.py: the law (one agent's floats, compiled by the kernel) ...
+def pi_step(theta: float, omega: float, z: float, u0: float, par: NDArray[np.float64], row: int,
+            i: int) -> tuple[float, float]:
+    """PD plus a small integral of its own command: ``u = u0 + k_i z``, ``z' = u0`` (a PID with
+    gains k_p + k_i k_v, k_v and k_i k_p: integral action against the step disturbance)."""
+    return u0 + par[row, i] * z, u0
+
+
+# ... and its registry entry.
+PI = Controller("pi", "PD + integral", "angle",
+                LineStyle("#9467bd", (0, (3, 1)), "dashdot", 1.2, 1.5, 4),
+                (("theta", "1"), ("omega", "1"), ("z", "1")), pi_step,
+                parameters=("k_i",), defaults={"k_i": K_I})
+
+
+def numpy_pi(theta: Any, omega: Any, z: Any, u0: Any) -> tuple[Any, Any]:
+    """The same law restated for the oracle (tests/solvers/numpy_model.py), vectorised."""
+    return u0 + K_I * z, u0
+
+
+@pytest.fixture
+def registered() -> Iterator[Controller]:
+    register(PI)
+    yield PI
+    del REGISTRY["pi"]
+
+
+def _document(**simulation: Any) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads(PAPER_JSON.read_text())
+    doc["simulation"] = {"t_sim": 0.4, "controllers": ["dob", "pi", "fixed"], **simulation}
+    return doc
+
+
+def test_a_toy_controller_runs_through_every_front_end(
+    registered: Controller, capsys: pytest.CaptureFixture[str], tmp_path: Path,
+) -> None:
+    result = gtp.simulate(_document())  # Python: the typed result, in the registry's order
+    assert list(result.controllers) == ["dob", "fixed", "pi"]
+    pi = result.controllers["pi"]
+    assert isinstance(pi, ControllerOut) and pi.control_effort > 0
+    design = tmp_path / "design.json"
+    design.write_text(json.dumps(_document()))
+    capsys.readouterr()
+    assert main(["simulate", str(design)]) == 0  # the CLI's JSON: the same answer
+    assert json.loads(capsys.readouterr().out) == result.to_dict()
+    assert main(["simulate", str(design), "--format", "table"]) == 0  # the table lists it
+    assert any(line.split()[0] == "pi" for line in capsys.readouterr().out.splitlines()[2:])
+    # The document's enum and its check are the registry's; so is the figures' style.
+    items = SimulationSpec.model_json_schema()["properties"]["controllers"]["items"]
+    assert items["enum"] == ["dob", "isc", "mrac", "fixed", "pi"]
+    assert style("pi").color == "#9467bd" and style("pi").label == "PD + integral"
+
+
+def test_the_kernel_runs_the_registered_law(registered: Controller) -> None:
+    """Every block after 60 steps (a noise switch inside) equals a numpy RK4 of the model with
+    the law restated: the compiled loop called the registered function, not another."""
+    doc = _document(t_sim=0.06, noise_rate=50.0)
+    run = run_simulation(DesignContext(validate_design(doc)), 2)
+    expected = numpy_rk4(run, time_grid(0.06, 1e-3, run.disturbance.switch_times(), 2),
+                         {"pi": numpy_pi})
+    got = run.trajectory.final
+    assert np.max(np.abs(got - expected)) <= 1e-12 * max(1.0, float(np.abs(expected).max()))
+
+
+def test_integral_action_rejects_the_step(registered: Controller) -> None:
+    """A constant disturbance step alone: without maintenance the angle stays off by theta(0)'s
+    offset plus step / k_p = 0.05 rad; the integral drives the error to zero (its slowest pole,
+    a root of s^3 + 10 s^2 + 15 s + 5, is -0.48: e^{-0.48 * 20} ~ 7e-5)."""
+    quiet = {"t_sim": 20.0, "delta": 0.0, "noise_std": 0.0, "step_times": 0.0,
+             "step_sizes": 0.5}
+    result = gtp.simulate(_document(**quiet, controllers=["pi", "fixed"]))
+    pi, fixed = result.controllers["pi"], result.controllers["fixed"]
+    assert isinstance(pi, ControllerOut) and isinstance(fixed, ControllerOut)
+    assert fixed.theta_error_final > 0.04
+    assert pi.theta_error_final < 1e-4
+
+
+def test_the_files_a_controller_touches_exist() -> None:
+    """The count the README states is of real files (the law, the oracle and the reference
+    for a controller with fixed parameters; the simulation parameters and the document's
+    schema when a design document sets them)."""
+    assert len(CONTROLLER_FILES) <= 5
+    assert all((ROOT / path).is_file() for path in CONTROLLER_FILES)
