@@ -493,18 +493,17 @@ def _value(bounds: _Bounds, k: int, t: CriticalTransform, gamma_c: float,
     return min(options, key=lambda o: o.value)
 
 
-ALL_NODES_MAX = 64  # up to this many stable modes, also try each as its own node (no block)
 ONE_SPLIT_ABOVE = 200  # above: one block split only (each costs a Schur form, ~n^3)
+SPLITS = (0, 2, 4, 8, 16, 32, 64)  # slow modes kept as their own nodes, below ONE_SPLIT_ABOVE
 
 
 def _slow_counts(stable: int) -> list[int]:
-    """Numbers of stable modes kept as their own nodes (the rest form the fast block)."""
+    """Numbers of stable modes kept as their own nodes (the rest form the fast block). Every
+    mode its own node costs no Schur form and, with the Perron scales, is often the tightest
+    where many modes are slow (n = 161 small world: 3.5x alpha against 46x with 8 nodes)."""
     if stable > ONE_SPLIT_ABOVE:
         return [8]
-    counts = {0, 2, 8}
-    if stable <= ALL_NODES_MAX:
-        counts.add(stable)
-    return sorted(c for c in counts if c <= stable)
+    return sorted({c for c in SPLITS if c <= stable} | {stable})
 
 
 def _local(center: float, ratio: float, count: int) -> NDArray[np.float64]:
