@@ -70,7 +70,7 @@ def _one_design(design: CorpusDesign) -> dict[str, Any]:
     from gtp.solvers.certificate import certified_bound
     from gtp.solvers.margin import margin, sweep
     from gtp.solvers.structured import ModalSplit
-    from gtp.solvers.worst_case import worst_case
+    from gtp.solvers.worst_case import per_agent, worst_case
 
     net, pair = design.network, design.pair
     row: dict[str, Any] = {"name": design.name, "family": design.family, "n": net.n,
@@ -93,8 +93,9 @@ def _one_design(design: CorpusDesign) -> dict[str, Any]:
         for tag, eps in (("star", m.bound), ("wide", WIDE)):
             if not eps > 0:
                 continue
-            wc = worst_case(net, pair, eps)
-            cert = certified_bound(net, pair, eps, lower=wc.alpha, split=split)
+            box = per_agent(eps, net.n)
+            wc = worst_case(net, pair, box)
+            cert = certified_bound(net, pair, box, lower=wc.alpha, split=split)
             row[f"alpha_{tag}"] = wc.alpha
             row[f"mode_{tag}"] = wc.mode
             row[f"upper_{tag}"] = cert.alpha_upper

@@ -51,7 +51,6 @@ from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.structured import ModalSplit, StructuredBound, lyapunov_matrix, structured_bound
-from gtp.solvers.worst_case import Bound, per_agent
 
 REL_TOL = 1e-2  # bisection stops when (upper - lower) <= REL_TOL * upper
 FIRST_STEP = 0.25  # first gamma tried: (1 + FIRST_STEP) * lower, typical of the gaps seen
@@ -318,7 +317,7 @@ def sdp_bound(
 def certified_bound(
     network: Network,
     pair: Pair,
-    bound: Bound,
+    eps: NDArray[np.float64],
     *,
     lower: float = 0.0,
     split: ModalSplit | None = None,
@@ -327,8 +326,8 @@ def certified_bound(
     """Upper bound ``alpha_upper`` on the growth rate for every time-varying ``dtheta(t)`` with
     ``|dtheta_i| <= eps_i`` (SPEC section 4). ``lower`` is a known lower bound (the attained
     alpha); ``split`` reuses the eps-independent modal data across calls; ``sdp`` forces the SDP
-    on or off (default: small designs whose structured bound exceeds ``SDP_WORTH * lower``)."""
-    eps = per_agent(bound, network.n)
+    on or off (default: small designs whose structured bound exceeds ``SDP_WORTH * lower``).
+    ``eps``: n bounds as :func:`gtp.solvers.worst_case.per_agent` checked them (trusted here)."""
     split = split if split is not None else ModalSplit(network, pair)
     structured, reasons = _structured(split, eps)
     circular = structured.circular if structured is not None else math.inf

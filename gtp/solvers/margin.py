@@ -184,7 +184,7 @@ def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
     def upper(eps: float) -> float:
         nonlocal calls
         calls += 1
-        cert = certified_bound(network, pair, eps, split=split, sdp=False)
+        cert = certified_bound(network, pair, np.full(network.n, eps), split=split, sdp=False)
         # not certifiable counts as far above the limit (finite, for Brent's method)
         return cert.alpha_upper if cert.alpha_upper is not None else UNCERTIFIED
 
@@ -238,7 +238,8 @@ def sweep(network: Network, pair: Pair, eps_min: float, eps_max: float, count: i
     points = []
     for eps in np.geomspace(eps_min, eps_max, count):
         wc = search(float(eps), DEFAULT_STARTS)
-        cert = certified_bound(network, pair, float(eps), lower=wc.alpha, split=split)
+        cert = certified_bound(network, pair, np.full(network.n, eps), lower=wc.alpha,
+                               split=split)
         points.append(SweepPoint(float(eps), wc.alpha, wc.beta, cert.alpha_upper, wc.mode))
     best: float | None = None
     for k in range(len(points) - 1, -1, -1):

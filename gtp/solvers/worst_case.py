@@ -481,7 +481,7 @@ def _reported(prob: _Problem, delta: NDArray[np.float64], top: complex
 def worst_case(
     network: Network,
     pair: Pair,
-    bound: Bound,
+    eps: NDArray[np.float64],
     *,
     starts: int = DEFAULT_STARTS,
     seed: int = 0,
@@ -490,8 +490,8 @@ def worst_case(
     """Worst spectral abscissa over every mode (``alpha``) and largest critical decay (``beta``)
     over ``|dtheta_i| <= eps_i`` (SPEC section 4), with in-box witnesses. ``warm``: earlier
     witnesses (e.g. a smaller box's), clipped to this box and counted as candidates, so the
-    answer is never below them. ``status``: the optimiser's status at the alpha witness."""
-    eps = per_agent(bound, network.n)
+    answer is never below them. ``status``: the optimiser's status at the alpha witness.
+    ``eps``: n bounds as :func:`per_agent` checked them (at the edge; trusted here)."""
     prob = _problem(network, pair, eps)
     rng = np.random.default_rng(seed)
     count = starts if network.n <= LARGE_STARTS_MAX_AGENTS else 0

@@ -13,7 +13,7 @@ from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.sensitivity import circular_block
 from gtp.analysis.spectrum import spectrum
 from gtp.solvers.certificate import SDP_DIGITS, Certificate, certified_bound, round_up
-from gtp.solvers.worst_case import worst_case
+from gtp.solvers.worst_case import per_agent, worst_case
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR, random_design
 from tests.helpers import PAPER_NETWORK as PAPER
@@ -23,8 +23,9 @@ EPS = 0.01
 
 @pytest.fixture(scope="module")
 def paper() -> tuple[float, Certificate]:
-    alpha = worst_case(PAPER, PAPER_PAIR, EPS).alpha
-    return alpha, certified_bound(PAPER, PAPER_PAIR, EPS, lower=alpha)
+    eps = per_agent(EPS, 5)
+    alpha = worst_case(PAPER, PAPER_PAIR, eps).alpha
+    return alpha, certified_bound(PAPER, PAPER_PAIR, eps, lower=alpha)
 
 
 def _block(lap: np.ndarray, pair: Pair, delta: np.ndarray) -> np.ndarray:
@@ -118,18 +119,19 @@ def test_full_system_growth_under_switching_is_below_alpha_upper(
 def test_random_digraphs_bound_is_above_alpha(seed: int, n: int, dim: int, eps: float) -> None:
     lap, pair = random_design(seed, n)
     net = Network(lap, AXIS, dim)
-    alpha = worst_case(net, pair, eps).alpha
-    cert = certified_bound(net, pair, eps, lower=alpha)
+    box = per_agent(eps, n)
+    alpha = worst_case(net, pair, box).alpha
+    cert = certified_bound(net, pair, box, lower=alpha)
     assert cert.alpha_upper is not None and cert.alpha_upper >= alpha
     assert (cert.axis is None) == (dim == 2)
     # Each method is sound on its own, the SDP also without the worst case's help (from 0).
-    for method in (certified_bound(net, pair, eps, sdp=False),
-                   certified_bound(net, pair, eps, sdp=True)):
+    for method in (certified_bound(net, pair, box, sdp=False),
+                   certified_bound(net, pair, box, sdp=True)):
         assert method.alpha_upper is not None and method.alpha_upper >= alpha
 
 
 def test_per_agent_bounds() -> None:
-    eps = [0.02, 0.001, 0.01, 0.005, 0.03]
+    eps = per_agent([0.02, 0.001, 0.01, 0.005, 0.03], 5)
     alpha = worst_case(PAPER, PAPER_PAIR, eps).alpha
     cert = certified_bound(PAPER, PAPER_PAIR, eps, lower=alpha)
     assert cert.alpha_upper is not None and alpha <= cert.alpha_upper <= 1.5 * alpha
@@ -156,8 +158,9 @@ def test_a_solver_panic_is_a_failed_step_not_a_crash(monkeypatch: pytest.MonkeyP
 
     monkeypatch.setattr(lmi.problem, "solve", flaky_solve)
     pair = feasible_pairs(spectrum(PAPER_L)).pairs[0]
-    alpha = worst_case(PAPER, pair, 0.01).alpha
-    cert = certified_bound(PAPER, pair, 0.01, lower=alpha, sdp=True)
+    eps = per_agent(0.01, 5)
+    alpha = worst_case(PAPER, pair, eps).alpha
+    cert = certified_bound(PAPER, pair, eps, lower=alpha, sdp=True)
     assert calls["n"] >= 3 and cert.sdp is not None and cert.sdp.circular >= alpha
 
 

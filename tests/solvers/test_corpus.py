@@ -19,7 +19,7 @@ from scipy.linalg import expm
 from gtp.analysis.sensitivity import circular_block, sensitivities
 from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.margin import margin, sweep
-from gtp.solvers.worst_case import WorstCase, worst_case
+from gtp.solvers.worst_case import WorstCase, per_agent, worst_case
 from tests.corpus import HARD_NAMES, CorpusDesign, corpus, hard_corpus, issue_designs
 from tests.helpers import all_mode_rates_on, mode_rates_on
 
@@ -39,7 +39,7 @@ def brute_points(design: CorpusDesign, eps: float, samples: int) -> np.ndarray:
 def _checked(design: CorpusDesign, eps: float, samples: int = 200
              ) -> tuple[WorstCase, Certificate]:
     net, pair = design.network, design.pair
-    wc = worst_case(net, pair, eps)
+    wc = worst_case(net, pair, per_agent(eps, net.n))
     points = brute_points(design, eps, samples)
     tol = 1e-10 * max(1.0, abs(wc.alpha))
     assert wc.alpha >= all_mode_rates_on(net, pair, points).max() - tol, design.name
@@ -48,7 +48,7 @@ def _checked(design: CorpusDesign, eps: float, samples: int = 200
     assert np.all(np.abs(wc.delta_theta) <= eps)
     again = all_mode_rates_on(net, pair, wc.delta_theta[None, :])[0]
     assert again == pytest.approx(wc.alpha, abs=1e-8), design.name
-    cert = certified_bound(net, pair, eps, lower=wc.alpha)
+    cert = certified_bound(net, pair, per_agent(eps, net.n), lower=wc.alpha)
     assert cert.alpha_upper is not None, (design.name, cert.reason)
     assert cert.alpha_upper >= wc.alpha, design.name
     return wc, cert
@@ -149,11 +149,12 @@ def test_issue_designs_through_the_margins_task() -> None:
 SCRIPT = """
 import json, numpy as np
 from tests.corpus import issue_designs
-from gtp.solvers.worst_case import worst_case
+from gtp.solvers.worst_case import per_agent, worst_case
 from gtp.solvers.certificate import certified_bound
 d = next(issue_designs(1, low=10, high=10))
-wc = worst_case(d.network, d.pair, 1e-3)
-c = certified_bound(d.network, d.pair, 1e-3, lower=wc.alpha)
+eps = per_agent(1e-3, d.network.n)
+wc = worst_case(d.network, d.pair, eps)
+c = certified_bound(d.network, d.pair, eps, lower=wc.alpha)
 print(json.dumps([wc.alpha, wc.beta, c.alpha_upper, wc.delta_theta.tolist()]))
 """
 
@@ -217,7 +218,7 @@ def test_a_third_mode_is_counted_on_a_follower_design() -> None:
     """A follower delta inside the critical edge: at a wide box its own mode is the fastest, and
     the worst case says so (mode 'other', nominal eigenvalue off the axis)."""
     design = next(d for d in hard_corpus(40, high=10) if d.family == "follower_edge")
-    wc = worst_case(design.network, design.pair, 1e-2)
+    wc = worst_case(design.network, design.pair, per_agent(1e-2, design.network.n))
     rates = all_mode_rates_on(design.network, design.pair, wc.delta_theta[None, :])[0]
     assert rates == pytest.approx(wc.alpha, abs=1e-8)
     critical = mode_rates_on(design.network, design.pair, wc.delta_theta[None, :], 64)[0].max()

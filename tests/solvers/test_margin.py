@@ -13,14 +13,14 @@ from gtp.analysis.network import Network
 from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.margin import margin
-from gtp.solvers.worst_case import worst_case
+from gtp.solvers.worst_case import per_agent, worst_case
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR
 from tests.helpers import PAPER_NETWORK as PAPER
 
 
 def _rate(eps: float) -> float:
-    wc = worst_case(PAPER, PAPER_PAIR, eps)
+    wc = worst_case(PAPER, PAPER_PAIR, per_agent(eps, 5))
     return max(wc.alpha, wc.beta)
 
 
@@ -35,8 +35,9 @@ def test_paper_margin() -> None:
     # Guaranteed: certified at its value, and below the attained margin by about the gap.
     assert m.guaranteed_bound is not None
     assert m.guaranteed_bound < m.bound
-    alpha = worst_case(PAPER, PAPER_PAIR, m.guaranteed_bound).alpha
-    cert = certified_bound(PAPER, PAPER_PAIR, m.guaranteed_bound, lower=alpha, sdp=False)
+    guaranteed = per_agent(m.guaranteed_bound, 5)
+    alpha = worst_case(PAPER, PAPER_PAIR, guaranteed).alpha
+    cert = certified_bound(PAPER, PAPER_PAIR, guaranteed, lower=alpha, sdp=False)
     assert cert.alpha_upper is not None and cert.alpha_upper * 100.0 <= math.log(1.1)
     assert m.guaranteed_bound > m.bound / 1.5
 

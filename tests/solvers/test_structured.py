@@ -92,7 +92,7 @@ def test_follower_near_the_critical_edge_is_tight_at_eps_star_size() -> None:
     eps = 4.33e-5
     found = structured_bound(ModalSplit(design.network, design.pair),
                              np.full(design.network.n, eps))
-    alpha = worst_case(design.network, design.pair, eps).alpha
+    alpha = worst_case(design.network, design.pair, np.full(design.network.n, eps)).alpha
     assert alpha <= found.circular <= 1.1 * alpha
 
 
@@ -108,7 +108,7 @@ def test_critical_transform_on_a_nearly_parallel_critical_mode() -> None:
     design = next(d for d in hard_corpus(16) if d.name == "follower_edge-n10-d3-s1800064")
     eps = np.full(design.network.n, 3.15e-4)
     split = ModalSplit(design.network, design.pair)
-    alpha = worst_case(design.network, design.pair, eps).alpha
+    alpha = worst_case(design.network, design.pair, np.full(design.network.n, eps)).alpha
     start = CriticalTransform(split.rho_centre)
     tuned = _tuned(split, eps, start)
     assert critical_gamma(split, eps, tuned, 4000) <= 1.05 * alpha

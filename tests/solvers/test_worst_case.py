@@ -12,7 +12,7 @@ from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.errors import InvalidDesign
 from gtp.solvers.status import SolverStatus
-from gtp.solvers.worst_case import _eigenpair_nlp, worst_case
+from gtp.solvers.worst_case import _eigenpair_nlp, per_agent, worst_case
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR, all_mode_rates_on, mode_rates_on, random_design
 from tests.helpers import PAPER_NETWORK as PAPER
@@ -23,7 +23,7 @@ def mode_rates(lap: np.ndarray, pair: Pair, deltas: np.ndarray, dim: int) -> np.
 
 
 def test_paper_design_known_answer() -> None:
-    wc = worst_case(PAPER, PAPER_PAIR, 0.01)
+    wc = worst_case(PAPER, PAPER_PAIR, per_agent(0.01, 5))
     assert wc.alpha == pytest.approx(0.0129454, abs=1e-6)
     assert wc.mode == "b"
     assert wc.status is SolverStatus.OPTIMAL
@@ -38,7 +38,7 @@ def test_paper_design_known_answer() -> None:
 
 def test_per_agent_bounds_and_witness_inside() -> None:
     eps = np.array([0.02, 0.001, 0.01, 0.005, 0.03])
-    wc = worst_case(PAPER, PAPER_PAIR, eps.tolist())
+    wc = worst_case(PAPER, PAPER_PAIR, per_agent(eps.tolist(), 5))
     assert np.all(np.abs(wc.delta_theta) <= eps)
     vertices = np.array(list(itertools.product([-1.0, 1.0], repeat=5))) * eps
     assert wc.alpha >= mode_rates(PAPER_L, PAPER_PAIR, vertices, 3).max() - 1e-12
@@ -50,7 +50,7 @@ def test_per_agent_bounds_and_witness_inside() -> None:
 def test_random_digraphs_beat_vertices_and_samples(seed: int, n: int, dim: int, eps: float
                                                    ) -> None:
     lap, pair = random_design(seed, n)
-    wc = worst_case(Network(lap, AXIS, dim), pair, eps)
+    wc = worst_case(Network(lap, AXIS, dim), pair, per_agent(eps, n))
     rng = np.random.default_rng(seed)
     points = np.vstack([np.array(list(itertools.product([-eps, eps], repeat=n))),
                         rng.uniform(-eps, eps, (500, n))])
@@ -66,26 +66,27 @@ def test_random_digraphs_beat_vertices_and_samples(seed: int, n: int, dim: int, 
 
 @pytest.mark.parametrize("bound", [-0.01, [0.01, 0.01, -0.1, 0.01, 0.01], float("nan"), 4.0])
 def test_invalid_bound_names_the_parameter(bound: float | list[float]) -> None:
+    """Checked once, at the edge (the solvers trust the array it gives)."""
     with pytest.raises(InvalidDesign, match=r"^bound: "):
-        worst_case(PAPER, PAPER_PAIR, bound)
+        per_agent(bound, 5)
 
 
 def test_zero_bound_is_the_nominal_design() -> None:
     """An exactly known gain is a valid box (internal callers reach it): the modes stay put."""
-    wc = worst_case(PAPER, PAPER_PAIR, 0.0)
+    wc = worst_case(PAPER, PAPER_PAIR, per_agent(0.0, 5))
     assert abs(wc.alpha) <= 1e-9 and abs(wc.beta) <= 1e-9
     np.testing.assert_array_equal(wc.delta_theta, 0.0)
 
 
 def test_wrong_number_of_bounds_is_rejected() -> None:
     with pytest.raises(InvalidDesign, match="one value per agent"):
-        worst_case(PAPER, PAPER_PAIR, [0.01, 0.02])
+        per_agent([0.01, 0.02], 5)
 
 
 def test_nlp_is_built_once_per_size() -> None:
-    worst_case(PAPER, PAPER_PAIR, 0.01)
+    worst_case(PAPER, PAPER_PAIR, per_agent(0.01, 5))
     before = _eigenpair_nlp.cache_info()
-    worst_case(Network(PAPER_L, AXIS, 2), PAPER_PAIR, 0.02)
+    worst_case(Network(PAPER_L, AXIS, 2), PAPER_PAIR, per_agent(0.02, 5))
     after = _eigenpair_nlp.cache_info()
     assert after.misses == before.misses
     assert after.hits > before.hits
@@ -95,14 +96,14 @@ def test_warm_witnesses_make_a_larger_box_at_least_as_bad() -> None:
     """A smaller box's witnesses are candidates in the larger box: alpha and beta cannot fall."""
     lap, pair = random_design(13, 6)
     net = Network(lap, AXIS, 3)
-    small = worst_case(net, pair, 0.01)
-    large = worst_case(net, pair, 0.0101, starts=0, warm=small.witnesses)
+    small = worst_case(net, pair, per_agent(0.01, 6))
+    large = worst_case(net, pair, per_agent(0.0101, 6), starts=0, warm=small.witnesses)
     assert large.alpha >= small.alpha - 1e-12
     assert large.beta >= small.beta - 1e-12
 
 
 def test_mode_names_and_nominal_eigenvalue() -> None:
-    wc = worst_case(PAPER, PAPER_PAIR, 0.01)
+    wc = worst_case(PAPER, PAPER_PAIR, per_agent(0.01, 5))
     assert wc.nominal == pytest.approx(1j * PAPER_PAIR.omega_b, abs=1e-9)
     assert wc.eigenvalue.real == pytest.approx(wc.alpha, abs=1e-15)
     assert {e.mode for e in wc.extremes} >= {"a", "b"}
