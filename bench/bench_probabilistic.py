@@ -37,23 +37,17 @@ sys.path.insert(0, str(ROOT))
 
 from gtp.analysis.modes import axis_blocks, plane_blocks  # noqa: E402
 from gtp.analysis.network import Network  # noqa: E402
-from gtp.analysis.pattern import Pair, feasible_pairs  # noqa: E402
+from gtp.analysis.pattern import Pair  # noqa: E402
 from gtp.analysis.probabilistic import chernoff_samples  # noqa: E402
-from gtp.analysis.rotation import unit_axis  # noqa: E402
-from gtp.analysis.spectrum import spectrum  # noqa: E402
-from gtp.solvers.margin import margin  # noqa: E402
-from gtp.solvers.probabilistic import (  # noqa: E402
-    CHUNK,
-    chunk_losses,
-    chunk_units,
-    loss_model,
-    probabilistic,
-    total_losses,
-)
-from tests.conftest import PAPER_L  # noqa: E402
+from gtp.solvers.probabilistic import CHUNK, chunk_losses, chunk_units, total_losses  # noqa: E402
 from tests.corpus import corpus  # noqa: E402
-
-HORIZON, TOLERANCE = 100.0, 0.1
+from tests.helpers import (  # noqa: E402
+    PAPER_NETWORK,
+    PAPER_PAIR,
+    mission_loss_model,
+    mission_margin,
+    mission_probabilistic,
+)
 
 
 def _median(f: object, repeats: int) -> float:
@@ -77,9 +71,9 @@ def _bare(planes: np.ndarray, axes: np.ndarray) -> None:
 
 def per_sample(n: int, repeats: int) -> list[tuple[str, float, float, float]]:
     net, pair = _design(n)
-    eps_star = margin(net, pair, HORIZON, TOLERANCE, guaranteed=False).bound
+    eps_star = mission_margin(net, pair)
     samples = CHUNK if n <= 20 else 256
-    model = loss_model(net, pair, HORIZON, TOLERANCE, "uniform", 0, samples)
+    model = mission_loss_model(net, pair, samples)
     rows = []
     for label, eps in (("eps*", eps_star), ("4 eps*", 4 * eps_star)):
         points = np.full((1, n), eps)
@@ -94,14 +88,9 @@ def per_sample(n: int, repeats: int) -> list[tuple[str, float, float, float]]:
     return rows
 
 
-def paper() -> tuple[Network, Pair]:
-    net = Network(PAPER_L, unit_axis([1.0, 2.0, 3.0]), 3)
-    return net, feasible_pairs(spectrum(PAPER_L)).pair(0)
-
-
 def million(samples: int) -> tuple[float, int]:
-    net, pair = paper()
-    model = loss_model(net, pair, HORIZON, TOLERANCE, "uniform", 0, samples)
+    net, pair = PAPER_NETWORK, PAPER_PAIR
+    model = mission_loss_model(net, pair, samples)
     start = time.perf_counter()
     with ProcessPoolExecutor(2) as pool:
         losses = int(total_losses(model, np.full((1, net.n), 0.01), pool.map)[0])
@@ -109,17 +98,16 @@ def million(samples: int) -> tuple[float, int]:
 
 
 def whole_run(workers: int) -> tuple[float, str]:
-    net, pair = paper()
-    eps_star = margin(net, pair, HORIZON, TOLERANCE, guaranteed=False).bound
+    net, pair = PAPER_NETWORK, PAPER_PAIR
+    eps_star = mission_margin(net, pair)
     samples = chernoff_samples(0.02, 0.99)
     start = time.perf_counter()
     if workers == 1:
-        result = probabilistic(net, pair, np.full(net.n, 0.01), HORIZON, TOLERANCE, eps_star,
-                               samples=samples)
+        result = mission_probabilistic(net, pair, 0.01, eps_star, samples=samples)
     else:
         with ProcessPoolExecutor(workers) as pool:
-            result = probabilistic(net, pair, np.full(net.n, 0.01), HORIZON, TOLERANCE,
-                                   eps_star, samples=samples, map=pool.map)
+            result = mission_probabilistic(net, pair, 0.01, eps_star, samples=samples,
+                                           map=pool.map)
     seconds = time.perf_counter() - start
     eps_q = result.eps_q or 0.0
     summary = (f"N = {samples}, {len(result.curve)} curve points, eps* = {eps_star:.4g}, "

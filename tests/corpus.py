@@ -137,20 +137,27 @@ def _design(family: str, n: int, dimension: int, seed: int,
     return None
 
 
-def corpus(count: int, seed: int = 0, low: int = 3, high: int = 60) -> Iterator[CorpusDesign]:
-    """``count`` designs (families in turn, n log-uniform in [low, high], one in three 2-D)."""
-    names = list(FAMILIES)
+def _families_in_turn(count: int, seed: int, low: int, high: int, names: list[str],
+                      make: Callable[[str, int, int, int], CorpusDesign | None], smallest: int
+                      ) -> Iterator[CorpusDesign]:
+    """``count`` designs of ``names`` in turn, n log-uniform in [low, high] (at least
+    ``smallest``), one in three 2-D; design k depends only on (seed, k)."""
     made, k = 0, 0
     while made < count:
         rng = np.random.default_rng([seed, k])
         family = names[k % len(names)]
         n = round(math.exp(rng.uniform(math.log(low), math.log(high + 0.5))))
         dimension = 2 if rng.random() < 1 / 3 else 3
-        found = _design(family, max(n, 3), dimension, seed * 100003 + k)
+        found = make(family, max(n, smallest), dimension, seed * 100003 + k)
         k += 1
         if found is not None:
             made += 1
             yield found
+
+
+def corpus(count: int, seed: int = 0, low: int = 3, high: int = 60) -> Iterator[CorpusDesign]:
+    """``count`` designs (families in turn, n log-uniform in [low, high], one in three 2-D)."""
+    return _families_in_turn(count, seed, low, high, list(FAMILIES), _design, 3)
 
 
 def large(sizes: tuple[int, ...] = (200, 500, 1000), seed: int = 0) -> Iterator[CorpusDesign]:
@@ -353,14 +360,4 @@ def hard_corpus(count: int, seed: int = 18, low: int = 5, high: int = 60
                 ) -> Iterator[CorpusDesign]:
     """``count`` designs of issue 18's six families in turn (n log-uniform in [low, high], one
     in three 2-D); design k depends only on (seed, k)."""
-    made, k = 0, 0
-    while made < count:
-        rng = np.random.default_rng([seed, k])
-        family = HARD_NAMES[k % len(HARD_NAMES)]
-        n = round(math.exp(rng.uniform(math.log(low), math.log(high + 0.5))))
-        dimension = 2 if rng.random() < 1 / 3 else 3
-        found = _hard_design(family, max(n, 5), dimension, seed * 100003 + k)
-        k += 1
-        if found is not None:
-            made += 1
-            yield found
+    return _families_in_turn(count, seed, low, high, list(HARD_NAMES), _hard_design, 5)

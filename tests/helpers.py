@@ -21,7 +21,7 @@ from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from importlib.metadata import Distribution, distribution
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import httpx
 import numpy as np
@@ -33,6 +33,10 @@ from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.rotation import unit_axis
 from gtp.analysis.spectrum import spectrum
+
+if TYPE_CHECKING:  # the margin solver loads casadi: the helpers import the solvers when run
+    from gtp.analysis.probabilistic import Distribution as ErrorLaw
+    from gtp.solvers.probabilistic import LossModel, Probabilistic
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER_JSON = ROOT / "examples" / "paper.json"
@@ -59,6 +63,34 @@ PAPER_L = np.array(
 )
 PAPER_NETWORK = Network(PAPER_L, PAPER_AXIS, 3)
 PAPER_PAIR = feasible_pairs(spectrum(PAPER_L)).pair(0)
+
+# --- The probabilistic set-up (tests/solvers/test_probabilistic.py, bench_probabilistic.py) -----
+
+HORIZON, TOLERANCE = 100.0, 0.1  # the SPEC's mission: 100 s, 10 % change of the pattern
+
+
+def mission_loss_model(net: Network, pair: Pair, samples: int, seed: int = 0,
+                       distribution: ErrorLaw = "uniform") -> LossModel:
+    """The seeded loss model of ``samples`` draws for the mission."""
+    from gtp.solvers.probabilistic import loss_model
+
+    return loss_model(net, pair, HORIZON, TOLERANCE, distribution, seed, samples)
+
+
+def mission_margin(net: Network, pair: Pair) -> float:
+    """The attained margin eps* for the mission (what eps_q is compared with)."""
+    from gtp.solvers.margin import margin
+
+    return margin(net, pair, HORIZON, TOLERANCE, guaranteed=False).bound
+
+
+def mission_probabilistic(net: Network, pair: Pair, bound: float, eps_star: float,
+                          **options: Any) -> Probabilistic:
+    """The loss probability at ``bound`` (every agent), the curve and eps_q for the mission."""
+    from gtp.solvers.probabilistic import probabilistic
+
+    return probabilistic(net, pair, np.full(net.n, bound), HORIZON, TOLERANCE, eps_star,
+                         **options)
 
 # --- Generated designs -------------------------------------------------------------------------
 

@@ -9,7 +9,7 @@ read (matplotlib's tab10 colours)."""
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 from gtp.analysis.controllers import REGISTRY, LineStyle, names
@@ -18,26 +18,17 @@ REFERENCE = LineStyle("#000000", (0, (4, 2)), "dash", 0.9, 1.0, -1)
 
 
 @dataclass(frozen=True)
-class SystemStyle:
-    """``linestyle`` for matplotlib (a name or an (offset, on-off) pattern), ``dash`` the
-    matching plotly name; ``width`` the matplotlib line width, ``error_width`` plotly's in the
-    report's distance panel."""
+class SystemStyle(LineStyle):
+    """A system's line style with its label in legends and tables."""
 
     label: str
-    color: str
-    linestyle: str | tuple[float, tuple[float, ...]]
-    dash: str
-    width: float
-    error_width: float
-    order: int
 
 
 def style(system: str) -> SystemStyle:
     """The reference's or a registered controller's style."""
     label, line = ("reference", REFERENCE) if system == "reference" else (
         REGISTRY[system].label, REGISTRY[system].style)
-    return SystemStyle(label, line.color, line.linestyle, line.dash, line.width, line.error_width,
-                       line.order)
+    return SystemStyle(**asdict(line), label=label)
 
 
 def systems() -> tuple[str, ...]:

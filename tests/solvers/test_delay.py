@@ -5,6 +5,7 @@ boxes, and the delay-aware gains by the roots they leave on the axis."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -13,12 +14,13 @@ from numpy.typing import NDArray
 from scipy.optimize import brentq
 from scipy.special import lambertw
 
+import gtp.core.tasks.delay as delay_task
 import gtp.solvers.delay as delay_solver
 from gtp.analysis.delay import MODELS, DelayModel, null_vector, refine_root
-from gtp.analysis.network import Network
-from gtp.analysis.pattern import feasible_pairs
-from gtp.analysis.rotation import rotation_eigenvector, unit_axis
+from gtp.analysis.rotation import rotation_eigenvector
 from gtp.analysis.spectrum import spectrum
+from gtp.core.loading import validate_design
+from gtp.core.tasks.context import DesignContext
 from gtp.solvers.delay import (
     DelayProblem,
     delay_aware_gains,
@@ -31,22 +33,21 @@ from gtp.solvers.delay import (
 )
 from tests.corpus import CorpusDesign, corpus
 from tests.dde import delayed_system, growth_rate, integrate
+from tests.helpers import PAPER_JSON, PAPER_L, PAPER_PAIR
 
-PAPER_L = np.array([[1.5, -1, -0.5, 0, 0], [0, 1.5, -1.5, 0, 0], [0, 0, 1.5, -1.5, 0],
-                    [-1, -1, 0, 2, 0], [0, 0, 0, -2, 2]], dtype=float)
+PAPER = DesignContext(validate_design(json.loads(PAPER_JSON.read_text())))
 
 
 def _paper(model: str) -> DelayProblem:
-    spec = spectrum(PAPER_L)
-    net = Network(PAPER_L, unit_axis([1.0, 2.0, 3.0]), 3)
-    return delay_problem(net, feasible_pairs(spec).pairs[0], model)  # type: ignore[arg-type]
+    """The delay task's problem for the paper's design (its one home: gtp.core.tasks.delay)."""
+    return delay_task.problem(PAPER, model=model)  # type: ignore[arg-type]
 
 
 def _lambert_growth(h: float) -> float:
     """Paper design, relative model: the rightmost root over every mode, plane and axis block,
     Lambert branches -3..3, written out independently of gtp.analysis.delay."""
     spec = spectrum(PAPER_L)
-    pair = feasible_pairs(spec).pairs[0]
+    pair = PAPER_PAIR
     nu = np.concatenate([spec.eigenvalues * np.exp(1j * pair.theta_f), spec.eigenvalues])
     z = nu * h * np.exp(pair.g_f * h)
     roots = [-pair.g_f + lambertw(z[z != 0], k) / h for k in range(-3, 4)]

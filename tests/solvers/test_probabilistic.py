@@ -11,38 +11,34 @@ import pytest
 
 from gtp.analysis.modes import pattern_lost
 from gtp.analysis.network import Network, gain_for_angle
-from gtp.analysis.pattern import Pair, feasible_pairs
-from gtp.analysis.probabilistic import Distribution, clopper_pearson
-from gtp.analysis.rotation import unit_axis
-from gtp.analysis.spectrum import spectrum
-from gtp.solvers.margin import margin
+from gtp.analysis.pattern import Pair
+from gtp.analysis.probabilistic import clopper_pearson
 from gtp.solvers.probabilistic import (
     CHUNK,
-    LossModel,
     Probabilistic,
     chunk_losses,
     chunk_units,
-    loss_model,
-    probabilistic,
     total_losses,
 )
 from tests.corpus import corpus
-from tests.helpers import PAPER_JSON, PAPER_L
+from tests.helpers import (
+    HORIZON,
+    PAPER_JSON,
+    PAPER_NETWORK,
+    PAPER_PAIR,
+    TOLERANCE,
+    mission_loss_model,
+    mission_margin,
+    mission_probabilistic,
+)
 
-HORIZON, TOLERANCE = 100.0, 0.1
 LIMIT = math.log1p(TOLERANCE) / HORIZON
 PAPER_EPS_STAR = 7.36e-4  # the attained margin of design 0 (SPEC section 4: about 7.4e-4)
 
 
 @pytest.fixture(scope="module")
 def paper() -> tuple[Network, Pair]:
-    net = Network(PAPER_L, unit_axis([1.0, 2.0, 3.0]), 3)
-    return net, feasible_pairs(spectrum(PAPER_L)).pair(0)
-
-
-def _model(net: Network, pair: Pair, samples: int, seed: int = 0,
-           distribution: Distribution = "uniform") -> LossModel:
-    return loss_model(net, pair, HORIZON, TOLERANCE, distribution, seed, samples)
+    return PAPER_NETWORK, PAPER_PAIR
 
 
 def _full_rates(net: Network, pair: Pair, delta: np.ndarray) -> tuple[float, float]:
@@ -56,7 +52,7 @@ def _full_rates(net: Network, pair: Pair, delta: np.ndarray) -> tuple[float, flo
 
 def test_loss_criterion_agrees_with_the_full_system_matrix(paper: tuple[Network, Pair]) -> None:
     net, pair = paper
-    model = _model(net, pair, 300)
+    model = mission_loss_model(net, pair, 300)
     deltas = 3e-3 * chunk_units(model, 0)[:300]
     lost = model.lost(deltas)
     full = np.array([max(_full_rates(net, pair, d)) > LIMIT for d in deltas])
@@ -69,7 +65,7 @@ def test_losses_are_the_all_mode_criterion_of_the_margins(design: Any) -> None:
     """The sampler's shortcut (no continuation where the Gershgorin discs prove it unneeded) gives
     exactly gtp.analysis.modes.pattern_lost, at spreads where both paths are taken."""
     net, pair = design.network, design.pair
-    model = _model(net, pair, 200)
+    model = mission_loss_model(net, pair, 200)
     units = chunk_units(model, 0)
     for eps in (1e-3, 3e-2, 0.3):
         deltas = eps * units
@@ -79,7 +75,7 @@ def test_losses_are_the_all_mode_criterion_of_the_margins(design: Any) -> None:
 
 def test_chunk_streams_are_seed_sequence_spawn_children(paper: tuple[Network, Pair]) -> None:
     net, pair = paper
-    model = _model(net, pair, 3 * CHUNK + 5, seed=42)
+    model = mission_loss_model(net, pair, 3 * CHUNK + 5, seed=42)
     children = np.random.SeedSequence(42).spawn(model.chunks)
     for j in (0, 3):
         want = np.random.default_rng(children[j]).uniform(-1, 1, (model.chunk_size(j), net.n))
@@ -95,7 +91,7 @@ def _reversed_map(function: Any, items: Any) -> list[Any]:
 
 def test_totals_do_not_depend_on_how_the_chunks_ran(paper: tuple[Network, Pair]) -> None:
     net, pair = paper
-    model = _model(net, pair, 3000, seed=7)
+    model = mission_loss_model(net, pair, 3000, seed=7)
     points = np.array([[1e-3] * 5, [2e-3] * 5])
     serial = total_losses(model, points)
     with ProcessPoolExecutor(2) as pool:
@@ -108,8 +104,8 @@ def test_totals_do_not_depend_on_how_the_chunks_ran(paper: tuple[Network, Pair])
 
 def _run(net: Network, pair: Pair, **kw: Any) -> Probabilistic:
     args: dict[str, Any] = {"samples": 2000, "seed": 1} | kw
-    return probabilistic(net, pair, np.full(net.n, args.pop("bound", 1e-3)), HORIZON, TOLERANCE,
-                         args.pop("eps_star", PAPER_EPS_STAR), **args)
+    return mission_probabilistic(net, pair, args.pop("bound", 1e-3),
+                                 args.pop("eps_star", PAPER_EPS_STAR), **args)
 
 
 def test_paper_design_curve(paper: tuple[Network, Pair]) -> None:
@@ -133,8 +129,8 @@ def test_same_seed_same_answer_other_seed_other_samples(paper: tuple[Network, Pa
     net, pair = paper
     assert _run(net, pair, samples=600) == _run(net, pair, samples=600)
     point = np.full((1, net.n), 1.2e-3)
-    assert total_losses(_model(net, pair, 600, seed=1), point) != \
-        total_losses(_model(net, pair, 600, seed=2), point)
+    assert total_losses(mission_loss_model(net, pair, 600, seed=1), point) != \
+        total_losses(mission_loss_model(net, pair, 600, seed=2), point)
 
 
 @pytest.mark.slow
@@ -144,12 +140,12 @@ def test_interval_contains_a_much_larger_independent_estimate(
     interval of 1000 samples contains it for (at least) 9 of 10 seeds."""
     net, pair = paper
     eps = np.full((1, net.n), 1.2e-3)
-    big = _model(net, pair, 60_000, seed=10**6)
+    big = mission_loss_model(net, pair, 60_000, seed=10**6)
     reference = float(total_losses(big, eps)[0]) / big.samples
     assert 0.05 < reference < 0.5
     covered = 0
     for seed in range(10):
-        k = int(total_losses(_model(net, pair, 1000, seed=seed), eps)[0])
+        k = int(total_losses(mission_loss_model(net, pair, 1000, seed=seed), eps)[0])
         band = clopper_pearson(k, 1000, 0.99)
         covered += bool(band.lower <= reference <= band.upper)
     assert covered >= 9
@@ -167,8 +163,8 @@ def test_normal_errors_lose_more_than_uniform_at_the_same_spread(
     """std eps > eps / sqrt(3), and unbounded: losses already below eps*."""
     net, pair = paper
     points = np.array([[1.2e-3] * 5, [0.5 * PAPER_EPS_STAR] * 5])
-    uniform = total_losses(_model(net, pair, 1000), points)
-    normal = total_losses(_model(net, pair, 1000, distribution="normal"), points)
+    uniform = total_losses(mission_loss_model(net, pair, 1000), points)
+    normal = total_losses(mission_loss_model(net, pair, 1000, distribution="normal"), points)
     assert normal[0] > uniform[0] and normal[1] > 0 == uniform[1]
 
 
@@ -179,9 +175,8 @@ def test_eps_q_is_at_least_eps_star_on_corpus_designs() -> None:
     eps_q >= eps* (uniform errors); no sample at eps* may be lost."""
     for design in corpus(8, seed=5, high=16):
         net, pair = design.network, design.pair
-        eps_star = margin(net, pair, HORIZON, TOLERANCE, guaranteed=False).bound
-        result = probabilistic(net, pair, np.full(net.n, eps_star), HORIZON, TOLERANCE,
-                               eps_star, samples=1500, seed=3)
+        eps_star = mission_margin(net, pair)
+        result = mission_probabilistic(net, pair, eps_star, eps_star, samples=1500, seed=3)
         assert result.loss.losses == 0, design.name
         assert result.eps_q is not None and result.eps_q >= eps_star, design.name
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gtp.analysis.delay import DelayModel
 from gtp.core.schemas.delay import (
     DelayMarginOut,
     DelayNominalOut,
@@ -70,23 +71,30 @@ def _nominal(problem: DelayProblem, h0: float) -> DelayNominalOut:
                            feasible=gains.feasible, reason=gains.reason)
 
 
+def problem(ctx: DesignContext, pair: int | None = None, model: DelayModel | None = None
+            ) -> DelayProblem:
+    """What every part of the task solves: the delay problem of the document's (or the given)
+    pair and model, on the design's network and spectrum."""
+    return delay_problem(ctx.network, ctx.pair(pair), model or ctx.design.delay.model,
+                         spec=ctx.spectrum)
+
+
 def run(ctx: DesignContext, bound: float | None = None, pair: int | None = None,
         sweep: list[float] | None = None) -> DelayResponse:
     """``bound`` overrides ``delay.bound`` and ``pair`` the document's ``pair``; ``sweep`` =
     [H_MIN, H_MAX] or [H_MIN, H_MAX, K] adds the curve at K log-spaced delays."""
     spec, unc = ctx.design.delay, ctx.design.uncertainty
-    chosen = ctx.pair(pair)
     h = spec.bound if bound is None else bound
-    problem = delay_problem(ctx.network, chosen, spec.model, spec=ctx.spectrum)
-    roots = delay_roots(problem, h)
-    margin = delay_margin(problem, unc.horizon, unc.tolerance)
+    solved = problem(ctx, pair)
+    roots = delay_roots(solved, h)
+    margin = delay_margin(solved, unc.horizon, unc.tolerance)
     return DelayResponse(
-        pair=chosen.index, model=spec.model, bound=h, growth=roots.growth, mode=roots.mode,
-        slope=list(critical_slopes(problem)),
+        pair=solved.pair.index, model=spec.model, bound=h, growth=roots.growth, mode=roots.mode,
+        slope=list(critical_slopes(solved)),
         margin=DelayMarginOut(h_star=margin.h_star, horizon=margin.horizon,
                               tolerance=margin.tolerance, rate_limit=margin.rate_limit,
                               at_least=margin.at_least, reason=margin.reason),
-        curve=_curve(problem, sweep) if sweep is not None else None,
-        worst_case=_worst_case(ctx, problem) if spec.edges is not None else None,
-        nominal=_nominal(problem, spec.nominal) if spec.nominal is not None else None,
+        curve=_curve(solved, sweep) if sweep is not None else None,
+        worst_case=_worst_case(ctx, solved) if spec.edges is not None else None,
+        nominal=_nominal(solved, spec.nominal) if spec.nominal is not None else None,
     )
