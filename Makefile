@@ -25,14 +25,21 @@ serve: $(STAMP)
 # (1023 s against 166 s, load 10-14).
 SERIAL_BLAS := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 
+# Two pytest processes (pytest-xdist), one per core: the suite is CPU-bound and its tests use
+# their own temporary files and free ports. `--dist loadgroup` keeps the tests that share one
+# costly module fixture (a docs build, a wheel, a solve) on one process, so it is built once;
+# `make test PYTEST_WORKERS=0` runs in one process.
+PYTEST_WORKERS ?= 2
+PARALLEL := -n $(PYTEST_WORKERS) --dist loadgroup
+
 # The pytest suite builds the documentation too (tests/test_docs.py, as `make docs` does).
 test: $(STAMP) lint typecheck
-	$(SERIAL_BLAS) $(BIN)/python -m pytest -q
+	$(SERIAL_BLAS) $(BIN)/python -m pytest -q $(PARALLEL)
 
 # The quick loop: everything but the tests marked slow (long solves) or integration (installs,
 # browser, servers killed by signals).
 test-fast: $(STAMP) lint typecheck
-	$(SERIAL_BLAS) $(BIN)/python -m pytest -q -m "not slow and not integration"
+	$(SERIAL_BLAS) $(BIN)/python -m pytest -q $(PARALLEL) -m "not slow and not integration"
 
 # The documentation site, offline, warnings as errors; the tutorial notebook runs at every build.
 # Open docs/_build/html/index.html.

@@ -77,6 +77,7 @@ def _free_port() -> int:
 
 @pytest.mark.slow
 @pytest.mark.integration
+@pytest.mark.xdist_group("image_wheels")  # with tests/test_install.py: one wheel build
 def test_image_install_steps_in_fresh_venv(image_wheels: Path, tmp_path: Path) -> None:
     # Stage 1 is the image_wheels fixture; stage 2: a fresh virtualenv with the dependencies
     # present, then the Dockerfile's install command.

@@ -16,6 +16,8 @@ import gtp
 from tests.helpers import ROOT, headless_page
 
 DOCS = ROOT / "docs"
+# One process (pytest-xdist) for the tests of the one build: the site is built once.
+pytestmark = pytest.mark.xdist_group("docs_site")
 
 
 @pytest.fixture(scope="module")

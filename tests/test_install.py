@@ -25,7 +25,8 @@ from tests.helpers import (
     site_packages,
 )
 
-pytestmark = [pytest.mark.slow, pytest.mark.integration]
+# With the Docker test on the process that built the session's wheel (pytest-xdist), built once.
+pytestmark = [pytest.mark.slow, pytest.mark.integration, pytest.mark.xdist_group("image_wheels")]
 
 DIST_INFO = f"gtp-{gtp.__version__}.dist-info"
 # Import names of every optional dependency; none may be importable on the plain install.

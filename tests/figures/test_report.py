@@ -21,6 +21,8 @@ from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
 from tests.helpers import PAPER_JSON, ROOT, headless_page
 
+# One process (pytest-xdist) for this module: the report is rendered once.
+pytestmark = pytest.mark.xdist_group("report")
 ARTIFACTS = Path(os.environ.get("GTP_TEST_ARTIFACTS", ROOT / "test-artifacts"))
 
 

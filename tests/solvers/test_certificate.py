@@ -19,6 +19,8 @@ from tests.helpers import PAPER_L, PAPER_PAIR, random_design
 from tests.helpers import PAPER_NETWORK as PAPER
 
 EPS = 0.01
+# One process (pytest-xdist) for this module: the paper's certificate is solved once.
+pytestmark = pytest.mark.xdist_group("paper_certificate")
 
 
 @pytest.fixture(scope="module")

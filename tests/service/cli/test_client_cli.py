@@ -13,7 +13,8 @@ import pytest
 from gtp.service.cli.main import main
 from tests.helpers import PAPER_JSON, Server, free_port, serve, wait_job
 
-pytestmark = [pytest.mark.slow, pytest.mark.timeout(180)]
+# xdist_group: one process for this module, so one server is started.
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(180), pytest.mark.xdist_group("cli_server")]
 
 
 @pytest.fixture(scope="module")

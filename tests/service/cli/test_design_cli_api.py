@@ -16,6 +16,9 @@ from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
 from tests.helpers import PAPER_JSON
 
+# One process (pytest-xdist) for this module: the paper's design is synthesised once.
+pytestmark = pytest.mark.xdist_group("paper_design")
+
 FAST = {"seed": 0}  # the default starts
 
 
