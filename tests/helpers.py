@@ -46,6 +46,8 @@ TASK_FILES = ("gtp/core/tasks/<task>.py (its result and runner)", "gtp/core/task
               "gtp/api.py", "gtp/__init__.py")
 CONTROLLER_FILES = ("gtp/analysis/controllers.py", "tests/solvers/numpy_model.py",
                     "docs/maths.md")
+# ... and when a design document sets the controller's parameters.
+CONTROLLER_PARAMETER_FILES = ("gtp/analysis/scenario.py", "gtp/core/schemas/design.py")
 
 # --- The paper's design (section 4) ------------------------------------------------------------
 

@@ -9,7 +9,7 @@ import re
 
 import pytest
 
-from tests.helpers import CONTROLLER_FILES, ROOT, TASK_FILES
+from tests.helpers import CONTROLLER_FILES, CONTROLLER_PARAMETER_FILES, ROOT, TASK_FILES
 
 README = ROOT / "README.md"
 MAX_LINES = 300
@@ -46,3 +46,5 @@ def test_readme_counts_the_files_the_extension_tests_touch() -> None:
     assert f"Adding a task touches {len(TASK_FILES)} files" in text
     controllers = len(CONTROLLER_FILES)
     assert f"adding a controller that acts on the gain angle touches {controllers}" in text
+    with_parameters = controllers + len(CONTROLLER_PARAMETER_FILES)
+    assert f"{with_parameters} when the design document sets its parameters" in text

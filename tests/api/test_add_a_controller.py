@@ -6,7 +6,11 @@ RK4 of the law. The files a new controller touches are :data:`tests.helpers.CONT
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +28,7 @@ from gtp.core.tasks.context import DesignContext
 from gtp.core.tasks.simulate import run_simulation
 from gtp.figures.style import style
 from gtp.service.cli.main import main
-from tests.helpers import CONTROLLER_FILES, PAPER_JSON, ROOT
+from tests.helpers import CONTROLLER_FILES, CONTROLLER_PARAMETER_FILES, PAPER_JSON, ROOT
 from tests.solvers.numpy_model import numpy_rk4
 
 K_I = 0.5
@@ -107,9 +111,57 @@ def test_integral_action_rejects_the_step(registered: Controller) -> None:
     assert pi.theta_error_final < 1e-4
 
 
+# The same controller as a product change, its gain k_i set by the design document: the edits
+# of each file, applied to a copy of the package (the oracle and docs/maths.md only describe it).
+_LAW = """
+
+def pi_step(theta: float, omega: float, z: float, u0: float, par: NDArray[np.float64], row: int,
+            i: int) -> tuple[float, float]:
+    return u0 + par[row, i] * z, u0
+
+
+register(Controller("pi", "PD + integral", "angle",
+                    LineStyle("#9467bd", (0, (3, 1)), "dashdot", 1.2, 1.5, 4),
+                    _angle_state("z"), pi_step, parameters=("k_i",)))
+"""
+EDITS: dict[str, Callable[[str], str]] = {
+    "gtp/analysis/controllers.py": lambda text: text + _LAW,
+    "gtp/analysis/scenario.py": lambda text: text.replace(
+        "    m: PerAgent = ISC_GAIN\n", "    m: PerAgent = ISC_GAIN\n    k_i: PerAgent = 0.5\n"
+    ).replace('PER_AGENT = ("delta", ', 'PER_AGENT = ("k_i", "delta", '),
+    "gtp/core/schemas/design.py": lambda text: text.replace(
+        "    m: PerAgent = Field(", '    k_i: PerAgent = Field(0.5, description="PI gain")\n'
+        "    m: PerAgent = Field("),
+}
+
+
 def test_the_files_a_controller_touches_exist() -> None:
-    """The count the README states is of real files (the law, the oracle and the reference
-    for a controller with fixed parameters; the simulation parameters and the document's
-    schema when a design document sets them)."""
-    assert len(CONTROLLER_FILES) <= 5
-    assert all((ROOT / path).is_file() for path in CONTROLLER_FILES)
+    assert len(CONTROLLER_FILES) + len(CONTROLLER_PARAMETER_FILES) <= 5
+    assert all((ROOT / path).is_file() for path in CONTROLLER_FILES + CONTROLLER_PARAMETER_FILES)
+    assert set(EDITS) == {CONTROLLER_FILES[0], *CONTROLLER_PARAMETER_FILES}
+
+
+@pytest.mark.slow
+@pytest.mark.integration  # a copy of the package: its kernel compiles afresh (about 30 s CPU)
+def test_a_controller_with_document_parameters_takes_these_files(tmp_path: Path) -> None:
+    """In a copy of gtp edited in exactly :data:`EDITS`' files, ``gtp simulate`` runs the new
+    controller with the document's ``simulation.k_i``, and the answer depends on it."""
+    shutil.copytree(ROOT / "gtp", tmp_path / "gtp",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    for path, edit in EDITS.items():
+        before = (tmp_path / path).read_text()
+        after = edit(before)
+        assert after != before, f"{path}: the edit's anchor is gone"
+        (tmp_path / path).write_text(after)
+    env = {**os.environ, "PYTHONPATH": str(tmp_path), "NUMBA_CACHE_DIR": str(tmp_path / "nb")}
+    outputs = []
+    for gain in (0.5, 2.0):
+        design = tmp_path / f"design-{gain}.json"
+        doc = _document(controllers=["pi"], k_i=gain)
+        design.write_text(json.dumps(doc))
+        done = subprocess.run([sys.executable, "-m", "gtp", "simulate", str(design)],
+                              capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+        assert done.returncode == 0, done.stderr
+        outputs.append(json.loads(done.stdout)["controllers"]["pi"])
+    assert outputs[0]["applicable"] and outputs[0]["control_effort"] > 0
+    assert outputs[0]["control_effort"] != outputs[1]["control_effort"]
