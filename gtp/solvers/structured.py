@@ -75,6 +75,14 @@ def circumscribed_vertices(points: int) -> NDArray[np.float64]:
     return vertices
 
 
+@lru_cache(maxsize=4)
+def _bloch_rows(points: int) -> NDArray[np.float64]:
+    """(K, 4) rows ``[1, m]`` for the polytope's vertices m."""
+    vertices = circumscribed_vertices(points)
+    rows: NDArray[np.float64] = np.column_stack([np.ones(len(vertices)), vertices])
+    return rows
+
+
 def arc_gain(p: NDArray[np.float64], q: NDArray[np.float64], eps: NDArray[np.float64]
              ) -> NDArray[np.float64]:
     """``max_{|d| <= eps} (cos d - 1) p + sin d q`` elementwise: ``R cos(d - phi) - p`` with
@@ -224,17 +232,24 @@ class ModalSplit:
         a, b = self.critical
         return float((np.linalg.norm(w[a]) / np.linalg.norm(w[b])) ** 2)
 
+    @cached_property
+    def _critical_parts(self) -> tuple[NDArray[np.complex128], NDArray[np.complex128],
+                                       NDArray[np.complex128], NDArray[np.complex128]]:
+        """``W[c, :]``, ``(M0 V)[:, c]``, ``(N0 V)[:, c]``, ``F0[c, c]`` (c the critical pair)."""
+        _, w, mv, nv, f0 = self.basis
+        c = list(self.critical)
+        return w[c, :], mv[:, c], nv[:, c], f0[np.ix_(c, c)]
+
     def critical_terms(self, t: CriticalTransform) -> tuple[NDArray[np.float64],
                                                             NDArray[np.float64],
                                                             NDArray[np.float64]]:
         """Bloch coefficients of the critical block in ``y_c = T w_c``: nominal (4,), per-agent
         cos directions (n, 4) and sin directions (n, 4)."""
-        _, w, mv, nv, f0 = self.basis
-        c = list(self.critical)
-        alpha = (t.matrix @ w[c, :]).T  # (n, 2): T W[c, i]
-        beta = mv[:, c] @ t.inverse  # (n, 2): (M0 V)[i, c] T^{-1}
-        eta = nv[:, c] @ t.inverse
-        nominal = t.matrix @ f0[np.ix_(c, c)] @ t.inverse
+        w_c, mv_c, nv_c, f0_cc = self._critical_parts
+        alpha = (t.matrix @ w_c).T  # (n, 2): T W[c, i]
+        beta = mv_c @ t.inverse  # (n, 2): (M0 V)[i, c] T^{-1}
+        eta = nv_c @ t.inverse
+        nominal = t.matrix @ f0_cc @ t.inverse
         return (_bloch(nominal), _bloch(alpha[:, :, None] * beta[:, None, :]),
                 _bloch(alpha[:, :, None] * eta[:, None, :]))
 
@@ -243,8 +258,7 @@ def critical_gamma(split: ModalSplit, eps: NDArray[np.float64], t: CriticalTrans
                    points: int) -> float:
     """The critical node's bound: max over the circumscribed polytope's vertices (see module)."""
     nominal, cos_dir, sin_dir = split.critical_terms(t)
-    verts = np.column_stack([np.ones(len(circumscribed_vertices(points))),
-                             circumscribed_vertices(points)])  # (K, 4): [1, m]
+    verts = _bloch_rows(points)
     p = verts @ cos_dir.T  # (K, n)
     q = verts @ sin_dir.T
     values = verts @ nominal + arc_gain(p, q, eps[None, :]).sum(axis=1)
@@ -534,7 +548,7 @@ def _tuned(split: ModalSplit, eps: NDArray[np.float64], start: CriticalTransform
 
 
 TUNE_STEP = (0.5, 1e-2)  # Nelder-Mead's first steps in log rho and in c / sqrt(rho_centre)
-TUNE_EVALUATIONS = 150
+TUNE_EVALUATIONS = 60  # measured: 60 reach within 1 % of 400 on the hard designs
 
 
 def structured_bound(split: ModalSplit, eps: NDArray[np.float64]) -> StructuredBound:
