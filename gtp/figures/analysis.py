@@ -34,6 +34,7 @@ def analyze_with_files(ctx: DesignContext, series: int | None = None,
     result, run = analysis(ctx, series, progress, samples)
     files = None if plots is None else paper.write_figures(ctx, run, Path(plots))
     if html is not None:
-        report.write_report(Path(html), report.build_report(ctx, run, result.spectrum,
-                                                            result.margins, result.delay))
+        report.write_report(Path(html), report.build_report(
+            ctx, run, result.spectrum, result.margins, result.delay,
+            report.probabilistic_for(ctx)))
     return result.model_copy(update={"plots": files, "report": html})

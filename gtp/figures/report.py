@@ -4,8 +4,10 @@ Everything the page needs is inlined (plotly.js ships inside the ``plotly`` pack
 offline and makes no network request. Sections: design summary; spectrum of -L with the convex
 hull, every rejected edge (reason on hover), the chosen pair and its mirror; per agent the
 annulus and the trajectories in the pattern plane, then the distance to the reference over time;
-the margin curve (alpha, beta, alpha_upper against eps, eps* marked); the sensitivities; the
-controller table. Plotly is imported only here (it is slow to import and an optional extra).
+the margin curve (alpha, beta, alpha_upper against eps, eps* marked), what binds and the
+per-agent tolerances eps_i*; the sensitivities; the controller table; the delay and the
+probabilistic margin when the analysis has them. Plotly is imported only here (it is slow to
+import and an optional extra).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.rotation import pattern_plane
 from gtp.core.schemas.design import DesignDocument
 from gtp.core.schemas.margins import MarginOut, MarginsResponse
+from gtp.core.schemas.probabilistic import ProbabilisticResponse
 from gtp.core.schemas.simulation import ControllerOut, NotApplicableOut
 from gtp.core.schemas.spectrum import SpectrumResponse
 from gtp.core.tasks.context import DesignContext
@@ -438,6 +441,84 @@ def requirements_table(ctx: DesignContext) -> str:
     return _table(["requirement", "holds", "measured", "required"], rows)
 
 
+def _binding_mode(margins: MarginsResponse) -> str:
+    """The worst case's mode: a or b (with its frequency), or another mode's nominal
+    eigenvalue."""
+    wc = margins.worst_case
+    if wc.mode == "other":
+        return f"another mode (nominal eigenvalue {_fmt(wc.nominal)})"
+    omega = "" if wc.omega is None else f", ω = {wc.omega:.5g} rad/s"
+    return f"critical mode {wc.mode}{omega}"
+
+
+def binding_table(margins: MarginsResponse) -> str:
+    """What limits the design: the side that reaches the rate limit at eps*, the mode reaching
+    alpha at the analysed bound, and the cluster note when there is one."""
+    m, wc = margins.margin, margins.worst_case
+    rows = [["binds at ε*", m.binding or "nothing reaches the rate limit below the largest "
+                                         "bound searched"],
+            ["reaches α at the bound", _binding_mode(margins)],
+            ["reaches β at the bound", f"critical mode {wc.beta_mode}"]]
+    if wc.reason:
+        rows.append(["near-degenerate cluster", wc.reason])
+    return _table(None, [[f"<b>{html.escape(a)}</b>", html.escape(b)] for a, b in rows])
+
+
+def per_agent_table(margins: MarginsResponse) -> str:
+    """eps_i* per agent (only agent i perturbed), hardest to maintain first, beside its
+    sensitivities; a null tolerance says why."""
+    m = margins.margin
+    tol = np.asarray(m.per_agent, dtype=np.float64)
+    rates = np.asarray(margins.sensitivity, dtype=np.float64)
+    order = sorted(range(tol.size), key=lambda i: (math.isnan(tol[i]), tol[i]))
+    rows = []
+    for i in order:
+        value = ("—" if math.isnan(tol[i]) else f"{tol[i]:.4g}")
+        ratio = ("" if math.isnan(tol[i]) or m.bound <= 0 else f"{tol[i] / m.bound:.3g}")
+        rows.append([str(i), value, ratio, f"{rates[i, 0]:.4g}", f"{rates[i, 1]:.4g}",
+                     html.escape(m.per_agent_reason[i] or "")])
+    note = ('<p class="note">ε_i*: the largest |Δθ_i| with only agent i perturbed that keeps '
+            "the pattern, smallest first (the gain that must be maintained hardest); ε_i*/ε* "
+            "compares it with the uniform margin.</p>")
+    return note + _table(["agent", "ε_i* (rad)", "ε_i* / ε*", "∂Re λ_a/∂θ_i", "∂Re λ_b/∂θ_i",
+                          "note"], rows)
+
+
+def probabilistic_section(p: ProbabilisticResponse) -> str:
+    """The loss probability at the bound, the probabilistic margin eps_q beside eps*, and the
+    degradation curve's numbers."""
+    loss = p.loss_probability
+    bound = p.bound if isinstance(p.bound, float) else max(p.bound)
+    ratio = ("—" if p.eps_q is None or p.eps_star <= 0 else f"{p.eps_q / p.eps_star:.3g}")
+    rows = [["errors", f"{p.distribution}, spread {bound:.4g} rad, {p.samples} seeded samples "
+                       f"(seed {p.seed})"],
+            ["loss probability at the bound", f"{loss.estimate:.4g} (Clopper-Pearson "
+             f"[{loss.lower:.4g}, {loss.upper:.4g}] at confidence {p.confidence:g})"],
+            ["probabilistic margin ε_q", "none found" if p.eps_q is None else
+             f"{p.eps_q:.4g} rad (upper bound of the loss probability ≤ {p.risk:g})"],
+            ["worst-case margin ε*", f"{p.eps_star:.4g} rad"],
+            ["ε_q / ε*", ratio]]
+    curve = _table(["ε (rad)", "P lost", "lower", "upper"],
+                   [[f"{c.eps:.4g}", f"{c.estimate:.4g}", f"{c.lower:.4g}", f"{c.upper:.4g}"]
+                    for c in p.curve])
+    return (_table(None, [[f"<b>{html.escape(a)}</b>", html.escape(b)] for a, b in rows])
+            + "<h3>Degradation curve</h3>" + curve)
+
+
+def probabilistic_for(ctx: DesignContext) -> ProbabilisticResponse | None:
+    """The probabilistic margin when the design asks for one (a ``probabilistic`` block or a
+    ``max_loss_probability`` requirement): the report shows it then."""
+    from gtp.core.tasks import run_task
+
+    design = ctx.design
+    if ("probabilistic" not in design.model_fields_set
+            and design.requirements.max_loss_probability is None):
+        return None
+    result = run_task("probabilistic", ctx)
+    assert isinstance(result, ProbabilisticResponse)
+    return result
+
+
 def delay_section(delay: Any) -> str:
     """The communication-delay result, when the analysis has one."""
     m = delay.margin
@@ -564,6 +645,7 @@ def _summary(spectrum: SpectrumResponse, margins: MarginsResponse, pair: int) ->
          + ("" if m.guaranteed_bound is None else
             f", {m.guaranteed_bound:.4g} rad guaranteed")
          + f" (T = {m.horizon:g} s, τ = {m.tolerance:g})"],
+        ["what binds", m.binding or "nothing below the largest bound searched"],
         ["most sensitive agent", str(margins.most_sensitive_agent)],
     ]
     return _table(None, [[f"<b>{html.escape(a)}</b>", html.escape(b)] for a, b in rows])
@@ -595,7 +677,8 @@ window.addEventListener('afterprint', gtpResize);
 
 
 def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: MarginsResponse,
-                curve: MarginCurve, run: SimulationRun, delay: Any = None) -> str:
+                curve: MarginCurve, run: SimulationRun, delay: Any = None,
+                probabilistic: ProbabilisticResponse | None = None) -> str:
     """The whole page as one string (plotly.js inlined once), titled with the design's name."""
     import plotly.io as pio
     from plotly.offline import get_plotlyjs
@@ -633,6 +716,9 @@ def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: Margins
         plot(plane, "trajectories"), plot(error, "errors"), "</section>",
         "<section><h2>Robustness margin</h2>", plot(margin_figure(curve, margins.margin),
                                                      "margin-curve"),
+        '<h3>What binds</h3><div id="binding">', binding_table(margins), "</div>",
+        '<h3>Per-agent tolerances</h3><div id="per-agent">', per_agent_table(margins),
+        "</div>",
         '<h3 id="witness-title">The worst case</h3>', plot(witness_figure(margins), "witness"),
         '<h3>How the eigenvalues move across the box</h3>',
         plot(eigenvalue_motion_figure(ctx, margins), "eigen-motion")
@@ -654,6 +740,9 @@ def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: Margins
     if delay is not None:
         sections += ['<section id="delay"><h2>Communication delay</h2>', delay_section(delay),
                      "</section>"]
+    if probabilistic is not None:
+        sections += ['<section id="probabilistic"><h2>Probabilistic margin</h2>',
+                     probabilistic_section(probabilistic), "</section>"]
     return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>gtp report: {html.escape(title)}</title><style>{STYLE}</style>"
             f"<script>{get_plotlyjs()}</script></head><body>" + "".join(sections)
@@ -661,10 +750,11 @@ def render_html(ctx: DesignContext, spectrum: SpectrumResponse, margins: Margins
 
 
 def build_report(ctx: DesignContext, run: SimulationRun, spectrum: SpectrumResponse,
-                 margins: MarginsResponse, delay: Any = None) -> str:
-    """The report; ``delay``: the analysis's delay result, shown when given."""
+                 margins: MarginsResponse, delay: Any = None,
+                 probabilistic: ProbabilisticResponse | None = None) -> str:
+    """The report; ``delay`` and ``probabilistic``: the analysis's results, shown when given."""
     curve = margin_curve(ctx, margins.margin.bound)
-    return render_html(ctx, spectrum, margins, curve, run, delay)
+    return render_html(ctx, spectrum, margins, curve, run, delay, probabilistic)
 
 
 def report_html(design: DesignDocument | DesignContext) -> str:
@@ -676,7 +766,8 @@ def report_html(design: DesignDocument | DesignContext) -> str:
     ctx = design if isinstance(design, DesignContext) else DesignContext(design)
     spectrum, margins = run_task("spectrum", ctx), run_task("margins", ctx)
     assert isinstance(spectrum, SpectrumResponse) and isinstance(margins, MarginsResponse)
-    return build_report(ctx, run_simulation(ctx, REPORT_SEGMENTS), spectrum, margins)
+    return build_report(ctx, run_simulation(ctx, REPORT_SEGMENTS), spectrum, margins,
+                        probabilistic=probabilistic_for(ctx))
 
 
 def prepare_path(path: Path) -> None:

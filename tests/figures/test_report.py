@@ -26,9 +26,14 @@ pytestmark = pytest.mark.xdist_group("report")
 ARTIFACTS = Path(os.environ.get("GTP_TEST_ARTIFACTS", ROOT / "test-artifacts"))
 
 
-def short_paper(tmp_path: Path, name: str = "paper-short.json") -> Path:
+def short_paper(tmp_path: Path, name: str = "paper-short.json", samples: int | None = None
+                ) -> Path:
+    """The paper's design on a 4 s run; with ``samples``, a probabilistic block (the report
+    then shows the probabilistic margin)."""
     doc = json.loads(PAPER_JSON.read_text())
     doc["simulation"] = {"t_sim": 4.0, "dt": 1e-3}
+    if samples is not None:
+        doc["probabilistic"] = {"samples": samples}
     path = tmp_path / name
     path.write_text(json.dumps(doc))
     return path
@@ -39,7 +44,7 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """`gtp analyze --html` on a 4 s run of the paper's design."""
     tmp = tmp_path_factory.mktemp("report")
     out = tmp / "nested" / "report.html"
-    assert main(["analyze", str(short_paper(tmp)), "--html", str(out)]) == 0
+    assert main(["analyze", str(short_paper(tmp, samples=500)), "--html", str(out)]) == 0
     return out
 
 
@@ -52,8 +57,14 @@ def test_report_is_one_self_contained_file(report: Path) -> None:
     assert text.count("<script") >= 6 and "Plotly.newPlot" in text
     for section in ("Requirements", "The weighted digraph", "Spectrum and feasible pairs",
                     "Annuli and trajectories", "Robustness margin", "Sensitivities",
-                    "Controller comparison", "Communication delay"):
+                    "Controller comparison", "Communication delay", "Probabilistic margin"):
         assert f"<h2>{section}</h2>" in text
+    # what binds (the margin's side, the worst case's mode) and eps_i* of every agent
+    binding = text.split('<div id="binding">')[1].split("</div>")[0]
+    assert "growth of mode b" in binding and "critical mode b" in binding
+    per_agent = text.split('<div id="per-agent">')[1].split("</div>")[0]
+    assert per_agent.count("<tr>") == 1 + 5  # the header and the paper's five agents
+    assert "ε_q / ε*" in text and "500 seeded samples" in text
     assert "paper-short.json" in text  # the design's label titles the report
     # ln r_k(t) with the transient and the drift lines, and the holds column beside kept.
     assert 'id="mode-drift"' in text and "holds the pattern" in text

@@ -102,7 +102,8 @@ def render_report(design: str, analyzed: dict[str, Any], path: Path) -> None:
     margins = MarginsResponse.model_validate(analyzed["margins"])
     delay = (DelayResponse.model_validate(analyzed["delay"]) if analyzed.get("delay") is not None
              else None)
-    scratch.write_text(report.build_report(ctx, run, spectrum, margins, delay), encoding="utf-8")
+    scratch.write_text(report.build_report(ctx, run, spectrum, margins, delay,
+                                           report.probabilistic_for(ctx)), encoding="utf-8")
     scratch.rename(path)
 
 
