@@ -43,6 +43,7 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
 import numpy as np
+import scipy.linalg
 from numpy.typing import NDArray
 from scipy.linalg import solve_continuous_lyapunov
 from scipy.optimize import minimize
@@ -457,8 +458,7 @@ class Comparison:
         m = self.metzler
         off = m - np.diag(m.diagonal())
         m = m + PERRON_FLOOR * max(float(off.max(initial=0.0)), 1e-300) * (1.0 - np.eye(len(m)))
-        x = _perron_vector(m)
-        y = _perron_vector(m.T)
+        x, y = _perron_vectors(m)
         p = np.clip((y / x) / (y[0] / x[0]), 1.0 / WEIGHT_RANGE, WEIGHT_RANGE)
         scales: NDArray[np.float64] = np.sqrt(p)
         return scales
@@ -467,11 +467,12 @@ class Comparison:
 PERRON_FLOOR = 1e-9  # relative coupling added everywhere when computing the Perron scales
 
 
-def _perron_vector(m: NDArray[np.float64]) -> NDArray[np.float64]:
-    vals, vecs = np.linalg.eig(m)
-    x = np.abs(vecs[:, int(np.argmax(vals.real))].real)
-    out: NDArray[np.float64] = np.maximum(x, 1e-300 + 1e-12 * x.max())
-    return out
+def _perron_vectors(m: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Right and left Perron vectors of an irreducible Metzler m (one eigendecomposition)."""
+    vals, left, right = scipy.linalg.eig(m, left=True, right=True)
+    i = int(np.argmax(vals.real))
+    x, y = np.abs(right[:, i]), np.abs(left[:, i])
+    return (np.maximum(x, 1e-300 + 1e-12 * x.max()), np.maximum(y, 1e-300 + 1e-12 * y.max()))
 
 
 KAPPA_GRID = np.logspace(-6.0, 6.0, 13)
@@ -487,17 +488,17 @@ class _Scored:
 
 
 def _value(bounds: _Bounds, k: int, t: CriticalTransform, gamma_c: float,
-           kappas: NDArray[np.float64] = KAPPA_GRID) -> _Scored:
+           kappas: NDArray[np.float64] = KAPPA_GRID, balance: bool = True) -> _Scored:
     """The smaller of two weightings of the comparison matrix: the Perron scales of its Metzler
-    bound, and the per-mode balance of the couplings to the critical pair (closed form) with
-    kappa searched on ``kappas``."""
+    bound, and (when ``balance``) the per-mode balance of the couplings to the critical pair
+    (closed form) with kappa searched on ``kappas``."""
     comp = bounds.comparison(k, t, gamma_c)
     split = bounds.split
     a, bb = split.critical
     d = _weights(bounds.b, a, bb, t.rho, split.stable_order[:k])
     has_fast = bounds.fast(k) is not None
     options = []
-    for kap in (kappas if has_fast else [1.0]):
+    for kap in (kappas if has_fast else [1.0]) if balance else []:
         scales = np.concatenate([[1.0], np.sqrt(d), [math.sqrt(kap)] if has_fast else []])
         options.append(_Scored(float(np.linalg.eigvalsh(comp.weighted(scales))[-1]), d,
                                float(kap)))
@@ -561,16 +562,19 @@ def structured_bound(split: ModalSplit, eps: NDArray[np.float64]) -> StructuredB
               for r in grid]
     diagonal = CriticalTransform(float(grid[int(np.argmin(coarse))]))
     tuned = _tuned(split, eps, diagonal)
-    scored = []
-    for t in (diagonal, tuned) if tuned is not diagonal else (diagonal,):
-        gamma_c = critical_gamma(split, eps, t, SPHERE_COARSE)
-        scored += [(_value(bounds, k, t, gamma_c), k, t)
-                   for k in _slow_counts(len(split.stable_order))]
-    best, k, t = min(scored, key=lambda s: s[0].value)
+    gamma_c = critical_gamma(split, eps, tuned, SPHERE_COARSE)
+    best, k = min(((_value(bounds, k, tuned, gamma_c), k)
+                   for k in _slow_counts(len(split.stable_order))), key=lambda s: s[0].value)
+    t = tuned
+    if tuned is not diagonal:  # the diagonal transform at that split, in case it couples less
+        found = _value(bounds, k, diagonal, critical_gamma(split, eps, diagonal, SPHERE_COARSE))
+        if found.value < best.value:
+            best, t = found, diagonal
     step = float(RHO_GRID[1] / RHO_GRID[0])
-    for r in _local(t.rho, step, RHO_REFINE):
+    for r in _local(t.rho, step, RHO_REFINE):  # Perron scales only: the cheap candidate
         moved = CriticalTransform(float(r), t.coupling)
-        found = _value(bounds, k, moved, critical_gamma(split, eps, moved, SPHERE_COARSE))
+        found = _value(bounds, k, moved, critical_gamma(split, eps, moved, SPHERE_COARSE),
+                       balance=False)
         if found.value < best.value:
             best, t = found, moved
     gamma_c = critical_gamma(split, eps, t, SPHERE_FINE)
