@@ -69,6 +69,7 @@ def test_every_import_goes_down_the_layers() -> None:
     assert upward == []
 
 
+@pytest.mark.slow  # 10 s CPU
 def test_the_python_face_loads_no_service() -> None:
     """spectrum, margins, simulate and check from Python: no gtp.service, FastAPI or uvicorn."""
     loaded, out = modules_loaded_by(

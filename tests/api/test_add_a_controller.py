@@ -67,6 +67,7 @@ def _document(**simulation: Any) -> dict[str, Any]:
     return doc
 
 
+@pytest.mark.slow  # 22 s CPU
 def test_a_toy_controller_runs_through_every_front_end(
     registered: Controller, capsys: pytest.CaptureFixture[str], tmp_path: Path,
 ) -> None:

@@ -27,6 +27,7 @@ def _cli(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, Any, str]
     return code, json.loads(out) if out else None, err
 
 
+@pytest.mark.slow  # 22 s CPU
 def test_doctests(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(ROOT)  # the examples read examples/paper.json as a checkout has it
     result = doctest.testmod(gtp.api, optionflags=doctest.ELLIPSIS)
@@ -181,6 +182,7 @@ def test_import_gtp_stays_light() -> None:
     assert loaded == [] and out.strip() == "2"
 
 
+@pytest.mark.slow  # 5 s CPU
 def test_analysis_parts_reprs_and_plots() -> None:
     from matplotlib.figure import Figure
 

@@ -47,6 +47,7 @@ def test_delay_plot_marks_h_star() -> None:
     assert ax.get_xscale() == "log"
 
 
+@pytest.mark.slow  # 4 s CPU
 def test_analyze_has_the_delay_part() -> None:
     a = gtp.analyze(PAPER_JSON)
     assert isinstance(a.delay, gtp.DelayResult)

@@ -61,6 +61,7 @@ def test_system_matrix_is_paper_eq_16(seed: int) -> None:
     assert np.sum(lam.real < -1e-8) == lam.size - 4
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_system_matrix_reproduces_the_worst_case() -> None:
     d = gtp.load_design(PAPER_JSON)
     m = gtp.margins(d, bound=0.01)
@@ -95,6 +96,7 @@ def test_state_space_for_python_control() -> None:
     assert control.poles(sys).real.max() > 0.01
 
 
+@pytest.mark.slow  # 6 s CPU
 def test_margins_horizon_and_tolerance_keywords() -> None:
     doc = {"graph": {"laplacian": PAPER_L.tolist()}, "axis": PAPER_AXIS.tolist(),
            "uncertainty": {"bound": 0.01, "horizon": 50.0, "tolerance": 0.2}}

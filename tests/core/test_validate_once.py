@@ -32,6 +32,7 @@ def test_the_worker_validates_nothing_again(monkeypatch: pytest.MonkeyPatch,
     assert reply.error is None and reply.result == run_task("spectrum", design).to_json()
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_one_margins_request_computes_the_sensitivities_once(
         monkeypatch: pytest.MonkeyPatch, paper_document: dict[str, Any]) -> None:
     calls = []
@@ -48,6 +49,7 @@ def test_one_margins_request_computes_the_sensitivities_once(
     assert len(calls) == 1
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_one_margins_request_checks_the_bound_once(
         monkeypatch: pytest.MonkeyPatch, paper_document: dict[str, Any]) -> None:
     """The edge checks ``uncertainty.bound`` (per_agent); the worst case, the certificate and

@@ -117,7 +117,9 @@ def test_full_system_growth_under_switching_is_below_alpha_upper(
 
 
 @pytest.mark.parametrize(("seed", "n", "dim", "eps"),
-                         [(21, 4, 3, 0.02), (22, 6, 2, 0.01), (23, 7, 3, 0.005)])
+                         [(21, 4, 3, 0.02),
+                          pytest.param(22, 6, 2, 0.01, marks=pytest.mark.slow),  # 3 s CPU
+                          pytest.param(23, 7, 3, 0.005, marks=pytest.mark.slow)])  # 7 s CPU
 def test_random_digraphs_bound_is_above_alpha(seed: int, n: int, dim: int, eps: float) -> None:
     lap, pair = random_design(seed, n)
     net = Network(lap, AXIS, dim)

@@ -107,6 +107,7 @@ def test_small_designs_of_every_family() -> None:
             _adversaries(design, wc, cert, 1e-3)
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_issue_family_is_certified_at_every_reported_bound() -> None:
     """Issue 9's designs (tree + random edges, axis [0.3, -1, 2]) at 1e-4, 1e-3 and 1e-2: the
     certificate that used to fail ('inaccurate'/'failed', or an error at 1e-4) answers."""
@@ -198,6 +199,7 @@ def _sweep_is_monotone(design: CorpusDesign, low: float, high: float, count: int
             assert large.alpha_upper >= small.alpha_upper, design.name
 
 
+@pytest.mark.slow  # 26 s CPU
 def test_hard_families_one_small_design_each() -> None:
     """One design per family (n <= 8) at eps = 1e-3: all-mode brute force, witness on the
     full A, certificate above alpha; the margin never beaten by a constant error."""

@@ -42,6 +42,7 @@ def test_paper_margin() -> None:
     assert m.guaranteed_bound > m.bound / 1.5
 
 
+@pytest.mark.slow  # 1.5 s CPU
 def test_margin_scales_with_the_horizon() -> None:
     short = margin(PAPER, PAPER_PAIR, 10.0, 0.1, guaranteed=False)
     assert short.guaranteed_bound is None
@@ -56,6 +57,7 @@ def test_invalid_mission_is_rejected(horizon: float, tolerance: float, field: st
         margin(PAPER, PAPER_PAIR, horizon, tolerance)
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_two_dimensional_design() -> None:
     m = margin(Network(PAPER_L, AXIS, 2), PAPER_PAIR, 100.0, 0.1, guaranteed=False)
     # In 2-D the axis part is absent but the critical modes are the same: same margin.
@@ -64,6 +66,7 @@ def test_two_dimensional_design() -> None:
     assert np.isfinite(m.bound)
 
 
+@pytest.mark.slow  # 1.5 s CPU
 def test_no_certifiable_bound_is_a_reason_not_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 9's crash: when no eps could be certified, the search reached eps = 0 and the next
     worst case rejected it as if the user had typed it. Now: guaranteed_bound None + reason."""
@@ -80,6 +83,7 @@ def test_no_certifiable_bound_is_a_reason_not_an_error(monkeypatch: pytest.Monke
     assert "certified" in m.guaranteed_reason
 
 
+@pytest.mark.slow  # 1.7 s CPU
 def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPatch) -> None:
     """Issue 9's second message ('no common Lyapunov matrix certifies this box') threw the worst
     case away with the certificate; now the margins task answers with certified.status failed."""
@@ -100,6 +104,7 @@ def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPat
     assert doc["margin"]["guaranteed_bound"] is None and doc["margin"]["guaranteed_reason"]
 
 
+@pytest.mark.slow  # 4 s CPU
 def test_sweep_never_falls_and_its_upper_bound_is_monotone() -> None:
     """Each bound starts from the smaller bounds' witnesses: alpha and beta never fall; a larger
     box's certificate covers the smaller ones: alpha_upper never falls either."""
@@ -124,6 +129,7 @@ def test_margin_names_what_binds_and_no_constant_error_beats_it() -> None:
     assert not mode_rates(PAPER, PAPER_PAIR, box).lost(m.rate_limit).any()
 
 
+@pytest.mark.slow  # 1.4 s CPU
 def test_per_agent_tolerances() -> None:
     """+-eps_i* on agent i alone keeps the pattern and 1 % more loses it (one sign). Agent 4
     (the fifth) has zero first-order sensitivity: the critical modes ignore it, but at 0.17 rad

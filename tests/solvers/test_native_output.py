@@ -30,6 +30,7 @@ def test_native_writes_are_captured_not_shown(capfd: pytest.CaptureFixture[str])
     assert summary([]) == ""
 
 
+@pytest.mark.slow  # 7 s CPU
 def test_design_reports_the_solver_messages_in_its_reason(
         tmp_path: Path, capfd: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

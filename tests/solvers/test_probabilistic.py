@@ -182,6 +182,7 @@ def test_eps_q_is_at_least_eps_star_on_corpus_designs() -> None:
 
 
 
+@pytest.mark.slow  # 2 s CPU
 def test_a_risk_below_any_sample_count_is_an_answer_not_a_crash() -> None:
     """Found by the schema fuzzer: risk = 5e-324 made the sample-count advice overflow (HTTP 500);
     no run can show so small a loss probability, so there is no eps_q."""

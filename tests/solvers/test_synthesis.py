@@ -74,6 +74,7 @@ def test_paper_ratio_pinned() -> None:
     assert _recheck(net, syn.best, goal) <= _fragility(net, pair) * (1 + 1e-9)
 
 
+@pytest.mark.slow  # 1.8 s CPU
 def test_a_ratio_no_weights_give_ends_infeasible_with_the_closest() -> None:
     pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
     net, goal = _problem(PAPER_L, pair, ratio=1000.0)

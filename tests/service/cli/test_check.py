@@ -259,6 +259,7 @@ def test_hold_and_keep_are_judged_apart_with_the_shortfall(
     assert err.count("FAIL ") == 2
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_guaranteed_margin_gates_beside_the_attained_one(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]
                                                          ) -> None:

@@ -42,6 +42,7 @@ def paper_result(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, An
     return json.loads(buffer.getvalue()), out
 
 
+@pytest.mark.slow  # paper_result: one synthesis (~10 s CPU) for its four readers, all slow
 def test_output_keys_and_paper_improvement(paper_result: tuple[dict[str, Any], Path]) -> None:
     doc, out = paper_result
     assert set(doc) >= {"design", "before", "after", "improvement", "status", "constraints"}
@@ -63,6 +64,7 @@ def test_output_keys_and_paper_improvement(paper_result: tuple[dict[str, Any], P
     assert json.loads(out.read_text()) == doc["design"]
 
 
+@pytest.mark.slow  # paper_result: one synthesis (~10 s CPU) for its four readers, all slow
 def test_it_says_what_changed(paper_result: tuple[dict[str, Any], Path]) -> None:
     doc, _ = paper_result
     changes = {c["name"]: c for c in doc["changes"]}
@@ -94,6 +96,7 @@ def test_character_can_be_released() -> None:
     assert band["required"] == [0.01, 100.0]
 
 
+@pytest.mark.slow  # 5 s CPU
 def test_before_and_after_are_what_margins_reports(
         paper_result: tuple[dict[str, Any], Path]) -> None:
     doc, out = paper_result
@@ -103,6 +106,7 @@ def test_before_and_after_are_what_margins_reports(
         assert doc[side]["pair"] == margins["pair"]
 
 
+@pytest.mark.slow  # paper_result: one synthesis (~10 s CPU) for its four readers, all slow
 def test_the_output_keeps_the_input_document(paper_result: tuple[dict[str, Any], Path]) -> None:
     doc, _ = paper_result
     new = doc["design"]
@@ -115,6 +119,7 @@ def test_the_output_keeps_the_input_document(paper_result: tuple[dict[str, Any],
     assert all(lap[t][s] == -w for (s, t), w in weights.items())
 
 
+@pytest.mark.slow  # 9 s CPU
 def test_edges_form_keeps_zero_weight_edges_allowed() -> None:
     edges = [{"from": s, "to": t, "weight": w} for s, t, w in
              ((1, 0, 1.0), (2, 0, 0.5), (2, 1, 1.5), (3, 2, 1.5), (0, 3, 1.0), (1, 3, 1.0),
@@ -127,6 +132,7 @@ def test_edges_form_keeps_zero_weight_edges_allowed() -> None:
     assert all(c["holds"] for c in result["constraints"])
 
 
+@pytest.mark.slow  # 7 s CPU
 def test_infeasible_ratio_is_a_status_not_an_error() -> None:
     result = run_task("design", validate_design(_paper(ratio=[1000, 1], starts=0)))
     doc = result.model_dump(mode="json")

@@ -59,6 +59,7 @@ def test_cli_paper(paper_margins: dict[str, Any]) -> None:
     _check_paper(paper_margins)
 
 
+@pytest.mark.slow  # 6 s CPU
 def test_cli_overrides(capsys: pytest.CaptureFixture[str],
                        paper_margins_mirror: dict[str, Any]) -> None:
     doc = paper_margins_mirror
@@ -127,6 +128,7 @@ def test_whole_process_and_light_imports() -> None:
     assert loaded == []
 
 
+@pytest.mark.slow  # 5 s CPU
 def test_larger_design_is_certified_by_the_structured_bound(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -145,6 +147,7 @@ def test_larger_design_is_certified_by_the_structured_bound(
     assert 0 < doc["margin"]["guaranteed_bound"] <= doc["margin"]["bound"]
 
 
+@pytest.mark.slow  # 5 s CPU
 def test_cli_sweep(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["margins", str(PAPER_JSON), "--sweep", "1e-4", "1e-2", "3"]) == 0
     doc = json.loads(capsys.readouterr().out)

@@ -60,6 +60,7 @@ def _plots_fail(tmp_path: Path, plots: Path, capsys: pytest.CaptureFixture[str])
     return err
 
 
+@pytest.mark.slow  # 6 s CPU
 def test_a_figure_path_that_is_a_directory(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     plots = tmp_path / "plots"

@@ -46,6 +46,7 @@ def _check(doc: dict[str, Any], samples: int = SAMPLES) -> None:
     assert 0.9 < loss["lower"] <= loss["estimate"] <= loss["upper"]  # 0.01 rad: nearly lost
 
 
+@pytest.mark.slow  # 4 s CPU
 def test_cli_rest_python_and_job_agree(capsys: pytest.CaptureFixture[str], client: TestClient,
                                        paper_document: dict[str, Any]) -> None:
     assert main(["probabilistic", str(PAPER_JSON), "--samples", str(SAMPLES)]) == 0
@@ -60,6 +61,7 @@ def test_cli_rest_python_and_job_agree(capsys: pytest.CaptureFixture[str], clien
     assert isinstance(result.curve[0].eps, float)
 
 
+@pytest.mark.slow  # 1.6 s CPU
 def test_document_settings_and_overrides(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                          paper_document: dict[str, Any]) -> None:
     doc = paper_document | {"probabilistic": {"samples": 300, "seed": 5, "confidence": 0.9},
@@ -71,6 +73,7 @@ def test_document_settings_and_overrides(tmp_path: Path, capsys: pytest.CaptureF
     assert out["loss_probability"]["estimate"] > 0  # normal errors reach past the box
 
 
+@pytest.mark.slow  # 2 s CPU
 def test_chernoff_count_when_samples_not_given(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str],
                                                paper_document: dict[str, Any]) -> None:
@@ -120,6 +123,7 @@ def test_rest_refuses_bad_query(client: TestClient, paper_document: dict[str, An
     assert response.status_code == 422 and "confidence" in response.text
 
 
+@pytest.mark.slow  # 4 s CPU
 def test_check_max_loss_probability(tmp_path: Path, capsys: pytest.CaptureFixture[str],
                                     paper_document: dict[str, Any]) -> None:
     base = paper_document | {"uncertainty": {"bound": 5e-4},
@@ -134,6 +138,7 @@ def test_check_max_loss_probability(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "max_loss_probability" in out and "FAILS" in out
 
 
+@pytest.mark.slow  # 1.6 s CPU
 def test_plot_marks_eps_star_and_eps_q() -> None:
     pytest.importorskip("matplotlib")
     result = gtp.probabilistic(PAPER_JSON, samples=SAMPLES)

@@ -140,6 +140,7 @@ def test_api_simulate_and_analyze() -> None:
     assert ("margins" in body) == ("margins" in TASKS)
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> None:
     import gtp.core.tasks.context as context
 
@@ -156,6 +157,7 @@ def test_analyze_computes_the_spectrum_once(monkeypatch: pytest.MonkeyPatch) -> 
     assert doc.model_dump()["simulate"]["controllers"]["fixed"]["applicable"] is True
 
 
+@pytest.mark.slow  # 3 s CPU
 def test_simulate_command_stays_light(tmp_path: Path) -> None:
     path = _write(tmp_path, _design(t_sim=0.05, controllers=["dob"]))
     loaded, out = modules_loaded_by(

@@ -38,6 +38,7 @@ def test_margins_table(paper_margins: dict[str, Any]) -> None:
     assert lines[11].startswith("  other: the slowest non-critical mode")
 
 
+@pytest.mark.slow  # 9 s CPU
 def test_margins_table_prints_the_sweep(capsys: pytest.CaptureFixture[str]) -> None:
     doc = json.loads(_run(capsys, "margins", str(PAPER_JSON), "--sweep", "1e-3", "1e-2", "2"))
     lines = _run(capsys, "margins", str(PAPER_JSON), "--sweep", "1e-3", "1e-2", "2",

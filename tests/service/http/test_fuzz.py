@@ -264,7 +264,10 @@ def _as_text(doc: Any) -> str:
     return doc if isinstance(doc, str) else json.dumps(doc)
 
 
-@pytest.mark.parametrize("command", ["check", "spectrum", "margins", "simulate"])
+# The quick loop fuzzes the spectrum command; the others (1.5-2 s CPU each) run in `make test`.
+@pytest.mark.parametrize("command", [pytest.param("check", marks=pytest.mark.slow), "spectrum",
+                                     pytest.param("margins", marks=pytest.mark.slow),
+                                     pytest.param("simulate", marks=pytest.mark.slow)])
 def test_invalid_designs_through_the_cli(command: str, tmp_path: Path) -> None:
     path = tmp_path / "design.json"
 

@@ -165,6 +165,7 @@ def test_internal_error_body_has_no_traceback(
     assert "Traceback" not in r.text and "secret" not in r.text
 
 
+@pytest.mark.slow  # 2 s CPU
 def test_unwritable_database_is_a_clear_startup_error(tmp_path: Path) -> None:
     blocker = tmp_path / "not-a-directory"
     blocker.write_text("")

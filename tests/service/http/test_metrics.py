@@ -173,6 +173,7 @@ print(client.get("/metrics").text)
 """
 
 
+@pytest.mark.slow  # 5 s CPU
 def test_metrics_sum_over_http_processes(tmp_path: Path) -> None:
     """PROMETHEUS_MULTIPROC_DIR: what `gtp serve --http-workers N` needs; a scrape of any
     process reports the requests of all of them."""

@@ -42,6 +42,7 @@ def _v1_operations(doc: dict[str, Any]) -> list[dict[str, Any]]:
             for op in item.values()]
 
 
+@pytest.mark.slow  # 1.7 s CPU
 def test_security_is_declared_only_when_tokens_are_set(tmp_path: Path) -> None:
     open_doc = _openapi(tmp_path)
     assert "securitySchemes" not in open_doc.get("components", {})
