@@ -70,6 +70,7 @@ def _wait(client: TestClient, job_id: str) -> dict[str, Any]:
     raise TimeoutError(job_id)
 
 
+@pytest.mark.slow  # a real server: 30 s on a busy machine
 def test_a_toy_task_is_served_by_every_front_end(
     registered: Task, capsys: pytest.CaptureFixture[str], paper_document: dict[str, Any],
     tmp_path: Path,

@@ -37,6 +37,7 @@ def test_delay_overrides_reach_the_margin() -> None:
         gtp.delay(PAPER_L, axis=PAPER_AXIS, model="late")
 
 
+@pytest.mark.slow  # 1.6 s CPU
 def test_delay_plot_marks_h_star() -> None:
     pytest.importorskip("matplotlib")
     r = gtp.delay(PAPER_L, axis=PAPER_AXIS, sweep=(1e-5, 1e-2, 3))

@@ -74,6 +74,7 @@ def _labels(ax: Any) -> list[str]:
     return [str(line.get_label()) for line in ax.get_lines()]
 
 
+@pytest.mark.slow  # 1.4 s CPU
 def test_figures_draw_every_series() -> None:
     """The spectrum draws the whole hull (chosen pair, mirror, each rejected edge); every
     controller has its line in every overlay and error panel, MRAC its own effort panel."""

@@ -118,6 +118,7 @@ def test_sweep_never_falls_and_its_upper_bound_is_monotone() -> None:
     assert all(p.alpha_upper is not None and p.alpha_upper >= p.alpha for p in points)
 
 
+@pytest.mark.slow  # 1.4 s CPU
 def test_margin_names_what_binds_and_no_constant_error_beats_it() -> None:
     from gtp.analysis.modes import mode_rates
 

@@ -64,6 +64,7 @@ def test_paper_design_is_three_times_less_fragile() -> None:
     assert any(c.origin == "input" for c in syn.candidates)
 
 
+@pytest.mark.slow  # 1.1 s CPU
 def test_paper_ratio_pinned() -> None:
     pair = feasible_pairs(spectrum(PAPER_L)).pair(0)
     net, goal = _problem(PAPER_L, pair, ratio=-8067 / 1000)

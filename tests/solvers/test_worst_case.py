@@ -45,8 +45,9 @@ def test_per_agent_bounds_and_witness_inside() -> None:
 
 
 @pytest.mark.parametrize(("seed", "n", "dim", "eps"),
-                         [(11, 4, 3, 0.02), (12, 5, 2, 0.05), (13, 6, 3, 0.01),
-                          (14, 7, 2, 0.03),
+                         [(11, 4, 3, 0.02), (12, 5, 2, 0.05),
+                          pytest.param(13, 6, 3, 0.01, marks=pytest.mark.slow),  # 1.3 s CPU
+                          pytest.param(14, 7, 2, 0.03, marks=pytest.mark.slow),  # 1.3 s CPU
                           pytest.param(15, 8, 3, 0.02, marks=pytest.mark.slow)])  # 2 s CPU
 def test_random_digraphs_beat_vertices_and_samples(seed: int, n: int, dim: int, eps: float
                                                    ) -> None:

@@ -55,6 +55,7 @@ def _write(tmp_path: Path, doc: dict[str, Any]) -> str:
     return str(path)
 
 
+@pytest.mark.xdist_group("paper_margins")  # with test_tables: one session solve
 def test_cli_paper(paper_margins: dict[str, Any]) -> None:
     _check_paper(paper_margins)
 

@@ -20,6 +20,7 @@ def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> str:
     return capsys.readouterr().out
 
 
+@pytest.mark.xdist_group("paper_margins")  # with test_margins_cli_api: one session solve
 def test_margins_table(paper_margins: dict[str, Any]) -> None:
     """The table of the session's paper margins (no solve of its own)."""
     doc = paper_margins
