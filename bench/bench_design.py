@@ -99,6 +99,11 @@ def random_search(net: Network, pair: Pair, edges: EdgeSet, goal: Targets, budge
     return best[0], best[1], best[2], drawn
 
 
+def _ratio(after: float | None, before: float | None) -> float | None:
+    """after / before, None when either margin is missing or the input's is 0."""
+    return None if after is None or not before else after / before
+
+
 def _eps(margin: dict[str, Any], basis: str) -> float:
     return float(margin["guaranteed_bound"] if basis == "guaranteed_bound" else margin["bound"])
 
@@ -129,6 +134,8 @@ def one(n: int, k: int) -> dict[str, Any]:
     rw, rpair, rfrag, drawn = random_search(net, pair, edges, goal, timed["synthesis"], seed=k)
     basis = result["improvement_basis"]
     before = _eps(result["before"]["margin"], basis)
+    ratios = {key: _ratio(result["after"]["margin"][key], result["before"]["margin"][key])
+              for key in ("bound", "guaranteed_bound")}
     new = validate_design(result["design"])
     new_ctx = DesignContext(new)
     rdoc = dict(_document(edges.laplacian(rw)), pair=rpair)
@@ -137,6 +144,12 @@ def one(n: int, k: int) -> dict[str, Any]:
         "n": n, "seed": k, "edges": edges.m, "status": result["status"],
         "holds": all(c["holds"] for c in result["constraints"]),
         "improvement": result["improvement"], "basis": basis,
+        "attained_improvement": ratios["bound"],
+        "guaranteed_improvement": ratios["guaranteed_bound"],
+        "attained_before": result["before"]["margin"]["bound"],
+        "attained_after": result["after"]["margin"]["bound"],
+        "binding_before": result["before"]["margin"]["binding"],
+        "binding_after": result["after"]["margin"]["binding"],
         "random_improvement": _eps(rmargin, basis) / before if before > 0 else None,
         "fragility_before": _fragility(net, pair),
         "fragility_after": _fragility(new.network, new_ctx.pair()),
@@ -171,10 +184,17 @@ def paper() -> dict[str, Any]:
     return out
 
 
+def _median(rows: list[dict[str, Any]], key: str) -> str:
+    """Median of a ratio over the rows that have it ("-" when none does)."""
+    values = [r[key] for r in rows if r[key] is not None]
+    return f"{statistics.median(values):.2f}x" if values else "-"
+
+
 def _table(rows: list[dict[str, Any]]) -> list[str]:
     lines = ["| n | designs | constraints hold | kept input | median improvement | min | "
+             "median attained (all-mode) | median guaranteed | "
              "median random search (same time) | optimiser beats random | median wall (s) | "
-             "median CPU (s) | median synthesis (s) |", "|" + "---|" * 11]
+             "median CPU (s) | median synthesis (s) |", "|" + "---|" * 13]
     for n in sorted({r["n"] for r in rows}):
         rs = [r for r in rows if r["n"] == n]
         imp = [r["improvement"] or 0.0 for r in rs]
@@ -182,7 +202,8 @@ def _table(rows: list[dict[str, Any]]) -> list[str]:
         lines.append(
             f"| {n} | {len(rs)} | {sum(r['holds'] for r in rs)}/{len(rs)} | "
             f"{sum(r['kept_input'] for r in rs)} | {statistics.median(imp):.2f}x | "
-            f"{min(imp):.2f}x | {statistics.median(rnd):.2f}x | "
+            f"{min(imp):.2f}x | {_median(rs, 'attained_improvement')} | "
+            f"{_median(rs, 'guaranteed_improvement')} | {statistics.median(rnd):.2f}x | "
             f"{sum(a >= b for a, b in zip(imp, rnd, strict=True))}/{len(rs)} | "
             f"{statistics.median(r['wall'] for r in rs):.1f} | "
             f"{statistics.median(r['cpu'] for r in rs):.1f} | "
@@ -209,7 +230,9 @@ def report(rows: list[dict[str, Any]], whole: list[dict[str, Any]], pap: dict[st
     lines += ["", "## Seeded random digraphs (Hamiltonian cycle + 30 % random edges)", "",
               *_table(rows), "",
               f"Median improvement over all {len(rows)} designs: {statistics.median(imp):.2f}x "
-              f"(never below 1: a candidate whose verified margin is lower is passed over).", "",
+              f"(never below 1: a candidate whose verified margin is lower is passed over); "
+              f"attained (all-mode) {_median(rows, 'attained_improvement')}, guaranteed "
+              f"{_median(rows, 'guaranteed_improvement')}.", "",
               "## Whole process `gtp design FILE`", "", "| n | wall (s) | peak RSS (MiB) |",
               "|---|---|---|"]
     lines += [f"| {w['n']} | {w['wall']:.1f} | {w['peak_rss_mib']:.0f} |" for w in whole]

@@ -20,7 +20,10 @@ eps* by c, so robustness is compared at a fixed time scale:
 
 The first-order fragility is ``max_k sum_i |d Re(lambda_k) / d theta_i|`` (the analytic
 sensitivities of :mod:`gtp.analysis.sensitivity`): the attained margin is about
-``ln(1 + tau) / (T * slope)``.
+``ln(1 + tau) / (T * slope)``. The pattern is every mode (SPEC section 4): a decaying mode j
+(``Re lambda_j = -s_j``) reaches the rate limit ``l = ln(1 + tau) / T`` at
+``eps_j = (l + s_j) / slope_j``, so its fragility on the same scale (``eps* ~ l / fragility``) is
+``l slope_j / (l + s_j)``: a slow mode with a steep slope binds before the critical pair.
 """
 
 from __future__ import annotations
@@ -30,7 +33,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.network import gain_for_angle
+from gtp.analysis.modes import nominal_modes
+from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair, critical_modes
 from gtp.analysis.rotation import rotation_eigenvector
 from gtp.analysis.spectrum import Spectrum
@@ -95,6 +99,25 @@ def time_scale(spec: Spectrum, pair: Pair) -> TimeScale:
 def first_order_slope(rate: NDArray[np.float64]) -> float:
     """``max_k sum_i |d Re(lambda_k) / d theta_i|`` from the (n, 2) sensitivity rates."""
     return float(np.abs(rate).sum(axis=0).max())
+
+
+def relative_fragility(slope: NDArray[np.float64], decay: NDArray[np.float64], limit: float
+                       ) -> NDArray[np.float64]:
+    """``l slope_j / (l + s_j)``: the fragility of decaying modes (rate ``-s_j``, first-order
+    slope ``slope_j``) on the critical pair's scale (module docstring); 0 for ``l = 0``."""
+    out: NDArray[np.float64] = limit * slope / (limit + decay)
+    return out
+
+
+def other_modes_fragility(network: Network, pair: Pair, limit: float) -> float:
+    """The largest :func:`relative_fragility` over every non-critical mode of A(theta_f) (both
+    blocks, the zero modes included): with the critical pair's slope (and coupling), first-order
+    ``eps* ~ limit / max(both)`` over all modes."""
+    modes = nominal_modes(network, pair)
+    rest = np.ones(modes.eigenvalues.size, dtype=bool)
+    rest[list(modes.critical)] = False
+    slope = np.abs(modes.sensitivity.real).sum(axis=0)[rest]
+    return float(relative_fragility(slope, -modes.eigenvalues.real[rest], limit).max(initial=0.0))
 
 
 def modal_coupling(lap: NDArray[np.float64], pair: Pair, axis: NDArray[np.float64],

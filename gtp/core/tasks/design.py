@@ -2,10 +2,11 @@
 input's time scale (SPEC section 7).
 
 The synthesis (:func:`gtp.solvers.synthesis.synthesize`) ranks candidate weights by their
-first-order fragility; every number reported here comes from the `margins` task run on the input
-document and on the output document, and the constraints from the spectrum analysis of the output.
-A candidate whose verified margin is below the input's is passed over; when none is better, the
-input weights are kept.
+first-order fragility over every mode (at the design's rate limit ln(1 + tau) / T); every
+number reported here comes from the `margins` task run on the input document and on the output
+document, and the constraints from the spectrum analysis of the output. A candidate whose
+verified margin is below the input's is passed over; when none is better, the input weights are
+kept.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gtp.analysis.modes import rate_limit
 from gtp.analysis.pattern import annulus_radii, critical_modes
 from gtp.analysis.timescale import (
     Targets,
@@ -221,8 +223,9 @@ def run(ctx: DesignContext) -> DesignResponse:
     weights = -net.laplacian[edges.target, edges.source]
     scale = time_scale(ctx.spectrum, pair)
     goal = targets(design.synthesis, edges, weights, scale)
-    syn = synthesize(net, pair, edges, goal, starts=design.synthesis.starts,
-                     seed=design.synthesis.seed)
+    unc = design.uncertainty
+    syn = synthesize(net, pair, edges, goal, rate_limit(unc.horizon, unc.tolerance),
+                     starts=design.synthesis.starts, seed=design.synthesis.seed)
     before = _point(ctx, _margins(ctx), edges)
     reason = syn.reason
     if syn.status is SolverStatus.INFEASIBLE:
