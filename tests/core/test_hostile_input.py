@@ -112,6 +112,8 @@ CASES: list[tuple[str, dict[str, Any] | str, str]] = [
     ("theta0 1e300", _doc(simulation__theta0=[1e300] * 5), "simulation.theta0[0]"),
     ("initial_positions 1e300", _doc(initial_positions=[[1e300, 0.0, 0.0]] * 5),
      "initial_positions[0][0]"),
+    ("synthesis weights 1e300", _doc(synthesis={"weights": {"min": 1e299, "max": 1e300}}),
+     "synthesis.weights.max: Input should be less than or equal to 1000000000000"),
     ("seed 1e30", _doc(simulation__seed=10**30), "simulation.seed"),
     ("pair 1e30", _doc(pair=10**30), "pair"),
     # deep nesting and unreadable text

@@ -454,9 +454,14 @@ MAX_STARTS = 64
 Positive = Annotated[Real, Field(gt=0)]
 
 
+# an edge weight the graph itself could not hold is refused here, before any eigenvalue overflows
+Weight = Annotated[Real, Field(gt=0, le=MAX_WEIGHT)]
+
+
 class WeightBoundsSpec(StrictModel):
-    min: Positive = Field(description="smallest weight an edge may get")
-    max: Positive = Field(description="largest weight an edge may get")
+    min: Weight = Field(description="smallest weight an edge may get")
+    max: Weight = Field(description="largest weight an edge may get (at most the largest "
+                                    "weight a graph may have)")
 
     @model_validator(mode="after")
     def _ordered(self) -> Self:
