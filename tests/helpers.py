@@ -128,17 +128,34 @@ def ring_design(n: int, skew: float = 0.0) -> dict[str, Any]:
 
 def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray, steps: int = 4) -> np.ndarray:
     """Re(lambda_k) of both critical modes at each row of ``deltas`` (plain numpy on full A),
-    following each mode from the nominal eigenvalue along the segment from 0 (``steps``: 4 do
-    for a small box; a near-degenerate cluster needs more)."""
+    following each mode from the nominal eigenvalue along the segment from 0: ``steps`` equal
+    steps, each one halved (to 1/256) while the pick is not clearly the branch (another
+    eigenvalue within 2x its distance, or a move longer than half the gap to its neighbours at
+    the step's start: a near-degenerate cluster, where a coarse step jumps between branches)."""
     out = np.empty((len(deltas), 2))
     for row, delta in enumerate(deltas):
         targets = np.array([1j * pair.omega_a, 1j * pair.omega_b])
-        for step in np.linspace(1.0 / steps, 1.0, steps):
-            th = pair.theta_f + step * delta
-            ev = np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th)))
-            targets = np.array([ev[np.argmin(np.abs(ev - t))] for t in targets])
+        before = _full_eigenvalues(net, pair, 0.0 * delta)
+        t, h = 0.0, 1.0 / steps
+        while t < 1.0:
+            h = min(h, 1.0 - t)
+            end = 1.0 if t + h >= 1.0 - 1e-12 else t + h
+            ev = _full_eigenvalues(net, pair, end * delta)
+            dist = np.sort(np.abs(ev[None, :] - targets[:, None]), axis=1)
+            gap = np.sort(np.abs(before[None, :] - targets[:, None]), axis=1)[:, 1]
+            if np.all((dist[:, 0] <= 0.5 * dist[:, 1]) & (dist[:, 0] <= 0.5 * gap)) \
+                    or h <= 1.0 / 256:
+                targets = np.array([ev[np.argmin(np.abs(ev - t0))] for t0 in targets])
+                t, h, before = end, min(2.0 * h, 1.0 / steps), ev
+            else:
+                h /= 2.0
         out[row] = targets.real
     return out
+
+
+def _full_eigenvalues(net: Network, pair: Pair, delta: np.ndarray) -> np.ndarray:
+    th = pair.theta_f + delta
+    return np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th)))
 
 
 def all_mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:

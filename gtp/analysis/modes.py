@@ -21,7 +21,11 @@ no mode grows faster than ``ln(1 + tau) / T`` and neither critical mode decays f
 
 ``abscissa`` the largest real part over ALL eigenvalues (both blocks), ``decay`` the larger of
 ``-Re lambda_a(d)``, ``-Re lambda_b(d)`` with the critical modes followed by continuation from
-their nominal eigenvalues (nearest eigenvalue along ``t d``, t in ``steps``).
+their nominal eigenvalues (nearest eigenvalue along ``t d``, t in ``steps``). A step whose pick is
+not clearly the nearest (another eigenvalue within ``1 / AMBIGUITY`` times its distance, or a move
+longer than ``AMBIGUITY`` times the gap to its neighbours at the step's start: a near-degenerate
+cluster, where a coarse step jumps between branches) is taken again in halves, down to
+``MIN_STEP``: the fixed steps are a first pass, the labels are those of the path.
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 
 CONTINUATION_STEPS = (0.25, 0.5, 0.75, 1.0)
 EXACT_BATCH_ELEMENTS = 1 << 20  # complex entries of the per-step products at a time (~16 MB)
+AMBIGUITY = 0.5  # a step's pick is clear when every other eigenvalue is 2x farther (moves < gap/2)
+MIN_STEP = 1.0 / 256  # a refined step this short takes the nearest eigenvalue whatever the gap
 
 
 def rate_limit(horizon: float, tolerance: float) -> float:
@@ -50,13 +56,21 @@ def plane_blocks(network: Network, pair: Pair, deltas: NDArray[np.float64]
                  ) -> NDArray[np.complex128]:
     """``M(d)`` for each row d of ``deltas`` (shape (..., n) -> (..., n, n)), built as
     ``diag(cos d) M0 + diag(sin d) N0`` (exact: row i of M depends on d_i alone)."""
-    lap, n = network.laplacian, network.n
-    th = np.full(n, pair.theta_f)
-    m0 = circular_block(lap, pair.mu_a, th)
-    n0 = circular_block_derivative(lap, pair.mu_a, th)
-    d = np.asarray(deltas, dtype=np.float64)
-    out: NDArray[np.complex128] = np.cos(d)[..., :, None] * m0 + np.sin(d)[..., :, None] * n0
-    return out
+    return _Blocks(network, pair)(np.asarray(deltas, dtype=np.float64))
+
+
+class _Blocks:
+    """``d -> M(d)`` with M0 and N0 built once (a continuation evaluates many d)."""
+
+    def __init__(self, network: Network, pair: Pair) -> None:
+        th = np.full(network.n, pair.theta_f)
+        self.m0 = circular_block(network.laplacian, pair.mu_a, th)
+        self.n0 = circular_block_derivative(network.laplacian, pair.mu_a, th)
+
+    def __call__(self, d: NDArray[np.float64]) -> NDArray[np.complex128]:
+        out: NDArray[np.complex128] = (np.cos(d)[..., :, None] * self.m0
+                                       + np.sin(d)[..., :, None] * self.n0)
+        return out
 
 
 def axis_blocks(network: Network, pair: Pair, deltas: NDArray[np.float64]
@@ -96,35 +110,117 @@ class ModeRates:
         return out
 
 
-def _nearest(values: NDArray[np.complex128], targets: NDArray[np.complex128]
-             ) -> NDArray[np.complex128]:
-    """Per row: the eigenvalue in ``values`` (m, n) nearest each target in ``targets`` (m, k)."""
-    idx = np.argmin(np.abs(values[:, None, :] - targets[:, :, None]), axis=2)
+def _two_nearest(values: NDArray[np.complex128], targets: NDArray[np.complex128]
+                 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.float64]]:
+    """Per row and target: index of the nearest of ``values`` (m, n), its distance and the
+    second nearest's (inf for n = 1)."""
+    dist = np.abs(values[:, None, :] - targets[:, :, None])
+    if values.shape[1] == 1:
+        return np.zeros(dist.shape[:2], dtype=np.intp), dist[..., 0], np.full(dist.shape[:2],
+                                                                               np.inf)
+    two = np.partition(dist, 1, axis=2)
+    return np.argmin(dist, axis=2), two[..., 0], two[..., 1]
+
+
+def _nearest(values: NDArray[np.complex128], targets: NDArray[np.complex128],
+             before: NDArray[np.complex128]) -> tuple[NDArray[np.complex128], NDArray[np.bool_]]:
+    """Per row: the eigenvalue in ``values`` (m, n) nearest each target in ``targets`` (m, k),
+    and whether every pick of the row is clear: the second nearest ``1 / AMBIGUITY`` as far, and
+    the pick moved less than ``AMBIGUITY`` times the target's gap to the other eigenvalues of
+    ``before`` (the step's start: a step longer than the gap can jump to a neighbour that is
+    clearly nearer than the branch itself)."""
+    idx, first, second = _two_nearest(values, targets)
+    gap = _two_nearest(before, targets)[2]  # the nearest of ``before`` is the target itself
+    clear: NDArray[np.bool_] = np.all((first <= AMBIGUITY * second) & (first <= AMBIGUITY * gap),
+                                      axis=1)
     out: NDArray[np.complex128] = np.take_along_axis(values, idx, axis=1)
-    return out
+    return out, clear
+
+
+def follow(network: Network, pair: Pair, deltas: NDArray[np.float64],
+           start: NDArray[np.complex128], steps: tuple[float, ...] = CONTINUATION_STEPS
+           ) -> NDArray[np.complex128]:
+    """Plane-block eigenvalues continued along ``t d`` from ``start`` (m, k): their values at
+    t = 0, for each row d of ``deltas`` (m, n)."""
+    d = np.atleast_2d(np.asarray(deltas, dtype=np.float64))
+    return _continued(network, pair, d, np.array(start, dtype=np.complex128), steps)[0]
+
+
+def _continued(network: Network, pair: Pair, d: NDArray[np.float64],
+               targets: NDArray[np.complex128], steps: tuple[float, ...]
+               ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """(the continued eigenvalues, the plane block's eigenvalues at t = steps[-1]): the fixed
+    steps for every row, then the rows with an unclear step again with adaptive steps."""
+    blocks = _Blocks(network, pair)
+    nominal = np.broadcast_to(np.linalg.eigvals(blocks.m0).astype(np.complex128),
+                              (len(d), network.n))
+    plane = nominal
+    unclear = np.zeros(len(d), dtype=np.bool_)
+    start = targets.copy()
+    for t in steps:
+        before, plane = plane, np.linalg.eigvals(blocks(t * d)).astype(np.complex128)
+        targets, clear = _nearest(plane, targets, before)
+        unclear |= ~clear
+    rows = np.flatnonzero(unclear)
+    if rows.size:
+        targets[rows] = _adaptive(blocks, d[rows], start[rows], nominal[rows],
+                                  0.5 * min(np.diff((0.0, *steps))))
+    return targets, plane
+
+
+def _adaptive(blocks: _Blocks, d: NDArray[np.float64], targets: NDArray[np.complex128],
+              nominal: NDArray[np.complex128], first: float) -> NDArray[np.complex128]:
+    """Each row followed from t = 0 (eigenvalues ``nominal``) to 1 with its own step: a clear
+    step is taken and the next one doubled, an unclear one halved (down to MIN_STEP, then
+    taken: a true crossing)."""
+    t = np.zeros(len(d))
+    h = np.full(len(d), first)
+    targets, before = targets.copy(), nominal.copy()
+    while np.any(t < 1.0):
+        rows = np.flatnonzero(t < 1.0)
+        step = np.minimum(h[rows], 1.0 - t[rows])
+        end = np.where(t[rows] + step >= 1.0 - 1e-12, 1.0, t[rows] + step)  # exactly d at last
+        plane = np.linalg.eigvals(blocks(end[:, None] * d[rows])).astype(np.complex128)
+        picked, clear = _nearest(plane, targets[rows], before[rows])
+        take = clear | (step <= MIN_STEP)
+        targets[rows[take]] = picked[take]
+        before[rows[take]] = plane[take]
+        t[rows[take]] = end[take]
+        h[rows] = np.where(take, 2.0 * step, 0.5 * step)
+    return targets
 
 
 def mode_rates(network: Network, pair: Pair, deltas: NDArray[np.float64],
                steps: tuple[float, ...] = CONTINUATION_STEPS) -> ModeRates:
     """Every mode's rate at each row of ``deltas`` (m, n) (vectorised numpy eigenvalues of the
-    two n x n blocks; the critical modes followed along ``t d`` for t in ``steps``)."""
+    two n x n blocks; the critical modes followed along ``t d``, t in ``steps`` first, unclear
+    steps refined)."""
     d = np.atleast_2d(np.asarray(deltas, dtype=np.float64))
     nominal = np.array([1j * pair.omega_a, 1j * pair.omega_b], dtype=np.complex128)
-    targets = np.broadcast_to(nominal, (len(d), 2)).copy()
-    plane = np.empty((len(d), network.n), dtype=np.complex128)
-    for t in steps:
-        plane = np.linalg.eigvals(plane_blocks(network, pair, t * d)).astype(np.complex128)
-        targets = _nearest(plane, targets)
-    if steps[-1] != 1.0:
+    targets, plane = _continued(network, pair, d, np.broadcast_to(nominal, (len(d), 2)).copy(),
+                                steps)
+    top = _top(network, pair, d, plane if steps[-1] == 1.0 else None)
+    return ModeRates(abscissa=top.real.copy(), top=top, critical=targets)
+
+
+def abscissa(network: Network, pair: Pair, deltas: NDArray[np.float64]
+             ) -> NDArray[np.complex128]:
+    """The eigenvalue with the largest real part (both blocks) at each row of ``deltas``: the
+    all-mode rate without following the critical modes."""
+    return _top(network, pair, np.atleast_2d(np.asarray(deltas, dtype=np.float64)), None)
+
+
+def _top(network: Network, pair: Pair, d: NDArray[np.float64],
+         plane: NDArray[np.complex128] | None) -> NDArray[np.complex128]:
+    if plane is None:
         plane = np.linalg.eigvals(plane_blocks(network, pair, d)).astype(np.complex128)
     values = plane
     if network.dimension == 3:
         values = np.concatenate(
             [plane, np.linalg.eigvals(axis_blocks(network, pair, d)).astype(np.complex128)],
             axis=1)
-    top_idx = np.argmax(values.real, axis=1)
-    top = values[np.arange(len(d)), top_idx]
-    return ModeRates(abscissa=top.real.copy(), top=top, critical=targets)
+    out: NDArray[np.complex128] = values[np.arange(len(d)), np.argmax(values.real, axis=1)]
+    return out
 
 
 def pattern_lost(network: Network, pair: Pair, deltas: NDArray[np.float64], horizon: float,

@@ -8,11 +8,13 @@ the worst spectral abscissa, beta the critical modes' decay); the guaranteed mar
 the structured certified growth bound ``alpha_upper`` (:mod:`gtp.solvers.structured`, valid for
 time-varying errors, O(n^3) once per design and cheap per eps) in place of alpha. The certificate
 bounds growth only, so the decay side of the guaranteed margin still rests on the attained beta
-(nondecreasing in eps, so it holds below eps*). The rates grow about linearly with eps, so the
-root searches start from the first-order estimate and need only a few evaluations. Every worst case
-of a search starts from the witnesses of the ones before (a witness of a box lies in every larger
-box), so the rate the search sees never falls as eps grows, and the returned eps* is re-checked
-with every start: at eps* no constant dtheta the search knows of loses the pattern.
+(nondecreasing in eps, so it holds below eps*). The rates grow about linearly with eps and the
+worst case keeps its sign pattern, so the attained search roots a cheap lower bound: the rate at
+the witnesses found so far, scaled to the box (every mode at each point: a few eigenvalue
+problems, no optimisation); at that root one full multi-start worst case (warm-started from the
+scaled witnesses) checks it, and when it finds a worse rate its witnesses join and the root moves
+down. So eps* is where a full worst case holds the limit and the witnesses' rate at eps*(1 +
+tolerance) breaks it, in two or three worst cases instead of one per root-finding step.
 
 :func:`sweep` gives alpha, beta and alpha_upper at log-spaced bounds: the curve eps* is read from.
 """
@@ -35,7 +37,7 @@ from gtp.analysis.sensitivity import Sensitivity, sensitivities
 from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import certified_bound
 from gtp.solvers.structured import ModalSplit
-from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, worst_case
+from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, witness_rate, worst_case
 
 REL_TOL = 1e-3  # relative accuracy of the attained margin
 GUARANTEED_REL_TOL = 1e-3  # cheap: the structured bound is O(n^2) per eps after its set-up
@@ -44,7 +46,7 @@ UNCERTIFIED = 1e300  # the rate an uncertifiable box is treated as having
 MIN_BOUND = 1e-12  # rad: below this the search gives up (reported as "no margin")
 MAX_BOUND = 1.0  # rad: a larger margin is reported as "at least MAX_BOUND"
 BRACKET_STEP = 1.25
-RECHECKS = 6  # rounds of "re-check with every start, search lower if it fails"
+RECHECKS = 6  # rounds of "full worst case at the root; if it is worse, root again below"
 WARM_KEPT = 24  # witnesses passed on between the worst cases of one search
 
 
@@ -52,8 +54,8 @@ WARM_KEPT = 24  # witnesses passed on between the worst cases of one search
 class Margin:
     """``bound`` = attained margin eps*, ``guaranteed_bound`` = certified one (None when not
     asked for or not certifiable, then ``guaranteed_reason`` says why);
-    ``rate_limit = ln(1 + tolerance) / horizon``; ``evaluations`` worst cases in the attained
-    search, ``certificates`` structured bounds in the guaranteed one."""
+    ``rate_limit = ln(1 + tolerance) / horizon``; ``evaluations`` full worst cases in the
+    attained search, ``certificates`` structured bounds in the guaranteed one."""
 
     bound: float
     horizon: float
@@ -68,19 +70,32 @@ class Margin:
 
 @dataclass
 class _Warm:
-    """Worst cases of one search: each starts from the witnesses found so far."""
+    """Worst cases of one search: each starts from the witnesses found so far, as they are (a
+    smaller box's lie in this one: a sweep never falls) and scaled to this box (the sign pattern
+    of a worst case moves little with eps)."""
 
     network: Network
     pair: Pair
-    witnesses: list[NDArray[np.float64]] = field(default_factory=list)
+    found: list[WorstCase] = field(default_factory=list)
     last: dict[float, WorstCase] = field(default_factory=dict)
 
-    def __call__(self, eps: float, starts: int = 0) -> WorstCase:
+    def __call__(self, eps: float, starts: int = DEFAULT_STARTS) -> WorstCase:
+        # newest first: the worst case values its first warm witnesses whatever their rank
+        found = self.found[::-1]
+        warm = [w for wc in found for w in (wc.delta_theta, wc.beta_delta_theta)]
+        scaled = [w * (eps / float(wc.bound.max())) for wc in found
+                  for w in (wc.delta_theta, wc.beta_delta_theta)]
         wc = worst_case(self.network, self.pair, np.full(self.network.n, eps), starts=starts,
-                        warm=self.witnesses[-WARM_KEPT:])
-        self.witnesses += [wc.delta_theta, wc.beta_delta_theta]
+                        warm=[*warm[:WARM_KEPT], *scaled[:WARM_KEPT]])
+        self.found.append(wc)
         self.last[eps] = wc
         return wc
+
+    def lower(self, eps: float) -> float:
+        """A lower bound on max(alpha, beta) at the uniform bound eps: every witness found so
+        far, scaled into that box."""
+        return max(witness_rate(self.network, self.pair, wc, eps / float(wc.bound.max()))
+                   for wc in self.found)
 
 
 def binding(wc: WorstCase) -> str:
@@ -132,10 +147,12 @@ def margin(
     guaranteed: bool = True,
     split: ModalSplit | None = None,
     sensitivity: Sensitivity | None = None,
+    start: WorstCase | None = None,
 ) -> Margin:
     """Attained margin eps* (worst case) and, when ``guaranteed``, the certified margin.
     ``split`` reuses the certificate's eps-independent modal data, ``sensitivity`` the caller's
-    sensitivities of (network, pair)."""
+    sensitivities of (network, pair), ``start`` a worst case of the design the caller has (its
+    witnesses seed the search)."""
     if not horizon > 0:
         raise InvalidDesign("horizon", "must be > 0 (s)")
     if not tolerance > 0:
@@ -144,27 +161,15 @@ def margin(
     sens = sensitivity if sensitivity is not None else sensitivities(
         network.laplacian, pair, network.axis, network.dimension)
     slope = float(np.abs(sens.rate).sum(axis=0).max())
-    guess = limit / slope if slope > 0 else MAX_BOUND
+    guess = min(max(limit / slope if slope > 0 else MAX_BOUND, MIN_BOUND), MAX_BOUND)
     search = _Warm(network, pair)
-
-    def attained(eps: float, starts: int = 0) -> float:
-        wc = search(eps, starts)
-        return max(wc.alpha, wc.beta)
-
-    # The search uses the sensitivity-vertex starts only; the answer is re-checked with the
-    # random multi-starts too, and searched again with them if they find a worse rate, until
-    # the check holds (each round only shrinks the bound).
-    bound, calls = _largest(attained, limit, guess, REL_TOL, BRACKET_STEP)
-    for _ in range(RECHECKS):
-        if bound <= 0:
-            break
-        calls += 1
-        if attained(bound, DEFAULT_STARTS) <= limit:
-            break
-        bound, more = _largest(lambda eps: attained(eps, DEFAULT_STARTS), limit,
-                               bound / BRACKET_STEP, REL_TOL, BRACKET_STEP)
-        calls += more
+    if start is not None and start.bound.max() > 0:
+        search.found.append(start)
+    else:
+        search(guess)
+    bound = _attained(search, limit, guess)
     bind = binding(search.last[bound]) if bound in search.last else None
+    calls = len(search.last)
     if not guaranteed:
         return Margin(bound, horizon, tolerance, limit, None, calls, 0, binding=bind)
     if bound <= 0:
@@ -172,6 +177,27 @@ def margin(
                       f"no bound above {MIN_BOUND:g} rad keeps the attained rate within the limit")
     found, certs, reason = _guaranteed(network, pair, bound, limit, split)
     return Margin(bound, horizon, tolerance, limit, found, calls, certs, reason, bind)
+
+
+def _attained(search: _Warm, limit: float, guess: float) -> float:
+    """Root of the witnesses' rate, checked by a full worst case there; a worse rate found by the
+    check joins the witnesses and the root moves down (the check's own witnesses are above the
+    limit at that bound), until a check holds. After RECHECKS failed rounds the bound shrinks
+    by BRACKET_STEP per check: every bound returned has held a full worst case."""
+    bound = guess
+    for _ in range(RECHECKS):
+        bound, _ = _largest(search.lower, limit, bound, REL_TOL, BRACKET_STEP)
+        if bound <= 0:
+            return 0.0  # the witnesses break the limit already: so does every worst case
+        wc = search(bound)
+        if max(wc.alpha, wc.beta) <= limit:
+            return bound
+    while bound >= MIN_BOUND:
+        bound /= BRACKET_STEP
+        wc = search(bound)
+        if max(wc.alpha, wc.beta) <= limit:
+            return bound
+    return 0.0
 
 
 def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
@@ -237,7 +263,7 @@ def sweep(network: Network, pair: Pair, eps_min: float, eps_max: float, count: i
     search = _Warm(network, pair)
     points = []
     for eps in np.geomspace(eps_min, eps_max, count):
-        wc = search(float(eps), DEFAULT_STARTS)
+        wc = search(float(eps))
         cert = certified_bound(network, pair, np.full(network.n, eps), lower=wc.alpha,
                                split=split)
         points.append(SweepPoint(float(eps), wc.alpha, wc.beta, cert.alpha_upper, wc.mode))

@@ -20,7 +20,11 @@ every start, every box vertex the sensitivities of the slow modes point to, the 
 lie in this box) are then ranked by the all-mode abscissa; from the best one the branch on top
 there is ascended again (an active-branch step: where two branches cross, the one on top is the
 one to push), until the abscissa stops rising. So the answer is never below a vertex, a start or a
-warm witness, and a sweep that passes its witnesses along never falls.
+warm witness, and a sweep that passes its witnesses along never falls. Branches whose first-order
+spread cannot reach the critical modes' top (``REACH_SLACK``) are not maximised (their vertex
+stays in the pool). beta is found the same way: each critical branch pushed down from its
+vertex, its starts and the pool's points where it is lowest (seeded samples of the box among them
+for small n), followed from its nominal eigenvalue with refined steps in a cluster.
 
 Up to ``IPOPT_MAX_AGENTS`` the NLP is solved by CasADi + IPOPT (built once per n, the design as
 parameters); above, its dense n x n data make IPOPT too costly, and the same branch problem is
@@ -35,7 +39,7 @@ residual ``||A (v (x) r) - lambda v (x) r||`` (Bauer-Fike).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -45,7 +49,7 @@ from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import minimize
 
-from gtp.analysis.modes import NominalModes, mode_rates, nominal_modes
+from gtp.analysis.modes import NominalModes, abscissa, follow, mode_rates, nominal_modes
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair
 from gtp.analysis.rotation import rotation_eigenvector
@@ -59,10 +63,18 @@ IPOPT_MAX_AGENTS = 20  # above: L-BFGS-B on the eigenvalue (see the module docst
 DENSE_MAX_AGENTS = 400  # up to: every mode from numpy eigenvalues of the blocks at each candidate
 LARGE_STARTS_MAX_AGENTS = 200  # above: the sensitivity vertex only (one LU costs ~0.1-0.5 s)
 OTHER_BRANCHES = 3  # slowest other modes (by first-order reach) maximised on their own
+REACH_SLACK = 4.0  # ... unless 4x their first-order spread leaves them below the critical top
+WARM_TRACKED = 2  # leading warm witnesses valued whatever their prediction (a sweep's last answer)
 POOL_OTHERS = 12  # other modes whose sensitivity vertices join the candidate pool (small n)
 POLISH_ROUNDS = 3  # active-branch ascents from the best candidate
+POOL_SAMPLES = 32  # seeded uniform points of the box in the candidate pools (small n)
+POOL_DESCENTS = 2  # best points of that pool each critical mode is pushed down from
 EXACT_CHECKED = 3  # candidates whose every mode is computed (above IPOPT_MAX_AGENTS)
 GRADIENT_ITERATIONS = 60
+GRADIENT_FTOL = 1e-12  # L-BFGS-B stops when a step gains less (rates ~1e-3: 1e-9 relative)
+GRADIENT_GTOL = 1e-10  # ... or the projected gradient is this small
+LARGE_GRADIENT_ITERATIONS = 8  # above LARGE_STARTS_MAX_AGENTS: after the vertex hops
+VERTEX_HOPS = 4
 RESIDUAL_TOL = 1e-8  # relative residual on the full A for a reported eigenvalue
 SNAP_TOL = 1e-6  # relative: an IPOPT coordinate this close to a bound is tried on the bound
 CLUSTER_REACH = 2.0  # an eigenvalue within this many first-order reaches of a critical one
@@ -240,14 +252,21 @@ CLUSTER_STEPS = 32
 
 def _follow(prob: _Problem, j: int, delta: NDArray[np.float64]) -> complex:
     """Branch j's eigenvalue at ``delta``: from its nominal eigenvalue along ``t delta`` (numpy
-    eigenvalues of the block for small n; inverse iteration from the first-order prediction
-    above ``IPOPT_MAX_AGENTS``)."""
+    eigenvalues of the block for small n, unclear steps refined: :func:`gtp.analysis.modes.follow`;
+    inverse iteration from the first-order prediction above ``IPOPT_MAX_AGENTS``)."""
+    return complex(_followed(prob, j, [delta])[0])
+
+
+def _followed(prob: _Problem, j: int, deltas: Sequence[NDArray[np.float64]]
+              ) -> NDArray[np.complex128]:
+    """:func:`_follow` at each of ``deltas`` (vectorised for small n)."""
     if prob.n > IPOPT_MAX_AGENTS:
-        return _eigentriple(prob, delta, prob.predicted(j, delta), prob.right(j), prob.left(j))[0]
-    lam = complex(prob.modes.eigenvalues[j])
-    for t in _continuation_steps(prob):
-        lam = _nearest(np.linalg.eigvals(prob.block(t * delta)), lam)
-    return lam
+        return np.array([_eigentriple(prob, d, prob.predicted(j, d), prob.right(j),
+                                      prob.left(j))[0] for d in deltas], dtype=np.complex128)
+    stack = np.array(deltas, dtype=np.float64).reshape(-1, prob.n)
+    start = np.full((len(stack), 1), prob.modes.eigenvalues[j], dtype=np.complex128)
+    steps = tuple(float(t) for t in _continuation_steps(prob))
+    return follow(prob.network, prob.pair, stack, start, steps)[:, 0]
 
 
 def _continuation_steps(prob: _Problem) -> tuple[float, ...] | NDArray[np.float64]:
@@ -274,28 +293,37 @@ def _eigentriple(prob: _Problem, delta: NDArray[np.float64], guess: complex,
     return complex(np.vdot(w, m @ v) / np.vdot(w, v)), v, w
 
 
-def _abscissa(prob: _Problem, deltas: Sequence[NDArray[np.float64]], branches: Sequence[int]
-              ) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
-    """All-mode abscissa (a lower bound where marked below) and the eigenvalue on top at each
-    delta. Up to ``IPOPT_MAX_AGENTS``: every eigenvalue of both blocks (numpy) everywhere.
-    Above: the tracked ``branches`` by inverse iteration rank the candidates (one LU each), and
-    the ``EXACT_CHECKED`` best get every mode (numpy eigenvalues of both blocks up to
-    ``DENSE_MAX_AGENTS``; beyond, the branches plus the axis block where its bound
-    ``-min g_i`` could reach the top). Exact values are >= the branches' ones, so the largest
-    returned value is an exact abscissa."""
+def _abscissa(prob: _Problem, deltas: Sequence[NDArray[np.float64]], branches: Sequence[int],
+              tracked: int = 0) -> tuple[NDArray[np.float64], NDArray[np.complex128]]:
+    """All-mode abscissa and the eigenvalue on top at each delta (a lower bound where marked
+    below). Up to ``IPOPT_MAX_AGENTS``: every eigenvalue of both blocks (numpy) everywhere.
+    Above: the tracked ``branches`` by inverse iteration rank the candidates (one LU each; above
+    ``LARGE_STARTS_MAX_AGENTS`` only the ``EXACT_CHECKED`` best by the branches' first-order
+    predictions and the first ``tracked`` deltas are tracked, the rest are -inf: an LU per
+    branch and candidate costs minutes at n = 1000), and the ``EXACT_CHECKED`` best get every
+    mode (numpy eigenvalues of both blocks up to ``DENSE_MAX_AGENTS``; beyond, the branches plus
+    the axis block where its bound ``-min g_i`` could reach the top). Exact values are >= the
+    branches' ones, so the largest returned value is an exact abscissa."""
     stack = np.array(deltas, dtype=np.float64).reshape(-1, prob.n)
     if prob.n <= IPOPT_MAX_AGENTS:
-        rates = mode_rates(prob.network, prob.pair, stack, steps=(1.0,))
-        return rates.abscissa, rates.top
-    tops = np.array([max((_eigentriple(prob, d, prob.predicted(j, d), prob.right(j),
-                                       prob.left(j))[0] for j in branches),
-                         key=lambda lam: lam.real) for d in stack], dtype=np.complex128)
-    best = np.argsort(-tops.real, kind="stable")[:EXACT_CHECKED]
+        top = abscissa(prob.network, prob.pair, stack)
+        return top.real.copy(), top
+    rows = np.arange(len(stack))
+    if prob.n > LARGE_STARTS_MAX_AGENTS:
+        cols = list(branches)
+        predicted = (stack @ prob.modes.sensitivity[:, cols].real
+                     + prob.modes.eigenvalues[cols].real).max(axis=1)
+        rows = np.union1d(np.argsort(-predicted, kind="stable")[:EXACT_CHECKED],
+                          np.arange(min(tracked, len(stack))))
+    tops = np.full(len(stack), -np.inf, dtype=np.complex128)
+    tops[rows] = [max((_eigentriple(prob, stack[k], prob.predicted(j, stack[k]), prob.right(j),
+                                    prob.left(j))[0] for j in branches),
+                      key=lambda lam: lam.real) for k in rows]
+    best = rows[np.argsort(-tops[rows].real, kind="stable")[:EXACT_CHECKED]]
     if prob.n <= DENSE_MAX_AGENTS:
-        exact = mode_rates(prob.network, prob.pair, stack[best], steps=(1.0,)).top
+        tops[best] = abscissa(prob.network, prob.pair, stack[best])
     else:
-        exact = np.array([_with_axis(prob, stack[k], complex(tops[k])) for k in best])
-    tops[best] = exact
+        tops[best] = [_with_axis(prob, stack[k], complex(tops[k])) for k in best]
     return tops.real.copy(), tops
 
 
@@ -373,17 +401,39 @@ def _ascend(prob: _Problem, start: NDArray[np.float64], sign: float, lam: comple
         grad = (np.conj(ww) * rows / np.vdot(ww, vv)).real
         return -sign * value.real, -sign * grad
 
+    iterations = GRADIENT_ITERATIONS
     try:
+        if prob.n > LARGE_STARTS_MAX_AGENTS:  # one LU costs ~0.1-0.5 s: hops, then a short polish
+            start, iterations = _hopped(objective, start, prob.eps), LARGE_GRADIENT_ITERATIONS
         res = minimize(objective, start, jac=True, method="L-BFGS-B",
                        bounds=list(zip(-prob.eps, prob.eps, strict=True)),
-                       options={"maxiter": GRADIENT_ITERATIONS, "ftol": 1e-15, "gtol": 1e-14})
+                       options={"maxiter": iterations, "ftol": GRADIENT_FTOL,
+                                "gtol": GRADIENT_GTOL})
     except (np.linalg.LinAlgError, ValueError):
         return [], SolverStatus.FAILED
     status = SolverStatus.OPTIMAL
     if not res.success:
-        status = SolverStatus.MAX_ITERATIONS if res.nit >= GRADIENT_ITERATIONS \
+        status = SolverStatus.MAX_ITERATIONS if res.nit >= iterations \
             else SolverStatus.INACCURATE
     return [np.clip(res.x, -prob.eps, prob.eps)], status
+
+
+def _hopped(objective: Callable[[NDArray[np.float64]], tuple[float, NDArray[np.float64]]],
+            start: NDArray[np.float64], eps: NDArray[np.float64]) -> NDArray[np.float64]:
+    """From ``start`` to the box vertex the gradient points to, while the (minimised) objective
+    falls, at most VERTEX_HOPS times: rates are nearly linear in a small box, so the best vertex
+    is a few LUs away (a coordinate with zero gradient stays where it is)."""
+    x = start
+    value, grad = objective(x)
+    for _ in range(VERTEX_HOPS):
+        nxt = np.where(grad != 0, -np.sign(grad) * eps, x)
+        if np.array_equal(nxt, x):
+            break
+        more, more_grad = objective(nxt)
+        if not more < value:
+            break
+        x, value, grad = nxt, more, more_grad
+    return x
 
 
 def _starts(prob: _Problem, j: int, sign: float, count: int, rng: np.random.Generator
@@ -399,18 +449,57 @@ def _branch_extreme(prob: _Problem, j: int, direction: str, starts: list[NDArray
     best: Extreme | None = None
     seen: list[NDArray[np.float64]] = []
     for start in starts:
-        lam, v, w = _eigentriple(prob, start, prob.predicted(j, start), prob.right(j),
-                                 prob.left(j))
-        found, status = _ascend(prob, start, sign, lam, v, w)
-        for cand in [*found, start]:  # the start too: never worse than the vertex
+        found, status = _ascend(prob, start, sign, *_seeded(prob, j, start))
+        cands = [*found, start]  # the start too: never worse than the vertex
+        for cand, value in zip(cands, _followed(prob, j, cands), strict=True):
             seen.append(cand)
-            value = _follow(prob, j, cand)
             if best is None or sign * value.real > sign * best.rate:
                 best = Extreme(prob.label(j), direction, value.real, value, cand,
                                status,
                                complex(prob.modes.eigenvalues[j]))
     assert best is not None
     return best, seen
+
+
+def _seeded(prob: _Problem, j: int, start: NDArray[np.float64]
+            ) -> tuple[complex, NDArray[np.complex128], NDArray[np.complex128]]:
+    """Branch j's eigentriple at ``start``: at its followed eigenvalue for small n (in a
+    cluster the first-order prediction can be nearer another branch), else by inverse iteration
+    from the prediction."""
+    if prob.n > IPOPT_MAX_AGENTS:
+        return _eigentriple(prob, start, prob.predicted(j, start), prob.right(j), prob.left(j))
+    return _eigenpair_at(prob, start, _follow(prob, j, start))
+
+
+def _lowest(prob: _Problem, j: int, starts: list[NDArray[np.float64]],
+            pool: Sequence[NDArray[np.float64]]) -> Extreme:
+    """Critical branch j pushed down from its starts, then from the ``POOL_DESCENTS`` points of
+    ``pool`` where it is lowest (followed from its nominal eigenvalue for small n, the first-order
+    prediction above), then again from the best point while it keeps falling: never above a
+    point of the pool, whose samples are the kind of points a brute force tries (above
+    ``LARGE_STARTS_MAX_AGENTS``: one descent from the pool's best, no polish)."""
+    low, _ = _branch_extreme(prob, j, "min", starts)
+    if prob.n <= IPOPT_MAX_AGENTS:
+        values = _followed(prob, j, pool).real
+    else:
+        values = np.array([prob.predicted(j, d).real for d in pool])
+    large = prob.n > LARGE_STARTS_MAX_AGENTS  # an LU costs ~0.1-0.5 s: one descent, no polish
+    picks = [pool[k] for k in np.argsort(values, kind="stable")[:1 if large else POOL_DESCENTS]
+             if not any(np.array_equal(pool[k], s) for s in starts)]
+    for _ in range(0 if not picks else 1 if large else POLISH_ROUNDS):
+        more, _ = _branch_extreme(prob, j, "min", picks)
+        if not more.rate < low.rate - 1e-15 * max(1.0, abs(low.rate)):
+            break
+        low, picks = more, [more.delta_theta]
+    return low
+
+
+def _out_of_reach(prob: _Problem, j: int, found: Sequence[Extreme]) -> bool:
+    """Branch j cannot reach the critical modes' top: even REACH_SLACK times its first-order
+    spread over the box leaves it below (its vertex still joins the pool)."""
+    spread = float(np.abs(prob.modes.sensitivity[:, j].real) @ prob.eps)
+    top = max(e.rate for e in found)
+    return float(prob.modes.eigenvalues[j].real) + REACH_SLACK * spread < top
 
 
 def _cluster_reason(prob: _Problem) -> str | None:
@@ -490,8 +579,10 @@ def worst_case(
     """Worst spectral abscissa over every mode (``alpha``) and largest critical decay (``beta``)
     over ``|dtheta_i| <= eps_i`` (SPEC section 4), with in-box witnesses. ``warm``: earlier
     witnesses (e.g. a smaller box's), clipped to this box and counted as candidates, so the
-    answer is never below them. ``status``: the optimiser's status at the alpha witness.
-    ``eps``: n bounds as :func:`per_agent` checked them (at the edge; trusted here)."""
+    answer is never below them (above ``LARGE_STARTS_MAX_AGENTS``: never below the first
+    ``WARM_TRACKED``; the others are ranked by first-order prediction). ``status``: the
+    optimiser's status at the alpha witness. ``eps``: n bounds as :func:`per_agent` checked
+    them (at the edge; trusted here)."""
     prob = _problem(network, pair, eps)
     rng = np.random.default_rng(seed)
     count = starts if network.n <= LARGE_STARTS_MAX_AGENTS else 0
@@ -501,19 +592,25 @@ def worst_case(
     branches = [*prob.critical, *others]
     extremes: list[Extreme] = []
     pool: list[NDArray[np.float64]] = [*warm_in, eps.copy(), -eps]  # uniform: the axis's worst
-    for j in branches:
+    for j in [*prob.critical, *others]:
+        if j not in prob.critical and _out_of_reach(prob, j, extremes):
+            pool.append(_vertex(prob, j, 1.0))
+            branches.remove(j)
+            continue
         best, seen = _branch_extreme(prob, j, "max", _starts(prob, j, 1.0, count, rng))
         extremes.append(best)
         pool += seen
-    if network.n <= IPOPT_MAX_AGENTS:  # cheap: vertices of more slow modes, both signs
+    if network.n <= IPOPT_MAX_AGENTS:  # cheap: vertices of more slow modes, both signs, and
+        # seeded samples of the box (the kind of points a brute force tries)
         pool += [_vertex(prob, j, s) for j in _plane_others(prob, POOL_OTHERS) for s in (1, -1)]
+        pool += list(rng.uniform(-eps, eps, (POOL_SAMPLES, network.n)))
     lows = []
     for j in prob.critical:
-        low, _ = _branch_extreme(prob, j, "min",
-                                 _starts(prob, j, -1.0, count, rng) + warm_in)
+        low = _lowest(prob, j, _starts(prob, j, -1.0, count, rng),
+                      [*pool, *(e.delta_theta for e in extremes)])
         extremes.append(low)
         lows.append(low)
-    delta, top, status = _polished(prob, pool, branches)
+    delta, top, status = _polished(prob, pool, branches, WARM_TRACKED)
     alpha, eigenvalue, verified = _reported(prob, delta, top)
     if not verified:
         status = SolverStatus.FAILED
@@ -527,11 +624,12 @@ def worst_case(
     )
 
 
-def _polished(prob: _Problem, pool: list[NDArray[np.float64]], branches: Sequence[int]
-              ) -> tuple[NDArray[np.float64], complex, SolverStatus]:
-    """The best candidate by the all-mode abscissa, then the branch on top there ascended
-    again until the abscissa stops rising (active-branch steps; see the module docstring)."""
-    values, tops = _abscissa(prob, pool, branches)
+def _polished(prob: _Problem, pool: list[NDArray[np.float64]], branches: Sequence[int],
+              tracked: int) -> tuple[NDArray[np.float64], complex, SolverStatus]:
+    """The best candidate by the all-mode abscissa (the first ``tracked`` always valued), then
+    the branch on top there ascended again until the abscissa stops rising (active-branch
+    steps; see the module docstring)."""
+    values, tops = _abscissa(prob, pool, branches, tracked)
     k = int(np.argmax(values))
     delta, value, top, status = pool[k], float(values[k]), complex(tops[k]), SolverStatus.OPTIMAL
     if not np.any(prob.eps > 0):
@@ -547,3 +645,23 @@ def _polished(prob: _Problem, pool: list[NDArray[np.float64]], branches: Sequenc
             break
         delta, value, top, status = found[best], float(more[best]), complex(more_tops[best]), st
     return delta, top, status
+
+
+def witness_rate(network: Network, pair: Pair, wc: WorstCase, scale: float) -> float:
+    """A lower bound on ``max(alpha, beta)`` over the box ``scale * wc.bound``: the rate at wc's
+    witnesses scaled into it, every mode and the followed critical ones (numpy eigenvalues of
+    the blocks, small n), or above ``IPOPT_MAX_AGENTS`` each extreme's own branch (one inverse
+    iteration each: an eigenvalue of the block, so still a lower bound)."""
+    prob = _problem(network, pair, wc.bound * scale)
+    if network.n <= IPOPT_MAX_AGENTS:
+        points = np.array([w * scale for w in wc.witnesses])
+        steps = tuple(float(t) for t in _continuation_steps(prob))
+        return float(mode_rates(network, pair, points, steps=steps).worst().max())
+    nominal = prob.modes.eigenvalues[:network.n]
+    rates = []
+    for e in wc.extremes:
+        j = dict(zip(MODES, prob.critical, strict=True)).get(
+            e.mode, int(np.argmin(np.abs(nominal - e.nominal))))
+        value = _follow(prob, j, e.delta_theta * scale).real
+        rates.append(value if e.direction == "max" else -value)
+    return max(rates)

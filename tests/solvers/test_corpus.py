@@ -231,9 +231,6 @@ def test_a_third_mode_is_counted_on_a_follower_design() -> None:
 
 
 HARD_SAMPLE = list(itertools.islice(hard_corpus(48), 0, 48, 5))
-# Known misses of the critical-decay search (beta), found when the sample first met every family:
-# a local optimum inside a follower cluster decays less than a uniform sample of the box does.
-BETA_MISSES = {"follower_edge-n5-d2-s1800094"}
 
 
 def test_hard_corpus_sample_meets_every_family() -> None:
@@ -243,10 +240,7 @@ def test_hard_corpus_sample_meets_every_family() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("design", [
-    pytest.param(d, id=d.name, marks=pytest.mark.xfail(
-        strict=True, reason="beta search misses the sampled decay in a follower cluster"))
-    if d.name in BETA_MISSES else pytest.param(d, id=d.name) for d in HARD_SAMPLE])
+@pytest.mark.parametrize("design", HARD_SAMPLE, ids=lambda d: d.name)
 def test_hard_corpus_sample(design: CorpusDesign) -> None:
     """5-60 agents, 2-D and 3-D: all-mode brute force at 1e-3 and 1e-2, a monotone sweep, no
     constant error beating eps*, adversaries on small ones."""
@@ -264,3 +258,17 @@ def test_hard_corpus_sample(design: CorpusDesign) -> None:
 def test_old_corpus_sweeps_never_fall() -> None:
     for design in itertools.islice(corpus(300), 0, 300, 30):
         _sweep_is_monotone(design, 1e-4, 3e-2, 5)
+
+
+def test_beta_follows_a_critical_mode_through_its_follower_cluster() -> None:
+    """Mode b of a follower_edge design has the follower's eigenvalue 6e-4 away: at eps = 1e-2
+    a fixed-step continuation jumps to the follower, so the decay the descent reaches was once
+    discarded and beta fell below what uniform samples of the box show. Refined continuation:
+    beta is at least every sample's decay, and its witness reproduces it on the full A."""
+    design = next(d for d in HARD_SAMPLE if d.name == "follower_edge-n5-d2-s1800094")
+    net, pair = design.network, design.pair
+    wc = worst_case(net, pair, 1e-2)
+    sampled = mode_rates_on(net, pair, brute_points(design, 1e-2, 200)[:200], 4)
+    assert wc.beta >= -sampled.min() - 1e-12
+    again = mode_rates_on(net, pair, wc.beta_delta_theta[None, :], 4)[0]
+    assert -again.min() == pytest.approx(wc.beta, abs=1e-9)

@@ -88,7 +88,7 @@ def run(ctx: DesignContext, bound: float | list[float] | None = None,
     curve = _sweep_out(ctx, chosen, sweep, split) if sweep is not None else None
     cert = certified_bound(net, chosen, eps, lower=wc.alpha, split=split)
     marg = attained_margin(net, chosen, unc.horizon, unc.tolerance, split=split,
-                           sensitivity=sens)
+                           sensitivity=sens, start=wc)
     tolerances = per_agent_tolerances(net, chosen, marg.rate_limit)
     top = float(eps.max())
     rates = sens.rate
