@@ -254,8 +254,22 @@ class NominalModes:
         return out
 
 
+# The last design's modes: one margins request asks for them from the worst case, the per-agent
+# tolerances and the slowest other mode (an n = 1000 eigendecomposition costs seconds).
+_LAST: list[tuple[Network, Pair, NominalModes]] = []
+
+
 def nominal_modes(network: Network, pair: Pair) -> NominalModes:
-    """Eigenvectors of L give both blocks' nominal modes (O(n^3) once)."""
+    """Eigenvectors of L give both blocks' nominal modes (O(n^3) once per design)."""
+    last = _LAST[0] if _LAST else None  # one read: other threads may replace the entry
+    if last is not None and last[0] is network and last[1] is pair:
+        return last[2]
+    modes = _nominal_modes(network, pair)
+    _LAST[:] = [(network, pair, modes)]  # a slice assignment: atomic under the GIL
+    return modes
+
+
+def _nominal_modes(network: Network, pair: Pair) -> NominalModes:
     lap, n = network.laplacian, network.n
     th = np.full(n, pair.theta_f)
     n0 = circular_block_derivative(lap, pair.mu_a, th)
