@@ -267,7 +267,7 @@ def test_beta_follows_a_critical_mode_through_its_follower_cluster() -> None:
     beta is at least every sample's decay, and its witness reproduces it on the full A."""
     design = next(d for d in HARD_SAMPLE if d.name == "follower_edge-n5-d2-s1800094")
     net, pair = design.network, design.pair
-    wc = worst_case(net, pair, 1e-2)
+    wc = worst_case(net, pair, per_agent(1e-2, net.n))
     sampled = mode_rates_on(net, pair, brute_points(design, 1e-2, 200)[:200], 4)
     assert wc.beta >= -sampled.min() - 1e-12
     again = mode_rates_on(net, pair, wc.beta_delta_theta[None, :], 4)[0]
