@@ -62,7 +62,7 @@ def _constant_violation(design: CorpusDesign, eps: float, limit: float) -> float
               np.full((1, n), -eps)]
     if n <= MAX_VERTEX_AGENTS:
         points.append(np.array(list(itertools.product([-eps, eps], repeat=n))))
-    worst = mode_rates(design.network, design.pair, np.vstack(points)).worst()
+    worst = mode_rates(design.network, design.pair, np.vstack(points), refine=True).worst()
     return float(worst.max() / limit)
 
 

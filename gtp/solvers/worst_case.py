@@ -656,7 +656,7 @@ def witness_rate(network: Network, pair: Pair, wc: WorstCase, scale: float) -> f
     if network.n <= IPOPT_MAX_AGENTS:
         points = np.array([w * scale for w in wc.witnesses])
         steps = tuple(float(t) for t in _continuation_steps(prob))
-        return float(mode_rates(network, pair, points, steps=steps).worst().max())
+        return float(mode_rates(network, pair, points, steps=steps, refine=True).worst().max())
     nominal = prob.modes.eigenvalues[:network.n]
     rates = []
     for e in wc.extremes:
