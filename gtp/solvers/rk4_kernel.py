@@ -106,12 +106,16 @@ def _source_digest(fn: types.FunctionType) -> str:
     return hashlib.sha256("".join(parts).encode()).hexdigest()[:16]
 
 
-def _with_globals(fn: Callable[..., Any], **names: Any) -> types.FunctionType:
-    """A copy of ``fn`` that sees ``names`` among its globals (numba freezes them in)."""
+def _with_globals(fn: Callable[..., Any], suffix: str = "", **names: Any) -> types.FunctionType:
+    """A copy of ``fn`` that sees ``names`` among its globals (numba freezes them in), named
+    ``fn``'s name + ``suffix``. Copies compiled for different registries need different names:
+    numba mangles a symbol from the qualified name and a per-process counter, so two copies
+    loaded from caches written by two processes can carry the same symbol, and the JIT linker
+    then binds one registry's loop to the other's machine code (a crash or wrong numbers)."""
     assert isinstance(fn, types.FunctionType)
-    copy = types.FunctionType(fn.__code__, {**fn.__globals__, **names}, fn.__name__,
+    copy = types.FunctionType(fn.__code__, {**fn.__globals__, **names}, fn.__name__ + suffix,
                               fn.__defaults__, fn.__closure__)
-    copy.__qualname__ = fn.__qualname__
+    copy.__qualname__ = fn.__qualname__ + suffix
     return copy
 
 
@@ -456,14 +460,15 @@ def compiled(entries: tuple[tuple[types.FunctionType, int, int], ...]) -> Any:
     row), cached on disk below a folder named by their laws' sources and rows: numba's cache
     keys a function by its own code, not by the functions it calls."""
     key = "".join(f"{_source_digest(law)}:{system}:{row};" for law, system, row in entries)
-    folder = Path(CACHE_DIR) / f"registry-{hashlib.sha256(key.encode()).hexdigest()[:16]}" \
-        if CACHE_DIR else None
+    digest = hashlib.sha256(key.encode()).hexdigest()[:16]
+    folder = Path(CACHE_DIR) / f"registry-{digest}" if CACHE_DIR else None
     if folder is not None:
         folder.mkdir(parents=True, exist_ok=True)
         numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
     try:
         jit = numba.njit(cache=folder is not None, error_model="numpy", nogil=True)
-        rhs = jit(_with_globals(_rhs, _angle_controllers=_angle_chain(entries)))
-        return jit(_with_globals(integrate, _rhs=rhs))
+        suffix = f"_{digest}"
+        rhs = jit(_with_globals(_rhs, suffix, _angle_controllers=_angle_chain(entries)))
+        return jit(_with_globals(integrate, suffix, _rhs=rhs))
     finally:
         numba.config.CACHE_DIR = CACHE_DIR  # type: ignore[attr-defined]

@@ -166,3 +166,47 @@ def test_a_controller_with_document_parameters_takes_these_files(tmp_path: Path)
         outputs.append(json.loads(done.stdout)["controllers"]["pi"])
     assert outputs[0]["applicable"] and outputs[0]["control_effort"] > 0
     assert outputs[0]["control_effort"] != outputs[1]["control_effort"]
+
+
+_SIMULATE = """
+import json, sys
+import gtp
+from tests.api.test_add_a_controller import PI, _document
+from gtp.analysis.controllers import register
+runs = sys.argv[1:]
+out = {}
+for run in runs:
+    if run == "pi":
+        register(PI)
+    doc = _document()
+    if run == "default":
+        doc["simulation"]["controllers"] = ["dob", "fixed"]
+    result = gtp.simulate(doc)
+    out[run] = {name: c.control_effort for name, c in result.controllers.items()}
+import gc
+from numba.core.registry import CPUDispatcher
+loops = [res.fndesc.mangled_name for obj in gc.get_objects() if isinstance(obj, CPUDispatcher)
+         and obj.py_func.__name__.startswith("integrate") for res in obj.overloads.values()]
+print(json.dumps({"effort": out, "loops": loops}))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.integration  # three processes, two cold kernel compiles (about 60 s CPU)
+def test_kernels_cached_by_two_processes_load_side_by_side(tmp_path: Path) -> None:
+    """Two registries' loops compiled by two processes, then both loaded from the disk cache
+    by a third: each must keep its own machine code (numba mangles symbols with a per-process
+    counter, so same-named copies once crashed or returned another registry's numbers)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+
+    def run(*runs: str) -> dict[str, Any]:
+        done = subprocess.run([sys.executable, "-c", _SIMULATE, *runs], cwd=ROOT, env=env,
+                              capture_output=True, text=True, timeout=600, check=False)
+        assert done.returncode == 0, done.stderr[-2000:]
+        out: dict[str, Any] = json.loads(done.stdout.splitlines()[-1])
+        return out
+
+    alone = run("default")["effort"] | run("pi")["effort"]
+    together = run("default", "pi")
+    assert together["effort"] == alone
+    assert len(set(together["loops"])) == len(together["loops"]) == 2  # one symbol each
