@@ -5,18 +5,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 from scipy.linalg import eigh
 from scipy.spatial import ConvexHull
 
 from gtp.analysis.sensitivity import circular_block
 from gtp.solvers.structured import (
     ModalSplit,
+    StructuredBound,
     arc_gain,
     circumscribed_vertices,
     lyapunov_matrix,
     structured_bound,
 )
-from tests.corpus import corpus
+from tests.corpus import CorpusDesign, corpus
 
 
 @pytest.mark.parametrize("eps", [1e-6, 1e-3, 0.3, 1.2, 2.5])
@@ -48,14 +50,22 @@ def test_lyapunov_inequality_at_vertices_and_samples() -> None:
     split = ModalSplit(design.network, design.pair)
     eps = np.full(design.network.n, 2e-3)
     found = structured_bound(split, eps)
+    _assert_lyapunov_on_samples(design, split, found, eps, seed=2, samples=300)
+    assert found.critical <= found.circular
+
+
+def _assert_lyapunov_on_samples(design: CorpusDesign, split: ModalSplit, found: StructuredBound,
+                                eps: NDArray[np.float64], seed: int,
+                                samples: int) -> None:
+    """The bound's Lyapunov matrix P certifies found.circular at box vertices (odd k) and
+    uniform samples (even k): ``lambda_max(P M + M^H P, P) / 2 <= bound``."""
     p = lyapunov_matrix(split, found)
-    rng = np.random.default_rng(2)
+    rng = np.random.default_rng(seed)
     lap, pair = design.network.laplacian, design.pair
-    for k in range(300):
+    for k in range(samples):
         delta = rng.choice([-1.0, 1.0], eps.size) * eps if k % 2 else rng.uniform(-eps, eps)
         m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
         assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= found.circular
-    assert found.critical <= found.circular
 
 
 def test_perron_scales_reach_the_perron_root_of_the_metzler_bound() -> None:
@@ -114,10 +124,4 @@ def test_critical_transform_on_a_nearly_parallel_critical_mode() -> None:
     assert critical_gamma(split, eps, tuned, 4000) <= 1.05 * alpha
     found = structured_bound(split, eps)
     assert alpha <= found.circular <= 3.0 * alpha
-    p = lyapunov_matrix(split, found)
-    rng = np.random.default_rng(5)
-    lap, pair = design.network.laplacian, design.pair
-    for k in range(200):
-        delta = rng.choice([-1.0, 1.0], eps.size) * eps if k % 2 else rng.uniform(-eps, eps)
-        m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
-        assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= found.circular
+    _assert_lyapunov_on_samples(design, split, found, eps, seed=5, samples=200)
