@@ -456,3 +456,8 @@ def pip_into(venv: Path) -> str:
 def site_packages(venv: Path) -> Path:
     [site] = list((venv / "lib").glob("python3*/site-packages"))
     return site
+
+# The schema fuzzers' servers: a sync analysis gets TASK_TIMEOUT seconds, and the client waits
+# longer than that (schemathesis's own 10 s read timeout cut off cold design solves).
+FUZZ_TASK_TIMEOUT = 20.0
+FUZZ_READ_TIMEOUT = FUZZ_TASK_TIMEOUT + 10.0

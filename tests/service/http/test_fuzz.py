@@ -34,7 +34,7 @@ from schemathesis.specs.openapi.checks import (
 from gtp.service.cli.main import main
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
-from tests.helpers import PAPER_JSON
+from tests.helpers import FUZZ_READ_TIMEOUT, FUZZ_TASK_TIMEOUT, PAPER_JSON
 
 TOKEN = "fuzz-token-0123456789abcdef"
 FUZZ_CASES = 1000
@@ -47,7 +47,7 @@ CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance,
 
 def _app(db: Path) -> FastAPI:
     return create_app(Settings(db=str(db), workers=1, api_tokens=TOKEN, max_agents=6,
-                               max_sim_steps=500, max_designs=4, task_timeout=20))
+                               max_sim_steps=500, max_designs=4, task_timeout=FUZZ_TASK_TIMEOUT))
 
 
 # Function scope: schemathesis ends an ASGI app's lifespan (our job runner) with each test.
@@ -101,7 +101,8 @@ def _fuzz_operation(schema: Any, label: str) -> int:
         nonlocal ran
         ran += 1
         response = case.call_and_validate(headers={"Authorization": f"Bearer {TOKEN}"},
-                                          checks=CHECKS)
+                                          checks=CHECKS,
+                                          timeout=FUZZ_READ_TIMEOUT)
         assert response.status_code < 500, label
         assert "Traceback" not in response.text, label
 
@@ -146,7 +147,8 @@ def test_successful_analyses_match_their_schema(label: str, fuzz_schema: Any) ->
     def run(doc: dict[str, Any]) -> None:
         case = operation.Case(body=doc, media_type="application/json")
         response = case.call_and_validate(headers={"Authorization": f"Bearer {TOKEN}"},
-                                          checks=CHECKS)
+                                          checks=CHECKS,
+                                          timeout=FUZZ_READ_TIMEOUT)
         assert response.status_code == 200, response.text
 
     run()

@@ -27,6 +27,7 @@ from schemathesis.specs.openapi.checks import (
 from gtp.core.tasks import TASKS
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
+from tests.helpers import FUZZ_READ_TIMEOUT, FUZZ_TASK_TIMEOUT
 
 TOKEN = "contract-token-0123456789"
 
@@ -103,7 +104,7 @@ def test_the_open_server_keeps_its_contract(tmp_path: Path) -> None:
     """Without tokens: no operation claims auth (ignored_auth finds nothing), every answer is
     documented, nothing is a 5xx. Fixed seed (derandomize), the same cases every run."""
     app = create_app(Settings(db=str(tmp_path / "jobs.sqlite3"), workers=1, max_agents=6,
-                              max_sim_steps=500, max_designs=4, task_timeout=20))
+                              max_sim_steps=500, max_designs=4, task_timeout=FUZZ_TASK_TIMEOUT))
     schema = schemathesis.openapi.from_asgi("/openapi.json", app)
     try:
         for path, item in app.openapi()["paths"].items():
@@ -121,7 +122,7 @@ def _fuzz(operation: Any) -> None:
               suppress_health_check=list(HealthCheck))
     @given(case=strategy)
     def run(case: Any) -> None:
-        response = case.call_and_validate(checks=CHECKS)
+        response = case.call_and_validate(checks=CHECKS, timeout=FUZZ_READ_TIMEOUT)
         assert response.status_code < 500
 
     run()
