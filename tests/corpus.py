@@ -124,11 +124,12 @@ FAMILIES: dict[str, Family] = {
 
 
 def _design(family: str, n: int, dimension: int, seed: int,
-            axis: NDArray[np.float64] | None = None) -> CorpusDesign | None:
+            axis: NDArray[np.float64] | None = None,
+            families: dict[str, Family] = FAMILIES) -> CorpusDesign | None:
     rng = np.random.default_rng(seed)
     axis = axis if axis is not None else unit_axis(rng.normal(size=3).tolist())
     for _ in range(TRIES):
-        lap = laplacian(FAMILIES[family](rng, n))
+        lap = laplacian(families[family](rng, n))
         pairs = feasible_pairs(spectrum(lap)).pairs
         if pairs:
             pair = pairs[int(rng.integers(0, len(pairs)))]
@@ -326,17 +327,11 @@ def _with_followers(rng: np.random.Generator, base: NDArray[np.float64], pair: P
 
 
 def _hard_design(family: str, n: int, dimension: int, seed: int) -> CorpusDesign | None:
+    if family in HARD_FAMILIES:
+        return _design(family, n, dimension, seed, families=HARD_FAMILIES)
     rng = np.random.default_rng(seed)
     axis = unit_axis(rng.normal(size=3).tolist())
     for _ in range(TRIES):
-        if family in HARD_FAMILIES:
-            lap = laplacian(HARD_FAMILIES[family](rng, n))
-            pairs = feasible_pairs(spectrum(lap)).pairs
-            if pairs:
-                pair = pairs[int(rng.integers(0, len(pairs)))]
-                return CorpusDesign(f"{family}-n{n}-d{dimension}-s{seed}", family,
-                                    Network(lap, axis, dimension), pair)
-            continue
         extra = 1 if family == "follower_edge" else 3
         base = laplacian(_digraph(0.3)(rng, max(n - extra, 3)))
         base_pairs = feasible_pairs(spectrum(base)).pairs
