@@ -137,13 +137,28 @@ def test_kill9_leaves_no_process_behind(tmp_path: Path, http_workers: int) -> No
         _kill9_and_count(server.process)
 
 
+# A process that would outlive its parent on its own runs on for seconds (the analyses 5-20 s,
+# the forkserver's imports 6-10 s); one killed by its parent-death signal is gone in milliseconds,
+# but tearing down a few hundred MB on a loaded machine (the suite runs in two processes) took
+# over the 1 s this used to sleep once. Polling up to 3 s keeps the two apart.
+ORPHAN_DEADLINE = 3.0
+
+
 def _kill9_and_count(process: subprocess.Popen[bytes]) -> None:
-    """kill -9 the server: 1 s later nothing of its session runs (the analyses alone would run
-    for 5-20 s more, the forkserver's imports for seconds)."""
+    """kill -9 the server: within ORPHAN_DEADLINE nothing of its session runs."""
     os.kill(process.pid, signal.SIGKILL)
     process.wait(timeout=10)
-    time.sleep(1.0)
-    assert session_processes(process.pid) == []
+    deadline = time.monotonic() + ORPHAN_DEADLINE
+    while session_processes(process.pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    left = {pid: _cmdline(pid) for pid in session_processes(process.pid)}
+    assert left == {}
+
+
+def _cmdline(pid: int) -> str:
+    with suppress(OSError):
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    return "(gone)"
 
 
 def _forkserver_started(session: int) -> bool:
