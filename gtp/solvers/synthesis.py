@@ -43,6 +43,8 @@ once per shape and reused.
 
 Starts (seeded): the input weights, then the best of a screened random sample (log-uniform in the
 bounds, rescaled to the slow frequency: multiplying every weight by c scales every eigenvalue by c).
+From each start the critical pair's NLP (l = 0) runs first, and the all-mode one continues from
+its answer only where another mode binds there (:func:`_descend`).
 Every candidate is judged by the numpy analysis (spectrum, feasible pairs, sensitivities of every
 mode, :func:`gtp.analysis.timescale.constraints`), never by the NLP's own variables.
 """
@@ -468,11 +470,11 @@ def _solve(nlp: _Nlp, edges: EdgeSet, cand: Candidate, targets: Targets, limit: 
     return w, complex(mu[0], mu[1]), complex(mu[2], mu[3]), status
 
 
-def _descend(network: Network, edges: EdgeSet, start: Candidate, targets: Targets, limit: float,
-             label: str) -> tuple[Candidate, int]:
-    """Active-set rounds from one start: solve, check in numpy, and while a constraint fails
-    solve again from there with the rivals picked afresh. The best candidate seen, and the
-    number of IPOPT runs."""
+def _rounds(network: Network, edges: EdgeSet, start: Candidate, targets: Targets,
+            objective: float, limit: float, label: str) -> tuple[Candidate, int]:
+    """Active-set rounds from one start: solve the NLP weighing the other modes at
+    ``objective``, check in numpy (at ``limit``), and while a constraint fails solve again from
+    there with the rivals picked afresh. The best candidate seen, and the number of IPOPT runs."""
     k = min(COMPETITORS, edges.n - 3)
     nlp = _weights_nlp(edges.n, tuple(edges.source.tolist()), tuple(edges.target.tolist()), k)
     best, current, solves = start, start, 0
@@ -480,7 +482,7 @@ def _descend(network: Network, edges: EdgeSet, start: Candidate, targets: Target
         if current.pair is None:
             break
         try:
-            w, mu_a, mu_b, status = _solve(nlp, edges, current, targets, limit)
+            w, mu_a, mu_b, status = _solve(nlp, edges, current, targets, objective)
         except RuntimeError:  # CasADi raises on an evaluation error (NaN in the NLP)
             break
         finally:
@@ -495,6 +497,20 @@ def _descend(network: Network, edges: EdgeSet, start: Candidate, targets: Target
         if current.holds:
             break
     return best, solves
+
+
+def _descend(network: Network, edges: EdgeSet, start: Candidate, targets: Targets, limit: float,
+             label: str) -> tuple[Candidate, int]:
+    """The critical pair's NLP first, then, where another mode binds at its answer, the
+    all-mode NLP from there (a continuation: from a raw start the all-mode NLP stalled, e.g. a
+    seeded 10-agent design at fragility 2.51 where this reaches 1.14). When no other mode binds,
+    the critical optimum is the all-mode one: max(critical, other) cannot go below the critical
+    term's minimum. The best candidate by the all-mode fragility, and the IPOPT runs."""
+    first, solves = _rounds(network, edges, start, targets, 0.0, limit, label)
+    if limit == 0.0 or (first.holds and first.other <= first.slope + first.coupling):
+        return first, solves
+    second, more = _rounds(network, edges, first, targets, limit, limit, label)
+    return min(first, second, key=_rank), solves + more
 
 
 def synthesize(network: Network, pair: Pair, edges: EdgeSet, targets: Targets, limit: float, *,

@@ -157,3 +157,20 @@ def test_the_critical_only_objective_drags_a_third_mode_the_all_mode_one_does_no
     # the all-mode pick: less fragile over every mode, a margin several times the old pick's
     assert max(new_critical, new_other) < old_other
     assert new.bound > 5 * old.bound
+
+
+@pytest.mark.slow
+def test_the_all_mode_design_is_never_worse_than_the_critical_only_one() -> None:
+    """A seeded 10-agent design (the design bench's n = 10, seed 2) where the all-mode NLP run
+    from the raw starts stalled at fragility 2.5 while the critical pair's NLP reached 1.1 with
+    no other mode binding: measured over every mode, the all-mode synthesis keeps the better."""
+    lap, pair = random_design(1102, 10)
+    net, goal = _problem(lap, pair)
+    scale = time_scale(spectrum(lap), pair)
+    goal = replace(goal, sense=float(np.sign(scale.ratio)),
+                   fast_band=(0.5 * scale.fast_frequency, 2.0 * scale.fast_frequency))
+    edges = edges_of_laplacian(lap)[0]
+    every_mode = synthesize(net, pair, edges, goal, LIMIT, seed=0).best
+    critical_only = synthesize(net, pair, edges, goal, 0.0, seed=0).best
+    assert every_mode.holds and critical_only.holds
+    assert _recheck(net, every_mode, goal) <= _recheck(net, critical_only, goal) * (1 + 1e-6)
