@@ -29,7 +29,9 @@ for small n), followed from its nominal eigenvalue with refined steps in a clust
 Up to ``IPOPT_MAX_AGENTS`` the NLP is solved by CasADi + IPOPT (built once per n, the design as
 parameters); above, its dense n x n data make IPOPT too costly, and the same branch problem is
 solved by L-BFGS-B on ``Re lambda_j(dtheta)`` itself: the eigentriple follows the branch by inverse
-iteration (one LU of the n x n block per evaluation), the analytic gradient is
+iteration (one LU of the n x n block per evaluation; from ``MODAL_MIN_AGENTS`` agents, where the LU
+costs ~0.1 s at n = 1000, by Davidson iteration preconditioned with the nominal eigenbasis: O(n^2)
+per step, the LU only where it does not converge), the analytic gradient is
 ``d lambda / d dtheta_i = conj(w_i) (dM/d dtheta_i v)_i / (w^H v)``. The reported rate is numpy's on
 the full dn x dn A up to ``IPOPT_MAX_AGENTS``, the blocks' numpy eigenvalues (the same spectrum) up
 to ``DENSE_MAX_AGENTS``, and above that the top branch's eigenvalue checked on the full A by its
@@ -48,6 +50,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import minimize
+from scipy.sparse import csr_matrix
 
 from gtp.analysis.modes import NominalModes, abscissa, follow, mode_rates, nominal_modes
 from gtp.analysis.network import Network, gain_for_angle
@@ -78,6 +81,10 @@ VERTEX_HOPS = 4
 RESIDUAL_TOL = 1e-8  # relative residual on the full A for a reported eigenvalue
 SNAP_TOL = 1e-6  # relative: an IPOPT coordinate this close to a bound is tried on the bound
 CLUSTER_REACH = 2.0  # an eigenvalue within this many first-order reaches of a critical one
+MODAL_MIN_AGENTS = 200  # from: Davidson eigentriples, not an LU (a worst case at eps = 1e-3,
+# measured: n = 100 0.41 s CPU with the LU against 0.73 s, n = 200 1.23 against 0.97 s)
+MODAL_ITERATIONS = 30  # Davidson expansions per side before falling back to the LU
+MODAL_TOL = 1e-12  # residual ||M v - lambda v|| relative to ||M0||_1 that ends an iteration
 
 
 @dataclass(frozen=True)
@@ -169,6 +176,24 @@ def _eigenpair_nlp(n: int) -> Any:
 
 
 @dataclass(frozen=True)
+class _Resolvent:
+    """The plane block's data for eigentriples without an LU (:func:`_modal_triple`), built once
+    per design: L (sparse: ``M(d) u = -g o u - e^{i theta} o (L u)`` costs one product with L),
+    the nominal eigenbasis (``(M0 - z)^{-1} = V (Lambda - z)^{-1} W``: the preconditioner) and
+    ``||M0||_1`` (the residual's scale). The conjugate transposes are stored: the left side's
+    preconditioner would otherwise copy two n x n matrices per use."""
+
+    lap: csr_matrix
+    lap_t: csr_matrix
+    right: NDArray[np.complex128]  # V
+    left: NDArray[np.complex128]  # W = V^{-1}
+    right_h: NDArray[np.complex128]  # V^H
+    left_h: NDArray[np.complex128]  # W^H
+    nominal: NDArray[np.complex128]
+    scale: float
+
+
+@dataclass(frozen=True)
 class _Problem:
     network: Network
     pair: Pair
@@ -176,6 +201,7 @@ class _Problem:
     m0: NDArray[np.complex128]
     n0: NDArray[np.complex128]
     modes: NominalModes
+    resolvent: _Resolvent | None = None
 
     @property
     def n(self) -> int:
@@ -218,13 +244,18 @@ def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem
     last = _LAST[0] if _LAST else None  # one read: other threads may replace the entry
     if last is not None and last[0] is network and last[1] is pair:
         return dataclasses.replace(last[2], eps=eps)
-    lap = network.laplacian
-    th = np.full(network.n, pair.theta_f)
-    prob = _Problem(
-        network=network, pair=pair, eps=eps,
-        m0=circular_block(lap, pair.mu_a, th), n0=circular_block_derivative(lap, pair.mu_a, th),
-        modes=nominal_modes(network, pair),
-    )
+    lap, n = network.laplacian, network.n
+    th = np.full(n, pair.theta_f)
+    m0 = circular_block(lap, pair.mu_a, th)
+    modes = nominal_modes(network, pair)
+    v, w = modes.right[:, :n], modes.left[:n, :]
+    resolvent = None if n < MODAL_MIN_AGENTS else _Resolvent(
+        lap=csr_matrix(lap), lap_t=csr_matrix(lap.T), right=v, left=w,
+        right_h=np.ascontiguousarray(v.conj().T), left_h=np.ascontiguousarray(w.conj().T),
+        nominal=modes.eigenvalues[:n], scale=float(np.abs(m0).sum(axis=0).max()))
+    prob = _Problem(network=network, pair=pair, eps=eps, m0=m0,
+                    n0=circular_block_derivative(lap, pair.mu_a, th), modes=modes,
+                    resolvent=resolvent)
     _LAST[:] = [(network, pair, prob)]  # a slice assignment: atomic under the GIL
     return prob
 
@@ -279,8 +310,14 @@ def _continuation_steps(prob: _Problem) -> tuple[float, ...] | NDArray[np.float6
 def _eigentriple(prob: _Problem, delta: NDArray[np.float64], guess: complex,
                  right: NDArray[np.complex128], left: NDArray[np.complex128]
                  ) -> tuple[complex, NDArray[np.complex128], NDArray[np.complex128]]:
-    """(lambda, v, w) of the block at ``delta`` nearest ``guess``: inverse iteration on both
-    sides with one LU, lambda the two-sided Rayleigh quotient."""
+    """(lambda, v, w) of the block at ``delta`` nearest ``guess``, v and w of unit norm: by
+    Davidson iteration from MODAL_MIN_AGENTS agents (:func:`_modal_triple`), else (or where it
+    does not converge) by inverse iteration on both sides with one LU, lambda the two-sided
+    Rayleigh quotient."""
+    if prob.resolvent is not None:
+        found = _modal_triple(prob, prob.resolvent, delta, guess, right, left)
+        if found is not None:
+            return found
     m = prob.block(delta)
     shift = guess + 1e-10 * max(abs(guess), 1.0) * (1 + 1j)  # never exactly singular
     lu = lu_factor(m - shift * np.eye(prob.n))
@@ -291,6 +328,88 @@ def _eigentriple(prob: _Problem, delta: NDArray[np.float64], guess: complex,
         w = lu_solve(lu, w, trans=2)
         w = w / np.linalg.norm(w)
     return complex(np.vdot(w, m @ v) / np.vdot(w, v)), v, w
+
+
+Operator = Callable[[NDArray[np.complex128]], NDArray[np.complex128]]
+
+
+def _modal_triple(prob: _Problem, res: _Resolvent, delta: NDArray[np.float64], guess: complex,
+                  right: NDArray[np.complex128], left: NDArray[np.complex128]
+                  ) -> tuple[complex, NDArray[np.complex128], NDArray[np.complex128]] | None:
+    """The eigentriple of M(d) nearest ``guess`` without factoring M(d): Davidson iteration on
+    M(d) (right vector) and on M(d)^H (left), each preconditioned by the nominal resolvent
+    ``(M0 - theta)^{-1}`` (two products with the eigenvectors of L: O(n^2) where an LU costs
+    O(n^3); M(d) - M0 is O(eps), so a few expansions reach the tolerance). Both sides must
+    converge to the same eigenvalue, else None (the caller's LU decides)."""
+    th = prob.pair.theta_f + delta
+    gains = gain_for_angle(prob.pair.mu_a, th)
+    phase = np.exp(1j * th)
+    lam0 = res.nominal
+
+    def apply(u: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        out: NDArray[np.complex128] = -gains * u - phase * (res.lap @ u)
+        return out
+
+    def apply_h(u: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        out: NDArray[np.complex128] = -gains * u - res.lap_t @ (np.conj(phase) * u)
+        return out
+
+    def solve(r: NDArray[np.complex128], z: complex) -> NDArray[np.complex128]:
+        out: NDArray[np.complex128] = res.right @ ((res.left @ r) / _guarded(lam0 - z, res.scale))
+        return out
+
+    def solve_h(r: NDArray[np.complex128], z: complex) -> NDArray[np.complex128]:
+        out: NDArray[np.complex128] = res.left_h @ ((res.right_h @ r)
+                                                     / _guarded(np.conj(lam0) - z, res.scale))
+        return out
+
+    tol = MODAL_TOL * res.scale
+    found_r = _davidson(apply, solve, right, guess, tol)
+    found_l = _davidson(apply_h, solve_h, left, complex(np.conj(guess)), tol)
+    if found_r is None or found_l is None:
+        return None
+    (lam_r, v), (lam_l, w) = found_r, found_l
+    if abs(lam_r - np.conj(lam_l)) > 1e-6 * max(1.0, abs(lam_r)):  # two different eigenvalues
+        return None
+    return complex(np.vdot(w, apply(v)) / np.vdot(w, v)), v, w
+
+
+def _guarded(denominator: NDArray[np.complex128], scale: float) -> NDArray[np.complex128]:
+    """``lambda_k - theta`` kept away from 0 (theta on a nominal eigenvalue, e.g. d = 0)."""
+    tiny = 1e-14 * scale
+    out: NDArray[np.complex128] = np.where(np.abs(denominator) < tiny, tiny, denominator)
+    return out
+
+
+def _davidson(apply: Operator, precondition: Callable[[NDArray[np.complex128], complex],
+                                                      NDArray[np.complex128]],
+              start: NDArray[np.complex128], target: complex, tol: float
+              ) -> tuple[complex, NDArray[np.complex128]] | None:
+    """Eigenpair (theta, unit u) of ``apply`` nearest ``target``: Rayleigh-Ritz on a subspace
+    grown from ``start`` by preconditioned residuals ``precondition(r, theta)``, until
+    ``||apply(u) - theta u|| <= tol`` (None after MODAL_ITERATIONS Rayleigh-Ritz steps)."""
+    basis = (start / np.linalg.norm(start))[:, None]
+    image = apply(basis[:, 0])[:, None]
+    for _ in range(MODAL_ITERATIONS):
+        values, vectors = np.linalg.eig(basis.conj().T @ image)
+        k = int(np.argmin(np.abs(values - target)))
+        theta, coef = complex(values[k]), vectors[:, k]
+        u, au = basis @ coef, image @ coef
+        size = np.linalg.norm(u)
+        u, au = u / size, au / size
+        residual = au - theta * u
+        if np.linalg.norm(residual) <= tol:
+            return theta, u
+        t = precondition(residual, theta)
+        for _ in range(2):  # twice: one Gram-Schmidt pass loses orthogonality
+            t = t - basis @ (basis.conj().T @ t)
+        norm = np.linalg.norm(t)
+        if not norm > 0 or not np.isfinite(norm):
+            return None
+        t = t / norm
+        basis = np.column_stack([basis, t])
+        image = np.column_stack([image, apply(t)])
+    return None
 
 
 def _abscissa(prob: _Problem, deltas: Sequence[NDArray[np.float64]], branches: Sequence[int],
