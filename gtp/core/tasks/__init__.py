@@ -61,15 +61,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from importlib import import_module
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 
-from gtp.core.results import Result
-from gtp.core.schemas.design import DesignDocument
-from gtp.core.tasks.context import DesignContext
 from gtp.errors import InvalidDesign
 from gtp.solvers.probabilistic import MAX_SAMPLES
+
+if TYPE_CHECKING:  # the registry is read at every start-up (`gtp --help`): no schema imported
+    from gtp.core.results import Result
+    from gtp.core.schemas.design import DesignDocument
+    from gtp.core.tasks.context import DesignContext
 
 
 def resolve(reference: str) -> Any:
@@ -273,6 +275,8 @@ TASK_OBSERVERS: list[Callable[[str, float, BaseException | None], None]] = []
 def run_task(task: str | Task, design: DesignDocument | DesignContext, **options: Any) -> Result:
     """Run a task (its name, or its entry) on a design (or a shared context) with the runner's
     ``options``."""
+    from gtp.core.tasks.context import DesignContext
+
     entry = TASKS[task] if isinstance(task, str) else task
     ctx = design if isinstance(design, DesignContext) else DesignContext(design)
     start, error = time.perf_counter(), None

@@ -21,7 +21,6 @@ from typing import NoReturn
 from gtp import __version__
 from gtp.core.tasks import TASKS
 from gtp.errors import GtpError, SolverFailure
-from gtp.service.cli import tasks as task_commands
 
 # Commands that are not analysis tasks (those come from TASKS).
 COMMANDS: dict[str, str] = {
@@ -56,23 +55,35 @@ def _error(message: str) -> None:
     sys.stderr.write(f"error: {' '.join(message.split())}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """Every command's parser; given ``command``, only that one gets its options (the others
+    keep their name and summary, all that ``gtp --help`` and argparse's "invalid choice" need),
+    so a run imports its own command's module and no other (start-up time)."""
     parser = _Parser(prog="gtp", description="Generalized topology pursuit formation analysis.")
     parser.add_argument("--version", action="version", version=f"gtp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, task in TASKS.items():
-        task_commands.configure(sub.add_parser(name, help=task.summary,
-                                               description=task.summary), task)
+        cmd = sub.add_parser(name, help=task.summary, description=task.summary)
+        if command in (None, name):
+            import_module("gtp.service.cli.tasks").configure(cmd, task)
     for name, summary in COMMANDS.items():
-        module = import_module(f"gtp.service.cli.{name}")
         cmd = sub.add_parser(name, help=summary, description=summary)
-        module.configure(cmd)
-        cmd.set_defaults(handler=module.main)
+        if command in (None, name):
+            module = import_module(f"gtp.service.cli.{name}")
+            module.configure(cmd)
+            cmd.set_defaults(handler=module.main)
     return parser
 
 
+def _command(argv: Sequence[str]) -> str:
+    """The command ``argv`` names: its first word that is not an option (the top level has no
+    option taking a value), "" for none (``gtp --help``, ``gtp --version``)."""
+    return next((word for word in argv if not word.startswith("-")), "")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(_command(words)).parse_args(words)
     with warnings.catch_warnings():
         # Last resort: the numerics avoid overflow by validating input ranges first, but a
         # warning would still break the one-line stderr contract (GTP_DEBUG shows them).

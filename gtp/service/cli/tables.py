@@ -4,13 +4,14 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gtp.core.schemas.margins import MarginsResponse
-from gtp.core.schemas.simulation import NotApplicableOut, SimulateResponse
-from gtp.core.schemas.spectrum import SpectrumResponse
+if TYPE_CHECKING:  # every task command imports this module: no other task's schema at start-up
+    from gtp.core.schemas.margins import MarginsResponse
+    from gtp.core.schemas.simulation import SimulateResponse
+    from gtp.core.schemas.spectrum import SpectrumResponse
 
 
 def _c(z: complex) -> str:
@@ -79,6 +80,8 @@ def margins(doc: MarginsResponse) -> str:
 
 
 def simulate(doc: SimulateResponse) -> str:
+    from gtp.core.schemas.simulation import NotApplicableOut
+
     info = doc.info
     lines = [f"pair {info.pair}, t_sim = {info.t_sim:g} s, dt = {info.dt:g} s, {info.steps} steps, "
              f"seed {info.seed}, initial positions: {info.initial_positions}",

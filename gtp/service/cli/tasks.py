@@ -17,7 +17,6 @@ from typing import Any
 from gtp.core.loading import load_design
 from gtp.core.results import Result
 from gtp.core.schemas.design import DesignDocument
-from gtp.core.schemas.synthesis import DesignResponse
 from gtp.core.tasks import Option, Task, run_task
 from gtp.core.tasks.context import DesignContext
 from gtp.service.cli.design import write_document
@@ -44,6 +43,8 @@ def _analyze_with_files(design: DesignDocument, options: dict[str, Any],
 
 
 def _write_out(result: Result, local: dict[str, Any]) -> None:
+    from gtp.core.schemas.synthesis import DesignResponse  # `gtp design` alone needs it
+
     assert isinstance(result, DesignResponse)
     write_document(local["out"], result.design)
 
