@@ -156,16 +156,28 @@ def _measured(cmd: list[str], env: dict[str, str]) -> tuple[str, float, float, i
     return run.stdout, seconds, cpu, rss, run.returncode
 
 
-def run_scaling(sizes: tuple[int, ...]) -> list[dict[str, Any]]:
+def run_scaling(sizes: tuple[int, ...], repeat: int = 1) -> list[dict[str, Any]]:
+    """Each size ``repeat`` times: the medians of wall and CPU time (a shared machine's noise
+    is one-sided, a median resists it), the largest peak RSS, the last run's answer.
+
+    gtp's bytecode is compiled first, as ``pip install`` does: this editable checkout under
+    ``PYTHONDONTWRITEBYTECODE=1`` (these sessions' environment) would otherwise recompile its
+    ~50 modules from source in every process (0.2-0.3 s CPU that no installed copy pays)."""
     rows = []
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+    subprocess.run([str(ROOT / ".venv/bin/python"), "-m", "compileall", "-q", str(ROOT / "gtp")],
+                   check=True, env=env)
     with tempfile.TemporaryDirectory() as tmp:
         for n in sizes:
             path = _design_file(n, Path(tmp))
-            out, wall, cpu, rss, code = _measured([str(ROOT / ".venv/bin/gtp"), "margins",
-                                                   str(path)], env)
-            row: dict[str, Any] = {"n": n, "wall_s": wall, "cpu_s": cpu, "rss_mb": rss / 1024,
-                                   "exit": code}
+            runs = [_measured([str(ROOT / ".venv/bin/gtp"), "margins", str(path)], env)
+                    for _ in range(repeat)]
+            out, code = runs[-1][0], max(r[4] for r in runs)
+            row: dict[str, Any] = {
+                "n": n, "wall_s": statistics.median(r[1] for r in runs),
+                "cpu_s": statistics.median(r[2] for r in runs),
+                "rss_mb": max(r[3] for r in runs) / 1024, "exit": code, "runs": repeat,
+                "load": os.getloadavg()[0]}
             if code == 0:
                 doc = json.loads(out)
                 row.update(alpha=doc["worst_case"]["alpha"],
@@ -295,6 +307,8 @@ def main() -> int:
     parser.add_argument("--scaling", type=int, nargs="*", default=None, metavar="N",
                         help="process times only (default sizes: 5 ... 1000)")
     parser.add_argument("--count", type=int, default=300, help="corpus designs (default 300)")
+    parser.add_argument("--repeat", type=int, default=1, metavar="K",
+                        help="runs per size in --scaling (medians reported; default 1)")
     parser.add_argument("--report", nargs=3, metavar=("CORPUS", "SCALING", "LOAD"),
                         help="write the results from saved JSON lines of --corpus / --scaling")
     args = parser.parse_args()
@@ -306,10 +320,10 @@ def main() -> int:
         run_corpus(args.corpus)
         return 0
     if args.scaling is not None:
-        run_scaling(tuple(args.scaling) or SIZES)
+        run_scaling(tuple(args.scaling) or SIZES, args.repeat)
         return 0
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    scaling = run_scaling(SIZES)
+    scaling = run_scaling(SIZES, args.repeat)
     return _write(report(run_corpus(args.count), scaling, load))
 
 
