@@ -242,9 +242,10 @@ Kind = Literal["angle", "mrac", "fixed"]
 @dataclass(frozen=True)
 class LineStyle:
     """How every figure draws a system: a hex colour (matplotlib and plotly read it), matplotlib's
-    ``linestyle`` (a name or an (offset, on-off) pattern) and plotly's matching ``dash``, the
-    matplotlib width and plotly's in the report's distance panel; ``order``: lower is drawn
-    first (wide lines beneath narrow ones)."""
+    ``linestyle`` (a name or an (offset, on-off) pattern) and plotly's matching ``dash`` (a name
+    or a px list: the named dashes leave 10-px gaps, so a line that oscillates every few pixels
+    read as broken), the matplotlib width and plotly's in the report's distance panel;
+    ``order``: lower is drawn first (wide lines beneath narrow ones)."""
 
     color: str
     linestyle: str | tuple[float, tuple[float, ...]]
@@ -291,7 +292,7 @@ REGISTRY: dict[str, Controller] = {c.name: c for c in (
     Controller("mrac", "MRAC", "mrac", LineStyle("#2ca02c", "-.", "dashdot", 1.4, 1.5, 1),
                (("p_ref", "p"), ("k_p", "k"), ("k_v", "k"))),
     Controller("fixed", "fixed gains", "fixed",
-               LineStyle("#d62728", (0, (6, 2, 1, 2)), "longdash", 1.0, 1.5, 0), ()),
+               LineStyle("#d62728", (0, (6, 2, 1, 2)), "6px,2px,1.5px,2px", 1.0, 1.5, 0), ()),
 )}
 # The paper's four: what a comparison runs when the document names none.
 CONTROLLERS: tuple[str, ...] = tuple(REGISTRY)
