@@ -221,20 +221,26 @@ class CriticalModes:
     agent_right: NDArray[np.complex128]  # u_k, shape (2, n)
 
 
-def _null_vector(
+def _null_vectors(
     matrix: NDArray[np.complex128], mu: complex, scale: float
-) -> NDArray[np.complex128]:
-    """Eigenvector of ``matrix`` for the simple eigenvalue ``mu`` by shifted inverse iteration
-    (one inverse serves all iterations; the start vector is generic so that it is not orthogonal
-    to the eigenvector even for circulant graphs)."""
+) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """Right and left eigenvectors (u, y: ``matrix u = mu u``, ``y^H matrix = mu y^H``) for the
+    simple eigenvalue ``mu`` by shifted inverse iteration on both sides with one LU (an explicit
+    inverse costs 3x an LU: at n = 1000 four of them took ~4 s CPU). The start vector is
+    generic so that it is not orthogonal to the eigenvector even for circulant graphs."""
+    from scipy.linalg import lu_factor, lu_solve  # here: pattern.py is on every start-up path
+
     n = matrix.shape[0]
     shift = mu + 1e-10 * scale * (1 + 1j)
-    inverse = np.linalg.inv(matrix - shift * np.eye(n))
-    v: NDArray[np.complex128] = np.exp(1j * np.sqrt(2.0) * np.arange(n)) * (1.0 + np.arange(n) / n)
+    lu = lu_factor(matrix - shift * np.eye(n))
+    start = np.exp(1j * np.sqrt(2.0) * np.arange(n)) * (1.0 + np.arange(n) / n)
+    u, y = start, start
     for _ in range(3):
-        v = inverse @ v
-        v /= np.linalg.norm(v)
-    return v
+        u = lu_solve(lu, u)
+        u /= np.linalg.norm(u)
+        y = lu_solve(lu, y, trans=2)  # (matrix - shift)^H: the left side, shift conjugated
+        y /= np.linalg.norm(y)
+    return u.astype(np.complex128), y.astype(np.complex128)
 
 
 def critical_modes(
@@ -246,8 +252,7 @@ def critical_modes(
     r = rotation_eigenvector(axis, dimension)
     rights, lefts, agents = [], [], []
     for mu in (pair.mu_a, pair.mu_b):
-        u = _null_vector(neg, mu, scale)
-        y = _null_vector(neg.T, mu.conjugate(), scale)  # y^H (-L) = mu y^H
+        u, y = _null_vectors(neg, mu, scale)  # y^H (-L) = mu y^H
         y = y / np.vdot(y, u).conjugate()  # y^H u = 1 (and r^H r = 1)
         rights.append(np.outer(u, r).ravel())
         lefts.append(np.outer(y, r).ravel())

@@ -180,15 +180,18 @@ class _Resolvent:
     """The plane block's data for eigentriples without an LU (:func:`_modal_triple`), built once
     per design: L (sparse: ``M(d) u = -g o u - e^{i theta} o (L u)`` costs one product with L),
     the nominal eigenbasis (``(M0 - z)^{-1} = V (Lambda - z)^{-1} W``: the preconditioner) and
-    ``||M0||_1`` (the residual's scale). The conjugate transposes are stored: the left side's
-    preconditioner would otherwise copy two n x n matrices per use."""
+    ``||M0||_1`` (the residual's scale). The eigenvectors are kept in single precision: the
+    products with them are the iteration's cost (memory-bound: half the bytes, half the time),
+    and a preconditioner's rounding only slows convergence, the residual is M(d)'s own in double.
+    The conjugate transposes are stored: the left side would otherwise copy two n x n matrices
+    per use."""
 
     lap: csr_matrix
     lap_t: csr_matrix
-    right: NDArray[np.complex128]  # V
-    left: NDArray[np.complex128]  # W = V^{-1}
-    right_h: NDArray[np.complex128]  # V^H
-    left_h: NDArray[np.complex128]  # W^H
+    right: NDArray[np.complex64]  # V
+    left: NDArray[np.complex64]  # W = V^{-1}
+    right_h: NDArray[np.complex64]  # V^H
+    left_h: NDArray[np.complex64]  # W^H
     nominal: NDArray[np.complex128]
     scale: float
 
@@ -248,7 +251,7 @@ def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem
     th = np.full(n, pair.theta_f)
     m0 = circular_block(lap, pair.mu_a, th)
     modes = nominal_modes(network, pair)
-    v, w = modes.right[:, :n], modes.left[:n, :]
+    v, w = modes.right[:, :n].astype(np.complex64), modes.left[:n, :].astype(np.complex64)
     resolvent = None if n < MODAL_MIN_AGENTS else _Resolvent(
         lap=csr_matrix(lap), lap_t=csr_matrix(lap.T), right=v, left=w,
         right_h=np.ascontiguousarray(v.conj().T), left_h=np.ascontiguousarray(w.conj().T),
@@ -355,12 +358,15 @@ def _modal_triple(prob: _Problem, res: _Resolvent, delta: NDArray[np.float64], g
         return out
 
     def solve(r: NDArray[np.complex128], z: complex) -> NDArray[np.complex128]:
-        out: NDArray[np.complex128] = res.right @ ((res.left @ r) / _guarded(lam0 - z, res.scale))
+        scaled = (res.left @ r.astype(np.complex64)) / _guarded(lam0 - z, res.scale)
+        out: NDArray[np.complex128] = (res.right @ scaled.astype(np.complex64)
+                                       ).astype(np.complex128)
         return out
 
     def solve_h(r: NDArray[np.complex128], z: complex) -> NDArray[np.complex128]:
-        out: NDArray[np.complex128] = res.left_h @ ((res.right_h @ r)
-                                                     / _guarded(np.conj(lam0) - z, res.scale))
+        scaled = (res.right_h @ r.astype(np.complex64)) / _guarded(np.conj(lam0) - z, res.scale)
+        out: NDArray[np.complex128] = (res.left_h @ scaled.astype(np.complex64)
+                                       ).astype(np.complex128)
         return out
 
     tol = MODAL_TOL * res.scale
