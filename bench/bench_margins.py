@@ -3,6 +3,7 @@
     .venv/bin/python bench/bench_margins.py                 # everything -> bench/results/margins.md
     .venv/bin/python bench/bench_margins.py --corpus 300    # corpus statistics only (JSON lines)
     .venv/bin/python bench/bench_margins.py --scaling       # whole-process times only
+    .venv/bin/python bench/bench_margins.py --scaling 5 10 100 --repeat 3   # medians of 3 runs
 
 Corpus: the old families (every STRIDE-th design of tests/corpus.py corpus()) and issue 18's six
 (hard_corpus(), n = 5-60, plus a few of 100-300 agents). For each design, the attained and
