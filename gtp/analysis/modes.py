@@ -424,3 +424,30 @@ def separation(network: Network, pair: Pair) -> Separation:
     return Separation(modes.eigenvalues[:n].copy(), modes.critical, left, m0v, n0v, left_abs,
                       np.abs(m0v), np.abs(n0v), np.abs(right).sum(axis=1),
                       complex(pair.mu_a * np.exp(1j * pair.theta_f)), axis_real)
+
+
+def lost_rows(network: Network, pair: Pair, sep: Separation, deltas: NDArray[np.float64],
+              limit: float, steps: tuple[float, ...] = CONTINUATION_STEPS) -> NDArray[np.bool_]:
+    """Which rows of ``deltas`` (S, n) lose the pattern: ``mode_rates(..., steps).lost(limit)``
+    exactly, with the work it cannot need left out:
+
+    - in 3-D, the axis block's eigenvalues where its Gershgorin bound is already within the
+      limit (``Separation.axis_bound``: it cannot decide ``max(...) > limit`` there);
+    - the continuation steps where a mode grows too fast already (the abscissa does not depend
+      on how the critical modes are followed) or where the Gershgorin discs of ``sep`` prove the
+      nearest eigenvalues are the continued ones (``Separation.continuation_free``). The other
+      rows are continued along ``steps``."""
+    lost = np.empty(deltas.shape[0], dtype=np.bool_)
+    top = np.empty(deltas.shape[0])
+    axis_needed = (sep.axis_bound(deltas) > limit if network.dimension == 3
+                   else np.zeros(deltas.shape[0], np.bool_))
+    plane_only = Network(network.laplacian, network.axis, 2)
+    for rows, net in ((axis_needed, network), (~axis_needed, plane_only)):
+        if rows.any():
+            rates = mode_rates(net, pair, deltas[rows], steps=(1.0,))
+            lost[rows], top[rows] = rates.lost(limit), rates.abscissa
+    redo = (top <= limit) & ~sep.continuation_free(deltas, steps)
+    for rows, net in ((redo & axis_needed, network), (redo & ~axis_needed, plane_only)):
+        if rows.any():
+            lost[rows] = mode_rates(net, pair, deltas[rows], steps=steps).lost(limit)
+    return lost

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
-from gtp.analysis.modes import mode_rates, nominal_modes, rate_limit
+from gtp.analysis.modes import lost_rows, nominal_modes, rate_limit, separation
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import Sensitivity, sensitivities
@@ -299,13 +299,15 @@ def per_agent_tolerances(network: Network, pair: Pair, limit: float
     ``dtheta = +-e e_i`` are tested against ``max(abscissa, decay) <= limit`` (every mode,
     :mod:`gtp.analysis.modes`); e grows by factors 2 from the first-order estimate
     ``limit / max_k |d Re lambda_k / d theta_i|`` (or shrinks) to a bracket, then geometric
-    bisection."""
+    bisection. Each test is :func:`gtp.analysis.modes.lost_rows` (the axis block and the
+    continuation steps only where they can decide the answer)."""
     n = network.n
     if n > PER_AGENT_MAX_AGENTS:
         why = (f"per-agent tolerances are computed up to {PER_AGENT_MAX_AGENTS} agents "
                f"(this design has {n})")
         return tuple(AgentTolerance(None, why) for _ in range(n))
     nominal = nominal_modes(network, pair)
+    sep = separation(network, pair)
     slope = np.abs(nominal.sensitivity[:, list(nominal.critical)].real).max(axis=1)
     guess = np.clip(np.where(slope > 0, limit / np.maximum(slope, 1e-300), 1e-2), 1e-9,
                     PER_AGENT_TOP)
@@ -315,8 +317,8 @@ def per_agent_tolerances(network: Network, pair: Pair, limit: float
         d = np.zeros((2 * k, n))
         d[np.arange(k), agents] = size
         d[k + np.arange(k), agents] = -size
-        worst = mode_rates(network, pair, d, steps=PER_AGENT_STEPS).worst()
-        out: NDArray[np.bool_] = np.maximum(worst[:k], worst[k:]) > limit
+        lost_at = lost_rows(network, pair, sep, d, limit, PER_AGENT_STEPS)
+        out: NDArray[np.bool_] = lost_at[:k] | lost_at[k:]
         return out
 
     lo = np.zeros(n)

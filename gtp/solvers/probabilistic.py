@@ -27,13 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gtp.analysis.modes import (
-    CONTINUATION_STEPS,
-    Separation,
-    mode_rates,
-    rate_limit,
-    separation,
-)
+from gtp.analysis.modes import Separation, lost_rows, rate_limit, separation
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.probabilistic import (
@@ -88,34 +82,9 @@ class LossModel:
 
     def lost(self, deltas: NDArray[np.float64]) -> NDArray[np.bool_]:
         """Which rows of ``deltas`` (S, n) lose the pattern: the all-mode criterion of
-        :func:`gtp.analysis.modes.mode_rates`, with the work it cannot need left out:
-
-        - in 3-D, the axis block's eigenvalues where its Gershgorin bound is already within the
-          limit (``Separation.axis_bound``: it cannot decide ``max(...) > limit`` there);
-        - the continuation steps where a mode grows too fast already (the abscissa does not
-          depend on how the critical modes are followed) or where the Gershgorin discs of
-          :class:`gtp.analysis.modes.Separation` prove the nearest eigenvalues are the
-          continued ones. The other rows are continued."""
-        lost = np.empty(deltas.shape[0], dtype=np.bool_)
-        abscissa = np.empty(deltas.shape[0])
-        axis_needed = (self.separation.axis_bound(deltas) > self.rate_limit
-                       if self.network.dimension == 3 else np.zeros(deltas.shape[0], np.bool_))
-        for rows, network in ((axis_needed, self.network), (~axis_needed, self.plane_only)):
-            if rows.any():
-                rates = mode_rates(network, self.pair, deltas[rows], steps=(1.0,))
-                lost[rows], abscissa[rows] = rates.lost(self.rate_limit), rates.abscissa
-        redo = (abscissa <= self.rate_limit) & ~self.separation.continuation_free(deltas)
-        for rows, network in ((redo & axis_needed, self.network),
-                              (redo & ~axis_needed, self.plane_only)):
-            if rows.any():
-                lost[rows] = mode_rates(network, self.pair, deltas[rows],
-                                        steps=CONTINUATION_STEPS).lost(self.rate_limit)
-        return lost
-
-    @property
-    def plane_only(self) -> Network:
-        """The design without its axis block (the plane block's modes alone)."""
-        return Network(self.network.laplacian, self.network.axis, 2)
+        :func:`gtp.analysis.modes.mode_rates` (:func:`gtp.analysis.modes.lost_rows`: the
+        axis block and the continuation only where they can decide)."""
+        return lost_rows(self.network, self.pair, self.separation, deltas, self.rate_limit)
 
 
 def loss_model(network: Network, pair: Pair, horizon: float, tolerance: float,

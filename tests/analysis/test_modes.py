@@ -10,6 +10,7 @@ import pytest
 
 from gtp.analysis.modes import (
     axis_blocks,
+    lost_rows,
     mode_rates,
     nominal_modes,
     pattern_lost,
@@ -20,7 +21,7 @@ from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import feasible_pairs
 from gtp.analysis.sensitivity import sensitivities
 from gtp.analysis.spectrum import spectrum
-from tests.corpus import corpus
+from tests.corpus import CorpusDesign, corpus
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L
 
@@ -141,3 +142,21 @@ def test_exact_discs_certify_what_the_cheap_bound_cannot() -> None:
     assert free.mean() > 0.5
     np.testing.assert_array_equal(mode_rates(net, pair, deltas[free], steps=(1.0,)).critical,
                                   mode_rates(net, pair, deltas[free]).critical)
+
+
+@pytest.mark.parametrize("design", [d for d in corpus(40) if 8 <= d.network.n <= 25][:4],
+                         ids=lambda d: d.name)
+def test_lost_rows_is_mode_rates_on_one_agent_errors(design: CorpusDesign) -> None:
+    """The per-agent tolerances' test (one agent perturbed, two continuation steps) with the
+    axis block and the continuation left out where they cannot decide: exactly mode_rates'
+    answer, at sizes where lost and kept rows both occur."""
+    net, pair = design.network, design.pair
+    n, limit, steps = net.n, math.log1p(0.1) / 100.0, (0.5, 1.0)
+    sep = separation(net, pair)
+    both = 0
+    for size in np.geomspace(1e-5, 1.0, 11):
+        deltas = np.vstack([size * np.eye(n), -size * np.eye(n)])
+        lost = lost_rows(net, pair, sep, deltas, limit, steps)
+        assert np.array_equal(lost, mode_rates(net, pair, deltas, steps=steps).lost(limit))
+        both += bool(0 < lost.sum() < lost.size)
+    assert both >= 1
