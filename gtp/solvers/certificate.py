@@ -1,8 +1,10 @@
 """Certified upper bound on the growth rate for time-varying gain errors.
 
 :func:`certified_bound` runs the structured modal bound (:mod:`gtp.solvers.structured`, O(n^3),
-every size and eps) and, for small designs where it is not already tight, the SDP below, and
-reports the smaller bound. A failure of either is a status with a reason, never an exception.
+every size and eps); where it is not already tight, the full-matrix Riccati bound
+(:mod:`gtp.solvers.riccati`, O(n^3) per step, up to RICCATI_MAX_AGENTS) started from its Lyapunov
+matrix, and for small designs still not tight the SDP below; it reports the smallest bound. A
+failure of any is a status with a reason, never an exception.
 
 SDP (cvxpy + Clarabel).
 
@@ -49,6 +51,7 @@ from numpy.typing import NDArray
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.solvers.riccati import RiccatiCertificate, channels, riccati_bound
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.structured import ModalSplit, StructuredBound, lyapunov_matrix, structured_bound
 
@@ -65,6 +68,11 @@ STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
 SDP_MAX_AGENTS = 7
 SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
 SDP_DIGITS = 3  # significant digits of an SDP bound (bisection to REL_TOL = 1e-2)
+# The Riccati bound costs a few 2n x 2n Hamiltonian eigenproblems and L-BFGS-B steps of n x n
+# eigenproblems per sweep (measured: n = 56 about 3 s CPU, see docs/performance.md).
+RICCATI_MAX_AGENTS = 200
+RICCATI_WORTH = 1.05  # run it when the structured alpha_upper / lower exceeds this
+RICCATI_DIGITS = 4  # its rate is exact for the returned matrices; the matrices vary with BLAS
 STRUCTURED_DIGITS = 6  # of the structured bound (deterministic up to rounding)
 ARC_VERTICES_MAX_N = 10  # exact vertex check of the cos-term up to 2^10 vertices
 
@@ -94,8 +102,9 @@ class SdpCertificate:
 class Certificate:
     """``alpha_upper`` bounds the growth rate of ``x' = A(dtheta(t)) x`` for every dtheta(t) in the
     box: ``max(circular, axis)``; None when nothing could be certified (then ``reason`` says
-    why). ``method`` is "structured" or "sdp" (whichever gave the smaller bound); ``sdp`` and
-    ``structured`` hold each method's result (None when not run or failed)."""
+    why). ``method`` is "structured", "riccati" or "sdp" (whichever gave the smallest bound);
+    ``structured``, ``riccati`` and ``sdp`` hold each method's result (None when not run or
+    failed)."""
 
     alpha_upper: float | None
     circular: float | None
@@ -105,6 +114,7 @@ class Certificate:
     structured: StructuredBound | None
     sdp: SdpCertificate | None
     split: ModalSplit
+    riccati: RiccatiCertificate | None = None
 
     @property
     def certified(self) -> bool:
@@ -118,6 +128,8 @@ class Certificate:
         """P on ``C^n (x) r`` with ``P M + M^H P <= 2 circular P`` over the box (n x n, O(n^3))."""
         if self.method == "sdp" and self.sdp is not None:
             return self.sdp.lyapunov
+        if self.method == "riccati" and self.riccati is not None:
+            return self.riccati.lyapunov
         if self.structured is None:
             raise ValueError("no certificate: nothing to build a Lyapunov matrix from")
         return lyapunov_matrix(self.split, self.structured)
@@ -322,31 +334,52 @@ def certified_bound(
     lower: float = 0.0,
     split: ModalSplit | None = None,
     sdp: bool | None = None,
+    riccati: bool | None = None,
 ) -> Certificate:
     """Upper bound ``alpha_upper`` on the growth rate for every time-varying ``dtheta(t)`` with
     ``|dtheta_i| <= eps_i`` (SPEC section 4). ``lower`` is a known lower bound (the attained
-    alpha); ``split`` reuses the eps-independent modal data across calls; ``sdp`` forces the SDP
-    on or off (default: small designs whose structured bound exceeds ``SDP_WORTH * lower``).
+    alpha); ``split`` reuses the eps-independent modal data across calls; ``riccati`` and
+    ``sdp`` force those bounds on or off (default: each runs where the design is small enough
+    and the smaller bound so far exceeds ``RICCATI_WORTH`` / ``SDP_WORTH`` times ``lower``).
     ``eps``: n bounds as :func:`gtp.solvers.worst_case.per_agent` checked them (trusted here)."""
     split = split if split is not None else ModalSplit(network, pair)
     structured, reasons = _structured(split, eps)
     circular = structured.circular if structured is not None else math.inf
+    method = "structured" if structured is not None else None
+    floor = max(lower, 1e-300)
+    run_riccati = riccati if riccati is not None else (
+        network.n <= RICCATI_MAX_AGENTS and circular > RICCATI_WORTH * floor)
+    scaled = _riccati(network, pair, eps, split, structured, lower) if run_riccati else None
+    if run_riccati and scaled is None:
+        reasons.append("the Riccati bound found no certifiable multiplier")
+    if scaled is not None and scaled.circular < circular:
+        circular, method = scaled.circular, "riccati"
     run_sdp = sdp if sdp is not None else (
-        network.n <= SDP_MAX_AGENTS and np.all(eps > 0)
-        and circular > SDP_WORTH * max(lower, 1e-300))
+        network.n <= SDP_MAX_AGENTS and np.all(eps > 0) and circular > SDP_WORTH * floor)
     solved = sdp_bound(network, pair, eps, lower=lower) if run_sdp else None
     if run_sdp and solved is None:
         reasons.append("the SDP found no certifiable multiplier")
-    method = "structured" if structured is not None else None
     if solved is not None and solved.circular < circular:
         circular, method = solved.circular, "sdp"
     axis = axis_bound(pair, eps) if network.dimension == 3 else None
     if method is None:
         return Certificate(None, None, axis, None, "; ".join(reasons) or "no bound", structured,
-                           solved, split)
+                           solved, split, scaled)
     upper = max(circular, axis) if axis is not None else circular
-    upper = round_up(upper, SDP_DIGITS if method == "sdp" else STRUCTURED_DIGITS)
-    return Certificate(upper, circular, axis, method, None, structured, solved, split)
+    upper = round_up(upper, _DIGITS[method])
+    return Certificate(upper, circular, axis, method, None, structured, solved, split, scaled)
+
+
+_DIGITS = {"structured": STRUCTURED_DIGITS, "riccati": RICCATI_DIGITS, "sdp": SDP_DIGITS}
+
+
+def _riccati(network: Network, pair: Pair, eps: NDArray[np.float64], split: ModalSplit,
+             structured: StructuredBound | None, lower: float) -> RiccatiCertificate | None:
+    """The Riccati bound from the structured bound's Lyapunov matrix (the identity without one:
+    the Riccati sweeps then find their own)."""
+    start = (lyapunov_matrix(split, structured) if structured is not None
+             else np.eye(network.n, dtype=np.complex128))
+    return riccati_bound(channels(network, pair, eps), start, lower=lower)
 
 
 def round_up(value: float, digits: int) -> float:

@@ -35,7 +35,7 @@ from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import Sensitivity, sensitivities
 from gtp.errors import InvalidDesign
-from gtp.solvers.certificate import certified_bound
+from gtp.solvers.certificate import RICCATI_MAX_AGENTS, certified_bound
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, witness_rate, worst_case
 
@@ -48,6 +48,8 @@ MAX_BOUND = 1.0  # rad: a larger margin is reported as "at least MAX_BOUND"
 BRACKET_STEP = 1.25
 RECHECKS = 6  # rounds of "full worst case at the root; if it is worse, root again below"
 WARM_KEPT = 24  # witnesses passed on between the worst cases of one search
+RICCATI_BELOW = 0.9  # the Riccati bound is tried when the structured margin is below this * eps*
+RICCATI_CHECKS = 3  # Riccati bounds at most per guaranteed search (n = 100: ~2-5 s CPU each)
 
 
 @dataclass(frozen=True)
@@ -203,16 +205,36 @@ def _attained(search: _Warm, limit: float, guess: float) -> float:
 def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
                 split: ModalSplit | None) -> tuple[float | None, int, str | None]:
     """Largest eps <= eps* whose certified growth bound is below ``limit`` (every eps returned
-    is certified); below eps* the decay side holds already (beta is nondecreasing in eps)."""
+    is certified); below eps* the decay side holds already (beta is nondecreasing in eps).
+    The structured bound (cheap per eps) is rooted; where it leaves the margin below
+    RICCATI_BELOW * eps*, a few Riccati bounds (:func:`_riccati_margin`) may raise it."""
     split = split if split is not None else ModalSplit(network, pair)
+    found, calls, reason = _structured_margin(network, pair, attained, limit, split)
+    if network.n <= RICCATI_MAX_AGENTS and (found is None or found < RICCATI_BELOW * attained):
+        better, more = _riccati_margin(network, pair, attained, limit, split, found or 0.0)
+        calls += more
+        if better is not None and (found is None or better > found):
+            found, reason = better, None
+    return found, calls, reason
+
+
+def _upper(network: Network, pair: Pair, eps: float, split: ModalSplit, riccati: bool) -> float:
+    """alpha_upper at the uniform bound eps (UNCERTIFIED when not certifiable: finite, for
+    Brent's method)."""
+    cert = certified_bound(network, pair, np.full(network.n, eps), split=split, sdp=False,
+                           riccati=riccati)
+    return cert.alpha_upper if cert.alpha_upper is not None else UNCERTIFIED
+
+
+def _structured_margin(network: Network, pair: Pair, attained: float, limit: float,
+                       split: ModalSplit) -> tuple[float | None, int, str | None]:
+    """The root of the structured bound below eps* (Brent), rounded down."""
     calls = 0
 
     def upper(eps: float) -> float:
         nonlocal calls
         calls += 1
-        cert = certified_bound(network, pair, np.full(network.n, eps), split=split, sdp=False)
-        # not certifiable counts as far above the limit (finite, for Brent's method)
-        return cert.alpha_upper if cert.alpha_upper is not None else UNCERTIFIED
+        return _upper(network, pair, eps, split, riccati=False)
 
     first = upper(attained)
     if first <= limit:
@@ -232,6 +254,27 @@ def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
     # the digits the tolerance supports, rounded down: a smaller box, still certified (the
     # Lyapunov function of a box holds in every box inside it)
     return round_down(found, GUARANTEED_DIGITS), calls, None
+
+
+def _riccati_margin(network: Network, pair: Pair, attained: float, limit: float,
+                    split: ModalSplit, floor: float) -> tuple[float | None, int]:
+    """The largest of at most RICCATI_CHECKS bounds in (floor, eps*] that the certificate with
+    the Riccati bound holds within the limit: eps* first, then secant steps
+    ``eps * limit / alpha_upper(eps)`` (the rate grows at least linearly in eps, so a step
+    from above lands at or above the root only when the growth is near linear: each is checked).
+    None when none is certified above floor."""
+    eps, calls = attained, 0
+    while calls < RICCATI_CHECKS:
+        calls += 1
+        upper = _upper(network, pair, eps, split, riccati=True)
+        if upper <= limit:
+            return eps, calls
+        if upper >= UNCERTIFIED:
+            break
+        eps = round_down(eps * limit / upper * (1.0 - GUARANTEED_REL_TOL), GUARANTEED_DIGITS)
+        if eps <= floor:
+            break
+    return None, calls
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,7 @@ def test_no_certifiable_bound_is_a_reason_not_an_error(monkeypatch: pytest.Monke
 
     monkeypatch.setattr(structured, "structured_bound", nothing)
     monkeypatch.setattr("gtp.solvers.certificate.structured_bound", nothing)
+    monkeypatch.setattr("gtp.solvers.certificate.riccati_bound", lambda *a, **k: None)
     m = margin(PAPER, PAPER_PAIR, 100.0, 0.1)
     assert m.bound == pytest.approx(7.4e-4, rel=0.01)
     assert m.guaranteed_bound is None and m.guaranteed_reason is not None
@@ -96,11 +97,13 @@ def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPat
 
     monkeypatch.setattr("gtp.solvers.certificate.structured_bound", nothing)
     monkeypatch.setattr("gtp.solvers.certificate.sdp_bound", lambda *a, **k: None)
+    monkeypatch.setattr("gtp.solvers.certificate.riccati_bound", lambda *a, **k: None)
     doc = run_task("margins", load_design(str(PAPER_JSON))).model_dump(mode="json")
     assert doc["worst_case"]["alpha"] == pytest.approx(0.0129454, abs=1e-6)
     cert = doc["certified"]
     assert cert["status"] == "failed" and cert["alpha_upper"] is None and cert["gap"] is None
     assert "structured bound unavailable" in cert["reason"] and "SDP" in cert["reason"]
+    assert "Riccati" in cert["reason"]
     assert doc["margin"]["guaranteed_bound"] is None and doc["margin"]["guaranteed_reason"]
 
 

@@ -70,9 +70,10 @@ class CertifiedOut(Result):
                           "claim, not certified): the bisection's floor (SDP only)")
     status: Literal["certified", "failed"] = Field(
         description="'certified' when alpha_upper is given, 'failed' otherwise (see `reason`)")
-    method: Literal["structured", "sdp"] | None = Field(
-        None, description="which bound is reported: the structured modal bound (every size) or "
-                          "the SDP (small designs, when tighter)")
+    method: Literal["structured", "riccati", "sdp"] | None = Field(
+        None, description="which bound is reported: the structured modal bound (every size), "
+                          "the full-matrix Riccati bound (up to 200 agents) or the SDP (small "
+                          "designs), whichever is tightest")
     sdp_status: str | None = Field(
         None, description="Clarabel status of the SDP behind its bound (re-verified in numpy); "
                           "null when the SDP was not run")

@@ -1,0 +1,255 @@
+"""Full-matrix certified growth bound: fixed S-procedure multipliers, P from a Riccati equation.
+
+The circular part ``z' = M(dtheta(t)) z`` with ``M = diag(cos dtheta) M0 + diag(sin dtheta) N0``
+(see :mod:`gtp.solvers.certificate`) is the LFT ``M = Mc + B Delta C`` with two real channels
+per agent: ``Mc = diag(1 - r_p) M0``, rows ``r_p,i m0_i`` and ``r_q,i n0_i`` of C, B sending each
+channel to its agent's row, ``Delta`` real diagonal in [-1, 1] (``r_p = (1 - cos eps) / 2``,
+``r_q = sin eps``: a box around the arc, so every dtheta(t) in the box is covered). With
+``v = C z``, ``w = Delta v`` every channel satisfies ``s_k (|v_k|^2 - |w_k|^2) >= 0`` and
+``g_k Im(conj(v_k) w_k) = 0`` (real Delta) at every instant, so ``P > 0``, ``S = diag(s) > 0``
+and ``G = diag(g)`` with
+
+    ``Z(gamma) = Mc^H P + P Mc - 2 gamma P + C^H S C + Y S^{-1} Y^H < 0``,  ``Y = P B + i C^H G``
+
+(the Schur complement of the S-procedure LMI) give ``d/dt z^H P z < 2 gamma z^H P z`` for every
+time-varying dtheta in the box. For fixed (P, S, G) the least such gamma is one generalized
+eigenvalue, ``lambda_max(P^{-1} Z(0)) / 2`` (:func:`certified_rate`): every bound reported is
+that number, computed in numpy from the returned matrices, whatever produced them.
+
+Producing them costs O(n^3) per step, no SDP: for fixed (S, G), ``Z(gamma) = 0`` is the Riccati
+equation ``At^H P + P At + P R P + Q = 0`` with ``At = Mc - gamma I - i B S^{-1} G C``,
+``R = B S^{-1} B^H`` (diagonal) and ``Q = C^H (S + G S^{-1} G) C``; it has a stabilizing solution
+iff At is Hurwitz and the Hamiltonian ``[[At, R], [-Q, -At^H]]`` has no imaginary eigenvalue,
+which a bisection on gamma tests. For fixed P the certified gamma is convex in (S, G) (C^H S C
+is linear, Y S^{-1} Y^H matrix-convex): L-BFGS-B on (log s, g) with the top eigenvector's
+gradient. A few alternating sweeps (as D-K iterations alternate), started from the structured
+bound's Lyapunov matrix, give a full P where the block-diagonal one is loose: the coupling of
+modes at other frequencies is absorbed by P's off-diagonal entries instead of being bounded
+entry by entry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+from scipy.optimize import minimize
+
+from gtp.analysis.network import Network
+from gtp.analysis.pattern import Pair
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+
+SWEEPS = 6  # alternations "P by Riccati, then the multipliers for that P", at most
+PROGRESS = 0.02  # and only while each lowers the rate by this fraction
+BISECTION_TOL = 1e-2  # relative width of the Riccati bisection on gamma
+# L-BFGS-B function evaluations per multiplier update: each is an n x 2n product and an n x n
+# eigenproblem (n = 100: ~5 ms), so the budget shrinks like n^-3 from 800 at n = 50 to 100
+MULTIPLIER_WORK = 800 * 50.0 ** 3
+MULTIPLIER_EVALUATIONS = (100, 800)
+LOG_SCALE_BOUND = 40.0  # |log s_k| kept below this (s_k far outside is numerically void)
+IMAGINARY_TOL = 1e-9  # Hamiltonian eigenvalues this close (relative) to the axis count as on it
+STRICT = 1e-9  # relative margin making the reported rate strictly certified
+
+
+@dataclass(frozen=True)
+class Channels:
+    """The LFT of one box: ``centre`` = Mc, ``rows`` = C (one row per channel), ``agents`` the
+    agent (row of M) each channel enters; channels of agents with eps_i = 0 are left out."""
+
+    centre: NDArray[np.complex128]
+    rows: NDArray[np.complex128]
+    agents: NDArray[np.intp]
+
+    @property
+    def n(self) -> int:
+        return int(self.centre.shape[0])
+
+
+def channels(network: Network, pair: Pair, eps: NDArray[np.float64]) -> Channels:
+    lap = network.laplacian
+    th = np.full(network.n, pair.theta_f)
+    m0 = circular_block(lap, pair.mu_a, th)
+    n0 = circular_block_derivative(lap, pair.mu_a, th)
+    r_p = (1.0 - np.cos(eps)) / 2.0
+    r_q = np.sin(np.minimum(eps, math.pi / 2))
+    live = np.flatnonzero(eps > 0)
+    rows = np.vstack([r_p[live, None] * m0[live], r_q[live, None] * n0[live]])
+    return Channels(((1.0 - r_p)[:, None] * m0).astype(np.complex128),
+                    rows.astype(np.complex128), np.concatenate([live, live]))
+
+
+@dataclass(frozen=True)
+class RiccatiCertificate:
+    """``circular`` = :func:`certified_rate` of (``lyapunov``, ``scales``, ``skew``): the
+    multipliers S = diag(scales), G = diag(skew), one per channel of :func:`channels`."""
+
+    circular: float
+    lyapunov: NDArray[np.complex128]
+    scales: NDArray[np.float64]
+    skew: NDArray[np.float64]
+    sweeps: int
+
+
+def _schur_terms(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64],
+                 g: NDArray[np.float64]) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """``Z(0)`` and ``Y = P B + i C^H G``."""
+    y = p[:, ch.agents] + 1j * ch.rows.conj().T * g
+    z = (ch.centre.conj().T @ p + p @ ch.centre + (ch.rows.conj().T * s) @ ch.rows
+         + (y / s) @ y.conj().T)
+    return z, y
+
+
+def certified_rate(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64],
+                   g: NDArray[np.float64]) -> float:
+    """The least gamma that (P, S, G) certifies: ``lambda_max(P^{-1} Z(0)) / 2`` plus a relative
+    margin (``inf`` unless P > 0 and S > 0)."""
+    p = (p + p.conj().T) / 2.0
+    if not (np.all(s > 0) and np.all(np.isfinite(s)) and np.all(np.isfinite(g))):
+        return math.inf
+    try:
+        half = np.linalg.inv(np.linalg.cholesky(p))
+    except np.linalg.LinAlgError:
+        return math.inf
+    z, _ = _schur_terms(ch, p, s, g)
+    h = half @ z @ half.conj().T
+    top = float(np.linalg.eigvalsh((h + h.conj().T) / 2.0)[-1]) / 2.0
+    return top + STRICT * max(abs(top), 1e-300) if math.isfinite(top) else math.inf
+
+
+def _multipliers(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64],
+                 g: NDArray[np.float64]
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """(S, G) lowering the rate P certifies: L-BFGS-B on (log s, g) from (s, g). In
+    ``y = L^H z`` (``P = L L^H``) the rate is ``lambda_max(H) / 2`` with
+    ``H = L^{-1} Z(0) L^{-H}``; for its top eigenvector x, ``u = C L^{-H} x`` and
+    ``b = L^H B``-part ``- i g u`` give ``x^H H x = const + sum_k s_k |u_k|^2 + |b_k|^2 / s_k``."""
+    chol = np.linalg.cholesky((p + p.conj().T) / 2.0).astype(np.complex128)
+    inv = np.linalg.inv(chol)
+    rows = ch.rows @ inv.conj().T  # C L^{-H}
+    into = chol.conj().T[:, ch.agents]  # L^{-1} P B = L^H B
+    base = inv @ (ch.centre.conj().T @ p + p @ ch.centre) @ inv.conj().T
+    base = ((base + base.conj().T) / 2.0).astype(np.complex128)
+    m = len(s)
+
+    def value(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        scale, skew = np.exp(x[:m]), x[m:]
+        top_value, top = _top(base, rows, into, scale, skew)
+        u = rows @ top
+        b = into.conj().T @ top - 1j * skew * u  # Y^H x
+        du, db = np.abs(u) ** 2, np.abs(b) ** 2
+        grad_log = (du * scale - db / scale) / 2.0
+        grad_skew = np.real(np.conj(b) * (-1j * u)) / scale
+        return top_value / 2.0, np.concatenate([grad_log, grad_skew])
+
+    x0 = np.concatenate([np.log(np.clip(s, math.exp(-LOG_SCALE_BOUND),
+                                        math.exp(LOG_SCALE_BOUND))), g])
+    bounds = [(-LOG_SCALE_BOUND, LOG_SCALE_BOUND)] * m + [(None, None)] * m
+    evaluations = int(np.clip(MULTIPLIER_WORK / ch.n ** 3, *MULTIPLIER_EVALUATIONS))
+    with np.errstate(all="ignore"):
+        found = minimize(value, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                         options={"maxfun": evaluations, "maxiter": evaluations})
+    x = found.x if np.all(np.isfinite(found.x)) else x0
+    s_new, g_new = np.exp(x[:m]), x[m:]
+    return s_new, g_new, certified_rate(ch, p, s_new, g_new)
+
+
+def _top(base: NDArray[np.complex128], rows: NDArray[np.complex128],
+         into: NDArray[np.complex128], scale: NDArray[np.float64], skew: NDArray[np.float64]
+         ) -> tuple[float, NDArray[np.complex128]]:
+    """Top eigenpair of ``H = base + R^H S R + Y S^{-1} Y^H``, ``Y = into + i R^H G``: one
+    n x 2m product and the top of one Hermitian eigenproblem (dense: the optimiser drives the
+    top eigenvalues together, where Lanczos needs hundreds of products, measured)."""
+    y = into + 1j * rows.conj().T * skew
+    left = np.hstack([rows.conj().T * scale, y / scale])
+    h = base + left @ np.vstack([rows, y.conj().T])
+    n = base.shape[0]
+    vals, vecs = scipy.linalg.eigh((h + h.conj().T) / 2.0, subset_by_index=[n - 1, n - 1],
+                                   driver="evr", check_finite=False)
+    return float(vals[-1]), vecs[:, -1]
+
+
+def _riccati(ch: Channels, s: NDArray[np.float64], g: NDArray[np.float64], lo: float,
+             hi: float) -> NDArray[np.complex128] | None:
+    """The stabilizing Riccati solution at the least gamma in [lo, hi] (bisection to
+    BISECTION_TOL) whose Hamiltonian has no imaginary eigenvalue; None when hi has one."""
+    n = ch.n
+    eye = np.eye(n)
+    tilted = ch.centre - 1j * _to_agents(ch, (g / s)[:, None] * ch.rows)
+    r = np.diag(_to_agents(ch, 1.0 / s)).astype(np.complex128)
+    q = (ch.rows.conj().T * (s + g * g / s)) @ ch.rows
+    ham0 = np.block([[tilted, r], [-q, -tilted.conj().T]])
+    flip = np.concatenate([np.ones(n), -np.ones(n)])
+
+    def separated(gamma: float) -> bool:
+        if np.linalg.eigvals(tilted - gamma * eye).real.max() >= 0.0:
+            return False
+        vals = np.linalg.eigvals(ham0 - gamma * np.diag(flip))
+        return bool(np.abs(vals.real).min() > IMAGINARY_TOL * np.abs(vals).max())
+
+    if not separated(hi):
+        return None
+    lo = min(max(lo, 0.0), hi)
+    while hi - lo > BISECTION_TOL * abs(hi):
+        mid = (lo + hi) / 2.0
+        if separated(mid):
+            hi = mid
+        else:
+            lo = mid
+    _, vecs, stable = scipy.linalg.schur(ham0 - hi * np.diag(flip), output="complex",
+                                         sort="lhp")
+    if stable != n:
+        return None
+    try:
+        x = vecs[n:, :n] @ np.linalg.inv(vecs[:n, :n])
+    except np.linalg.LinAlgError:
+        return None
+    x = (x + x.conj().T) / 2.0
+    solution: NDArray[np.complex128] = (x / max(float(np.trace(x).real), 1e-300)).astype(
+        np.complex128)
+    return solution
+
+
+def _to_agents(ch: Channels, values: NDArray[np.float64] | NDArray[np.complex128]
+               ) -> NDArray[np.complex128]:
+    """B applied to per-channel values (rows or scalars): each summed into its agent's row."""
+    out = np.zeros((ch.n, *values.shape[1:]), dtype=np.complex128)
+    np.add.at(out, ch.agents, values)
+    return out
+
+
+def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float = 0.0,
+                  multipliers: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+                  sweeps: int = SWEEPS) -> RiccatiCertificate | None:
+    """The smallest rate certified along ``sweeps`` alternations from the Lyapunov matrix
+    ``start`` (e.g. the structured bound's) and ``multipliers`` (S, G; default S = I, G = 0);
+    ``lower`` (a rate no common P can beat, e.g. the attained alpha) floors the bisection.
+    None when nothing finite is certified."""
+    if len(ch.agents) == 0:
+        return None
+    p = start / max(float(np.trace(start).real), 1e-300)
+    m = len(ch.agents)
+    s, g = multipliers if multipliers is not None else (np.ones(m), np.zeros(m))
+    try:
+        s, g, rate = _multipliers(ch, p, s, g)
+    except np.linalg.LinAlgError:
+        return None
+    best = RiccatiCertificate(rate, p, s, g, 0)
+    for sweep in range(1, sweeps + 1):
+        if not math.isfinite(best.circular):
+            break
+        try:
+            x = _riccati(ch, s, g, lower, best.circular)
+            if x is None:
+                break
+            s, g, rate = _multipliers(ch, x, s, g)
+        except np.linalg.LinAlgError:
+            break
+        if rate < best.circular:
+            done = rate > (1.0 - PROGRESS) * best.circular
+            best = RiccatiCertificate(rate, x, s, g, sweep)
+            if done:
+                break
+    return best if math.isfinite(best.circular) else None

@@ -1,0 +1,92 @@
+"""The full-matrix Riccati bound: its rate is the S-procedure LMI's for the returned matrices
+(checked on the whole LMI, not its Schur complement), it holds at vertices and samples of the
+box, and it closes the wide-box gap the block-diagonal bound leaves."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+from scipy.linalg import eigh
+
+from gtp.analysis.sensitivity import circular_block
+from gtp.solvers.certificate import certified_bound
+from gtp.solvers.riccati import Channels, RiccatiCertificate, channels, riccati_bound
+from gtp.solvers.structured import ModalSplit, lyapunov_matrix, structured_bound
+from gtp.solvers.worst_case import worst_case
+from tests.corpus import CorpusDesign, hard_corpus
+
+
+def _design(name: str) -> CorpusDesign:
+    return next(d for d in hard_corpus(12) if d.name == name)
+
+
+def _bound(design: CorpusDesign, eps: NDArray[np.float64]
+           ) -> tuple[Channels, RiccatiCertificate, float]:
+    split = ModalSplit(design.network, design.pair)
+    structured = structured_bound(split, eps)
+    ch = channels(design.network, design.pair, eps)
+    found = riccati_bound(ch, lyapunov_matrix(split, structured))
+    assert found is not None
+    return ch, found, structured.circular
+
+
+def _lmi(ch: Channels, found: RiccatiCertificate, gamma: float) -> NDArray[np.complex128]:
+    """``[[A^H P + P A + C^H S C, P B + i C^H G], [(.)^H, -S]]`` with A = Mc - gamma I."""
+    p, s, g = found.lyapunov, found.scales, found.skew
+    b = np.zeros((ch.n, len(ch.agents)))
+    b[ch.agents, np.arange(len(ch.agents))] = 1.0
+    a = ch.centre - gamma * np.eye(ch.n)
+    top = a.conj().T @ p + p @ a + ch.rows.conj().T @ np.diag(s) @ ch.rows
+    side = p @ b + 1j * ch.rows.conj().T @ np.diag(g)
+    out: NDArray[np.complex128] = np.block([[top, side], [side.conj().T, -np.diag(s)]])
+    return out
+
+
+def test_the_reported_rate_is_the_lmi_of_the_returned_matrices() -> None:
+    design = _design("follower_edge-n10-d3-s1800064")
+    ch, found, _ = _bound(design, np.full(design.network.n, 1e-2))
+    assert np.all(found.scales > 0) and np.linalg.eigvalsh(found.lyapunov)[0] > 0
+    assert np.linalg.eigvalsh(_lmi(ch, found, found.circular))[-1] < 0
+    # and no slack beyond the rounding margin: slightly below, the LMI fails
+    assert np.linalg.eigvalsh(_lmi(ch, found, found.circular * (1 - 1e-6)))[-1] > 0
+
+
+@pytest.mark.parametrize(("name", "eps"), [
+    ("follower_edge-n10-d3-s1800064", 1e-2),
+    pytest.param("lognormal-n12-d2-s1800062", 3e-3, marks=pytest.mark.slow)])  # 1.4 s CPU
+def test_growth_in_its_metric_at_vertices_and_samples(name: str, eps: float) -> None:
+    design = _design(name)
+    box = np.full(design.network.n, eps)
+    _, found, _ = _bound(design, box)
+    p, rng = found.lyapunov, np.random.default_rng(7)
+    lap, pair = design.network.laplacian, design.pair
+    for k in range(300):
+        delta = rng.choice([-1.0, 1.0], box.size) * box if k % 2 else rng.uniform(-box, box)
+        m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
+        assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= found.circular
+
+
+@pytest.mark.slow  # 2.9 s CPU
+def test_wide_box_on_a_lattice_closes_the_block_diagonal_gap() -> None:
+    """lattice n = 21 at eps = 1e-2: the structured bound is 3.0x alpha (modes at other
+    frequencies coupled entry by entry); the full P is within 10 % and the certificate
+    reports it."""
+    design = _design("lattice-n21-d2-s1800061")
+    box = np.full(design.network.n, 1e-2)
+    alpha = worst_case(design.network, design.pair, box).alpha
+    _, found, structured = _bound(design, box)
+    assert structured > 2.5 * alpha
+    assert alpha <= found.circular <= 1.1 * alpha
+    cert = certified_bound(design.network, design.pair, box, lower=alpha)
+    assert cert.method == "riccati" and cert.riccati is not None
+    assert cert.alpha_upper is not None and alpha <= cert.alpha_upper <= 1.1 * alpha
+    assert np.array_equal(cert.lyapunov(), cert.riccati.lyapunov)
+
+
+def test_an_agent_without_error_has_no_channel() -> None:
+    design = _design("follower_edge-n10-d3-s1800064")
+    box = np.full(design.network.n, 1e-2)
+    box[3] = 0.0
+    ch = channels(design.network, design.pair, box)
+    assert len(ch.agents) == 2 * (design.network.n - 1) and 3 not in ch.agents
