@@ -143,7 +143,8 @@ def test_larger_design_is_certified_by_the_structured_bound(
     assert main(["margins", str(path)]) == 0
     doc = json.loads(capsys.readouterr().out)
     cert = doc["certified"]
-    assert cert["status"] == "certified" and cert["method"] == "structured"
+    # no SDP above SDP_MAX_AGENTS: the structured bound, or the Riccati one where tighter
+    assert cert["status"] == "certified" and cert["method"] in ("structured", "riccati")
     assert cert["alpha_upper"] >= doc["worst_case"]["alpha"] > 0 and cert["solves"] == 0
     assert 0 < doc["margin"]["guaranteed_bound"] <= doc["margin"]["bound"]
 
