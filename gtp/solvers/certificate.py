@@ -340,15 +340,19 @@ def certified_bound(
     ``|dtheta_i| <= eps_i`` (SPEC section 4). ``lower`` is a known lower bound (the attained
     alpha); ``split`` reuses the eps-independent modal data across calls; ``riccati`` and
     ``sdp`` force those bounds on or off (default: each runs where the design is small enough
-    and the smaller bound so far exceeds ``RICCATI_WORTH`` / ``SDP_WORTH`` times ``lower``).
+    and the smaller bound so far exceeds ``RICCATI_WORTH`` / ``SDP_WORTH`` times ``lower``; the
+    Riccati bound above SDP_MAX_AGENTS, or where the SDP is off).
     ``eps``: n bounds as :func:`gtp.solvers.worst_case.per_agent` checked them (trusted here)."""
     split = split if split is not None else ModalSplit(network, pair)
     structured, reasons = _structured(split, eps)
     circular = structured.circular if structured is not None else math.inf
     method = "structured" if structured is not None else None
     floor = max(lower, 1e-300)
+    # up to SDP_MAX_AGENTS the SDP (P and multipliers jointly optimal) supersedes it; the paper's
+    # Riccati bound costs 0.3 s CPU there and is looser (1.9x alpha at 1e-3)
+    sdp_size = network.n <= SDP_MAX_AGENTS and sdp is not False
     run_riccati = riccati if riccati is not None else (
-        network.n <= RICCATI_MAX_AGENTS and circular > RICCATI_WORTH * floor)
+        not sdp_size and network.n <= RICCATI_MAX_AGENTS and circular > RICCATI_WORTH * floor)
     scaled = _riccati(network, pair, eps, split, structured, lower) if run_riccati else None
     if run_riccati and scaled is None:
         reasons.append("the Riccati bound found no certifiable multiplier")

@@ -103,7 +103,6 @@ def test_a_failed_certificate_keeps_the_worst_case(monkeypatch: pytest.MonkeyPat
     cert = doc["certified"]
     assert cert["status"] == "failed" and cert["alpha_upper"] is None and cert["gap"] is None
     assert "structured bound unavailable" in cert["reason"] and "SDP" in cert["reason"]
-    assert "Riccati" in cert["reason"]
     assert doc["margin"]["guaranteed_bound"] is None and doc["margin"]["guaranteed_reason"]
 
 
