@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from multiprocessing.context import ForkServerContext
 from multiprocessing.process import BaseProcess
+from multiprocessing.reduction import ForkingPickler
 from typing import Any
 
 log = logging.getLogger("gtp.workers")
@@ -265,7 +266,7 @@ class WorkerPool:
             finally:
                 with self._mu:
                     del self._running[k]
-            lost = outcome != "ok" and not isinstance(value, WorkerFailed)
+            lost = outcome == "error" and not isinstance(value, WorkerFailed)
             if lost:
                 slot.stop()  # reaped before the caller hears of it: its CPU is free by then
             if outcome == "ok":
@@ -279,12 +280,18 @@ class WorkerPool:
                     log.exception("could not restart a worker process")
 
     def _call(self, slot: _Slot, call: _Call) -> tuple[str, Any]:
+        """("ok", value), ("error", a Worker* exception), or ("unsent", why the call could not
+        be pickled: the caller's bug, raised to it; the worker untouched, this thread alive)."""
+        try:
+            message = ForkingPickler.dumps((call.fn, call.args))
+        except Exception as exc:  # whatever a __reduce__ raises goes to the caller
+            return "unsent", exc
         try:
             conn = slot.ensure()
             with self._mu:  # an abort() before this point must not reach a fresh process
                 if call.aborted:
                     return "error", WorkerAborted()
-                conn.send((call.fn, call.args))
+                conn.send_bytes(message)  # what conn.send does after pickling
             if not wait([conn], timeout=call.timeout):
                 slot.kill()
                 return "error", WorkerTimeout(call.timeout)

@@ -105,6 +105,22 @@ def test_an_exception_fails_its_call_and_the_worker_lives_on(pool: WorkerPool) -
     assert pool.submit(pid).result(timeout=60) == before
 
 
+def test_an_unpicklable_call_fails_to_its_caller_and_the_pool_lives_on(pool: WorkerPool
+                                                                          ) -> None:
+    """A local function cannot be sent by name: the caller gets the pickling error, the same
+    worker (and its dispatching thread: it once died here, leaving the future unresolved)
+    answers the next call."""
+    before = pool.submit(pid).result(timeout=60)
+
+    def local() -> None:
+        raise AssertionError("never run")
+
+    with pytest.raises((AttributeError, TypeError)):
+        pool.submit(local).result(timeout=60)
+    assert pool.healthy()
+    assert pool.submit(pid).result(timeout=60) == before
+
+
 def test_a_dying_worker_fails_only_its_call(pool: WorkerPool) -> None:
     with pytest.raises(WorkerDied):
         pool.submit(die).result(timeout=60)

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-import gtp.service.batch.jobs as jobs_module
+import gtp.core.tasks.simulate as simulate_task
 from gtp.service.http.app import create_app
 from gtp.service.settings import Settings
 from tests.helpers import PAPER_JSON
@@ -48,8 +48,10 @@ def test_rendering_is_stopped_at_the_deadline_and_not_done_here(
     def not_here(*_: Any) -> None:
         raise AssertionError("rendered in the HTTP process")
 
-    monkeypatch.setattr(jobs_module, "render_report", not_here)  # the workers have their own
-    monkeypatch.setattr(jobs_module, "render_plots", not_here)
+    # Both renderings re-simulate first (9-13 s for the paper on a quiet machine): patched here
+    # only, since the workers come from the forkserver's own imports. (Patching the rendering
+    # functions themselves made them unpicklable: the calls never reached a worker.)
+    monkeypatch.setattr(simulate_task, "run_simulation", not_here)
     paper = json.loads(PAPER_JSON.read_text())
     job_id = _analyzed(client, [paper])
     for route in ("report.html", "plots", "plots/fig05_reference_patterns.png"):
