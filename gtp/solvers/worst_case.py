@@ -654,22 +654,40 @@ def _label_top(prob: _Problem, delta: NDArray[np.float64], top: complex,
                branches: Sequence[int]) -> tuple[str, complex]:
     """Which nominal mode the eigenvalue on top at ``delta`` continues: plane modes followed
     along ``t delta`` (all of them up to DENSE_MAX_AGENTS, else the tracked branches); an
-    eigenvalue of the axis block is "other" with its nominal ``mu_j - g_f``."""
+    eigenvalue of the axis block is "other" with its nominal ``mu_j - g_f``. ``top`` may be
+    the conjugate of a plane eigenvalue (the full real A has both: the same real mode), and
+    numpy's eigenvalues of the full A and of the block differ by far more than rounding near a
+    defective cluster, so the nearer block wins, not a fixed tolerance (it took a 2-D follower
+    design's plane mode for an axis one, and 2-D has no axis block)."""
     n = prob.n
     if n <= DENSE_MAX_AGENTS:
         plane = np.linalg.eigvals(prob.block(delta))
-        if np.abs(plane - top).min() > 1e-9 * max(1.0, abs(top)):  # the axis block's
-            axis_nominal = prob.modes.eigenvalues[n:]
+        axis_nominal = prob.modes.eigenvalues[n:]
+        if axis_nominal.size and _axis_distance(prob, delta, top) < _conjugate_distance(
+                plane, top).min():
             j = int(np.argmin(np.abs(axis_nominal - top)))
             return "other", complex(axis_nominal[j])
         targets = prob.modes.eigenvalues[:n].copy()
         for t in _continuation_steps(prob):
             values = np.linalg.eigvals(prob.block(t * delta))
             targets = values[np.argmin(np.abs(values[None, :] - targets[:, None]), axis=1)]
-        j = int(np.argmin(np.abs(targets - top)))
+        j = int(np.argmin(_conjugate_distance(targets, top)))
     else:
         j = min(branches, key=lambda b: abs(_follow(prob, b, delta) - top))
     return prob.label(j), complex(prob.modes.eigenvalues[j])
+
+
+def _conjugate_distance(values: NDArray[Any], z: complex) -> NDArray[np.float64]:
+    """|value - z| or |conj(value) - z|, whichever is smaller, per value."""
+    values = np.asarray(values, dtype=np.complex128)
+    return np.minimum(np.abs(values - z), np.abs(values.conj() - z))
+
+
+def _axis_distance(prob: _Problem, delta: NDArray[np.float64], z: complex) -> float:
+    """Distance from ``z`` to the axis block's spectrum at ``delta`` (3-D only)."""
+    gains = gain_for_angle(prob.pair.mu_a, prob.pair.theta_f + delta)
+    axis = np.linalg.eigvals(-prob.network.laplacian - np.diag(gains))
+    return float(_conjugate_distance(axis, z).min())
 
 
 def _reported(prob: _Problem, delta: NDArray[np.float64], top: complex

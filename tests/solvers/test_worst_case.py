@@ -8,11 +8,13 @@ import itertools
 import numpy as np
 import pytest
 
-from gtp.analysis.network import Network
+from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair
 from gtp.errors import InvalidDesign
+from gtp.solvers.margin import sweep
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.worst_case import _eigenpair_nlp, per_agent, worst_case
+from tests.corpus import _hard_design
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR, all_mode_rates_on, mode_rates_on, random_design
 from tests.helpers import PAPER_NETWORK as PAPER
@@ -110,3 +112,21 @@ def test_mode_names_and_nominal_eigenvalue() -> None:
     assert wc.eigenvalue.real == pytest.approx(wc.alpha, abs=1e-15)
     assert {e.mode for e in wc.extremes} >= {"a", "b"}
     assert wc.reason is None
+
+
+@pytest.mark.slow  # a 5-point sweep: ~6 s CPU
+def test_a_2d_follower_design_labels_its_top_mode_without_an_axis_block() -> None:
+    """A 2-D follower design of the hard corpus whose top eigenvalue in its sweep (numpy on the
+    full 2n x 2n A) differs from the plane block's by more than 1e-9: it was taken for an
+    axis-block mode, and 2-D has none (an argmin of an empty array ended the sweep). Every point
+    now answers with a label, alpha never falls, and each reported alpha is the full A's."""
+    design = _hard_design("follower_edge", 26, 2, 1800058)
+    assert design is not None and design.network.dimension == 2
+    net, pair = design.network, design.pair
+    points = sweep(net, pair, 1e-4, 3e-2, 5)
+    assert all(p.mode in ("a", "b", "other") for p in points)
+    assert all(later.alpha >= earlier.alpha for earlier, later in itertools.pairwise(points))
+    wc = worst_case(net, pair, np.full(net.n, points[2].bound))
+    theta = pair.theta_f + wc.delta_theta
+    full = np.linalg.eigvals(net.system_matrix(theta, gain_for_angle(pair.mu_a, theta)))
+    assert wc.alpha == pytest.approx(full.real.max(), rel=1e-9)
