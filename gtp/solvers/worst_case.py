@@ -52,7 +52,14 @@ from scipy.linalg import lu_factor, lu_solve
 from scipy.optimize import minimize
 from scipy.sparse import csr_matrix
 
-from gtp.analysis.modes import NominalModes, abscissa, follow, mode_rates, nominal_modes
+from gtp.analysis.modes import (
+    NominalModes,
+    abscissa,
+    axis_blocks,
+    follow,
+    mode_rates,
+    nominal_modes,
+)
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair
 from gtp.analysis.rotation import rotation_eigenvector
@@ -460,7 +467,7 @@ def _with_axis(prob: _Problem, delta: NDArray[np.float64], top: complex) -> comp
     gains = gain_for_angle(prob.pair.mu_a, prob.pair.theta_f + delta)
     if -float(gains.min()) <= top.real:
         return top
-    axis = np.linalg.eigvals(-prob.network.laplacian - np.diag(gains))
+    axis = np.linalg.eigvals(axis_blocks(prob.network, prob.pair, delta))
     return max(top, complex(axis[int(np.argmax(axis.real))]), key=lambda z: z.real)
 
 
@@ -685,8 +692,7 @@ def _conjugate_distance(values: NDArray[Any], z: complex) -> NDArray[np.float64]
 
 def _axis_distance(prob: _Problem, delta: NDArray[np.float64], z: complex) -> float:
     """Distance from ``z`` to the axis block's spectrum at ``delta`` (3-D only)."""
-    gains = gain_for_angle(prob.pair.mu_a, prob.pair.theta_f + delta)
-    axis = np.linalg.eigvals(-prob.network.laplacian - np.diag(gains))
+    axis = np.linalg.eigvals(axis_blocks(prob.network, prob.pair, delta))
     return float(_conjugate_distance(axis, z).min())
 
 
