@@ -59,6 +59,14 @@ def circular_block_derivative(
     return n
 
 
+def sine_reach(eps: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``max_{|d| <= eps} |sin d| = sin(min(eps, pi/2))`` (``M(theta_f + d) = cos d M0 + sin d N0``
+    row by row: the radius of the sine term over the box, which ``sin eps`` understates once
+    eps > pi/2)."""
+    out: NDArray[np.float64] = np.sin(np.minimum(np.asarray(eps, dtype=np.float64), np.pi / 2))
+    return out
+
+
 def rotation_derivative(theta: float, axis: NDArray[np.float64], dimension: int
                         ) -> NDArray[np.float64]:
     """``R'(theta)``: ``cos(t) K + sin(t) K^2`` in 3-D (derivative of Rodrigues' formula)."""

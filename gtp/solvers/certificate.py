@@ -50,7 +50,7 @@ from numpy.typing import NDArray
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
 from gtp.solvers.riccati import RiccatiCertificate, channels, riccati_bound
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.structured import ModalSplit, StructuredBound, lyapunov_matrix, structured_bound
@@ -196,7 +196,7 @@ def _lft(lap: NDArray[np.float64], pair: Pair, eps: NDArray[np.float64]) -> _Lft
     m0 = circular_block(lap, pair.mu_a, th)
     n0 = circular_block_derivative(lap, pair.mu_a, th)
     r_p = (1.0 - np.cos(eps)) / 2.0
-    return _Lft((1.0 - r_p)[:, None] * m0, np.sin(eps)[:, None] * n0, m0, r_p)
+    return _Lft((1.0 - r_p)[:, None] * m0, sine_reach(eps)[:, None] * n0, m0, r_p)
 
 
 def certified_gamma(

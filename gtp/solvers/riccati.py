@@ -40,7 +40,7 @@ from scipy.optimize import minimize
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
 
 SWEEPS = 6  # alternations "P by Riccati, then the multipliers for that P", at most
 PROGRESS = 0.02  # and only while each lowers the rate by this fraction
@@ -74,7 +74,7 @@ def channels(network: Network, pair: Pair, eps: NDArray[np.float64]) -> Channels
     m0 = circular_block(lap, pair.mu_a, th)
     n0 = circular_block_derivative(lap, pair.mu_a, th)
     r_p = (1.0 - np.cos(eps)) / 2.0
-    r_q = np.sin(np.minimum(eps, math.pi / 2))
+    r_q = sine_reach(eps)
     live = np.flatnonzero(eps > 0)
     rows = np.vstack([r_p[live, None] * m0[live], r_q[live, None] * n0[live]])
     return Channels(((1.0 - r_p)[:, None] * m0).astype(np.complex128),

@@ -51,7 +51,7 @@ from scipy.spatial import ConvexHull
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
 
 SPHERE_COARSE = 400  # grid points on the Bloch sphere during the rho search
 SPHERE_FINE = 4000  # grid points for the reported bound
@@ -218,11 +218,11 @@ class ModalSplit:
         """B: entrywise maxima of |E_jl| over the box, plus the nominal's rounding residual."""
         if np.all(eps == eps[0]):
             cos_part, sin_part = self._uniform
-            b = (1.0 - math.cos(eps[0])) * cos_part + math.sin(eps[0]) * sin_part
+            b = (1.0 - math.cos(eps[0])) * cos_part + float(sine_reach(eps[0])) * sin_part
         else:
             _, w, mv, nv, _ = self.basis
             aw = np.abs(w)
-            b = (aw * (1.0 - np.cos(eps))) @ np.abs(mv) + (aw * np.sin(eps)) @ np.abs(nv)
+            b = (aw * (1.0 - np.cos(eps))) @ np.abs(mv) + (aw * sine_reach(eps)) @ np.abs(nv)
         return b + self.residual
 
     @cached_property
@@ -351,7 +351,7 @@ class _Bounds:
         self.diag = split.nominal.diagonal().real + arc_gain(
             *split.diagonal_terms, eps[None, :]).sum(axis=1)
         self.c_half = np.sqrt(1.0 - np.cos(eps))
-        self.s_half = np.sqrt(np.sin(eps))
+        self.s_half = np.sqrt(sine_reach(eps))
         self.uniform = bool(np.all(eps == eps[0]))
         self.residual = float(np.linalg.norm(split.residual))
         self._fast: dict[int, _Fast] = {}

@@ -7,7 +7,12 @@ import pytest
 
 from gtp.analysis.network import gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, feasible_pairs
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sensitivities
+from gtp.analysis.sensitivity import (
+    circular_block,
+    circular_block_derivative,
+    sensitivities,
+    sine_reach,
+)
 from gtp.analysis.spectrum import spectrum
 from tests.helpers import PAPER_AXIS, PAPER_L, random_design
 
@@ -72,3 +77,13 @@ def test_rows_are_exact_in_cos_and_sin() -> None:
     exact = circular_block(PAPER_L, pair.mu_a, nominal + delta)
     np.testing.assert_allclose(np.cos(delta)[:, None] * m0 + np.sin(delta)[:, None] * n0, exact,
                                atol=1e-13)
+
+
+@pytest.mark.parametrize("eps", [1e-3, 0.5, 1.5, np.pi / 2, 1.8, 2.5, 3.1])
+def test_sine_reach_is_the_largest_sine_over_the_box(eps: float) -> None:
+    """The radius of the sine term the certificates use: a dense grid of |d| <= eps reaches it
+    and never exceeds it (``sin eps`` falls short once eps > pi/2, where d = pi/2 is inside)."""
+    grid = np.linspace(-eps, eps, 20_001)
+    assert float(sine_reach(np.array(eps))) == pytest.approx(np.abs(np.sin(grid)).max(),
+                                                             abs=1e-8)
+    assert np.abs(np.sin(grid)).max() <= float(sine_reach(np.array(eps))) + 1e-15

@@ -10,9 +10,9 @@ from scipy.linalg import eigh, expm
 
 from gtp.analysis.network import Network, gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, feasible_pairs
-from gtp.analysis.sensitivity import circular_block
+from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 from gtp.analysis.spectrum import spectrum
-from gtp.solvers.certificate import SDP_DIGITS, Certificate, certified_bound, round_up
+from gtp.solvers.certificate import SDP_DIGITS, Certificate, _lft, certified_bound, round_up
 from gtp.solvers.worst_case import per_agent, worst_case
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR, random_design
@@ -177,3 +177,17 @@ def test_reported_digits_are_the_ones_the_tolerance_supports() -> None:
     first, second = round_up(0.0144646, SDP_DIGITS), round_up(0.0144720, SDP_DIGITS)
     assert first == second == 0.0145
     assert round_up(0.0145, SDP_DIGITS) == 0.0145 and round_down(7.349e-4, 3) == 7.34e-4
+
+
+@pytest.mark.parametrize("width", [1.0, 2.0, 2.8])
+def test_the_sdp_box_covers_the_sine_term_of_every_angle_in_it(width: float) -> None:
+    """The LMI's q-channels are diag(r_q) N0 with |q_i / r_q_i| <= 1 assumed: r_q must reach
+    max |sin d_i| over the box. With sin(eps) it fell short once eps > pi/2 (eps = 2.8: 0.33
+    against 1), and the bound no longer covered angles near pi/2."""
+    eps = np.full(PAPER.n, width)
+    lft = _lft(PAPER.laplacian, PAPER_PAIR, eps)
+    n0 = circular_block_derivative(PAPER.laplacian, PAPER_PAIR.mu_a,
+                                   np.full(PAPER.n, PAPER_PAIR.theta_f))
+    radius = np.abs(lft.channels).sum(axis=1) / np.abs(n0).sum(axis=1)
+    angles = np.linspace(-width, width, 2001)
+    assert np.all(radius >= np.abs(np.sin(angles)).max() - 1e-12)
