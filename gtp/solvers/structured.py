@@ -97,7 +97,9 @@ def arc_gain(p: NDArray[np.float64], q: NDArray[np.float64], eps: NDArray[np.flo
         inside = np.abs(np.arctan2(q, p)) <= eps
     if inside.any():
         pi, qi = p[inside], q[inside]
-        value[inside] = qi * qi / (np.hypot(pi, qi) + pi)  # R - p without cancellation
+        radius_plus_p = np.hypot(pi, qi) + pi  # 0 only where p = q = 0 (a zero entry)
+        value[inside] = np.divide(qi * qi, radius_plus_p, out=np.zeros_like(qi),
+                                  where=radius_plus_p > 0)  # R - p without cancellation
     return value
 
 

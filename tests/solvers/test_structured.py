@@ -34,6 +34,15 @@ def test_arc_gain_is_the_maximum_over_the_arc(eps: float) -> None:
     assert np.allclose(value, brute, atol=2e-6 * eps * np.abs(q).max() + 1e-15)
 
 
+@pytest.mark.parametrize("eps", [0.3, 2.5])
+def test_arc_gain_of_a_zero_entry_is_zero(eps: float) -> None:
+    """A zero entry (p = q = 0: an absent edge) gains nothing; beyond pi/2 it once gave
+    0 / 0 = NaN in the closed form."""
+    p, q = np.array([[0.0, 1.0, -1.0]]), np.array([[0.0, 0.0, 0.5]])
+    value = arc_gain(p, q, np.full((1, 3), eps))
+    assert np.all(np.isfinite(value)) and value[0, 0] == 0.0
+
+
 def test_the_polytope_contains_the_sphere() -> None:
     vertices = circumscribed_vertices(400)
     hull = ConvexHull(vertices)
