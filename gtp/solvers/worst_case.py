@@ -578,12 +578,19 @@ def _branch_extreme(prob: _Problem, j: int, direction: str, starts: list[NDArray
     """Branch j pushed up or down from each start; the best point by the branch's own rate
     (followed from its nominal eigenvalue) and every candidate seen (for the all-mode pool)."""
     sign = 1.0 if direction == "max" else -1.0
+    # The branch followed at every start, then at every optimiser's point, in one batched
+    # continuation each (small n: a continuation per point cost ~0.1 s of a 10-agent run)
+    at_starts = _followed(prob, j, starts)
+    ascents = [_ascend(prob, start, sign, *_seeded(prob, j, start, complex(value)))
+               for start, value in zip(starts, at_starts, strict=True)]
+    found_all = [cand for found, _ in ascents for cand in found]
+    at_found = iter(_followed(prob, j, found_all) if found_all else ())
     best: Extreme | None = None
     seen: list[NDArray[np.float64]] = []
-    for start in starts:
-        found, status = _ascend(prob, start, sign, *_seeded(prob, j, start))
-        cands = [*found, start]  # the start too: never worse than the vertex
-        for cand, value in zip(cands, _followed(prob, j, cands), strict=True):
+    for start, at_start, (found, status) in zip(starts, at_starts, ascents, strict=True):
+        # the start too: never worse than the vertex
+        cands = [(cand, next(at_found)) for cand in found] + [(start, at_start)]
+        for cand, value in cands:
             seen.append(cand)
             if best is None or sign * value.real > sign * best.rate:
                 best = Extreme(prob.label(j), direction, value.real, value, cand,
@@ -593,14 +600,14 @@ def _branch_extreme(prob: _Problem, j: int, direction: str, starts: list[NDArray
     return best, seen
 
 
-def _seeded(prob: _Problem, j: int, start: NDArray[np.float64]
+def _seeded(prob: _Problem, j: int, start: NDArray[np.float64], followed: complex
             ) -> tuple[complex, NDArray[np.complex128], NDArray[np.complex128]]:
-    """Branch j's eigentriple at ``start``: at its followed eigenvalue for small n (in a
-    cluster the first-order prediction can be nearer another branch), else by inverse iteration
-    from the prediction."""
+    """Branch j's eigentriple at ``start``: at its ``followed`` eigenvalue there for small n (in
+    a cluster the first-order prediction can be nearer another branch), else by inverse
+    iteration from the prediction."""
     if prob.n > IPOPT_MAX_AGENTS:
         return _eigentriple(prob, start, prob.predicted(j, start), prob.right(j), prob.left(j))
-    return _eigenpair_at(prob, start, _follow(prob, j, start))
+    return _eigenpair_at(prob, start, followed)
 
 
 def _lowest(prob: _Problem, j: int, starts: list[NDArray[np.float64]],
@@ -616,13 +623,19 @@ def _lowest(prob: _Problem, j: int, starts: list[NDArray[np.float64]],
     else:
         values = np.array([prob.predicted(j, d).real for d in pool])
     large = prob.n > LARGE_STARTS_MAX_AGENTS  # an LU costs ~0.1-0.5 s: one descent, no polish
-    picks = [pool[k] for k in np.argsort(values, kind="stable")[:1 if large else POOL_DESCENTS]
-             if not any(np.array_equal(pool[k], s) for s in starts)]
+    picks: list[NDArray[np.float64]] = []
+    for k in np.argsort(values, kind="stable")[:1 if large else POOL_DESCENTS]:
+        # a point already descended from (the pool repeats vertices) gives the same descent
+        if not any(np.array_equal(pool[k], s) for s in [*starts, *picks]):
+            picks.append(pool[k])
     for _ in range(0 if not picks else 1 if large else POLISH_ROUNDS):
         more, _ = _branch_extreme(prob, j, "min", picks)
         if not more.rate < low.rate - 1e-15 * max(1.0, abs(low.rate)):
             break
-        low, picks = more, [more.delta_theta]
+        low = more
+        if any(np.array_equal(more.delta_theta, p) for p in picks):
+            break  # a start that no descent improved: from it again is the same descent
+        picks = [more.delta_theta]
     return low
 
 
