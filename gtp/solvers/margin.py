@@ -116,12 +116,12 @@ def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol
              step: float) -> tuple[float, int]:
     """Largest eps in (0, MAX_BOUND] with ``rate(eps) <= limit`` (rate nondecreasing), to
     ``rel_tol``; the bracket grows from ``guess`` by factors ``step``."""
-    calls = 0
+    known: dict[float, float] = {}  # Brent's method starts by valuing the bracket's ends again
 
     def excess(eps: float) -> float:
-        nonlocal calls
-        calls += 1
-        return rate(eps) - limit
+        if eps not in known:
+            known[eps] = rate(eps) - limit
+        return known[eps]
 
     lo, hi = None, None
     eps = min(guess, MAX_BOUND)
@@ -129,18 +129,18 @@ def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol
         if excess(eps) <= 0.0:
             lo = eps
             if eps >= MAX_BOUND:
-                return MAX_BOUND, calls
+                return MAX_BOUND, len(known)
             eps = min(eps * step, MAX_BOUND)
         else:
             hi = eps
             eps /= step
         if eps < MIN_BOUND:
-            return 0.0, calls
+            return 0.0, len(known)
     root = brentq(excess, lo, hi, xtol=rel_tol * lo, rtol=rel_tol)
     safe = max(lo, float(root) * (1.0 - rel_tol))  # on the safe side of the tolerance
     if safe != lo and excess(safe) > 0.0:  # checked, not interpolated
         safe = lo
-    return safe, calls
+    return safe, len(known)
 
 
 def margin(
@@ -232,31 +232,31 @@ def _upper(network: Network, pair: Pair, eps: float, split: ModalSplit, riccati:
 def _structured_margin(network: Network, pair: Pair, attained: float, limit: float,
                        split: ModalSplit) -> tuple[float | None, int, str | None]:
     """The root of the structured bound below eps* (Brent), rounded down."""
-    calls = 0
+    known: dict[float, float] = {}  # Brent's method starts by valuing the bracket's ends again
 
     def upper(eps: float) -> float:
-        nonlocal calls
-        calls += 1
-        return _upper(network, pair, eps, split, riccati=False)
+        if eps not in known:
+            known[eps] = _upper(network, pair, eps, split, riccati=False)
+        return known[eps]
 
     first = upper(attained)
     if first <= limit:
-        return attained, calls, None  # eps* itself: never above the attained margin
+        return attained, len(known), None  # eps* itself: never above the attained margin
     # eps* fails, so the root is bracketed from above by it; the linear guess from below
     hi = attained
     lo = attained * limit / first if first < UNCERTIFIED else attained / 10.0
     while upper(lo) > limit:
         hi, lo = lo, lo / 4.0
         if lo < MIN_BOUND:
-            return None, calls, (f"no bound above {MIN_BOUND:g} rad has a certified growth "
-                                 "rate within the limit")
+            return None, len(known), (f"no bound above {MIN_BOUND:g} rad has a certified "
+                                      "growth rate within the limit")
     root = brentq(lambda eps: upper(eps) - limit, lo, hi, xtol=GUARANTEED_REL_TOL * lo,
                   rtol=GUARANTEED_REL_TOL)
     found = max(lo, float(root) * (1.0 - GUARANTEED_REL_TOL))
     found = found if upper(found) <= limit else lo  # certified, not interpolated
     # the digits the tolerance supports, rounded down: a smaller box, still certified (the
     # Lyapunov function of a box holds in every box inside it)
-    return round_down(found, GUARANTEED_DIGITS), calls, None
+    return round_down(found, GUARANTEED_DIGITS), len(known), None
 
 
 def _riccati_margin(network: Network, pair: Pair, attained: float, limit: float,
