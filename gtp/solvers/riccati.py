@@ -36,7 +36,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
-from scipy.optimize import minimize
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
@@ -126,6 +125,8 @@ def _multipliers(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64]
     ``y = L^H z`` (``P = L L^H``) the rate is ``lambda_max(H) / 2`` with
     ``H = L^{-1} Z(0) L^{-H}``; for its top eigenvector x, ``u = C L^{-H} x`` and
     ``b = L^H B``-part ``- i g u`` give ``x^H H x = const + sum_k s_k |u_k|^2 + |b_k|^2 / s_k``."""
+    from scipy.optimize import minimize  # here: every margins run imports this module
+
     chol = np.linalg.cholesky((p + p.conj().T) / 2.0).astype(np.complex128)
     inv = np.linalg.inv(chol)
     rows = ch.rows @ inv.conj().T  # C L^{-H}

@@ -44,13 +44,14 @@ import dataclasses
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
-from scipy.optimize import minimize
-from scipy.sparse import csr_matrix
+
+if TYPE_CHECKING:  # scipy.sparse and scipy.optimize serve large n only: imported there
+    from scipy.sparse import csr_matrix
 
 from gtp.analysis.modes import (
     NominalModes,
@@ -258,16 +259,23 @@ def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem
     th = np.full(n, pair.theta_f)
     m0 = circular_block(lap, pair.mu_a, th)
     modes = nominal_modes(network, pair)
+    prob = _Problem(network=network, pair=pair, eps=eps, m0=m0,
+                    n0=circular_block_derivative(lap, pair.mu_a, th), modes=modes,
+                    resolvent=_resolvent(lap, m0, modes) if n >= MODAL_MIN_AGENTS else None)
+    _LAST[:] = [(network, pair, prob)]  # a slice assignment: atomic under the GIL
+    return prob
+
+
+def _resolvent(lap: NDArray[np.float64], m0: NDArray[np.complex128], modes: NominalModes
+               ) -> _Resolvent:
+    from scipy.sparse import csr_matrix
+
+    n = len(lap)
     v, w = modes.right[:, :n].astype(np.complex64), modes.left[:n, :].astype(np.complex64)
-    resolvent = None if n < MODAL_MIN_AGENTS else _Resolvent(
+    return _Resolvent(
         lap=csr_matrix(lap), lap_t=csr_matrix(lap.T), right=v, left=w,
         right_h=np.ascontiguousarray(v.conj().T), left_h=np.ascontiguousarray(w.conj().T),
         nominal=modes.eigenvalues[:n], scale=float(np.abs(m0).sum(axis=0).max()))
-    prob = _Problem(network=network, pair=pair, eps=eps, m0=m0,
-                    n0=circular_block_derivative(lap, pair.mu_a, th), modes=modes,
-                    resolvent=resolvent)
-    _LAST[:] = [(network, pair, prob)]  # a slice assignment: atomic under the GIL
-    return prob
 
 
 def _plane_others(prob: _Problem, count: int) -> list[int]:
@@ -532,6 +540,8 @@ def _ascend(prob: _Problem, start: NDArray[np.float64], sign: float, lam: comple
         rows = -np.sin(delta) * (prob.m0 @ vv) + np.cos(delta) * (prob.n0 @ vv)
         grad = (np.conj(ww) * rows / np.vdot(ww, vv)).real
         return -sign * value.real, -sign * grad
+
+    from scipy.optimize import minimize
 
     iterations = GRADIENT_ITERATIONS
     try:

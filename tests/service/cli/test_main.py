@@ -4,12 +4,14 @@
 from __future__ import annotations
 
 import argparse
+import json
+from pathlib import Path
 
 import pytest
 
 from gtp.core.tasks import TASKS
 from gtp.service.cli.main import COMMANDS, build_parser, main
-from tests.helpers import PAPER_JSON, modules_loaded_by
+from tests.helpers import PAPER_JSON, modules_loaded_by, ring_design
 
 # What `gtp margins FILE` must not have imported when its runner starts: the other commands'
 # modules, the other tasks' schemas, the job store and client, and the heavy libraries of other
@@ -19,6 +21,15 @@ NOT_FOR_MARGINS = (
     "gtp.service.batch", "gtp.core.schemas.simulation", "gtp.core.schemas.spectrum",
     "gtp.core.schemas.synthesis", "gtp.core.schemas.delay", "gtp.core.schemas.probabilistic",
     "cvxpy", "numba", "matplotlib", "fastapi", "scipy.stats",
+)
+# ... and what a whole run on a 10-agent design must not have imported at its end: the SDP (above
+# SDP_MAX_AGENTS agents), the other tasks' solvers and libraries, and scipy's packages no margins
+# step uses (each solver imports its large-n optimiser where it runs: L-BFGS-B, scipy.sparse).
+NOT_IN_A_MARGINS_RUN = (
+    "cvxpy", "clarabel", "numba", "matplotlib", "fastapi", "yaml", "scipy.stats",
+    "scipy.integrate", "scipy.interpolate", "scipy.signal", "gtp.solvers.synthesis",
+    "gtp.solvers.delay", "gtp.solvers.integrator", "gtp.solvers.comparison", "gtp.figures",
+    "gtp.core.schemas.simulation",
 )
 # ... and what `gtp --help` must not import: no command's module, no schema, no solver library.
 NOT_FOR_HELP = (
@@ -45,6 +56,20 @@ def test_margins_imports_nothing_of_the_other_commands_before_its_run() -> None:
     loaded, out = modules_loaded_by(_UP_TO_THE_RUN, (*NOT_FOR_MARGINS, "gtp.core.loading"))
     assert out.strip() == "stopped at the run"  # the stop was reached, after the design loaded
     assert loaded == ["gtp.core.loading"]
+
+
+def test_a_ten_agent_margins_run_imports_no_other_task_s_solver(tmp_path: Path) -> None:
+    design = tmp_path / "ring.json"
+    design.write_text(json.dumps(ring_design(10, skew=0.5)))
+    loaded, out = modules_loaded_by(
+        "from gtp.service.cli.main import main\n"
+        "try:\n"
+        f"    main(['margins', {str(design)!r}])\n"
+        "except SystemExit:\n"
+        "    pass\n", (*NOT_IN_A_MARGINS_RUN, "casadi"))
+    certified = json.loads(out)["certified"]
+    assert certified["status"] == "certified" and certified["method"] == "riccati"  # the whole run
+    assert loaded == ["casadi"]  # IPOPT's worst case (n <= 20), nothing else of the list
 
 
 def test_help_imports_no_command_and_no_schema() -> None:
