@@ -34,6 +34,12 @@ from gtp.errors import InvalidDesign
 
 Distribution = Literal["uniform", "normal"]
 DISTRIBUTIONS: tuple[Distribution, ...] = ("uniform", "normal")
+# The document's defaults and cap (here, not with the sampler: the design schema and the task
+# registry read them on every command's start-up, and the sampler's module costs ~7 ms to import)
+MAX_SAMPLES = 10_000_000
+DEFAULT_ACCURACY = 0.02  # Chernoff accuracy when no sample count is given (N = 6623 at 0.99)
+DEFAULT_CONFIDENCE = 0.99
+DEFAULT_RISK = 0.01
 
 
 @dataclass(frozen=True)

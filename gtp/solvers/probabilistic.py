@@ -31,6 +31,9 @@ from gtp.analysis.modes import Separation, lost_rows, rate_limit, separation
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.probabilistic import (
+    DEFAULT_CONFIDENCE,
+    DEFAULT_RISK,
+    MAX_SAMPLES,
     Distribution,
     chernoff_samples,
     clopper_pearson,
@@ -47,10 +50,6 @@ GRID_POINTS = 17  # degradation curve: log-spaced eps ...
 GRID_SPAN = 32.0  # ... from eps*/2 up to GRID_SPAN * eps* (or the bound)
 REFINE_POINTS = 6  # second pass between eps_q and the next grid point (~4 % resolution)
 EVALUATIONS = 1 + GRID_POINTS + 1 + REFINE_POINTS  # spreads per sample: bound, grid, eps*, refine
-MAX_SAMPLES = 10_000_000
-DEFAULT_ACCURACY = 0.02  # Chernoff accuracy when no sample count is given (N = 6623 at 0.99)
-DEFAULT_CONFIDENCE = 0.99
-DEFAULT_RISK = 0.01
 
 Mapper = Callable[..., Iterable[Any]]  # map(function, iterable) -> results in order
 

@@ -37,6 +37,12 @@ from gtp.analysis.graph import (
     validate_laplacian,
 )
 from gtp.analysis.network import Network
+from gtp.analysis.probabilistic import (
+    DEFAULT_ACCURACY,
+    DEFAULT_CONFIDENCE,
+    DEFAULT_RISK,
+    MAX_SAMPLES,
+)
 from gtp.analysis.rotation import unit_axis
 from gtp.analysis.scenario import (
     DEFAULTS,
@@ -53,12 +59,6 @@ from gtp.core.fields import GRAPH_FIELDS, SIMULATION_FIELDS, document_fields
 from gtp.core.limits import check_agents, check_steps, limits_in
 from gtp.core.schemas.common import Count, Real, StrictModel, Text, integer
 from gtp.errors import InvalidDesign
-from gtp.solvers.probabilistic import (
-    DEFAULT_ACCURACY,
-    DEFAULT_CONFIDENCE,
-    DEFAULT_RISK,
-    MAX_SAMPLES,
-)
 
 ALL_CONTROLLERS = CONTROLLERS
 

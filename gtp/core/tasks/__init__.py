@@ -65,8 +65,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 from pydantic import AfterValidator, Field, TypeAdapter, ValidationError
 
+from gtp.analysis.probabilistic import MAX_SAMPLES
 from gtp.errors import InvalidDesign
-from gtp.solvers.probabilistic import MAX_SAMPLES
 
 if TYPE_CHECKING:  # the registry is read at every start-up (`gtp --help`): no schema imported
     from gtp.core.results import Result

@@ -29,7 +29,7 @@ NOT_IN_A_MARGINS_RUN = (
     "cvxpy", "clarabel", "numba", "matplotlib", "fastapi", "yaml", "scipy.stats",
     "scipy.integrate", "scipy.interpolate", "scipy.signal", "gtp.solvers.synthesis",
     "gtp.solvers.delay", "gtp.solvers.integrator", "gtp.solvers.comparison", "gtp.figures",
-    "gtp.core.schemas.simulation",
+    "gtp.core.schemas.simulation", "gtp.solvers.probabilistic",
 )
 # ... and what `gtp --help` must not import: no command's module, no schema, no solver library.
 NOT_FOR_HELP = (
