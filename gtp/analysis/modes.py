@@ -73,6 +73,23 @@ class _Blocks:
         return out
 
 
+# The last design's blocks and nominal plane eigenvalues (its Laplacian and pair by identity): a
+# margins run continues one design's modes ~100 times (worst cases, margin searches, per-agent
+# tolerances), and building M0, N0 and their eigenvalues each time cost ~20 ms at n = 10.
+_LAST_BLOCKS: list[tuple[NDArray[np.float64], Pair, _Blocks, NDArray[np.complex128]]] = []
+
+
+def _nominal_blocks(network: Network, pair: Pair) -> tuple[_Blocks, NDArray[np.complex128]]:
+    last = _LAST_BLOCKS[0] if _LAST_BLOCKS else None  # one read: other threads may replace it
+    if last is not None and last[0] is network.laplacian and last[1] is pair:
+        return last[2], last[3]
+    blocks = _Blocks(network, pair)
+    eigenvalues = np.linalg.eigvals(blocks.m0).astype(np.complex128)
+    eigenvalues.setflags(write=False)
+    _LAST_BLOCKS[:] = [(network.laplacian, pair, blocks, eigenvalues)]  # atomic under the GIL
+    return blocks, eigenvalues
+
+
 def axis_blocks(network: Network, pair: Pair, deltas: NDArray[np.float64]
                 ) -> NDArray[np.float64]:
     """``-diag(g_i) - L`` for each row d of ``deltas`` (3-D only: the motion along the axis)."""
@@ -152,9 +169,8 @@ def _continued(network: Network, pair: Pair, d: NDArray[np.float64],
     """(the continued eigenvalues, the plane block's eigenvalues at t = steps[-1]): the fixed
     steps for every row, then (``refine``) the rows with an unclear step again with adaptive
     steps."""
-    blocks = _Blocks(network, pair)
-    nominal = np.broadcast_to(np.linalg.eigvals(blocks.m0).astype(np.complex128),
-                              (len(d), network.n))
+    blocks, eigenvalues = _nominal_blocks(network, pair)
+    nominal = np.broadcast_to(eigenvalues, (len(d), network.n))
     plane = nominal
     unclear = np.zeros(len(d), dtype=np.bool_)
     start = targets.copy()
