@@ -2,8 +2,10 @@
 
 :func:`certified_bound` runs the structured modal bound (:mod:`gtp.solvers.structured`, O(n^3),
 every size and eps); where it is not already tight, the full-matrix Riccati bound
-(:mod:`gtp.solvers.riccati`, O(n^3) per step, up to RICCATI_MAX_AGENTS) started from its Lyapunov
-matrix, and for small designs still not tight the SDP below; it reports the smallest bound. A
+(:mod:`gtp.solvers.riccati`, O(n^3) per step) started from its Lyapunov matrix up to
+RICCATI_MAX_AGENTS, above it the same certificate with a modal P and closed-form multipliers
+(:func:`gtp.solvers.riccati.modal_bound`), and for small designs still not tight the SDP below;
+it reports the smallest bound. A
 failure of any is a status with a reason, never an exception.
 
 SDP (cvxpy + Clarabel).
@@ -51,7 +53,7 @@ from numpy.typing import NDArray
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
-from gtp.solvers.riccati import RiccatiCertificate, channels, riccati_bound
+from gtp.solvers.riccati import RiccatiCertificate, channels, modal_bound, riccati_bound
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.structured import ModalSplit, StructuredBound, lyapunov_matrix, structured_bound
 
@@ -69,7 +71,8 @@ SDP_MAX_AGENTS = 7
 SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
 SDP_DIGITS = 3  # significant digits of an SDP bound (bisection to REL_TOL = 1e-2)
 # The Riccati bound costs a few 2n x 2n Hamiltonian eigenproblems and L-BFGS-B steps of n x n
-# eigenproblems per sweep (measured: n = 56 about 3 s CPU, see docs/performance.md).
+# eigenproblems per sweep (measured: n = 56 about 3 s CPU, see docs/performance.md); above this
+# size its modal form (n = 1000: 2.6 s CPU, against ~9 s for each 2n x 2n Hamiltonian test)
 RICCATI_MAX_AGENTS = 200
 RICCATI_WORTH = 1.05  # run it when the structured alpha_upper / lower exceeds this
 RICCATI_DIGITS = 4  # its rate is exact for the returned matrices; the matrices vary with BLAS
@@ -341,7 +344,8 @@ def certified_bound(
     alpha); ``split`` reuses the eps-independent modal data across calls; ``riccati`` and
     ``sdp`` force those bounds on or off (default: each runs where the design is small enough
     and the smaller bound so far exceeds ``RICCATI_WORTH`` / ``SDP_WORTH`` times ``lower``; the
-    Riccati bound above SDP_MAX_AGENTS, or where the SDP is off).
+    Riccati bound above SDP_MAX_AGENTS, or where the SDP is off, in its modal form above
+    RICCATI_MAX_AGENTS).
     ``eps``: n bounds as :func:`gtp.solvers.worst_case.per_agent` checked them (trusted here)."""
     split = split if split is not None else ModalSplit(network, pair)
     structured, reasons = _structured(split, eps)
@@ -352,7 +356,7 @@ def certified_bound(
     # Riccati bound costs 0.3 s CPU there and is looser (1.9x alpha at 1e-3)
     sdp_size = network.n <= SDP_MAX_AGENTS and sdp is not False
     run_riccati = riccati if riccati is not None else (
-        not sdp_size and network.n <= RICCATI_MAX_AGENTS and circular > RICCATI_WORTH * floor)
+        not sdp_size and circular > RICCATI_WORTH * floor)
     scaled = _riccati(network, pair, eps, split, structured, lower) if run_riccati else None
     if run_riccati and scaled is None:
         reasons.append("the Riccati bound found no certifiable multiplier")
@@ -380,7 +384,10 @@ _DIGITS = {"structured": STRUCTURED_DIGITS, "riccati": RICCATI_DIGITS, "sdp": SD
 def _riccati(network: Network, pair: Pair, eps: NDArray[np.float64], split: ModalSplit,
              structured: StructuredBound | None, lower: float) -> RiccatiCertificate | None:
     """The Riccati bound from the structured bound's Lyapunov matrix (the identity without one:
-    the Riccati sweeps then find their own)."""
+    the Riccati sweeps then find their own); above RICCATI_MAX_AGENTS its modal form, which
+    needs the structured bound's critical transform."""
+    if network.n > RICCATI_MAX_AGENTS:
+        return modal_bound(split, structured, eps) if structured is not None else None
     start = (lyapunov_matrix(split, structured) if structured is not None
              else np.eye(network.n, dtype=np.complex128))
     return riccati_bound(channels(network, pair, eps), start, lower=lower)

@@ -35,7 +35,7 @@ from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import Sensitivity, sensitivities
 from gtp.errors import InvalidDesign
-from gtp.solvers.certificate import certified_bound
+from gtp.solvers.certificate import RICCATI_MAX_AGENTS, certified_bound
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, witness_rate, worst_case
 
@@ -51,7 +51,8 @@ WARM_KEPT = 24  # witnesses passed on between the worst cases of one search
 RICCATI_BELOW = 0.9  # the Riccati bound is tried when the structured margin is below this * eps*
 RICCATI_CHECKS = 3  # Riccati bounds at most per guaranteed search
 # and only up to this size: n = 56 ~1-3 s CPU per bound, n = 100 ~3 s (its whole margins process
-# 4 -> 7.5 s CPU with one), n = 161 20-60 s
+# 4 -> 7.5 s CPU with one), n = 161 20-60 s; and again above RICCATI_MAX_AGENTS (its modal form:
+# n = 1000 ~3 s per bound with the structured bound's per-eps part)
 RICCATI_MARGIN_AGENTS = 60
 
 
@@ -210,10 +211,12 @@ def _guaranteed(network: Network, pair: Pair, attained: float, limit: float,
     """Largest eps <= eps* whose certified growth bound is below ``limit`` (every eps returned
     is certified); below eps* the decay side holds already (beta is nondecreasing in eps).
     The structured bound (cheap per eps) is rooted; where it leaves the margin below
-    RICCATI_BELOW * eps*, a few Riccati bounds (:func:`_riccati_margin`) may raise it."""
+    RICCATI_BELOW * eps*, a few Riccati bounds (:func:`_riccati_margin`) may raise it: up to
+    RICCATI_MARGIN_AGENTS, and above RICCATI_MAX_AGENTS, where they take the modal form."""
     split = split if split is not None else ModalSplit(network, pair)
     found, calls, reason = _structured_margin(network, pair, attained, limit, split)
-    if network.n <= RICCATI_MARGIN_AGENTS and (found is None or found < RICCATI_BELOW * attained):
+    affordable = network.n <= RICCATI_MARGIN_AGENTS or network.n > RICCATI_MAX_AGENTS
+    if affordable and (found is None or found < RICCATI_BELOW * attained):
         better, more = _riccati_margin(network, pair, attained, limit, split, found or 0.0)
         calls += more
         if better is not None and (found is None or better > found):

@@ -26,6 +26,19 @@ gradient. A few alternating sweeps (as D-K iterations alternate), started from t
 bound's Lyapunov matrix, give a full P where the block-diagonal one is loose: the coupling of
 modes at other frequencies is absorbed by P's off-diagonal entries instead of being bounded
 entry by entry.
+
+Above RICCATI_MAX_AGENTS (:mod:`gtp.solvers.certificate`) the Hamiltonian bisection (2n x 2n
+complex eigenproblems, ~9 s each at n = 1000) does not fit, and :func:`modal_bound` takes P
+modal instead, with closed-form multipliers: ``P = T^H T``, ``T = [T_c W_c; diag(sqrt d) W_s]``
+(W = V^{-1} the left eigenvectors of M0, T_c the structured bound's critical transform, W_s the
+stable modes), so ``T^{-1} = [V_c T_c^{-1}, V_s diag(d)^{-1/2}]`` needs no inversion. In
+``y = T z`` channel k adds ``s_k |u_k|^2 + |b_k|^2 / s_k`` to ``x^H H x`` (G = 0), with
+``u_k = C_k T^{-1} x`` and ``b_k = (T B)_k^H x``:
+- ``s_k = ||b_k|| / ||u_k||`` over the two critical coordinates (``x = e_1, e_2``), the least
+  sum of those two diagonal entries: the multipliers the critical pair, which binds, asks for;
+- then ``d_j = sqrt(sum_k s_k |C_k v_j|^2 / sum_k |W_{j,i_k}|^2 / s_k)``, the least diagonal entry
+  of mode j for those multipliers (``|C_k v_j|`` are entries of the eps-free ``M0 V``, ``N0 V``).
+Every number it reports is still :func:`certified_rate` of the returned (P, S, G).
 """
 
 from __future__ import annotations
@@ -40,6 +53,7 @@ from numpy.typing import NDArray
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
+from gtp.solvers.structured import CriticalTransform, ModalSplit, StructuredBound
 
 SWEEPS = 6  # alternations "P by Riccati, then the multipliers for that P", at most
 PROGRESS = 0.02  # and only while each lowers the rate by this fraction
@@ -254,3 +268,37 @@ def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float =
             if done:
                 break
     return best if math.isfinite(best.circular) else None
+
+
+def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.float64]
+                ) -> RiccatiCertificate | None:
+    """The rate certified by the modal P and closed-form multipliers of the module docstring
+    (O(n^3): forming P and :func:`certified_rate`; no eigenproblem beyond the split's), with
+    ``structured``'s critical transform. None when nothing finite is certified."""
+    ch = channels(split.network, split.pair, eps)
+    if len(ch.agents) == 0:
+        return None
+    _, w, mv, nv, _ = split.basis
+    a, b = split.critical
+    stable = split.stable_order
+    t = CriticalTransform(structured.rho, structured.coupling)
+    r_p = (1.0 - np.cos(eps)) / 2.0
+    r_q = sine_reach(eps)
+    live = ch.agents[: len(ch.agents) // 2]  # channels: p rows of live agents, then q rows
+    reach = np.concatenate([r_p[live], r_q[live]])
+    modal_rows = np.vstack([mv[live], nv[live]]) * reach[:, None]  # C V, (channels, n)
+    u_c = modal_rows[:, [a, b]] @ t.inverse  # C V_c T_c^{-1}
+    b_c = (t.matrix @ w[[a, b], :])[:, ch.agents]  # (T B) on the critical coordinates
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.linalg.norm(b_c, axis=0) / np.linalg.norm(u_c, axis=1)
+        s = np.clip(np.where(np.isfinite(s) & (s > 0), s, 1.0),
+                    math.exp(-LOG_SCALE_BOUND), math.exp(LOG_SCALE_BOUND))
+        d = np.sqrt((s @ np.abs(modal_rows[:, stable]) ** 2)
+                    / ((1.0 / s) @ np.abs(w[stable][:, ch.agents].T) ** 2))
+    d = np.where(np.isfinite(d) & (d > 0), d, 1.0)
+    rows = np.vstack([t.matrix @ w[[a, b], :], np.sqrt(d)[:, None] * w[stable]])
+    size = max(float(np.sum(np.abs(rows) ** 2)), 1e-300)  # tr P: P and S scaled together
+    p = (rows.conj().T @ rows / size).astype(np.complex128)
+    scales, skew = s / size, np.zeros(len(s))
+    rate = certified_rate(ch, p, scales, skew)
+    return RiccatiCertificate(rate, p, scales, skew, 0) if math.isfinite(rate) else None

@@ -11,10 +11,17 @@ from scipy.linalg import eigh
 
 from gtp.analysis.sensitivity import circular_block
 from gtp.solvers.certificate import certified_bound
-from gtp.solvers.riccati import Channels, RiccatiCertificate, channels, riccati_bound
+from gtp.solvers.riccati import (
+    Channels,
+    RiccatiCertificate,
+    certified_rate,
+    channels,
+    modal_bound,
+    riccati_bound,
+)
 from gtp.solvers.structured import ModalSplit, lyapunov_matrix, structured_bound
 from gtp.solvers.worst_case import worst_case
-from tests.corpus import CorpusDesign, hard_corpus
+from tests.corpus import CorpusDesign, hard_corpus, large
 
 
 def _design(name: str) -> CorpusDesign:
@@ -90,3 +97,46 @@ def test_an_agent_without_error_has_no_channel() -> None:
     box[3] = 0.0
     ch = channels(design.network, design.pair, box)
     assert len(ch.agents) == 2 * (design.network.n - 1) and 3 not in ch.agents
+
+
+def _scale_design() -> CorpusDesign:
+    """A seeded 300-agent digraph: above RICCATI_MAX_AGENTS, where the modal form runs."""
+    return next(large((300,), seed=1))
+
+
+def test_modal_form_at_scale_is_certified_and_far_below_the_structured_bound() -> None:
+    """n = 300, eps = 1e-3 (one agent without error): the structured bound is ~40x the rate a
+    constant error reaches (its fast block's Lyapunov metric); the modal P with closed-form
+    multipliers certifies within 2x of it. The rate is the whole LMI's for the returned
+    matrices, and no sampled constant error grows faster in its metric."""
+    design = _scale_design()
+    n, lap, pair = design.network.n, design.network.laplacian, design.pair
+    box = np.full(n, 1e-3)
+    box[3] = 0.0
+    split = ModalSplit(design.network, pair)
+    structured = structured_bound(split, box)
+    found = modal_bound(split, structured, box)
+    assert found is not None
+    ch = channels(design.network, pair, box)
+    assert found.circular == certified_rate(ch, found.lyapunov, found.scales, found.skew)
+    assert np.all(found.scales > 0) and np.linalg.eigvalsh(found.lyapunov)[0] > 0
+    assert np.linalg.eigvalsh(_lmi(ch, found, found.circular))[-1] < 0
+    rng = np.random.default_rng(3)
+    for k in range(8):
+        delta = rng.choice([-1.0, 1.0], n) * box if k % 2 else rng.uniform(-box, box)
+        m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
+        grown = found.lyapunov @ m + m.conj().T @ found.lyapunov
+        assert eigh(grown, found.lyapunov, eigvals_only=True)[-1] / 2 <= found.circular
+    alpha = worst_case(design.network, pair, box).alpha
+    assert alpha <= found.circular <= 2.0 * alpha
+    assert structured.circular > 20.0 * found.circular
+
+
+def test_the_certificate_takes_the_modal_form_above_the_riccati_size() -> None:
+    design = _scale_design()
+    box = np.full(design.network.n, 1e-3)
+    cert = certified_bound(design.network, design.pair, box)
+    assert cert.method == "riccati" and cert.riccati is not None
+    assert cert.structured is not None and cert.alpha_upper is not None
+    assert cert.riccati.circular <= cert.alpha_upper < cert.structured.circular
+    assert np.array_equal(cert.lyapunov(), cert.riccati.lyapunov)
