@@ -37,7 +37,10 @@ stable modes), so ``T^{-1} = [V_c T_c^{-1}, V_s diag(d)^{-1/2}]`` needs no inver
 - ``s_k = ||b_k|| / ||u_k||`` over the two critical coordinates (``x = e_1, e_2``), the least
   sum of those two diagonal entries: the multipliers the critical pair, which binds, asks for;
 - then ``d_j = sqrt(sum_k s_k |C_k v_j|^2 / sum_k |W_{j,i_k}|^2 / s_k)``, the least diagonal entry
-  of mode j for those multipliers (``|C_k v_j|`` are entries of the eps-free ``M0 V``, ``N0 V``).
+  of mode j for those multipliers (``|C_k v_j|`` are entries of the eps-free ``M0 V``, ``N0 V``);
+- where some mode's least entry still exceeds the critical node's bound (a wide box on many slow
+  modes: n = 1000 at eps = 1e-3), those modes' coordinates join the critical ones in the first
+  step, alternating with the second (MIX_ROUNDS): one s per channel must serve every coordinate.
 Every number it reports is still :func:`certified_rate` of the returned (P, S, G).
 """
 
@@ -282,23 +285,52 @@ def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.
     a, b = split.critical
     stable = split.stable_order
     t = CriticalTransform(structured.rho, structured.coupling)
-    r_p = (1.0 - np.cos(eps)) / 2.0
-    r_q = sine_reach(eps)
     live = ch.agents[: len(ch.agents) // 2]  # channels: p rows of live agents, then q rows
-    reach = np.concatenate([r_p[live], r_q[live]])
-    modal_rows = np.vstack([mv[live], nv[live]]) * reach[:, None]  # C V, (channels, n)
-    u_c = modal_rows[:, [a, b]] @ t.inverse  # C V_c T_c^{-1}
-    b_c = (t.matrix @ w[[a, b], :])[:, ch.agents]  # (T B) on the critical coordinates
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.linalg.norm(b_c, axis=0) / np.linalg.norm(u_c, axis=1)
-        s = np.clip(np.where(np.isfinite(s) & (s > 0), s, 1.0),
-                    math.exp(-LOG_SCALE_BOUND), math.exp(LOG_SCALE_BOUND))
-        d = np.sqrt((s @ np.abs(modal_rows[:, stable]) ** 2)
-                    / ((1.0 / s) @ np.abs(w[stable][:, ch.agents].T) ** 2))
-    d = np.where(np.isfinite(d) & (d > 0), d, 1.0)
+    reach = np.concatenate([((1.0 - np.cos(eps)) / 2.0)[live], sine_reach(eps)[live]])
+    modal_rows = np.vstack([mv[live], nv[live]])[:, stable] * reach[:, None]  # C V_s
+    modal_into = w[stable][:, ch.agents].T  # (T B)_s in unit weights
+    own = split.nominal.diagonal().real[stable]
+    critical_u = reach[:, None] * np.vstack([mv[live], nv[live]])[:, [a, b]] @ t.inverse
+    critical_b = (t.matrix @ w[[a, b], :])[:, ch.agents].T
+    s = _scales(critical_b, critical_u)
+    d, entry = _mode_weights(s, modal_rows, modal_into, own)
+    binding = np.flatnonzero(entry > structured.critical)
+    for _ in range(MIX_ROUNDS if len(binding) else 0):
+        root = np.sqrt(d[binding])
+        s = _scales(np.hstack([critical_b, modal_into[:, binding] * root]),
+                    np.hstack([critical_u, modal_rows[:, binding] / root]))
+        d, entry = _mode_weights(s, modal_rows, modal_into, own)
     rows = np.vstack([t.matrix @ w[[a, b], :], np.sqrt(d)[:, None] * w[stable]])
     size = max(float(np.sum(np.abs(rows) ** 2)), 1e-300)  # tr P: P and S scaled together
     p = (rows.conj().T @ rows / size).astype(np.complex128)
     scales, skew = s / size, np.zeros(len(s))
     rate = certified_rate(ch, p, scales, skew)
     return RiccatiCertificate(rate, p, scales, skew, 0) if math.isfinite(rate) else None
+
+
+MIX_ROUNDS = 3  # alternations "multipliers for the binding coordinates, then mode weights"
+
+
+def _scales(into: NDArray[np.complexfloating], rows: NDArray[np.complexfloating]
+            ) -> NDArray[np.float64]:
+    """Per channel, the s minimising ``sum_r s |u_r|^2 + |b_r|^2 / s`` over the coordinates r
+    (columns: ``b = (T B)_r``, ``u = (C T^{-1})_r``): ``||b|| / ||u||``, kept in range."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.linalg.norm(into, axis=1) / np.linalg.norm(rows, axis=1)
+    s = np.where(np.isfinite(s) & (s > 0), s, 1.0)
+    out: NDArray[np.float64] = np.clip(s, math.exp(-LOG_SCALE_BOUND), math.exp(LOG_SCALE_BOUND))
+    return out
+
+
+def _mode_weights(s: NDArray[np.float64], rows: NDArray[np.complexfloating],
+                  into: NDArray[np.complexfloating], own: NDArray[np.float64]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per stable mode j, the weight d_j minimising its own entry
+    ``Re lambda_j + (sum_k s_k |C_k v_j|^2 / d_j + d_j sum_k |W_{j,i_k}|^2 / s_k) / 2`` for the
+    multipliers s, and that least entry ``Re lambda_j + sqrt(A_j B_j)`` (a rate)."""
+    spread = s @ np.abs(rows) ** 2
+    gather = (1.0 / s) @ np.abs(into) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.sqrt(spread / gather)
+    d = np.where(np.isfinite(d) & (d > 0), d, 1.0)
+    return d, own + np.sqrt(spread * gather)

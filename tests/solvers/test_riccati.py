@@ -140,3 +140,21 @@ def test_the_certificate_takes_the_modal_form_above_the_riccati_size() -> None:
     assert cert.structured is not None and cert.alpha_upper is not None
     assert cert.riccati.circular <= cert.alpha_upper < cert.structured.circular
     assert np.array_equal(cert.lyapunov(), cert.riccati.lyapunov)
+
+
+def test_modes_above_the_critical_bound_share_the_multipliers(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """n = 300, eps = 1e-2: for the critical pair's multipliers some stable modes' own entries
+    exceed the critical node's bound; letting those modes' coordinates shape the multipliers
+    too lowers the certified rate (3.5 -> 2.2 measured)."""
+    design = _scale_design()
+    box = np.full(design.network.n, 1e-2)
+    split = ModalSplit(design.network, design.pair)
+    structured = structured_bound(split, box)
+    mixed = modal_bound(split, structured, box)
+    monkeypatch.setattr("gtp.solvers.riccati.MIX_ROUNDS", 0)
+    plain = modal_bound(split, structured, box)
+    assert mixed is not None and plain is not None
+    assert mixed.circular < 0.8 * plain.circular
+    ch = channels(design.network, design.pair, box)
+    assert mixed.circular == certified_rate(ch, mixed.lyapunov, mixed.scales, mixed.skew)
