@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import threading
 import warnings
 from collections.abc import Sequence
 from importlib import import_module
@@ -82,6 +83,8 @@ def _command(argv: Sequence[str]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The entry point (``argv`` None: the process's own arguments, and an analysis task's
+    process ends without the interpreter's teardown, see :func:`_end_now`)."""
     words = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(_command(words)).parse_args(words)
     with warnings.catch_warnings():
@@ -89,7 +92,34 @@ def main(argv: Sequence[str] | None = None) -> int:
         # warning would still break the one-line stderr contract (GTP_DEBUG shows them).
         if not os.environ.get("GTP_DEBUG"):
             warnings.simplefilter("ignore")
-        return _run(args)
+        code = _run(args)
+    if argv is None and args.command in TASKS and _alone():
+        _end_now(code)
+    return code
+
+
+def _alone() -> bool:
+    """Nothing but this thread runs: no other thread and no child process to wait for."""
+    if threading.active_count() > 1:
+        return False
+    children = sys.modules.get("multiprocessing")
+    return children is None or not children.active_children()
+
+
+def _end_now(code: int) -> NoReturn:
+    """Flush the output and end the process at once. The interpreter's teardown frees every
+    module's objects (scipy's, casadi's IPOPT, pydantic's schemas): ~0.2 s of CPU after the
+    answer, 15 % of a 10-agent `gtp margins` (mypy ends its runs the same way)."""
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:  # the reader left after the last write: quiet, as in _run
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = EXIT_PIPE
+    except OSError as err:
+        _error(f"<stdout>: cannot write ({err.strerror or err})")
+        code = EXIT_INVALID
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -70,6 +72,36 @@ def test_a_ten_agent_margins_run_imports_no_other_task_s_solver(tmp_path: Path) 
     certified = json.loads(out)["certified"]
     assert certified["status"] == "certified" and certified["method"] == "riccati"  # the whole run
     assert loaded == ["casadi"]  # IPOPT's worst case (n <= 20), nothing else of the list
+
+
+def _entry_point(argv: list[str], before: str = "") -> subprocess.CompletedProcess[str]:
+    """The installed `gtp` with ``argv``, after ``before`` ran and an exit hook was registered
+    that says whether the interpreter's teardown ran."""
+    code = ("import atexit, sys\n"
+            f"{before}\n"
+            "atexit.register(lambda: sys.stderr.write('teardown'))\n"
+            f"sys.argv = ['gtp', *{argv!r}]\n"
+            "from gtp.service.cli.main import main\n"
+            "raise SystemExit(main())\n")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=False)
+
+
+def test_a_task_s_process_ends_after_its_output_without_the_teardown() -> None:
+    run = _entry_point(["spectrum", str(PAPER_JSON)])
+    assert (run.returncode, run.stderr) == (0, "")  # no teardown (~0.2 s CPU at n = 10)
+    assert json.loads(run.stdout)["eigenvalues"]  # the whole answer, flushed
+    missing = _entry_point(["spectrum", str(PAPER_JSON.with_name("absent.json"))])
+    assert missing.returncode == 2 and missing.stderr.count("\n") == 1  # its one error line only
+
+
+def test_a_process_with_other_threads_or_another_command_tears_down() -> None:
+    thread = _entry_point(["spectrum", str(PAPER_JSON)],
+                          "import threading\n"
+                          "threading.Thread(target=threading.Event().wait, daemon=True).start()")
+    assert (thread.returncode, thread.stderr) == (0, "teardown")
+    other = _entry_point(["jobs", "--url", "http://127.0.0.1:9"])  # a client command
+    assert other.stderr.endswith("teardown")
 
 
 def test_help_imports_no_command_and_no_schema() -> None:
