@@ -301,6 +301,19 @@ def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.
                     np.hstack([critical_u, modal_rows[:, binding] / root]))
         d, entry = _mode_weights(s, modal_rows, modal_into, own)
     rows = np.vstack([t.matrix @ w[[a, b], :], np.sqrt(d)[:, None] * w[stable]])
+    # the slow block: the critical pair and the SLOW_MODES stable modes with the largest own
+    # entries get a full P (in y = rows @ z, where the modal P is the identity), the rest keep
+    # their weights; the multipliers stay those of the closed form
+    chosen = np.argsort(-entry, kind="stable")[:SLOW_MODES]  # positions in stable
+    slow = np.concatenate([[0, 1], 2 + chosen])
+    root = np.sqrt(d[chosen])
+    inverse = scipy.linalg.block_diag(t.inverse, np.diag(1.0 / root))  # of rows on these modes
+    modes = np.concatenate([[a, b], stable[chosen]])
+    kept = 1.0 - (1.0 - np.cos(eps)) / 2.0  # Mc = diag(kept) M0, so Mc V = diag(kept) M0 V
+    block = _SlowBlock(rows[slow] @ (kept[:, None] * mv[:, modes]) @ inverse, s,
+                       np.hstack([critical_u, modal_rows[:, chosen] / root]),
+                       np.hstack([critical_b, modal_into[:, chosen] * root]))
+    rows[slow] = block.factor().conj().T @ rows[slow]
     size = max(float(np.sum(np.abs(rows) ** 2)), 1e-300)  # tr P: P and S scaled together
     p = (rows.conj().T @ rows / size).astype(np.complex128)
     scales, skew = s / size, np.zeros(len(s))
@@ -309,6 +322,14 @@ def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.
 
 
 MIX_ROUNDS = 3  # alternations "multipliers for the binding coordinates, then mode weights"
+# the slow block's size: seeded n = 1000 at eps = 1e-3, 30 / 60 / 100 / 200 modes certify
+# 0.32 / 0.28 / 0.19 / 0.22 (modal P 0.55; 1.4 s CPU at 100 modes, 8.4 s at 200)
+SLOW_MODES = 100
+# the block's top eigenvalue smoothed by log-sum-exp at these temperatures (relative to its
+# modal value), one L-BFGS-B run each: the sharper run alone stops at a P whose couplings
+# to the fast modes certify 0.22 against 0.19 at n = 1000
+SLOW_TEMPERATURES = (0.1, 0.03)
+SLOW_EVALUATIONS = 300  # per temperature
 
 
 def _scales(into: NDArray[np.complexfloating], rows: NDArray[np.complexfloating]
@@ -334,3 +355,62 @@ def _mode_weights(s: NDArray[np.float64], rows: NDArray[np.complexfloating],
         d = np.sqrt(spread / gather)
     d = np.where(np.isfinite(d) & (d > 0), d, 1.0)
     return d, own + np.sqrt(spread * gather)
+
+
+class _SlowBlock:
+    """The slow coordinates' block of ``x^H H x`` for ``P = Q Q^H`` there (fixed multipliers,
+    G = 0): ``Z = A^H P + P A + U^H S U + P R P``, ``R = B S^{-1} B^H`` (B = ``into``^T), and
+    the block's rate ``lambda_max(Q^{-1} Z Q^{-H}) / 2``, lowered from Q = I (the modal P)."""
+
+    def __init__(self, centre: NDArray[np.complex128], s: NDArray[np.float64],
+                 rows: NDArray[np.complex128], into: NDArray[np.complex128]) -> None:
+        self.centre = centre
+        self.fixed = (rows.conj().T * s) @ rows
+        self.spread = (into.T / s) @ into.conj()
+        self.k = centre.shape[0]
+
+    def smoothed(self, x: NDArray[np.float64], temperature: float
+                 ) -> tuple[float, NDArray[np.float64]]:
+        """The log-sum-exp of the eigenvalues of ``Q^{-1} Z Q^{-H}`` at ``temperature``, halved
+        (a rate), and its gradient in (Re Q, Im Q): for each generalized eigenvector v
+        (``Z v = lambda P v``, ``v^H P v = 1``) ``d lambda = v^H (dZ - lambda dP) v``."""
+        k = self.k
+        q = (x[: k * k] + 1j * x[k * k:]).reshape(k, k)
+        try:
+            qi = np.linalg.inv(q)
+        except np.linalg.LinAlgError:
+            return math.inf, np.zeros_like(x)
+        p = q @ q.conj().T
+        pa = p @ self.centre
+        h = qi @ (pa.conj().T + pa + self.fixed + p @ self.spread @ p) @ qi.conj().T
+        vals, vecs = np.linalg.eigh((h + h.conj().T) / 2.0)
+        weights = np.exp((vals - vals[-1]) / temperature)
+        total = float(weights.sum())
+        live = weights > 1e-12 * total
+        v = qi.conj().T @ vecs[:, live]
+        u = self.centre @ v + self.spread @ (p @ v) - v * (vals[live] / 2.0)
+        grad_p = (u * (weights[live] / total)) @ v.conj().T
+        grad_q = (grad_p + grad_p.conj().T) @ q / 2.0
+        value = (float(vals[-1]) + temperature * math.log(total)) / 2.0
+        return value, np.concatenate([grad_q.real.ravel(), grad_q.imag.ravel()])
+
+    def factor(self) -> NDArray[np.complex128]:
+        """Q after one L-BFGS-B run per SLOW_TEMPERATURES (each relative to the block's modal
+        top eigenvalue); the identity when that fails or does not lower the block's rate."""
+        from scipy.optimize import minimize  # here: every margins run imports this module
+
+        k = self.k
+        identity = np.concatenate([np.eye(k).ravel(), np.zeros(k * k)])
+        start = self.smoothed(identity, 1e-300)[0]
+        x = identity
+        for relative in SLOW_TEMPERATURES:
+            with np.errstate(all="ignore"):
+                run = minimize(self.smoothed, x, args=(relative * abs(start),), jac=True,
+                               method="L-BFGS-B",
+                               options={"maxfun": SLOW_EVALUATIONS, "maxiter": SLOW_EVALUATIONS})
+            if np.all(np.isfinite(run.x)):
+                x = run.x
+        if not self.smoothed(x, 1e-300)[0] < start:
+            x = identity
+        out: NDArray[np.complex128] = (x[: k * k] + 1j * x[k * k:]).reshape(k, k)
+        return out

@@ -158,3 +158,25 @@ def test_modes_above_the_critical_bound_share_the_multipliers(
     assert mixed.circular < 0.8 * plain.circular
     ch = channels(design.network, design.pair, box)
     assert mixed.circular == certified_rate(ch, mixed.lyapunov, mixed.scales, mixed.skew)
+
+
+def test_a_full_p_on_the_slow_block_lowers_the_modal_rate(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """n = 300, eps = 3e-3: a full P on the critical pair and the slowest-binding stable modes
+    (the rest modal) certifies below the modal P with the same multipliers (0.0457 -> 0.0412
+    measured; at n = 1000, 1e-3: 0.551 -> 0.191), and its rate is still the whole LMI's."""
+    design = _scale_design()
+    box = np.full(design.network.n, 3e-3)
+    split = ModalSplit(design.network, design.pair)
+    structured = structured_bound(split, box)
+    full = modal_bound(split, structured, box)
+    monkeypatch.setattr("gtp.solvers.riccati.SLOW_TEMPERATURES", ())
+    modal = modal_bound(split, structured, box)
+    assert full is not None and modal is not None
+    assert full.circular < 0.95 * modal.circular
+    ch = channels(design.network, design.pair, box)
+    assert full.circular == certified_rate(ch, full.lyapunov, full.scales, full.skew)
+    ratio = full.scales / modal.scales  # the same multipliers, P and S scaled together
+    assert np.allclose(ratio, ratio[0], rtol=1e-12)
+    assert np.linalg.eigvalsh(_lmi(ch, full, full.circular))[-1] < 0
+    assert structured.critical <= full.circular
