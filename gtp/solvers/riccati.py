@@ -41,6 +41,10 @@ stable modes), so ``T^{-1} = [V_c T_c^{-1}, V_s diag(d)^{-1/2}]`` needs no inver
 - where some mode's least entry still exceeds the critical node's bound (a wide box on many slow
   modes: n = 1000 at eps = 1e-3), those modes' coordinates join the critical ones in the first
   step, alternating with the second (MIX_ROUNDS): one s per channel must serve every coordinate.
+- then the critical pair and the SLOW_MODES stable modes with the largest own entries get a full
+  P in those coordinates (``P = T^H blockdiag(Q Q^H, I) T``), Q lowering that block's top
+  eigenvalue for these multipliers (:class:`_SlowBlock`): where many slow modes move in the box
+  their couplings are absorbed by Q's off-diagonal entries (n = 1000, eps = 1e-3: 0.551 -> 0.191).
 Every number it reports is still :func:`certified_rate` of the returned (P, S, G).
 """
 
@@ -329,7 +333,7 @@ SLOW_MODES = 100
 # modal value), one L-BFGS-B run each: the sharper run alone stops at a P whose couplings
 # to the fast modes certify 0.22 against 0.19 at n = 1000
 SLOW_TEMPERATURES = (0.1, 0.03)
-SLOW_EVALUATIONS = 300  # per temperature
+SLOW_EVALUATIONS = 150  # per temperature (300: 0.1913 against 0.1917 at n = 1000, +0.6 s)
 
 
 def _scales(into: NDArray[np.complexfloating], rows: NDArray[np.complexfloating]
