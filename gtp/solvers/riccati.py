@@ -326,8 +326,9 @@ def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.
 
 
 MIX_ROUNDS = 3  # alternations "multipliers for the binding coordinates, then mode weights"
-# the slow block's size: seeded n = 1000 at eps = 1e-3, 30 / 60 / 100 / 200 modes certify
-# 0.32 / 0.28 / 0.19 / 0.22 (modal P 0.55; 1.4 s CPU at 100 modes, 8.4 s at 200)
+# the slow block's size: seeded n = 1000 at eps = 1e-3 (modal P 0.55), with the sharper
+# temperature alone 30 / 60 / 100 / 200 modes certify 0.32 / 0.28 / 0.24 / 0.22 (1.4 s CPU
+# at 100 modes, 8.4 s at 200); 100 with both temperatures 0.19
 SLOW_MODES = 100
 # the block's top eigenvalue smoothed by log-sum-exp at these temperatures (relative to its
 # modal value), one L-BFGS-B run each: the sharper run alone stops at a P whose couplings
