@@ -390,7 +390,8 @@ def _riccati(network: Network, pair: Pair, eps: NDArray[np.float64], split: Moda
         return modal_bound(split, structured, eps) if structured is not None else None
     start = (lyapunov_matrix(split, structured) if structured is not None
              else np.eye(network.n, dtype=np.complex128))
-    return riccati_bound(channels(network, pair, eps), start, lower=lower)
+    beat = structured.circular if structured is not None else math.inf
+    return riccati_bound(channels(network, pair, eps), start, lower=lower, beat=beat)
 
 
 def round_up(value: float, digits: int) -> float:

@@ -27,6 +27,16 @@ bound's Lyapunov matrix, give a full P where the block-diagonal one is loose: th
 modes at other frequencies is absorbed by P's off-diagonal entries instead of being bounded
 entry by entry.
 
+Alternating stalls where the top eigenvalues of ``P^{-1} Z(0)`` coincide (each half-step is
+optimal for the other half held fixed, a nonsmooth corner for both). The certified rate is
+quasiconvex in (P, S, G) jointly (for each gamma, ``Z(gamma) <= 0`` is convex in them:
+``Y S^{-1} Y^H`` is matrix-convex in (Y, S)), so :func:`_polish` then descends in all of them at
+once: P = Q Q^H with Q free, the maximum eigenvalue replaced by its smooth log-sum-exp
+``t log sum_i exp(lambda_i / t)`` (gradient: the eigenvectors weighted by the soft-max), t
+lowered stage by stage. The polished matrices are kept only where their exact certified rate
+is lower (measured at 1e-2: medium n = 47 1.51 -> 1.14 times alpha, lognormal n = 12
+1.32 -> 1.24).
+
 Above RICCATI_MAX_AGENTS (:mod:`gtp.solvers.certificate`) the Hamiltonian bisection (2n x 2n
 complex eigenproblems, ~9 s each at n = 1000) does not fit, and :func:`modal_bound` takes P
 modal instead, with closed-form multipliers: ``P = T^H T``, ``T = [T_c W_c; diag(sqrt d) W_s]``
@@ -72,6 +82,17 @@ MULTIPLIER_EVALUATIONS = (100, 800)
 LOG_SCALE_BOUND = 40.0  # |log s_k| kept below this (s_k far outside is numerically void)
 IMAGINARY_TOL = 1e-9  # Hamiltonian eigenvalues this close (relative) to the axis count as on it
 STRICT = 1e-9  # relative margin making the reported rate strictly certified
+# The joint polish (:func:`_polish`): smoothed-maximum temperatures, from POLISH_START times the
+# top eigenvalue down by POLISH_SHRINK per stage; its evaluations (one n x n eigendecomposition
+# each) shrink like n^-3 from 1600 at n = 47 (~4 s CPU, measured) and it runs up to 60 agents
+POLISH_MAX_AGENTS = 60
+POLISH_REACH = 1.5  # polished only within this factor of the bound to beat (it gained <= 1.32x)
+POLISH_PROGRESS = 2e-3  # a stage lowering the rate by less than this fraction ends the polish
+POLISH_STAGES = 8
+POLISH_START = 0.6
+POLISH_SHRINK = 0.3
+POLISH_WORK = 1600 * 47.0 ** 3
+POLISH_EVALUATIONS = (200, 1600)
 
 
 @dataclass(frozen=True)
@@ -244,11 +265,12 @@ def _to_agents(ch: Channels, values: NDArray[np.float64] | NDArray[np.complex128
 
 def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float = 0.0,
                   multipliers: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
-                  sweeps: int = SWEEPS) -> RiccatiCertificate | None:
+                  sweeps: int = SWEEPS, beat: float = math.inf) -> RiccatiCertificate | None:
     """The smallest rate certified along ``sweeps`` alternations from the Lyapunov matrix
-    ``start`` (e.g. the structured bound's) and ``multipliers`` (S, G; default S = I, G = 0);
-    ``lower`` (a rate no common P can beat, e.g. the attained alpha) floors the bisection.
-    None when nothing finite is certified."""
+    ``start`` (e.g. the structured bound's) and ``multipliers`` (S, G; default S = I, G = 0),
+    then polished (:func:`_polish`) unless ``beat`` (a bound already had, e.g. the structured
+    one) is out of its reach; ``lower`` (a rate no common P can beat, e.g. the attained alpha)
+    floors the bisection. None when nothing finite is certified."""
     if len(ch.agents) == 0:
         return None
     p = start / max(float(np.trace(start).real), 1e-300)
@@ -274,7 +296,92 @@ def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float =
             best = RiccatiCertificate(rate, x, s, g, sweep)
             if done:
                 break
-    return best if math.isfinite(best.circular) else None
+    if not math.isfinite(best.circular):
+        return None
+    worth = ch.n <= POLISH_MAX_AGENTS and best.circular < POLISH_REACH * beat
+    return _polish(ch, best) if worth else best
+
+
+def _polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
+    """``found`` improved by L-BFGS-B on the smoothed rate in (Q, log s, g) jointly, P = Q Q^H
+    (see the module docstring); ``found`` itself unless the polished rate is lower."""
+    from scipy.optimize import minimize  # here: every margins run imports this module
+
+    n, m = ch.n, len(found.scales)
+    smooth = _SmoothRate(ch)
+    chol = np.linalg.cholesky((found.lyapunov + found.lyapunov.conj().T) / 2.0)
+    x = np.concatenate([chol.real.ravel(), chol.imag.ravel(), np.log(found.scales), found.skew])
+    bounds = [(None, None)] * (2 * n * n) + [(-LOG_SCALE_BOUND, LOG_SCALE_BOUND)] * m + [
+        (None, None)] * m
+    evaluations = int(np.clip(POLISH_WORK / n ** 3, *POLISH_EVALUATIONS)) // POLISH_STAGES
+    best, temperature = found, POLISH_START * 2.0 * abs(found.circular)
+    for _ in range(POLISH_STAGES):
+        with np.errstate(all="ignore"):
+            step = minimize(smooth.value, x, args=(temperature,), jac=True, method="L-BFGS-B",
+                            bounds=bounds, options={"maxfun": evaluations,
+                                                    "maxiter": evaluations})
+        if not np.all(np.isfinite(step.x)):
+            break
+        x = step.x
+        q, scales, skew = smooth.unpack(x)
+        p = q @ q.conj().T
+        size = max(float(np.trace(p).real), 1e-300)  # (P, S, G) / size certify the same rate
+        p = p / size
+        rate = certified_rate(ch, p, scales / size, skew / size)
+        if not rate < (1.0 - POLISH_PROGRESS) * best.circular:
+            break
+        best = RiccatiCertificate(rate, p.astype(np.complex128), scales / size, skew / size,
+                                  found.sweeps)
+        temperature *= POLISH_SHRINK
+    return best
+
+
+class _SmoothRate:
+    """``(t log sum_i exp(lambda_i / t)) / 2`` over the eigenvalues of ``Q^{-1} Z(0) Q^{-H}``
+    (Z of (P = Q Q^H, S, G)) and its gradient in (Re Q, Im Q, log s, g): for eigenpair
+    (lambda, x) with ``v = Q^{-H} x``, ``d lambda = 2 Re(v^H dQ (Q^H u - lambda x)) +
+    2 Re(u^H dQ x) + sum_k (|(C v)_k|^2 ds_k - |b_k|^2 ds_k / s_k^2 + 2 Re(conj b_k (-i) (C v)_k)
+    dg_k / s_k)``, ``b = Y^H v``, ``u = Mc v + B S^{-1} b``."""
+
+    def __init__(self, ch: Channels) -> None:
+        self.ch = ch
+        n, m = ch.n, len(ch.agents)
+        self.into = np.zeros((n, m))
+        self.into[ch.agents, np.arange(m)] = 1.0  # B
+
+    def unpack(self, x: NDArray[np.float64]) -> tuple[NDArray[np.complex128],
+                                                      NDArray[np.float64], NDArray[np.float64]]:
+        n2 = self.ch.n ** 2
+        m = len(self.ch.agents)
+        q = (x[:n2] + 1j * x[n2:2 * n2]).reshape(self.ch.n, self.ch.n).astype(np.complex128)
+        return q, np.exp(x[2 * n2:2 * n2 + m]), x[2 * n2 + m:]
+
+    def value(self, x: NDArray[np.float64], t: float) -> tuple[float, NDArray[np.float64]]:
+        ch, b_mat = self.ch, self.into
+        q, s, g = self.unpack(x)
+        try:
+            inv = np.linalg.inv(q)
+        except np.linalg.LinAlgError:
+            return math.inf, np.zeros_like(x)
+        p = q @ q.conj().T
+        y = p @ b_mat + 1j * ch.rows.conj().T * g
+        z = (ch.centre.conj().T @ p + p @ ch.centre + (ch.rows.conj().T * s) @ ch.rows
+             + (y / s) @ y.conj().T)
+        h = inv @ z @ inv.conj().T
+        lam, vecs = np.linalg.eigh((h + h.conj().T) / 2.0)
+        weights = np.exp((lam - lam[-1]) / t)
+        total = float(weights.sum())
+        weights /= total
+        v = inv.conj().T @ vecs
+        b = y.conj().T @ v
+        cv = ch.rows @ v
+        u = ch.centre @ v + b_mat @ (b / s[:, None])
+        grad_q = ((v * weights) @ (q.conj().T @ u - vecs * lam).conj().T
+                  + (u * weights) @ vecs.conj().T)
+        grad_log = ((np.abs(cv) ** 2) @ weights * s - (np.abs(b) ** 2) @ weights / s) / 2.0
+        grad_skew = (np.real(np.conj(b) * (-1j * cv)) @ weights) / s
+        grad = np.concatenate([grad_q.real.ravel(), grad_q.imag.ravel(), grad_log, grad_skew])
+        return (float(lam[-1]) + t * math.log(total)) / 2.0, grad
 
 
 def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.float64]

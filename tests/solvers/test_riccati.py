@@ -180,3 +180,20 @@ def test_a_full_p_on_the_slow_block_lowers_the_modal_rate(
     assert np.allclose(ratio, ratio[0], rtol=1e-12)
     assert np.linalg.eigvalsh(_lmi(ch, full, full.circular))[-1] < 0
     assert structured.critical <= full.circular
+
+
+def test_joint_polish_lowers_the_rate_where_alternating_stalls(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """lognormal n = 12 at eps = 1e-2: the alternation stops at 1.22x alpha (a corner where the
+    top eigenvalues coincide); the joint descent in (P, S, G) takes 4 % off (1.17x), and what it
+    returns is still exactly the LMI's rate."""
+    design = _design("lognormal-n12-d3-s1800056")
+    box = np.full(design.network.n, 1e-2)
+    alpha = worst_case(design.network, design.pair, box).alpha
+    ch, polished, _ = _bound(design, box)
+    monkeypatch.setattr("gtp.solvers.riccati.POLISH_MAX_AGENTS", 0)
+    _, alternated, _ = _bound(design, box)
+    assert alternated.circular > 1.2 * alpha
+    assert alpha <= polished.circular <= 0.975 * alternated.circular
+    assert np.linalg.eigvalsh(_lmi(ch, polished, polished.circular))[-1] < 0
+    assert np.linalg.eigvalsh(_lmi(ch, polished, polished.circular * (1 - 1e-6)))[-1] > 0
