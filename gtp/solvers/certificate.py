@@ -4,9 +4,9 @@
 every size and eps); where it is not already tight, the full-matrix Riccati bound
 (:mod:`gtp.solvers.riccati`, O(n^3) per step) started from its Lyapunov matrix up to
 RICCATI_MAX_AGENTS, above it the same certificate with a modal P and closed-form multipliers
-(:func:`gtp.solvers.riccati.modal_bound`), and for small designs still not tight the SDP below;
-it reports the smallest bound. A
-failure of any is a status with a reason, never an exception.
+(:func:`gtp.solvers.riccati.modal_bound`), and for small designs still not tight the SDP below
+(Clarabel up to SDP_MAX_AGENTS, one SCS solve up to FIRST_ORDER_MAX_AGENTS); it reports the
+smallest bound. A failure of any is a status with a reason, never an exception.
 
 SDP (cvxpy + Clarabel).
 
@@ -68,6 +68,17 @@ STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
 # n^6 and memory like n^4 (n = 10: ~8 s, n = 20: ~7 min and 1.5 GB): the SDP only refines small
 # designs, and only where the structured bound leaves a gap worth the time.
 SDP_MAX_AGENTS = 7
+# Above it, up to FIRST_ORDER_MAX_AGENTS, where the bound is still FIRST_ORDER_WORTH times the
+# attained alpha: one solve of the same LMI (constants, not Parameters: cvxpy's parametrised
+# form grows like n^6) by SCS, a first-order splitting method whose cost per iteration is one
+# eigendecomposition of the cone's matrix, at gamma = FIRST_ORDER_TARGET * lower. Its solution
+# is only a candidate: the bound is what certified_gamma verifies of it, as for Clarabel's.
+# Measured (leader with near-identical cycles, n = 32, 1e-2): Clarabel 421 s CPU and 4.4 GB for
+# one solve; SCS 2-8 s, bound 5.68 -> 1.68 alpha (n = 38: 7.02 -> 1.54).
+FIRST_ORDER_MAX_AGENTS = 40
+FIRST_ORDER_WORTH = 2.0
+FIRST_ORDER_TARGET = 1.2
+SCS_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iters": 20000}
 SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
 SDP_DIGITS = 3  # significant digits of an SDP bound (bisection to REL_TOL = 1e-2)
 # The Riccati bound costs a few 2n x 2n Hamiltonian eigenproblems and L-BFGS-B steps of n x n
@@ -79,7 +90,7 @@ RICCATI_DIGITS = 4  # its rate is exact for the returned matrices; the matrices 
 STRUCTURED_DIGITS = 6  # of the structured bound (deterministic up to rounding)
 ARC_VERTICES_MAX_N = 10  # exact vertex check of the cos-term up to 2^10 vertices
 
-_CLARABEL_STATUS = {
+_CVXPY_STATUS = {
     "optimal": SolverStatus.OPTIMAL,
     "optimal_inaccurate": SolverStatus.INACCURATE,
     "infeasible": SolverStatus.INFEASIBLE,
@@ -280,7 +291,7 @@ def _solve(lmi: _Lmi, gamma: float) -> tuple[float, SolverStatus]:
         if type(err).__name__ != "PanicException":
             raise
         return -math.inf, SolverStatus.FAILED
-    status = _CLARABEL_STATUS.get(lmi.problem.status, SolverStatus.FAILED)
+    status = _CVXPY_STATUS.get(lmi.problem.status, SolverStatus.FAILED)
     value = lmi.t.value
     return (float(value) if value is not None else -math.inf), status
 
@@ -329,6 +340,42 @@ def sdp_bound(
                           solves=solves, multiplier=found)
 
 
+def first_order_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, lower: float
+                      ) -> SdpCertificate | None:
+    """One SCS solve of the SDP's LMI at ``FIRST_ORDER_TARGET * lower`` (see SDP_MAX_AGENTS);
+    None when its solution certifies nothing finite."""
+    import cvxpy as cp
+
+    n = network.n
+    lft = _lft(network.laplacian, pair, eps)
+    gamma = FIRST_ORDER_TARGET * max(lower, 1e-300)
+    q = cp.Variable((n, n), hermitian=True)
+    d = cp.Variable(n, nonneg=True)
+    g = cp.Variable(n)
+    t = cp.Variable()
+    x = lft.centre @ q + q @ lft.centre.conj().T - 2 * gamma * q + cp.diag(d)
+    y = q @ lft.channels.conj().T + 1j * cp.diag(g)
+    problem = cp.Problem(cp.Maximize(t), [
+        cp.bmat([[x, y], [y.H, -cp.diag(d)]]) << -t * np.eye(2 * n), q >> t * np.eye(n),
+        cp.real(cp.trace(q)) == 1])
+    try:
+        with warnings.catch_warnings():  # "inaccurate" is handled: the result is re-checked
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=cp.SCS, **SCS_SETTINGS)
+    except cp.SolverError:
+        return None
+    if q.value is None or d.value is None or g.value is None:
+        return None
+    found = Multiplier(np.array(q.value), np.array(d.value), np.array(g.value), gamma, eps)
+    _, whole = certified_gamma(lft, gamma, found.q, found.d, found.g)
+    if not math.isfinite(whole):
+        return None
+    status = _CVXPY_STATUS.get(problem.status, SolverStatus.FAILED)
+    return SdpCertificate(circular=whole, lower=max(lower, 0.0),
+                          lyapunov=np.linalg.inv(found.q).astype(np.complex128), status=status,
+                          solves=1, multiplier=found)
+
+
 def certified_bound(
     network: Network,
     pair: Pair,
@@ -365,6 +412,11 @@ def certified_bound(
     run_sdp = sdp if sdp is not None else (
         network.n <= SDP_MAX_AGENTS and np.all(eps > 0) and circular > SDP_WORTH * floor)
     solved = sdp_bound(network, pair, eps, lower=lower) if run_sdp else None
+    first_order = sdp is not False and not sdp_size and (
+        network.n <= FIRST_ORDER_MAX_AGENTS and np.all(eps > 0) and lower > 0
+        and circular > FIRST_ORDER_WORTH * floor)
+    if first_order:
+        run_sdp, solved = True, first_order_bound(network, pair, eps, lower=lower)
     if run_sdp and solved is None:
         reasons.append("the SDP found no certifiable multiplier")
     if solved is not None and solved.circular < circular:

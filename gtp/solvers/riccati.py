@@ -87,7 +87,7 @@ STRICT = 1e-9  # relative margin making the reported rate strictly certified
 # each) shrink like n^-3 from 1600 at n = 47 (~4 s CPU, measured) and it runs up to 60 agents
 POLISH_MAX_AGENTS = 60
 POLISH_REACH = 1.5  # polished only within this factor of the bound to beat (it gained <= 1.32x)
-POLISH_PROGRESS = 2e-3  # a stage lowering the rate by less than this fraction ends the polish
+POLISH_PROGRESS = 2e-3  # two stages in a row lowering the rate by less than this fraction end it
 POLISH_STAGES = 8
 POLISH_START = 0.6
 POLISH_SHRINK = 0.3
@@ -314,7 +314,7 @@ def _polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
     bounds = [(None, None)] * (2 * n * n) + [(-LOG_SCALE_BOUND, LOG_SCALE_BOUND)] * m + [
         (None, None)] * m
     evaluations = int(np.clip(POLISH_WORK / n ** 3, *POLISH_EVALUATIONS)) // POLISH_STAGES
-    best, temperature = found, POLISH_START * 2.0 * abs(found.circular)
+    best, temperature, stalled = found, POLISH_START * 2.0 * abs(found.circular), 0
     for _ in range(POLISH_STAGES):
         with np.errstate(all="ignore"):
             step = minimize(smooth.value, x, args=(temperature,), jac=True, method="L-BFGS-B",
@@ -328,10 +328,12 @@ def _polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
         size = max(float(np.trace(p).real), 1e-300)  # (P, S, G) / size certify the same rate
         p = p / size
         rate = certified_rate(ch, p, scales / size, skew / size)
-        if not rate < (1.0 - POLISH_PROGRESS) * best.circular:
+        stalled = stalled + 1 if not rate < (1.0 - POLISH_PROGRESS) * best.circular else 0
+        if rate < best.circular:
+            best = RiccatiCertificate(rate, p.astype(np.complex128), scales / size,
+                                      skew / size, found.sweeps)
+        if stalled == 2:  # a warm temperature's step may not lower the maximum itself
             break
-        best = RiccatiCertificate(rate, p.astype(np.complex128), scales / size, skew / size,
-                                  found.sweeps)
         temperature *= POLISH_SHRINK
     return best
 

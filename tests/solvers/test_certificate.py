@@ -14,6 +14,7 @@ from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 from gtp.analysis.spectrum import spectrum
 from gtp.solvers.certificate import SDP_DIGITS, Certificate, _lft, certified_bound, round_up
 from gtp.solvers.worst_case import per_agent, worst_case
+from tests.corpus import hard_corpus
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR, random_design
 from tests.helpers import PAPER_NETWORK as PAPER
@@ -191,3 +192,24 @@ def test_the_sdp_box_covers_the_sine_term_of_every_angle_in_it(width: float) -> 
     radius = np.abs(lft.channels).sum(axis=1) / np.abs(n0).sum(axis=1)
     angles = np.linspace(-width, width, 2001)
     assert np.all(radius >= np.abs(np.sin(angles)).max() - 1e-12)
+
+
+@pytest.mark.slow  # ~12 s CPU: one SCS solve on 32 agents
+def test_first_order_sdp_closes_the_gap_on_near_identical_cycles() -> None:
+    """A leader with near-identical cycles (n = 32, eps = 1e-2): modes at the critical
+    frequencies decaying at 6e-5..1e-3 leave the structured and Riccati bounds above 4x alpha;
+    one SCS solve of the SDP's LMI (Clarabel: 421 s and 4.4 GB here) certifies below 2x, and
+    its Lyapunov matrix bounds the growth at vertices and samples of the box."""
+    design = next(d for d in hard_corpus(12) if d.name == "leader_cycles-n32-d2-s1800057")
+    box = np.full(design.network.n, 1e-2)
+    alpha = worst_case(design.network, design.pair, box).alpha
+    cert = certified_bound(design.network, design.pair, box, lower=alpha)
+    assert cert.structured is not None and cert.structured.circular > 4 * alpha
+    assert cert.method == "sdp" and cert.circular is not None
+    assert alpha <= cert.circular <= 2 * alpha
+    p, rng = cert.lyapunov(), np.random.default_rng(5)
+    lap, pair = design.network.laplacian, design.pair
+    for k in range(200):
+        delta = rng.choice([-1.0, 1.0], box.size) * box if k % 2 else rng.uniform(-box, box)
+        m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
+        assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= cert.circular
