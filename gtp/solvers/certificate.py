@@ -5,7 +5,7 @@ every size and eps); where it is not already tight, the full-matrix Riccati boun
 (:mod:`gtp.solvers.riccati`, O(n^3) per step) started from its Lyapunov matrix up to
 RICCATI_MAX_AGENTS, above it the same certificate with a modal P and closed-form multipliers
 (:func:`gtp.solvers.riccati.modal_bound`), and for small designs still not tight the SDP below
-(Clarabel up to SDP_MAX_AGENTS, one SCS solve up to FIRST_ORDER_MAX_AGENTS); it reports the
+(a Clarabel bisection up to SDP_MAX_AGENTS, one solve up to ONE_SOLVE_MAX_AGENTS); it reports the
 smallest bound. A failure of any is a status with a reason, never an exception.
 
 SDP (cvxpy + Clarabel).
@@ -53,7 +53,15 @@ from numpy.typing import NDArray
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
-from gtp.solvers.riccati import RiccatiCertificate, channels, modal_bound, riccati_bound
+from gtp.solvers.riccati import (
+    RiccatiCertificate,
+    adjoint,
+    certified_rate,
+    channels,
+    modal_bound,
+    polish,
+    riccati_bound,
+)
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.structured import ModalSplit, StructuredBound, lyapunov_matrix, structured_bound
 
@@ -68,16 +76,17 @@ STRICT = 1e-9  # relative margin making the a-posteriori certificate strict
 # n^6 and memory like n^4 (n = 10: ~8 s, n = 20: ~7 min and 1.5 GB): the SDP only refines small
 # designs, and only where the structured bound leaves a gap worth the time.
 SDP_MAX_AGENTS = 7
-# Above it, up to FIRST_ORDER_MAX_AGENTS, where the bound is still FIRST_ORDER_WORTH times the
+# Above it, up to ONE_SOLVE_MAX_AGENTS, where the bound is still ONE_SOLVE_WORTH times the
 # attained alpha: one solve of the same LMI (constants, not Parameters: cvxpy's parametrised
-# form grows like n^6) by SCS, a first-order splitting method whose cost per iteration is one
-# eigendecomposition of the cone's matrix, at gamma = FIRST_ORDER_TARGET * lower. Its solution
-# is only a candidate: the bound is what certified_gamma verifies of it, as for Clarabel's.
-# Measured (leader with near-identical cycles, n = 32, 1e-2): Clarabel 421 s CPU and 4.4 GB for
-# one solve; SCS 2-8 s, bound 5.68 -> 1.68 alpha (n = 38: 7.02 -> 1.54).
-FIRST_ORDER_MAX_AGENTS = 40
-FIRST_ORDER_WORTH = 2.0
-FIRST_ORDER_TARGET = 1.2
+# form grows like n^6) at gamma = ONE_SOLVE_TARGET * lower, by Clarabel up to
+# CLARABEL_ONE_SOLVE_AGENTS (n = 10: 0.7-1 s) and by SCS above (a first-order splitting method,
+# one eigendecomposition of the cone's matrix per iteration; Clarabel took 421 s CPU and 4.4 GB
+# for one solve at n = 32, SCS 2-8 s), then polished (:func:`_polished_adjoint`). Its solution
+# is only a candidate: the bound is what is verified of it, as for the bisection's.
+ONE_SOLVE_MAX_AGENTS = 40
+CLARABEL_ONE_SOLVE_AGENTS = 12
+ONE_SOLVE_WORTH = 1.5
+ONE_SOLVE_TARGET = 1.2
 SCS_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iters": 20000}
 SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
 SDP_DIGITS = 3  # significant digits of an SDP bound (bisection to REL_TOL = 1e-2)
@@ -340,15 +349,15 @@ def sdp_bound(
                           solves=solves, multiplier=found)
 
 
-def first_order_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, lower: float
-                      ) -> SdpCertificate | None:
-    """One SCS solve of the SDP's LMI at ``FIRST_ORDER_TARGET * lower`` (see SDP_MAX_AGENTS);
-    None when its solution certifies nothing finite."""
+def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, lower: float
+                    ) -> SdpCertificate | None:
+    """One solve of the SDP's LMI at ``ONE_SOLVE_TARGET * lower`` (see SDP_MAX_AGENTS), then
+    the polish; None when its solution certifies nothing finite."""
     import cvxpy as cp
 
     n = network.n
     lft = _lft(network.laplacian, pair, eps)
-    gamma = FIRST_ORDER_TARGET * max(lower, 1e-300)
+    gamma = ONE_SOLVE_TARGET * max(lower, 1e-300)
     q = cp.Variable((n, n), hermitian=True)
     d = cp.Variable(n, nonneg=True)
     g = cp.Variable(n)
@@ -361,19 +370,51 @@ def first_order_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *,
     try:
         with warnings.catch_warnings():  # "inaccurate" is handled: the result is re-checked
             warnings.simplefilter("ignore", UserWarning)
-            problem.solve(solver=cp.SCS, **SCS_SETTINGS)
+            if n <= CLARABEL_ONE_SOLVE_AGENTS:
+                problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
+            else:
+                problem.solve(solver=cp.SCS, **SCS_SETTINGS)
     except cp.SolverError:
+        return None
+    except BaseException as err:  # Clarabel's PanicException, as in _solve
+        if type(err).__name__ != "PanicException":
+            raise
         return None
     if q.value is None or d.value is None or g.value is None:
         return None
     found = Multiplier(np.array(q.value), np.array(d.value), np.array(g.value), gamma, eps)
     _, whole = certified_gamma(lft, gamma, found.q, found.d, found.g)
-    if not math.isfinite(whole):
+    polished = _polished_adjoint(network, pair, eps, found)
+    if polished is not None and polished.circular < whole:
+        whole, lyapunov = polished.circular, np.linalg.inv(polished.lyapunov)
+    elif math.isfinite(whole):
+        lyapunov = np.linalg.inv(found.q)
+    else:
         return None
     status = _CVXPY_STATUS.get(problem.status, SolverStatus.FAILED)
     return SdpCertificate(circular=whole, lower=max(lower, 0.0),
-                          lyapunov=np.linalg.inv(found.q).astype(np.complex128), status=status,
-                          solves=1, multiplier=found)
+                          lyapunov=lyapunov.astype(np.complex128), status=status, solves=1,
+                          multiplier=found)
+
+
+def _polished_adjoint(network: Network, pair: Pair, eps: NDArray[np.float64],
+                      found: Multiplier) -> RiccatiCertificate | None:
+    """SCS's (Q, D, G) is the S-procedure of the adjoint LFT (:func:`gtp.solvers.riccati.adjoint`)
+    on the q-channels; with the p-channels added (the whole box, no a-posteriori term) it starts
+    the joint polish there (a first-order solution stops short of the LMI's optimum). Its Q
+    certifies the original with P = Q^{-1}."""
+    ch = adjoint(channels(network, pair, eps))
+    live = ch.agents[: len(ch.agents) // 2]  # p-channels of the live agents, then q-channels
+    q = (found.q + found.q.conj().T) / 2.0
+    d = np.maximum(found.d, 1e-12 * max(float(found.d.max()), 1e-300))[live]
+    # a channel adds s |u|^2 + |b|^2 / s, |b| in proportion to its reach: s_p = s_q r_p / r_q
+    ratio = ((1.0 - np.cos(eps)) / 2.0 / sine_reach(eps))[live]
+    scales = np.concatenate([d * ratio, d])
+    skew = np.concatenate([np.zeros(len(live)), found.g[live]])
+    start = RiccatiCertificate(certified_rate(ch, q, scales, skew), q, scales, skew, 0)
+    if not math.isfinite(start.circular):
+        return None
+    return polish(ch, start)
 
 
 def certified_bound(
@@ -412,11 +453,11 @@ def certified_bound(
     run_sdp = sdp if sdp is not None else (
         network.n <= SDP_MAX_AGENTS and np.all(eps > 0) and circular > SDP_WORTH * floor)
     solved = sdp_bound(network, pair, eps, lower=lower) if run_sdp else None
-    first_order = sdp is not False and not sdp_size and (
-        network.n <= FIRST_ORDER_MAX_AGENTS and np.all(eps > 0) and lower > 0
-        and circular > FIRST_ORDER_WORTH * floor)
-    if first_order:
-        run_sdp, solved = True, first_order_bound(network, pair, eps, lower=lower)
+    one_solve = sdp is not False and not sdp_size and (
+        network.n <= ONE_SOLVE_MAX_AGENTS and np.all(eps > 0) and lower > 0
+        and circular > ONE_SOLVE_WORTH * floor)
+    if one_solve:
+        run_sdp, solved = True, one_solve_bound(network, pair, eps, lower=lower)
     if run_sdp and solved is None:
         reasons.append("the SDP found no certifiable multiplier")
     if solved is not None and solved.circular < circular:

@@ -30,7 +30,7 @@ entry by entry.
 Alternating stalls where the top eigenvalues of ``P^{-1} Z(0)`` coincide (each half-step is
 optimal for the other half held fixed, a nonsmooth corner for both). The certified rate is
 quasiconvex in (P, S, G) jointly (for each gamma, ``Z(gamma) <= 0`` is convex in them:
-``Y S^{-1} Y^H`` is matrix-convex in (Y, S)), so :func:`_polish` then descends in all of them at
+``Y S^{-1} Y^H`` is matrix-convex in (Y, S)), so :func:`polish` then descends in all of them at
 once: P = Q Q^H with Q free, the maximum eigenvalue replaced by its smooth log-sum-exp
 ``t log sum_i exp(lambda_i / t)`` (gradient: the eigenvectors weighted by the soft-max), t
 lowered stage by stage. The polished matrices are kept only where their exact certified rate
@@ -82,7 +82,7 @@ MULTIPLIER_EVALUATIONS = (100, 800)
 LOG_SCALE_BOUND = 40.0  # |log s_k| kept below this (s_k far outside is numerically void)
 IMAGINARY_TOL = 1e-9  # Hamiltonian eigenvalues this close (relative) to the axis count as on it
 STRICT = 1e-9  # relative margin making the reported rate strictly certified
-# The joint polish (:func:`_polish`): smoothed-maximum temperatures, from POLISH_START times the
+# The joint polish (:func:`polish`): smoothed-maximum temperatures, from POLISH_START times the
 # top eigenvalue down by POLISH_SHRINK per stage; its evaluations (one n x n eigendecomposition
 # each) shrink like n^-3 from 1600 at n = 47 (~4 s CPU, measured) and it runs up to 60 agents
 POLISH_MAX_AGENTS = 60
@@ -98,15 +98,40 @@ POLISH_EVALUATIONS = (200, 1600)
 @dataclass(frozen=True)
 class Channels:
     """The LFT of one box: ``centre`` = Mc, ``rows`` = C (one row per channel), ``agents`` the
-    agent (row of M) each channel enters; channels of agents with eps_i = 0 are left out."""
+    agent (row of M) each channel enters; channels of agents with eps_i = 0 are left out.
+    ``inputs`` = B where a channel enters other than one agent's row (:func:`adjoint`); None:
+    B is the selector of ``agents``."""
 
     centre: NDArray[np.complex128]
     rows: NDArray[np.complex128]
     agents: NDArray[np.intp]
+    inputs: NDArray[np.complex128] | None = None
+
+    def entering(self, p: NDArray[np.complex128]) -> NDArray[np.complex128]:
+        """``P B``."""
+        return p[:, self.agents] if self.inputs is None else p @ self.inputs
+
+    def input_matrix(self) -> NDArray[np.complex128]:
+        """B, dense."""
+        if self.inputs is not None:
+            return self.inputs
+        into = np.zeros((self.n, len(self.agents)), dtype=np.complex128)
+        into[self.agents, np.arange(len(self.agents))] = 1.0
+        return into
 
     @property
     def n(self) -> int:
         return int(self.centre.shape[0])
+
+
+def adjoint(ch: Channels) -> Channels:
+    """The LFT of ``M(dtheta)^H = Mc^H + C^H Delta B^H`` (Delta real diagonal, so Delta^H = Delta).
+    ``P M + M^H P <= 2 gamma P`` for every dtheta in the box iff ``M Q + Q M^H <= 2 gamma Q``
+    with Q = P^{-1} (a congruence, pointwise in dtheta): a rate the adjoint certifies with Q
+    holds for the original with P = Q^{-1}, time-varying errors included. Its S-procedure is
+    the SDP's (the dual form of :mod:`gtp.solvers.certificate`) with both channels per agent."""
+    return Channels(ch.centre.conj().T.copy(), ch.input_matrix().conj().T.copy(), ch.agents,
+                    ch.rows.conj().T.copy())
 
 
 def channels(network: Network, pair: Pair, eps: NDArray[np.float64]) -> Channels:
@@ -137,7 +162,7 @@ class RiccatiCertificate:
 def _schur_terms(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64],
                  g: NDArray[np.float64]) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
     """``Z(0)`` and ``Y = P B + i C^H G``."""
-    y = p[:, ch.agents] + 1j * ch.rows.conj().T * g
+    y = ch.entering(p) + 1j * ch.rows.conj().T * g
     z = (ch.centre.conj().T @ p + p @ ch.centre + (ch.rows.conj().T * s) @ ch.rows
          + (y / s) @ y.conj().T)
     return z, y
@@ -172,7 +197,7 @@ def _multipliers(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64]
     chol = np.linalg.cholesky((p + p.conj().T) / 2.0).astype(np.complex128)
     inv = np.linalg.inv(chol)
     rows = ch.rows @ inv.conj().T  # C L^{-H}
-    into = chol.conj().T[:, ch.agents]  # L^{-1} P B = L^H B
+    into = ch.entering(chol.conj().T)  # L^{-1} P B = L^H B
     base = inv @ (ch.centre.conj().T @ p + p @ ch.centre) @ inv.conj().T
     base = ((base + base.conj().T) / 2.0).astype(np.complex128)
     m = len(s)
@@ -268,7 +293,7 @@ def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float =
                   sweeps: int = SWEEPS, beat: float = math.inf) -> RiccatiCertificate | None:
     """The smallest rate certified along ``sweeps`` alternations from the Lyapunov matrix
     ``start`` (e.g. the structured bound's) and ``multipliers`` (S, G; default S = I, G = 0),
-    then polished (:func:`_polish`) unless ``beat`` (a bound already had, e.g. the structured
+    then polished (:func:`polish`) unless ``beat`` (a bound already had, e.g. the structured
     one) is out of its reach; ``lower`` (a rate no common P can beat, e.g. the attained alpha)
     floors the bisection. None when nothing finite is certified."""
     if len(ch.agents) == 0:
@@ -299,10 +324,10 @@ def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float =
     if not math.isfinite(best.circular):
         return None
     worth = ch.n <= POLISH_MAX_AGENTS and best.circular < POLISH_REACH * beat
-    return _polish(ch, best) if worth else best
+    return polish(ch, best) if worth else best
 
 
-def _polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
+def polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
     """``found`` improved by L-BFGS-B on the smoothed rate in (Q, log s, g) jointly, P = Q Q^H
     (see the module docstring); ``found`` itself unless the polished rate is lower."""
     from scipy.optimize import minimize  # here: every margins run imports this module
@@ -347,9 +372,7 @@ class _SmoothRate:
 
     def __init__(self, ch: Channels) -> None:
         self.ch = ch
-        n, m = ch.n, len(ch.agents)
-        self.into = np.zeros((n, m))
-        self.into[ch.agents, np.arange(m)] = 1.0  # B
+        self.into = ch.input_matrix()  # B
 
     def unpack(self, x: NDArray[np.float64]) -> tuple[NDArray[np.complex128],
                                                       NDArray[np.float64], NDArray[np.float64]]:

@@ -194,19 +194,30 @@ def test_the_sdp_box_covers_the_sine_term_of_every_angle_in_it(width: float) -> 
     assert np.all(radius >= np.abs(np.sin(angles)).max() - 1e-12)
 
 
-@pytest.mark.slow  # ~12 s CPU: one SCS solve on 32 agents
-def test_first_order_sdp_closes_the_gap_on_near_identical_cycles() -> None:
+@pytest.mark.slow  # ~15 s CPU: one SCS solve on 32 agents and the polish
+def test_one_solve_sdp_closes_the_gap_on_near_identical_cycles() -> None:
     """A leader with near-identical cycles (n = 32, eps = 1e-2): modes at the critical
     frequencies decaying at 6e-5..1e-3 leave the structured and Riccati bounds above 4x alpha;
-    one SCS solve of the SDP's LMI (Clarabel: 421 s and 4.4 GB here) certifies below 2x, and
-    its Lyapunov matrix bounds the growth at vertices and samples of the box."""
-    design = next(d for d in hard_corpus(12) if d.name == "leader_cycles-n32-d2-s1800057")
+    one SCS solve of the SDP's LMI (Clarabel: 421 s and 4.4 GB here), polished in the adjoint
+    form, certifies below 1.3x, and its Lyapunov matrix bounds the growth at vertices and
+    samples of the box."""
+    _certifies_near_alpha("leader_cycles-n32-d2-s1800057", 4.0, 1.3)
+
+
+def test_one_solve_sdp_by_clarabel_on_a_follower_design() -> None:
+    """A follower whose eigenvalue sits inside the critical hull edge (n = 10, eps = 1e-2):
+    Riccati 1.9x alpha; one Clarabel solve (~1 s) and the polish, below 1.4x."""
+    _certifies_near_alpha("follower_edge-n10-d3-s1800064", 1.5, 1.4)
+
+
+def _certifies_near_alpha(name: str, structured_above: float, within: float) -> None:
+    design = next(d for d in hard_corpus(12) if d.name == name)
     box = np.full(design.network.n, 1e-2)
     alpha = worst_case(design.network, design.pair, box).alpha
     cert = certified_bound(design.network, design.pair, box, lower=alpha)
-    assert cert.structured is not None and cert.structured.circular > 4 * alpha
+    assert cert.structured is not None and cert.structured.circular > structured_above * alpha
     assert cert.method == "sdp" and cert.circular is not None
-    assert alpha <= cert.circular <= 2 * alpha
+    assert alpha <= cert.circular <= within * alpha
     p, rng = cert.lyapunov(), np.random.default_rng(5)
     lap, pair = design.network.laplacian, design.pair
     for k in range(200):
