@@ -58,6 +58,7 @@ from gtp.solvers.riccati import (
     adjoint,
     certified_rate,
     channels,
+    largest_generalized,
     modal_bound,
     polish,
     riccati_bound,
@@ -245,26 +246,19 @@ def certified_gamma(
         chol_inv = np.linalg.inv(np.linalg.cholesky(q)).astype(np.complex128)  # Q = C C^H
     except np.linalg.LinAlgError:
         return math.inf, math.inf
-    shifted = gamma + _largest_generalized(s, chol_inv) / 2.0
+    shifted = gamma + largest_generalized(s, chol_inv) / 2.0
     n = q.shape[0]
     if n <= ARC_VERTICES_MAX_N:
         signs = np.array(list(itertools.product([-1.0, 1.0], repeat=n)))
         e_q = (signs * lft.r_p)[:, :, None] * (lft.m0 @ q)[None, :, :]  # diag(pt) M0 Q
-        whole = gamma + _largest_generalized(s + e_q + e_q.conj().transpose(0, 2, 1),
-                                             chol_inv) / 2.0
+        whole = gamma + largest_generalized(s + e_q + e_q.conj().transpose(0, 2, 1),
+                                            chol_inv) / 2.0
     else:
         p_diag = np.sum(np.abs(chol_inv) ** 2, axis=0)
         row_norms = np.real(np.einsum("ij,jk,ik->i", lft.m0, q, lft.m0.conj()))
         whole = shifted + float(lft.r_p @ np.sqrt(np.maximum(p_diag, 0.0)
                                                   * np.maximum(row_norms, 0.0)))
     return shifted, whole + STRICT * max(abs(whole), 1e-12)
-
-
-def _largest_generalized(s: NDArray[np.complex128], chol_inv: NDArray[np.complex128]) -> float:
-    """Largest eigenvalue of ``C^{-1} S C^{-H}`` (``Q = C C^H``), over a stack of S too."""
-    half = chol_inv @ s @ chol_inv.conj().T
-    half = (half + np.swapaxes(half, -1, -2).conj()) / 2.0
-    return float(np.linalg.eigvalsh(half)[..., -1].max())
 
 
 def axis_bound(pair: Pair, eps: NDArray[np.float64]) -> float:

@@ -180,9 +180,17 @@ def certified_rate(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float6
     except np.linalg.LinAlgError:
         return math.inf
     z, _ = _schur_terms(ch, p, s, g)
-    h = half @ z @ half.conj().T
-    top = float(np.linalg.eigvalsh((h + h.conj().T) / 2.0)[-1]) / 2.0
+    top = largest_generalized(z, half) / 2.0
     return top + STRICT * max(abs(top), 1e-300) if math.isfinite(top) else math.inf
+
+
+def largest_generalized(s: NDArray[np.complexfloating], chol_inv: NDArray[np.complexfloating]
+                        ) -> float:
+    """Largest eigenvalue of ``L^{-1} S L^{-H}`` (``P = L L^H``, ``chol_inv`` = L^{-1}): the
+    largest generalized eigenvalue of (S, P); over a stack of S too."""
+    half = chol_inv @ s @ chol_inv.conj().T
+    half = (half + np.swapaxes(half, -1, -2).conj()) / 2.0
+    return float(np.linalg.eigvalsh(half)[..., -1].max())
 
 
 def _multipliers(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64],
