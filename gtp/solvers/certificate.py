@@ -192,12 +192,21 @@ def _lmi(n: int) -> _Lmi:
     centre = cp.Parameter((n, n), complex=True)
     channels = cp.Parameter((n, n), complex=True)
     gamma = cp.Parameter(nonneg=True)
+    return _built(n, centre, centre.H, channels, channels.H, gamma)
+
+
+def _built(n: int, centre: Any, centre_h: Any, channels: Any, channels_h: Any, gamma: Any
+           ) -> _Lmi:
+    """The LMI of :func:`_lmi` for its data: cvxpy Parameters (compiled once per n) or numpy
+    constants (:func:`one_solve_bound`), with their conjugate transposes."""
+    import cvxpy as cp
+
     q = cp.Variable((n, n), hermitian=True)
     d = cp.Variable(n, nonneg=True)
     g = cp.Variable(n)
     t = cp.Variable()
-    x = centre @ q + q @ centre.H - 2 * gamma * q + cp.diag(d)
-    y = q @ channels.H + 1j * cp.diag(g)
+    x = centre @ q + q @ centre_h - 2 * gamma * q + cp.diag(d)
+    y = q @ channels_h + 1j * cp.diag(g)
     f = cp.bmat([[x, y], [y.H, -cp.diag(d)]])
     problem = cp.Problem(cp.Maximize(t), [f << -t * np.eye(2 * n), q >> t * np.eye(n),
                                           cp.real(cp.trace(q)) == 1])
@@ -279,24 +288,32 @@ def _solve(lmi: _Lmi, gamma: float) -> tuple[float, SolverStatus]:
     import cvxpy as cp
 
     lmi.gamma.value = gamma
-    try:
-        # warm_start=False: a Clarabel solver re-used through update() keeps state from the
-        # previous design, which made results depend on what was solved before.
-        with warnings.catch_warnings():  # "inaccurate" is handled: the result is re-checked
-            warnings.simplefilter("ignore", UserWarning)
-            lmi.problem.solve(solver=cp.CLARABEL, warm_start=False, **CLARABEL_SETTINGS)
-    except cp.SolverError:
-        return -math.inf, SolverStatus.FAILED
-    except BaseException as err:
-        # Clarabel's Rust core reports internal faults as pyo3's PanicException, which derives
-        # from BaseException. A failed solve only loses one bisection step: every bound reported
-        # comes from multipliers re-checked in numpy.
-        if type(err).__name__ != "PanicException":
-            raise
+    # warm_start=False: a Clarabel solver re-used through update() keeps state from the
+    # previous design, which made results depend on what was solved before.
+    if not _solved(lmi.problem, solver=cp.CLARABEL, warm_start=False, **CLARABEL_SETTINGS):
         return -math.inf, SolverStatus.FAILED
     status = _CVXPY_STATUS.get(lmi.problem.status, SolverStatus.FAILED)
     value = lmi.t.value
     return (float(value) if value is not None else -math.inf), status
+
+
+def _solved(problem: Any, **options: Any) -> bool:
+    """``problem.solve(**options)``; False when the solver failed. Clarabel's Rust core reports
+    internal faults as pyo3's PanicException, which derives from BaseException. A failed solve
+    only loses that solve: every bound reported comes from multipliers re-checked in numpy."""
+    import cvxpy as cp
+
+    try:
+        with warnings.catch_warnings():  # "inaccurate" is handled: the result is re-checked
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(**options)
+    except cp.SolverError:
+        return False
+    except BaseException as err:
+        if type(err).__name__ != "PanicException":
+            raise
+        return False
+    return True
 
 
 def sdp_bound(
@@ -352,28 +369,12 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
     n = network.n
     lft = _lft(network.laplacian, pair, eps)
     gamma = ONE_SOLVE_TARGET * max(lower, 1e-300)
-    q = cp.Variable((n, n), hermitian=True)
-    d = cp.Variable(n, nonneg=True)
-    g = cp.Variable(n)
-    t = cp.Variable()
-    x = lft.centre @ q + q @ lft.centre.conj().T - 2 * gamma * q + cp.diag(d)
-    y = q @ lft.channels.conj().T + 1j * cp.diag(g)
-    problem = cp.Problem(cp.Maximize(t), [
-        cp.bmat([[x, y], [y.H, -cp.diag(d)]]) << -t * np.eye(2 * n), q >> t * np.eye(n),
-        cp.real(cp.trace(q)) == 1])
-    try:
-        with warnings.catch_warnings():  # "inaccurate" is handled: the result is re-checked
-            warnings.simplefilter("ignore", UserWarning)
-            if n <= CLARABEL_ONE_SOLVE_AGENTS:
-                problem.solve(solver=cp.CLARABEL, **CLARABEL_SETTINGS)
-            else:
-                problem.solve(solver=cp.SCS, **SCS_SETTINGS)
-    except cp.SolverError:
+    lmi = _built(n, lft.centre, lft.centre.conj().T, lft.channels, lft.channels.conj().T, gamma)
+    options = ({"solver": cp.CLARABEL, **CLARABEL_SETTINGS} if n <= CLARABEL_ONE_SOLVE_AGENTS
+               else {"solver": cp.SCS, **SCS_SETTINGS})
+    if not _solved(lmi.problem, **options):
         return None
-    except BaseException as err:  # Clarabel's PanicException, as in _solve
-        if type(err).__name__ != "PanicException":
-            raise
-        return None
+    q, d, g = lmi.q, lmi.d, lmi.g
     if q.value is None or d.value is None or g.value is None:
         return None
     found = Multiplier(np.array(q.value), np.array(d.value), np.array(g.value), gamma, eps)
@@ -385,7 +386,7 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
         lyapunov = np.linalg.inv(found.q)
     else:
         return None
-    status = _CVXPY_STATUS.get(problem.status, SolverStatus.FAILED)
+    status = _CVXPY_STATUS.get(lmi.problem.status, SolverStatus.FAILED)
     return SdpCertificate(circular=whole, lower=max(lower, 0.0),
                           lyapunov=lyapunov.astype(np.complex128), status=status, solves=1,
                           multiplier=found)
@@ -393,10 +394,10 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
 
 def _polished_adjoint(network: Network, pair: Pair, eps: NDArray[np.float64],
                       found: Multiplier) -> RiccatiCertificate | None:
-    """SCS's (Q, D, G) is the S-procedure of the adjoint LFT (:func:`gtp.solvers.riccati.adjoint`)
-    on the q-channels; with the p-channels added (the whole box, no a-posteriori term) it starts
-    the joint polish there (a first-order solution stops short of the LMI's optimum). Its Q
-    certifies the original with P = Q^{-1}."""
+    """The solver's (Q, D, G) is the S-procedure of the adjoint LFT
+    (:func:`gtp.solvers.riccati.adjoint`) on the q-channels; with the p-channels added (the
+    whole box, no a-posteriori term) it starts the joint polish there (a first-order solution
+    stops short of the LMI's optimum). Its Q certifies the original with P = Q^{-1}."""
     ch = adjoint(channels(network, pair, eps))
     live = ch.agents[: len(ch.agents) // 2]  # p-channels of the live agents, then q-channels
     q = (found.q + found.q.conj().T) / 2.0
