@@ -59,6 +59,14 @@ def circular_block_derivative(
     return n
 
 
+def cosine_reach(eps: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(1 - cos eps) / 2``: the half-width of ``cos d - 1`` over ``|d| <= eps`` (it spans
+    ``[cos eps - 1, 0]``), so ``cos d = 1 - r + p`` with ``|p| <= r``: the cos term's channel in
+    the certificates' LFT, its centre ``1 - r``."""
+    out: NDArray[np.float64] = (1.0 - np.cos(np.asarray(eps, dtype=np.float64))) / 2.0
+    return out
+
+
 def sine_reach(eps: NDArray[np.float64]) -> NDArray[np.float64]:
     """``max_{|d| <= eps} |sin d| = sin(min(eps, pi/2))`` (``M(theta_f + d) = cos d M0 + sin d N0``
     row by row: the radius of the sine term over the box, which ``sin eps`` understates once

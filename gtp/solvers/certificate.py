@@ -52,7 +52,12 @@ from numpy.typing import NDArray
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
+from gtp.analysis.sensitivity import (
+    circular_block,
+    circular_block_derivative,
+    cosine_reach,
+    sine_reach,
+)
 from gtp.solvers.riccati import (
     RiccatiCertificate,
     adjoint,
@@ -228,7 +233,7 @@ def _lft(lap: NDArray[np.float64], pair: Pair, eps: NDArray[np.float64]) -> _Lft
     th = np.full(lap.shape[0], pair.theta_f)
     m0 = circular_block(lap, pair.mu_a, th)
     n0 = circular_block_derivative(lap, pair.mu_a, th)
-    r_p = (1.0 - np.cos(eps)) / 2.0
+    r_p = cosine_reach(eps)
     return _Lft((1.0 - r_p)[:, None] * m0, sine_reach(eps)[:, None] * n0, m0, r_p)
 
 
@@ -403,7 +408,7 @@ def _polished_adjoint(network: Network, pair: Pair, eps: NDArray[np.float64],
     q = (found.q + found.q.conj().T) / 2.0
     d = np.maximum(found.d, 1e-12 * max(float(found.d.max()), 1e-300))[live]
     # a channel adds s |u|^2 + |b|^2 / s, |b| in proportion to its reach: s_p = s_q r_p / r_q
-    ratio = ((1.0 - np.cos(eps)) / 2.0 / sine_reach(eps))[live]
+    ratio = (cosine_reach(eps) / sine_reach(eps))[live]
     scales = np.concatenate([d * ratio, d])
     skew = np.concatenate([np.zeros(len(live)), found.g[live]])
     start = RiccatiCertificate(certified_rate(ch, q, scales, skew), q, scales, skew, 0)

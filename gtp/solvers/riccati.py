@@ -69,7 +69,12 @@ from numpy.typing import NDArray
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
+from gtp.analysis.sensitivity import (
+    circular_block,
+    circular_block_derivative,
+    cosine_reach,
+    sine_reach,
+)
 from gtp.solvers.structured import CriticalTransform, ModalSplit, StructuredBound
 
 SWEEPS = 6  # alternations "P by Riccati, then the multipliers for that P", at most
@@ -139,7 +144,7 @@ def channels(network: Network, pair: Pair, eps: NDArray[np.float64]) -> Channels
     th = np.full(network.n, pair.theta_f)
     m0 = circular_block(lap, pair.mu_a, th)
     n0 = circular_block_derivative(lap, pair.mu_a, th)
-    r_p = (1.0 - np.cos(eps)) / 2.0
+    r_p = cosine_reach(eps)
     r_q = sine_reach(eps)
     live = np.flatnonzero(eps > 0)
     rows = np.vstack([r_p[live, None] * m0[live], r_q[live, None] * n0[live]])
@@ -430,7 +435,7 @@ def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.
     stable = split.stable_order
     t = CriticalTransform(structured.rho, structured.coupling)
     live = ch.agents[: len(ch.agents) // 2]  # channels: p rows of live agents, then q rows
-    reach = np.concatenate([((1.0 - np.cos(eps)) / 2.0)[live], sine_reach(eps)[live]])
+    reach = np.concatenate([cosine_reach(eps)[live], sine_reach(eps)[live]])
     modal_rows = np.vstack([mv[live], nv[live]])[:, stable] * reach[:, None]  # C V_s
     modal_into = w[stable][:, ch.agents].T  # (T B)_s in unit weights
     own = split.nominal.diagonal().real[stable]
@@ -453,7 +458,7 @@ def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.
     root = np.sqrt(d[chosen])
     inverse = scipy.linalg.block_diag(t.inverse, np.diag(1.0 / root))  # of rows on these modes
     modes = np.concatenate([[a, b], stable[chosen]])
-    kept = 1.0 - (1.0 - np.cos(eps)) / 2.0  # Mc = diag(kept) M0, so Mc V = diag(kept) M0 V
+    kept = 1.0 - cosine_reach(eps)  # Mc = diag(kept) M0, so Mc V = diag(kept) M0 V
     block = _SlowBlock(rows[slow] @ (kept[:, None] * mv[:, modes]) @ inverse, s,
                        np.hstack([critical_u, modal_rows[:, chosen] / root]),
                        np.hstack([critical_b, modal_into[:, chosen] * root]))
