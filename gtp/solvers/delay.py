@@ -33,7 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq, minimize
+from scipy.optimize import minimize
 from scipy.special import lambertw
 
 from gtp.analysis.delay import (
@@ -55,6 +55,7 @@ from gtp.analysis.pattern import Pair
 from gtp.analysis.spectrum import Spectrum, spectrum
 from gtp.analysis.timescale import critical_indices
 from gtp.errors import InvalidDesign
+from gtp.solvers.scalar import MIN_RTOL, bracketed_root
 from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 
 ModeName = Literal["a", "b", "other"]
@@ -372,7 +373,7 @@ def delay_margin(problem: DelayProblem, horizon: float, tolerance: float) -> Del
                     lo = h
                     break
                 hi = h
-        h_star = brentq(excess, lo, hi, xtol=MARGIN_RTOL * lo, rtol=4 * np.finfo(float).eps)
+        h_star = bracketed_root(excess, lo, hi, xtol=MARGIN_RTOL * lo, rtol=MIN_RTOL)
     except _LostRoot as lost:
         return DelayMargin(None, horizon, tolerance, limit, calls, False,
                            f"a critical root could not be followed to h = {lost.h:.3g} s")

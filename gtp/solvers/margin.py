@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
 
 from gtp.analysis.modes import lost_rows, nominal_modes, rate_limit, separation
 from gtp.analysis.network import Network
@@ -36,6 +35,7 @@ from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import Sensitivity, sensitivities
 from gtp.errors import InvalidDesign
 from gtp.solvers.certificate import RICCATI_MAX_AGENTS, certified_bound
+from gtp.solvers.scalar import bracketed_root
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, witness_rate, worst_case
 
@@ -137,7 +137,7 @@ def _largest(rate: Callable[[float], float], limit: float, guess: float, rel_tol
             eps /= step
         if eps < MIN_BOUND:
             return 0.0, len(known)
-    root = brentq(excess, lo, hi, xtol=rel_tol * lo, rtol=rel_tol)
+    root = bracketed_root(excess, lo, hi, xtol=rel_tol * lo, rtol=rel_tol)
     safe = max(lo, float(root) * (1.0 - rel_tol))  # on the safe side of the tolerance
     if safe != lo and excess(safe) > 0.0:  # checked, not interpolated
         safe = lo
@@ -253,8 +253,8 @@ def _structured_margin(network: Network, pair: Pair, attained: float, limit: flo
         if lo < MIN_BOUND:
             return None, len(known), (f"no bound above {MIN_BOUND:g} rad has a certified "
                                       "growth rate within the limit")
-    root = brentq(lambda eps: upper(eps) - limit, lo, hi, xtol=GUARANTEED_REL_TOL * lo,
-                  rtol=GUARANTEED_REL_TOL)
+    root = bracketed_root(lambda eps: upper(eps) - limit, lo, hi, xtol=GUARANTEED_REL_TOL * lo,
+                          rtol=GUARANTEED_REL_TOL)
     found = max(lo, float(root) * (1.0 - GUARANTEED_REL_TOL))
     found = found if upper(found) <= limit else lo  # certified, not interpolated
     # the digits the tolerance supports, rounded down: a smaller box, still certified (the

@@ -46,12 +46,12 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 from scipy.linalg import solve_continuous_lyapunov
-from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
+from gtp.solvers.scalar import nelder_mead
 
 SPHERE_COARSE = 400  # grid points on the Bloch sphere during the rho search
 SPHERE_FINE = 4000  # grid points for the reported bound
@@ -544,10 +544,9 @@ def _tuned(split: ModalSplit, eps: NDArray[np.float64], start: CriticalTransform
     x0 = np.array([math.log(start.rho), 0.0, 0.0])
     first = value(x0)
     simplex = x0 + np.diag([0.0, TUNE_STEP[0], TUNE_STEP[1], TUNE_STEP[1]])[:, 1:]
-    found = minimize(value, x0, method="Nelder-Mead",
-                     options={"initial_simplex": simplex, "maxfev": TUNE_EVALUATIONS,
-                              "xatol": 1e-4, "fatol": 1e-4 * max(abs(first), 1e-300)})
-    return transform(found.x) if found.fun < first else start
+    found = nelder_mead(value, simplex, evaluations=TUNE_EVALUATIONS, xatol=1e-4,
+                        fatol=1e-4 * max(abs(first), 1e-300))
+    return transform(found.x) if found.value < first else start
 
 
 TUNE_STEP = (0.5, 1e-2)  # Nelder-Mead's first steps in log rho and in c / sqrt(rho_centre)
