@@ -94,6 +94,11 @@ CLARABEL_ONE_SOLVE_AGENTS = 12
 ONE_SOLVE_WORTH = 1.5
 ONE_SOLVE_TARGET = 1.2
 SCS_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iters": 20000}
+# Above this eigenvalue condition number the one solve works in modal coordinates
+# (:func:`modal_coordinates`). Measured: follower_edge n = 10 (3.5e3) at eps* 2.49 -> 1.32,
+# n = 26 (5.6e2) at 1e-2 1.20 -> 1.07; follower_cycle n = 15 / 17 (59 / 30) would move the other
+# way at 1e-2 (1.087 -> 1.10), so well-conditioned designs keep the agents' coordinates.
+MODAL_CONDITION = 100.0
 SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
 SDP_DIGITS = 3  # significant digits of an SDP bound (bisection to REL_TOL = 1e-2)
 # The Riccati bound costs a few 2n x 2n Hamiltonian eigenproblems and L-BFGS-B steps of n x n
@@ -200,18 +205,22 @@ def _lmi(n: int) -> _Lmi:
     return _built(n, centre, centre.H, channels, channels.H, gamma)
 
 
-def _built(n: int, centre: Any, centre_h: Any, channels: Any, channels_h: Any, gamma: Any
-           ) -> _Lmi:
+def _built(n: int, centre: Any, centre_h: Any, channels: Any, channels_h: Any, gamma: Any,
+           inputs: NDArray[np.complex128] | None = None) -> _Lmi:
     """The LMI of :func:`_lmi` for its data: cvxpy Parameters (compiled once per n) or numpy
-    constants (:func:`one_solve_bound`), with their conjugate transposes."""
+    constants (:func:`one_solve_bound`), with their conjugate transposes; ``inputs`` = B where
+    the channels enter other than through the identity (other coordinates: ``B D B^H`` and
+    ``i B G`` in place of D and i G)."""
     import cvxpy as cp
 
     q = cp.Variable((n, n), hermitian=True)
     d = cp.Variable(n, nonneg=True)
     g = cp.Variable(n)
     t = cp.Variable()
-    x = centre @ q + q @ centre_h - 2 * gamma * q + cp.diag(d)
-    y = q @ channels_h + 1j * cp.diag(g)
+    spread = cp.diag(d) if inputs is None else inputs @ cp.diag(d) @ inputs.conj().T
+    skew = cp.diag(g) if inputs is None else inputs @ cp.diag(g)
+    x = centre @ q + q @ centre_h - 2 * gamma * q + spread
+    y = q @ channels_h + 1j * skew
     f = cp.bmat([[x, y], [y.H, -cp.diag(d)]])
     problem = cp.Problem(cp.Maximize(t), [f << -t * np.eye(2 * n), q >> t * np.eye(n),
                                           cp.real(cp.trace(q)) == 1])
@@ -365,16 +374,22 @@ def sdp_bound(
                           solves=solves, multiplier=found)
 
 
-def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, lower: float
-                    ) -> SdpCertificate | None:
-    """One solve of the SDP's LMI at ``ONE_SOLVE_TARGET * lower`` (see SDP_MAX_AGENTS), then
-    the polish; None when its solution certifies nothing finite."""
+def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, lower: float,
+                    split: ModalSplit | None = None) -> SdpCertificate | None:
+    """One solve of the SDP's LMI at ``ONE_SOLVE_TARGET * lower`` (see SDP_MAX_AGENTS), in the
+    modal coordinates of ``split`` (:func:`modal_coordinates`), then the polish; None when its
+    solution certifies nothing finite."""
     import cvxpy as cp
 
     n = network.n
     lft = _lft(network.laplacian, pair, eps)
     gamma = ONE_SOLVE_TARGET * max(lower, 1e-300)
-    lmi = _built(n, lft.centre, lft.centre.conj().T, lft.channels, lft.channels.conj().T, gamma)
+    modal = modal_coordinates(split if split is not None else ModalSplit(network, pair))
+    eye = np.eye(n, dtype=np.complex128)
+    into, back = modal if modal is not None else (eye, eye)
+    centre, rows = into @ lft.centre @ back, lft.channels @ back
+    lmi = _built(n, centre, centre.conj().T, rows, rows.conj().T, gamma,
+                 inputs=into if modal is not None else None)
     options = ({"solver": cp.CLARABEL, **CLARABEL_SETTINGS} if n <= CLARABEL_ONE_SOLVE_AGENTS
                else {"solver": cp.SCS, **SCS_SETTINGS})
     if not _solved(lmi.problem, **options):
@@ -382,7 +397,8 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
     q, d, g = lmi.q, lmi.d, lmi.g
     if q.value is None or d.value is None or g.value is None:
         return None
-    found = Multiplier(np.array(q.value), np.array(d.value), np.array(g.value), gamma, eps)
+    found = Multiplier(back @ np.array(q.value) @ back.conj().T, np.array(d.value),
+                       np.array(g.value), gamma, eps)
     _, whole = certified_gamma(lft, gamma, found.q, found.d, found.g)
     polished = _polished_adjoint(network, pair, eps, found)
     if polished is not None and polished.circular < whole:
@@ -395,6 +411,24 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
     return SdpCertificate(circular=whole, lower=max(lower, 0.0),
                           lyapunov=lyapunov.astype(np.complex128), status=status, solves=1,
                           multiplier=found)
+
+
+def modal_coordinates(split: ModalSplit) -> tuple[NDArray[np.complex128],
+                                                   NDArray[np.complex128]] | None:
+    """``(S, S^{-1})`` with ``S = diag(1 / |W_j|) W`` (W = V^{-1}, the left eigenvectors of M0,
+    rows scaled to unit length) where some mode's eigenvalue condition number ``|W_j| |V_j|``
+    exceeds MODAL_CONDITION, else None (the agents' coordinates). In ``w = S z`` the nominal is
+    diagonal and the channels enter through rows of unit length: a mode nearly parallel to
+    another no longer spreads the LMI's entries over the orders of magnitude on which Clarabel
+    fails (follower_edge n = 10 at eps*: condition 3.5e3, a solver failure, then 1.32 alpha in
+    these coordinates). The LMI is congruent under every invertible S, so the certificate,
+    checked back in z, does not depend on the choice, only the solver's accuracy does."""
+    v, w, _, _, _ = split.basis
+    lengths = np.linalg.norm(w, axis=1)
+    condition = lengths * np.linalg.norm(v, axis=0)
+    if not (np.all(np.isfinite(condition)) and condition.max() > MODAL_CONDITION):
+        return None
+    return (w / lengths[:, None]).astype(np.complex128), (v * lengths).astype(np.complex128)
 
 
 def _polished_adjoint(network: Network, pair: Pair, eps: NDArray[np.float64],
@@ -457,7 +491,7 @@ def certified_bound(
         network.n <= ONE_SOLVE_MAX_AGENTS and np.all(eps > 0) and lower > 0
         and circular > ONE_SOLVE_WORTH * floor)
     if one_solve:
-        run_sdp, solved = True, one_solve_bound(network, pair, eps, lower=lower)
+        run_sdp, solved = True, one_solve_bound(network, pair, eps, lower=lower, split=split)
     if run_sdp and solved is None:
         reasons.append("the SDP found no certifiable multiplier")
     if solved is not None and solved.circular < circular:

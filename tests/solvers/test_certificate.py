@@ -12,7 +12,15 @@ from gtp.analysis.network import Network, gain_for_angle, system_matrix
 from gtp.analysis.pattern import Pair, feasible_pairs
 from gtp.analysis.sensitivity import circular_block, circular_block_derivative
 from gtp.analysis.spectrum import spectrum
-from gtp.solvers.certificate import SDP_DIGITS, Certificate, _lft, certified_bound, round_up
+from gtp.solvers.certificate import (
+    SDP_DIGITS,
+    Certificate,
+    _lft,
+    certified_bound,
+    modal_coordinates,
+    round_up,
+)
+from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import per_agent, worst_case
 from tests.corpus import hard_corpus
 from tests.helpers import PAPER_AXIS as AXIS
@@ -210,9 +218,27 @@ def test_one_solve_sdp_by_clarabel_on_a_follower_design() -> None:
     _certifies_near_alpha("follower_edge-n10-d3-s1800064", 1.5, 1.4)
 
 
-def _certifies_near_alpha(name: str, structured_above: float, within: float) -> None:
+def test_one_solve_sdp_in_modal_coordinates_where_a_mode_is_ill_conditioned() -> None:
+    """The same follower at eps = 3e-4 (its eps* 3.1e-4): mode b and the follower's mode are
+    nearly parallel (eigenvalue condition 3.5e3), the structured bound is 2.5x alpha and
+    Clarabel failed on the LMI in the agents' coordinates; in modal coordinates one solve
+    certifies below 1.4x."""
+    design = next(d for d in hard_corpus(12) if d.name == "follower_edge-n10-d3-s1800064")
+    modal = modal_coordinates(ModalSplit(design.network, design.pair))
+    assert modal is not None
+    into, back = modal
+    assert np.allclose(into @ back, np.eye(design.network.n), atol=1e-9)
+    _certifies_near_alpha(design.name, 2.0, 1.4, eps=3e-4)
+
+
+def test_well_conditioned_designs_keep_the_agents_coordinates() -> None:
+    assert modal_coordinates(ModalSplit(PAPER, PAPER_PAIR)) is None
+
+
+def _certifies_near_alpha(name: str, structured_above: float, within: float,
+                          eps: float = 1e-2) -> None:
     design = next(d for d in hard_corpus(12) if d.name == name)
-    box = np.full(design.network.n, 1e-2)
+    box = np.full(design.network.n, eps)
     alpha = worst_case(design.network, design.pair, box).alpha
     cert = certified_bound(design.network, design.pair, box, lower=alpha)
     assert cert.structured is not None and cert.structured.circular > structured_above * alpha
