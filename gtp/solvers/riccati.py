@@ -252,14 +252,49 @@ def _top(base: NDArray[np.complex128], rows: NDArray[np.complex128],
     return float(vals[-1]), vecs[:, -1]
 
 
+@dataclass(frozen=True)
+class SmoothedTop:
+    """``value`` = ``(t log sum_i exp(lambda_i / t)) / 2`` over the eigenvalues of
+    ``Q^{-1} Z Q^{-H}``, ``grad_q`` its gradient as ``d value = Re tr(dQ^H grad_q)``, and the
+    generalized eigenvectors v (``Z v = lambda P v``, ``v^H P v = 1``) with their soft-max
+    ``weights``."""
+
+    value: float
+    grad_q: NDArray[np.complex128]
+    vectors: NDArray[np.complex128]
+    weights: NDArray[np.float64]
+
+
+def smoothed_top(q: NDArray[np.complex128], z: NDArray[np.complex128],
+                 flow: NDArray[np.complex128], temperature: float) -> SmoothedTop | None:
+    """:class:`SmoothedTop` of ``Z = A^H P + P A + F + P R P`` at ``P = Q Q^H`` (F, R fixed
+    Hermitian, the Riccati form of ``Z(0)``), ``flow`` = ``A + R P``; None when Q is singular.
+    ``d lambda = v^H (dZ - lambda dP) v = 2 Re(v^H dP u)`` with ``u = (A + R P) v - lambda v / 2``
+    and ``dP = dQ Q^H + Q dQ^H``, so ``grad_q = (W + W^H) Q`` for ``W = sum_i w_i u_i v_i^H``."""
+    try:
+        inverse = np.linalg.inv(q)
+    except np.linalg.LinAlgError:
+        return None
+    h = inverse @ z @ inverse.conj().T
+    vals, vecs = np.linalg.eigh((h + h.conj().T) / 2.0)
+    weights = np.exp((vals - vals[-1]) / temperature)
+    total = float(weights.sum())
+    weights /= total
+    v = inverse.conj().T @ vecs
+    w = ((flow @ v - v * (vals / 2.0)) * weights) @ v.conj().T
+    return SmoothedTop((float(vals[-1]) + temperature * math.log(total)) / 2.0,
+                       (w + w.conj().T) @ q, v, weights)
+
+
 def _riccati(ch: Channels, s: NDArray[np.float64], g: NDArray[np.float64], lo: float,
              hi: float) -> NDArray[np.complex128] | None:
     """The stabilizing Riccati solution at the least gamma in [lo, hi] (bisection to
     BISECTION_TOL) whose Hamiltonian has no imaginary eigenvalue; None when hi has one."""
     n = ch.n
     eye = np.eye(n)
-    tilted = ch.centre - 1j * _to_agents(ch, (g / s)[:, None] * ch.rows)
-    r = np.diag(_to_agents(ch, 1.0 / s)).astype(np.complex128)
+    into = ch.input_matrix()
+    tilted = ch.centre - 1j * (into * (g / s)) @ ch.rows
+    r = (into / s) @ into.conj().T
     q = (ch.rows.conj().T * (s + g * g / s)) @ ch.rows
     ham0 = np.block([[tilted, r], [-q, -tilted.conj().T]])
     flip = np.concatenate([np.ones(n), -np.ones(n)])
@@ -291,14 +326,6 @@ def _riccati(ch: Channels, s: NDArray[np.float64], g: NDArray[np.float64], lo: f
     solution: NDArray[np.complex128] = (x / max(float(np.trace(x).real), 1e-300)).astype(
         np.complex128)
     return solution
-
-
-def _to_agents(ch: Channels, values: NDArray[np.float64] | NDArray[np.complex128]
-               ) -> NDArray[np.complex128]:
-    """B applied to per-channel values (rows or scalars): each summed into its agent's row."""
-    out = np.zeros((ch.n, *values.shape[1:]), dtype=np.complex128)
-    np.add.at(out, ch.agents, values)
-    return out
 
 
 def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float = 0.0,
@@ -377,11 +404,9 @@ def polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
 
 
 class _SmoothRate:
-    """``(t log sum_i exp(lambda_i / t)) / 2`` over the eigenvalues of ``Q^{-1} Z(0) Q^{-H}``
-    (Z of (P = Q Q^H, S, G)) and its gradient in (Re Q, Im Q, log s, g): for eigenpair
-    (lambda, x) with ``v = Q^{-H} x``, ``d lambda = 2 Re(v^H dQ (Q^H u - lambda x)) +
-    2 Re(u^H dQ x) + sum_k (|(C v)_k|^2 ds_k - |b_k|^2 ds_k / s_k^2 + 2 Re(conj b_k (-i) (C v)_k)
-    dg_k / s_k)``, ``b = Y^H v``, ``u = Mc v + B S^{-1} b``."""
+    """:func:`smoothed_top` of (P = Q Q^H, S, G) and its gradient in (Re Q, Im Q, log s, g):
+    for each generalized eigenvector v, with ``b = Y^H v``, ``d lambda`` gains
+    ``sum_k (|(C v)_k|^2 ds_k - |b_k|^2 ds_k / s_k^2 + 2 Re(conj b_k (-i) (C v)_k) dg_k / s_k)``."""
 
     def __init__(self, ch: Channels) -> None:
         self.ch = ch
@@ -395,31 +420,22 @@ class _SmoothRate:
         return q, np.exp(x[2 * n2:2 * n2 + m]), x[2 * n2 + m:]
 
     def value(self, x: NDArray[np.float64], t: float) -> tuple[float, NDArray[np.float64]]:
-        ch, b_mat = self.ch, self.into
+        ch = self.ch
         q, s, g = self.unpack(x)
-        try:
-            inv = np.linalg.inv(q)
-        except np.linalg.LinAlgError:
-            return math.inf, np.zeros_like(x)
         p = q @ q.conj().T
-        y = p @ b_mat + 1j * ch.rows.conj().T * g
+        y = p @ self.into + 1j * ch.rows.conj().T * g
         z = (ch.centre.conj().T @ p + p @ ch.centre + (ch.rows.conj().T * s) @ ch.rows
              + (y / s) @ y.conj().T)
-        h = inv @ z @ inv.conj().T
-        lam, vecs = np.linalg.eigh((h + h.conj().T) / 2.0)
-        weights = np.exp((lam - lam[-1]) / t)
-        total = float(weights.sum())
-        weights /= total
-        v = inv.conj().T @ vecs
-        b = y.conj().T @ v
-        cv = ch.rows @ v
-        u = ch.centre @ v + b_mat @ (b / s[:, None])
-        grad_q = ((v * weights) @ (q.conj().T @ u - vecs * lam).conj().T
-                  + (u * weights) @ vecs.conj().T)
-        grad_log = ((np.abs(cv) ** 2) @ weights * s - (np.abs(b) ** 2) @ weights / s) / 2.0
-        grad_skew = (np.real(np.conj(b) * (-1j * cv)) @ weights) / s
-        grad = np.concatenate([grad_q.real.ravel(), grad_q.imag.ravel(), grad_log, grad_skew])
-        return (float(lam[-1]) + t * math.log(total)) / 2.0, grad
+        # A + R P of the Riccati form: Mc - i B S^{-1} G C + B S^{-1} B^H P = Mc + B S^{-1} Y^H
+        top = smoothed_top(q, z, ch.centre + (self.into / s) @ y.conj().T, t)
+        if top is None:
+            return math.inf, np.zeros_like(x)
+        b = y.conj().T @ top.vectors
+        cv = ch.rows @ top.vectors
+        grad_log = ((np.abs(cv) ** 2) @ top.weights * s - (np.abs(b) ** 2) @ top.weights / s) / 2
+        grad_skew = (np.real(np.conj(b) * (-1j * cv)) @ top.weights) / s
+        return top.value, np.concatenate([top.grad_q.real.ravel(), top.grad_q.imag.ravel(),
+                                          grad_log, grad_skew])
 
 
 def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.float64]
@@ -521,28 +537,16 @@ class _SlowBlock:
 
     def smoothed(self, x: NDArray[np.float64], temperature: float
                  ) -> tuple[float, NDArray[np.float64]]:
-        """The log-sum-exp of the eigenvalues of ``Q^{-1} Z Q^{-H}`` at ``temperature``, halved
-        (a rate), and its gradient in (Re Q, Im Q): for each generalized eigenvector v
-        (``Z v = lambda P v``, ``v^H P v = 1``) ``d lambda = v^H (dZ - lambda dP) v``."""
+        """:func:`smoothed_top` at Q of ``x`` = (Re Q, Im Q), and its gradient there."""
         k = self.k
         q = (x[: k * k] + 1j * x[k * k:]).reshape(k, k)
-        try:
-            qi = np.linalg.inv(q)
-        except np.linalg.LinAlgError:
-            return math.inf, np.zeros_like(x)
         p = q @ q.conj().T
         pa = p @ self.centre
-        h = qi @ (pa.conj().T + pa + self.fixed + p @ self.spread @ p) @ qi.conj().T
-        vals, vecs = np.linalg.eigh((h + h.conj().T) / 2.0)
-        weights = np.exp((vals - vals[-1]) / temperature)
-        total = float(weights.sum())
-        live = weights > 1e-12 * total
-        v = qi.conj().T @ vecs[:, live]
-        u = self.centre @ v + self.spread @ (p @ v) - v * (vals[live] / 2.0)
-        grad_p = (u * (weights[live] / total)) @ v.conj().T
-        grad_q = (grad_p + grad_p.conj().T) @ q / 2.0
-        value = (float(vals[-1]) + temperature * math.log(total)) / 2.0
-        return value, np.concatenate([grad_q.real.ravel(), grad_q.imag.ravel()])
+        top = smoothed_top(q, pa.conj().T + pa + self.fixed + p @ self.spread @ p,
+                           self.centre + self.spread @ p, temperature)
+        if top is None:
+            return math.inf, np.zeros_like(x)
+        return top.value, np.concatenate([top.grad_q.real.ravel(), top.grad_q.imag.ravel()])
 
     def factor(self) -> NDArray[np.complex128]:
         """Q after one L-BFGS-B run per SLOW_TEMPERATURES (each relative to the block's modal

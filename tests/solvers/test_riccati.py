@@ -4,6 +4,8 @@ box, and it closes the wide-box gap the block-diagonal bound leaves."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 from numpy.typing import NDArray
@@ -14,6 +16,8 @@ from gtp.solvers.certificate import certified_bound
 from gtp.solvers.riccati import (
     Channels,
     RiccatiCertificate,
+    _SlowBlock,
+    _SmoothRate,
     certified_rate,
     channels,
     modal_bound,
@@ -197,3 +201,48 @@ def test_joint_polish_lowers_the_rate_where_alternating_stalls(
     assert alpha <= polished.circular <= 0.975 * alternated.circular
     assert np.linalg.eigvalsh(_lmi(ch, polished, polished.circular))[-1] < 0
     assert np.linalg.eigvalsh(_lmi(ch, polished, polished.circular * (1 - 1e-6)))[-1] > 0
+
+
+def _central_differences(f: Callable[[NDArray[np.float64]], float], x: NDArray[np.float64],
+                         step: float = 1e-6) -> NDArray[np.float64]:
+    out = np.zeros_like(x)
+    for i in range(len(x)):
+        e = np.zeros_like(x)
+        e[i] = step
+        out[i] = (f(x + e) - f(x - e)) / (2 * step)
+    return out
+
+
+@pytest.mark.parametrize("through", ["agents", "inputs"])
+def test_the_smoothed_rate_and_its_gradient_are_the_definitions(through: str) -> None:
+    """The log-sum-exp of the eigenvalues of ``Q^{-1} Z Q^{-H}`` (Z straight from the module's
+    formula) and its gradient in (Q, log s, g) against central differences, for B a selector
+    of agents and a general B (the adjoint's); the slow block's, with S fixed and G = 0, is
+    the same function (its gradient was once half the true one)."""
+    rng = np.random.default_rng(4)
+    k, m, t = 6, 9, 0.3
+    a = (rng.normal(size=(k, k)) + 1j * rng.normal(size=(k, k)) - 3 * np.eye(k)).astype(complex)
+    rows = rng.normal(size=(m, k)) + 1j * rng.normal(size=(m, k))
+    into = rng.normal(size=(m, k)) + 1j * rng.normal(size=(m, k))
+    ch = (Channels(a, rows, rng.integers(0, k, m)) if through == "agents"
+          else Channels(a, rows, np.zeros(m, dtype=np.intp), into.T.copy()))
+    s, g = np.exp(rng.normal(size=m)), rng.normal(size=m)
+    q = np.eye(k) + 0.1 * (rng.normal(size=(k, k)) + 1j * rng.normal(size=(k, k)))
+    x = np.concatenate([q.real.ravel(), q.imag.ravel(), np.log(s), g])
+    smooth = _SmoothRate(ch)
+    value, grad = smooth.value(x, t)
+    p, b = q @ q.conj().T, ch.input_matrix()
+    y = p @ b + 1j * rows.conj().T * g
+    z = a.conj().T @ p + p @ a + (rows.conj().T * s) @ rows + (y / s) @ y.conj().T
+    inv = np.linalg.inv(q)
+    lam = np.linalg.eigvalsh(inv @ z @ inv.conj().T)
+    assert value == pytest.approx((lam[-1] + t * np.log(np.exp((lam - lam[-1]) / t).sum())) / 2)
+    assert np.allclose(grad, _central_differences(lambda v: smooth.value(v, t)[0], x),
+                       rtol=1e-6, atol=1e-6 * np.abs(grad).max())
+    if through == "inputs":
+        block, qx = _SlowBlock(a, s, rows, into), x[: 2 * k * k]
+        slow_value, slow_grad = block.smoothed(qx, t)
+        fixed = smooth.value(np.concatenate([qx, np.log(s), np.zeros(m)]), t)[0]
+        assert slow_value == pytest.approx(fixed, rel=1e-12)
+        assert np.allclose(slow_grad, _central_differences(lambda v: block.smoothed(v, t)[0], qx),
+                           rtol=1e-6, atol=1e-6 * np.abs(slow_grad).max())
