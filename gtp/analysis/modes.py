@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.analysis.sensitivity import nominal_blocks
 
 CONTINUATION_STEPS = (0.25, 0.5, 0.75, 1.0)
 EXACT_BATCH_ELEMENTS = 1 << 20  # complex entries of the per-step products at a time (~16 MB)
@@ -63,9 +63,7 @@ class _Blocks:
     """``d -> M(d)`` with M0 and N0 built once (a continuation evaluates many d)."""
 
     def __init__(self, network: Network, pair: Pair) -> None:
-        th = np.full(network.n, pair.theta_f)
-        self.m0 = circular_block(network.laplacian, pair.mu_a, th)
-        self.n0 = circular_block_derivative(network.laplacian, pair.mu_a, th)
+        self.m0, self.n0 = nominal_blocks(network.laplacian, pair)
 
     def __call__(self, d: NDArray[np.float64]) -> NDArray[np.complex128]:
         out: NDArray[np.complex128] = (np.cos(d)[..., :, None] * self.m0
@@ -291,8 +289,7 @@ def nominal_modes(network: Network, pair: Pair) -> NominalModes:
 
 def _nominal_modes(network: Network, pair: Pair) -> NominalModes:
     lap, n = network.laplacian, network.n
-    th = np.full(n, pair.theta_f)
-    n0 = circular_block_derivative(lap, pair.mu_a, th)
+    _, n0 = nominal_blocks(lap, pair)
     mu, v = np.linalg.eig(-lap.astype(np.complex128))
     v = v.astype(np.complex128)
     w = np.linalg.inv(v)
@@ -427,9 +424,7 @@ def separation(network: Network, pair: Pair) -> Separation:
     the inverse is not finite and every row is continued)."""
     modes = nominal_modes(network, pair)
     n = network.n
-    th = np.full(n, pair.theta_f)
-    m0 = circular_block(network.laplacian, pair.mu_a, th)
-    n0 = circular_block_derivative(network.laplacian, pair.mu_a, th)
+    m0, n0 = nominal_blocks(network.laplacian, pair)
     right, left = modes.right[:, :n], modes.left[:n, :]
     with np.errstate(all="ignore"):
         left_abs = np.abs(left)

@@ -59,6 +59,14 @@ def circular_block_derivative(
     return n
 
 
+def nominal_blocks(lap: NDArray[np.float64], pair: Pair
+                   ) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+    """``(M0, N0) = (M(theta_f), N(theta_f))`` with every agent at the critical angle:
+    ``M(theta_f + d) = diag(cos d) M0 + diag(sin d) N0`` row by row."""
+    th = np.full(lap.shape[0], pair.theta_f)
+    return circular_block(lap, pair.mu_a, th), circular_block_derivative(lap, pair.mu_a, th)
+
+
 def cosine_reach(eps: NDArray[np.float64]) -> NDArray[np.float64]:
     """``(1 - cos eps) / 2``: the half-width of ``cos d - 1`` over ``|d| <= eps`` (it spans
     ``[cos eps - 1, 0]``), so ``cos d = 1 - r + p`` with ``|p| <= r``: the cos term's channel in

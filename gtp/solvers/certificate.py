@@ -53,9 +53,8 @@ from numpy.typing import NDArray
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import (
-    circular_block,
-    circular_block_derivative,
     cosine_reach,
+    nominal_blocks,
     sine_reach,
 )
 from gtp.solvers.riccati import (
@@ -239,9 +238,7 @@ class _Lft:
 
 
 def _lft(lap: NDArray[np.float64], pair: Pair, eps: NDArray[np.float64]) -> _Lft:
-    th = np.full(lap.shape[0], pair.theta_f)
-    m0 = circular_block(lap, pair.mu_a, th)
-    n0 = circular_block_derivative(lap, pair.mu_a, th)
+    m0, n0 = nominal_blocks(lap, pair)
     r_p = cosine_reach(eps)
     return _Lft((1.0 - r_p)[:, None] * m0, sine_reach(eps)[:, None] * n0, m0, r_p)
 

@@ -70,9 +70,8 @@ from numpy.typing import NDArray
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import (
-    circular_block,
-    circular_block_derivative,
     cosine_reach,
+    nominal_blocks,
     sine_reach,
 )
 from gtp.solvers.structured import CriticalTransform, ModalSplit, StructuredBound
@@ -140,10 +139,7 @@ def adjoint(ch: Channels) -> Channels:
 
 
 def channels(network: Network, pair: Pair, eps: NDArray[np.float64]) -> Channels:
-    lap = network.laplacian
-    th = np.full(network.n, pair.theta_f)
-    m0 = circular_block(lap, pair.mu_a, th)
-    n0 = circular_block_derivative(lap, pair.mu_a, th)
+    m0, n0 = nominal_blocks(network.laplacian, pair)
     r_p = cosine_reach(eps)
     r_q = sine_reach(eps)
     live = np.flatnonzero(eps > 0)

@@ -50,7 +50,7 @@ from scipy.spatial import ConvexHull
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative, sine_reach
+from gtp.analysis.sensitivity import nominal_blocks, sine_reach
 from gtp.solvers.scalar import nelder_mead
 
 SPHERE_COARSE = 400  # grid points on the Bloch sphere during the rho search
@@ -162,9 +162,7 @@ class ModalSplit:
                               NDArray[np.complex128], NDArray[np.complex128],
                               NDArray[np.complex128]]:
         lap = self.network.laplacian
-        th = np.full(self.network.n, self.pair.theta_f)
-        m0 = circular_block(lap, self.pair.mu_a, th)
-        n0 = circular_block_derivative(lap, self.pair.mu_a, th)
+        m0, n0 = nominal_blocks(lap, self.pair)
         _, v = np.linalg.eig(lap)
         v = v.astype(np.complex128)
         w = np.linalg.inv(v)
@@ -312,10 +310,7 @@ def _fast_block(split: ModalSplit, k: int) -> FastBlock:
     n = split.network.n
     q_full, _ = np.linalg.qr(w_k.conj().T, mode="complete")
     q = q_full[:, len(keep):]  # orthonormal basis of ker W_K
-    lap = split.network.laplacian
-    th = np.full(n, split.pair.theta_f)
-    m0 = circular_block(lap, split.pair.mu_a, th)
-    n0 = circular_block_derivative(lap, split.pair.mu_a, th)
+    m0, n0 = nominal_blocks(split.network.laplacian, split.pair)
     x = q.conj().T - (q.conj().T @ v_k) @ w_k
     s = q.conj().T @ m0 @ q
     p = solve_continuous_lyapunov(s.conj().T, -np.eye(n - len(keep)))

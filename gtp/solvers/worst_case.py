@@ -64,7 +64,7 @@ from gtp.analysis.modes import (
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair
 from gtp.analysis.rotation import rotation_eigenvector
-from gtp.analysis.sensitivity import circular_block, circular_block_derivative
+from gtp.analysis.sensitivity import nominal_blocks
 from gtp.errors import InvalidDesign
 from gtp.solvers.status import IPOPT_STATUS, SolverStatus
 
@@ -256,11 +256,9 @@ def _problem(network: Network, pair: Pair, eps: NDArray[np.float64]) -> _Problem
     if last is not None and last[0] is network and last[1] is pair:
         return dataclasses.replace(last[2], eps=eps)
     lap, n = network.laplacian, network.n
-    th = np.full(n, pair.theta_f)
-    m0 = circular_block(lap, pair.mu_a, th)
+    m0, n0 = nominal_blocks(lap, pair)
     modes = nominal_modes(network, pair)
-    prob = _Problem(network=network, pair=pair, eps=eps, m0=m0,
-                    n0=circular_block_derivative(lap, pair.mu_a, th), modes=modes,
+    prob = _Problem(network=network, pair=pair, eps=eps, m0=m0, n0=n0, modes=modes,
                     resolvent=_resolvent(lap, m0, modes) if n >= MODAL_MIN_AGENTS else None)
     _LAST[:] = [(network, pair, prob)]  # a slice assignment: atomic under the GIL
     return prob
