@@ -61,6 +61,7 @@ Every number it reports is still :func:`certified_rate` of the returned (P, S, G
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +84,11 @@ BISECTION_TOL = 1e-2  # relative width of the Riccati bisection on gamma
 # eigenproblem (n = 100: ~5 ms), so the budget shrinks like n^-3 from 800 at n = 50 to 100
 MULTIPLIER_WORK = 800 * 50.0 ** 3
 MULTIPLIER_EVALUATIONS = (100, 800)
+# The rate is a largest eigenvalue, nonsmooth where the top ones meet, and L-BFGS-B stops at such
+# a kink where its tolerances (absolute: rates are 1e-4..1e-2) happen to say so; the same
+# descent on the rate divided by its starting value stops elsewhere, and either may be the lower
+# (measured at eps*: ring n = 13 1.040 -> 1.004 alpha, lattice n = 21 1.109 -> 1.026; at 1e-2
+# lattice n = 21 1.26 -> 2.89 on the first step). Both run; the lower exact rate is kept.
 LOG_SCALE_BOUND = 40.0  # |log s_k| kept below this (s_k far outside is numerically void)
 IMAGINARY_TOL = 1e-9  # Hamiltonian eigenvalues this close (relative) to the axis count as on it
 STRICT = 1e-9  # relative margin making the reported rate strictly certified
@@ -225,12 +231,25 @@ def _multipliers(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64]
                                         math.exp(LOG_SCALE_BOUND))), g])
     bounds = [(-LOG_SCALE_BOUND, LOG_SCALE_BOUND)] * m + [(None, None)] * m
     evaluations = int(np.clip(MULTIPLIER_WORK / ch.n ** 3, *MULTIPLIER_EVALUATIONS))
-    with np.errstate(all="ignore"):
-        found = minimize(value, x0, jac=True, method="L-BFGS-B", bounds=bounds,
-                         options={"maxfun": evaluations, "maxiter": evaluations})
-    x = found.x if np.all(np.isfinite(found.x)) else x0
-    s_new, g_new = np.exp(x[:m]), x[m:]
-    return s_new, g_new, certified_rate(ch, p, s_new, g_new)
+    options = {"maxfun": evaluations, "maxiter": evaluations}
+    unit = max(abs(value(x0)[0]), 1e-300)
+
+    def normalised(x: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        rate, grad = value(x)
+        return rate / unit, grad / unit
+
+    def descended(objective: Callable[[NDArray[np.float64]],
+                                      tuple[float, NDArray[np.float64]]]
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+        with np.errstate(all="ignore"):
+            found = minimize(objective, x0, jac=True, method="L-BFGS-B", bounds=bounds,
+                             options=options)
+        x = found.x if np.all(np.isfinite(found.x)) else x0
+        s_new, g_new = np.exp(x[:m]), x[m:]
+        return s_new, g_new, certified_rate(ch, p, s_new, g_new)
+
+    # both descents (see MULTIPLIER_EVALUATIONS), the lower exact rate kept
+    return min((descended(value), descended(normalised)), key=lambda found: found[2])
 
 
 def _top(base: NDArray[np.complex128], rows: NDArray[np.complex128],

@@ -246,3 +246,15 @@ def test_the_smoothed_rate_and_its_gradient_are_the_definitions(through: str) ->
         assert slow_value == pytest.approx(fixed, rel=1e-12)
         assert np.allclose(slow_grad, _central_differences(lambda v: block.smoothed(v, t)[0], qx),
                            rtol=1e-6, atol=1e-6 * np.abs(slow_grad).max())
+
+
+def test_the_multipliers_descend_twice_where_one_descent_stops_at_a_kink() -> None:
+    """A directed lattice (n = 21) at eps = 3.5e-4 (its eps* 3.54e-4): L-BFGS-B on the raw rate
+    (1e-4..1e-3 1/s, under its absolute tolerances) stopped the multipliers at 1.11x alpha;
+    with the descent on the normalised rate beside it the bound is within 1.05x."""
+    design = _design("lattice-n21-d2-s1800061")
+    box = np.full(design.network.n, 3.5e-4)
+    alpha = worst_case(design.network, design.pair, box).alpha
+    cert = certified_bound(design.network, design.pair, box, lower=alpha)
+    assert cert.method == "riccati" and cert.circular is not None
+    assert alpha <= cert.circular <= 1.05 * alpha
