@@ -128,14 +128,7 @@ def _design_file(n: int, folder: Path) -> Path:
     """The paper's design for n = 5, else a seeded sparse digraph (edge list), eps = 1e-3."""
     if n == 5:
         return ROOT / "examples" / "paper.json"
-    design = next(large((n,), seed=1))
-    lap = design.network.laplacian
-    rows, cols = np.nonzero(lap)
-    edges = [{"from": int(j), "to": int(i), "weight": float(-lap[i, j])}
-             for i, j in zip(rows, cols, strict=True) if i != j]
-    doc = {"graph": {"edges": edges, "n": n}, "axis": design.network.axis.tolist(),
-           "dimension": 3, "pair": design.pair.index,
-           "uncertainty": {"bound": 1e-3, "horizon": HORIZON, "tolerance": TOLERANCE}}
+    doc = next(large((n,), seed=1)).document(1e-3, HORIZON, TOLERANCE)
     path = folder / f"n{n}.json"
     path.write_text(json.dumps(doc))
     return path

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,6 +34,17 @@ class CorpusDesign:
     family: str
     network: Network
     pair: Pair
+
+    def document(self, bound: float, horizon: float, tolerance: float) -> dict[str, Any]:
+        """The design as a `gtp` design document (an edge list) with a uniform bound."""
+        lap = self.network.laplacian
+        rows, cols = np.nonzero(lap)
+        edges = [{"from": int(j), "to": int(i), "weight": float(-lap[i, j])}
+                 for i, j in zip(rows, cols, strict=True) if i != j]
+        return {"graph": {"edges": edges, "n": self.network.n},
+                "axis": self.network.axis.tolist(), "dimension": self.network.dimension,
+                "pair": self.pair.index,
+                "uncertainty": {"bound": bound, "horizon": horizon, "tolerance": tolerance}}
 
 
 Adjacency = NDArray[np.float64]

@@ -15,8 +15,8 @@ in y, for every dtheta(t) in the box. It is bounded by
   ``g(p_i, q_i, eps_i) = max_{|d| <= eps_i} (cos d - 1) p_i + sin d q_i``, with p_i, q_i affine in
   the Bloch vector m of u (``u u^H = (I + m . sigma) / 2``). g is convex in (p, q) (a maximum of
   linear functions), so the sum is convex in m and its maximum over the sphere is at most its
-  maximum over the vertices of a polytope containing the sphere (a scaled hull of a spherical
-  grid): rigorous, with no Lipschitz slack;
+  maximum over the corners of simplices covering the ball (:mod:`gtp.solvers.sphere`, refined
+  where the maximum is): rigorous, with no Lipschitz slack;
 - each other mode j: ``Re F0_jj + sum_i g(Re(W_ji M0V_ij), Re(W_ji N0V_ij), eps_i)`` (exact);
 - the couplings: ``|H_jl| <= (sqrt(d_j/d_l) B_jl + sqrt(d_l/d_j) B_lj) / 2`` with
   ``B = |W| diag(1 - cos eps) |M0 V| + |W| diag(sin eps) |N0 V|`` (each entry's exact maximum
@@ -39,6 +39,7 @@ one final symmetric eigenvalue problem, plus a relative rounding margin.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -46,41 +47,43 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 from scipy.linalg import solve_continuous_lyapunov
-from scipy.spatial import ConvexHull
 
 from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import nominal_blocks, sine_reach
 from gtp.solvers.scalar import nelder_mead
+from gtp.solvers.sphere import ball_maximum
 
-SPHERE_COARSE = 400  # grid points on the Bloch sphere during the rho search
-SPHERE_FINE = 4000  # grid points for the reported bound
+# Fibonacci grids on the Bloch sphere on which the search compares rho, T, the block split
+# (SEARCH_COARSE points) and the node weights (SEARCH_FINE), each divided by its hull's inradius
+# as qhull computes it, times 1 + 1e-12: the scales these values had when they were the bound
+# itself, kept so that the search takes the same steps and hands the Riccati bound the same
+# Lyapunov matrix (its alternation is sensitive to its start: 1e-9 on the node's value moved
+# its rate by up to 50 % on the corpus). Tests recompute them with qhull. Nothing certified
+# rests on them: the node's bound reported is critical_gamma's.
+SEARCH_COARSE, SEARCH_FINE = 400, 4000
+SEARCH_INRADIUS = {SEARCH_COARSE: 0.990707809067895, SEARCH_FINE: 0.9990697778296806}
 RHO_GRID = np.logspace(-3.0, 3.0, 13)
 RHO_REFINE = 9  # points of the local refinement around the best grid rho
 WEIGHT_RANGE = 1e6  # per-mode weights d_j are kept within [1/WEIGHT_RANGE, WEIGHT_RANGE]
 ROUNDING = 1e-10  # relative margin added to the reported bound (floating-point error)
 
 
-@lru_cache(maxsize=4)
-def circumscribed_vertices(points: int) -> NDArray[np.float64]:
-    """Vertices of a polytope that contains the unit sphere: the convex hull of a Fibonacci grid,
-    scaled so that its closest facet is at distance >= 1."""
+def fibonacci_grid(points: int) -> NDArray[np.float64]:
+    """``points`` unit vectors spread evenly over the sphere (a Fibonacci spiral)."""
     k = np.arange(points) + 0.5
     z = 1.0 - 2.0 * k / points
     phi = math.pi * (1.0 + math.sqrt(5.0)) * k
     rad = np.sqrt(1.0 - z * z)
-    grid = np.column_stack([rad * np.cos(phi), rad * np.sin(phi), z])
-    hull = ConvexHull(grid)
-    inradius = float(-hull.equations[:, 3].max())  # facets n . x + c <= 0: distance -c
-    vertices: NDArray[np.float64] = grid[hull.vertices] / inradius * (1.0 + 1e-12)
-    return vertices
+    grid: NDArray[np.float64] = np.column_stack([rad * np.cos(phi), rad * np.sin(phi), z])
+    return grid
 
 
-@lru_cache(maxsize=4)
-def _bloch_rows(points: int) -> NDArray[np.float64]:
-    """(K, 4) rows ``[1, m]`` for the polytope's vertices m."""
-    vertices = circumscribed_vertices(points)
-    rows: NDArray[np.float64] = np.column_stack([np.ones(len(vertices)), vertices])
+@lru_cache(maxsize=2)
+def _search_rows(points: int) -> NDArray[np.float64]:
+    """(K, 4) rows ``[1, m]`` of a search grid's points m (scaled: see SEARCH_INRADIUS)."""
+    grid = fibonacci_grid(points) / SEARCH_INRADIUS[points] * (1.0 + 1e-12)
+    rows: NDArray[np.float64] = np.column_stack([np.ones(len(grid)), grid])
     return rows
 
 
@@ -255,15 +258,37 @@ class ModalSplit:
                 _bloch(alpha[:, :, None] * eta[:, None, :]))
 
 
-def critical_gamma(split: ModalSplit, eps: NDArray[np.float64], t: CriticalTransform,
-                   points: int) -> float:
-    """The critical node's bound: max over the circumscribed polytope's vertices (see module)."""
+def _critical_values(split: ModalSplit, eps: NDArray[np.float64], t: CriticalTransform
+                     ) -> Callable[[NDArray[np.float64]], NDArray[np.float64]]:
+    """The critical node's value ``h0 + h . m + sum_i g(p_i(m), q_i(m), eps_i)`` at (K, 3)
+    Bloch vectors m (convex in m: see module)."""
     nominal, cos_dir, sin_dir = split.critical_terms(t)
-    verts = _bloch_rows(points)
-    p = verts @ cos_dir.T  # (K, n)
-    q = verts @ sin_dir.T
-    values = verts @ nominal + arc_gain(p, q, eps[None, :]).sum(axis=1)
-    return float(values.max())
+
+    def values(m: NDArray[np.float64]) -> NDArray[np.float64]:
+        rows = np.column_stack([np.ones(len(m)), m])
+        return _values_at(rows, nominal, cos_dir, sin_dir, eps)
+    return values
+
+
+def _values_at(rows: NDArray[np.float64], nominal: NDArray[np.float64],
+               cos_dir: NDArray[np.float64], sin_dir: NDArray[np.float64],
+               eps: NDArray[np.float64]) -> NDArray[np.float64]:
+    out: NDArray[np.float64] = rows @ nominal + arc_gain(rows @ cos_dir.T, rows @ sin_dir.T,
+                                                         eps[None, :]).sum(axis=1)
+    return out
+
+
+def critical_gamma(split: ModalSplit, eps: NDArray[np.float64], t: CriticalTransform) -> float:
+    """The critical node's bound: an upper bound on its maximum over the Bloch ball
+    (:func:`gtp.solvers.sphere.ball_maximum`: certified, within ~1e-7 of it)."""
+    return ball_maximum(_critical_values(split, eps, t)).upper
+
+
+def searched_gamma(split: ModalSplit, eps: NDArray[np.float64], t: CriticalTransform,
+                   points: int = SEARCH_COARSE) -> float:
+    """The critical node's value the search compares: its maximum on a search grid."""
+    nominal, cos_dir, sin_dir = split.critical_terms(t)
+    return float(_values_at(_search_rows(points), nominal, cos_dir, sin_dir, eps).max())
 
 
 def _weights(b: NDArray[np.float64], a: int, bb: int, rho: float, slow: NDArray[np.intp]
@@ -534,7 +559,7 @@ def _tuned(split: ModalSplit, eps: NDArray[np.float64], start: CriticalTransform
         return CriticalTransform(math.exp(float(x[0])), complex(x[1], x[2]) * unit)
 
     def value(x: NDArray[np.float64]) -> float:
-        return critical_gamma(split, eps, transform(x), SPHERE_COARSE)
+        return searched_gamma(split, eps, transform(x))
 
     x0 = np.array([math.log(start.rho), 0.0, 0.0])
     first = value(x0)
@@ -551,33 +576,45 @@ TUNE_EVALUATIONS = 60  # measured: 60 reach within 1 % of 400 on the hard design
 def structured_bound(split: ModalSplit, eps: NDArray[np.float64]) -> StructuredBound:
     """Certified growth bound of the circular part for the box eps (see module): rho from the
     critical node alone on a grid around ``rho_centre``, then the critical transform tuned;
-    the block split and kappa for the better of the two, then rho and kappa refined."""
+    the block split and kappa for the better of the two, then rho and kappa refined (all on
+    the search grids); the number reported takes the node's certified bound."""
     bounds = _Bounds(split, eps)
     grid = split.rho_centre * RHO_GRID
-    coarse = [critical_gamma(split, eps, CriticalTransform(float(r)), SPHERE_COARSE)
+    coarse = [searched_gamma(split, eps, CriticalTransform(float(r)))
               for r in grid]
     diagonal = CriticalTransform(float(grid[int(np.argmin(coarse))]))
     tuned = _tuned(split, eps, diagonal)
-    gamma_c = critical_gamma(split, eps, tuned, SPHERE_COARSE)
+    gamma_c = searched_gamma(split, eps, tuned)
     best, k = min(((_value(bounds, k, tuned, gamma_c), k)
                    for k in _slow_counts(len(split.stable_order))), key=lambda s: s[0].value)
     t = tuned
     if tuned is not diagonal:  # the diagonal transform at that split, in case it couples less
-        found = _value(bounds, k, diagonal, critical_gamma(split, eps, diagonal, SPHERE_COARSE))
+        found = _value(bounds, k, diagonal, searched_gamma(split, eps, diagonal))
         if found.value < best.value:
             best, t = found, diagonal
     step = float(RHO_GRID[1] / RHO_GRID[0])
     for r in _local(t.rho, step, RHO_REFINE):  # Perron scales only: the cheap candidate
         moved = CriticalTransform(float(r), t.coupling)
-        found = _value(bounds, k, moved, critical_gamma(split, eps, moved, SPHERE_COARSE),
+        found = _value(bounds, k, moved, searched_gamma(split, eps, moved),
                        balance=False)
         if found.value < best.value:
             best, t = found, moved
-    gamma_c = critical_gamma(split, eps, t, SPHERE_FINE)
     kstep = float(KAPPA_GRID[1] / KAPPA_GRID[0])
-    best = _value(bounds, k, t, gamma_c, _local(best.kappa, kstep, 9))
-    return StructuredBound(best.value + ROUNDING * max(abs(best.value), abs(gamma_c)), gamma_c,
+    best = _value(bounds, k, t, searched_gamma(split, eps, t, SEARCH_FINE),
+                  _local(best.kappa, kstep, 9))
+    gamma_c = critical_gamma(split, eps, t)
+    value = _weighted_value(bounds, k, t, gamma_c, best)
+    return StructuredBound(value + ROUNDING * max(abs(value), abs(gamma_c)), gamma_c,
                            t.rho, k, best.weights, best.kappa, t.coupling)
+
+
+def _weighted_value(bounds: _Bounds, k: int, t: CriticalTransform, gamma_c: float,
+                    chosen: _Scored) -> float:
+    """lambda_max of the comparison matrix with the node's bound gamma_c, in the node weights
+    ``chosen`` (those of the Lyapunov matrix reported)."""
+    fast = [math.sqrt(chosen.kappa)] if bounds.fast(k) is not None else []
+    scales = np.concatenate([[1.0], np.sqrt(chosen.weights), fast])
+    return float(np.linalg.eigvalsh(bounds.comparison(k, t, gamma_c).weighted(scales))[-1])
 
 
 def lyapunov_matrix(split: ModalSplit, bound: StructuredBound) -> NDArray[np.complex128]:

@@ -1,5 +1,5 @@
-"""Pieces of the structured certificate: the per-agent arc maximum, the polytope around the Bloch
-sphere, and the Lyapunov inequality of the matrix it reports."""
+"""Pieces of the structured certificate: the per-agent arc maximum, the critical node's bound on
+the Bloch ball, and the Lyapunov inequality of the matrix it reports."""
 
 from __future__ import annotations
 
@@ -11,10 +11,14 @@ from scipy.spatial import ConvexHull
 
 from gtp.analysis.sensitivity import circular_block
 from gtp.solvers.structured import (
+    SEARCH_COARSE,
+    SEARCH_FINE,
+    SEARCH_INRADIUS,
     ModalSplit,
     StructuredBound,
     arc_gain,
-    circumscribed_vertices,
+    critical_gamma,
+    fibonacci_grid,
     lyapunov_matrix,
     structured_bound,
 )
@@ -43,15 +47,36 @@ def test_arc_gain_of_a_zero_entry_is_zero(eps: float) -> None:
     assert np.all(np.isfinite(value)) and value[0, 0] == 0.0
 
 
-def test_the_polytope_contains_the_sphere() -> None:
-    vertices = circumscribed_vertices(400)
-    hull = ConvexHull(vertices)
-    rng = np.random.default_rng(1)
-    points = rng.normal(size=(20000, 3))
-    points /= np.linalg.norm(points, axis=1, keepdims=True)
-    # every unit vector is inside every facet's half-space n . x + c <= 0
-    assert (points @ hull.equations[:, :3].T + hull.equations[:, 3]).max() <= 0.0
-    assert np.linalg.norm(vertices, axis=1).max() < 1.03  # and the polytope is tight
+@pytest.mark.parametrize("points", [SEARCH_COARSE, SEARCH_FINE])
+def test_a_search_grid_s_scale_is_its_hull_s_inradius(points: int) -> None:
+    """SEARCH_INRADIUS holds qhull's inradius of each search grid (the search keeps the steps it
+    took when it bounded with these hulls; nothing certified rests on them)."""
+    hull = ConvexHull(fibonacci_grid(points))
+    assert len(hull.vertices) == points
+    assert float(-hull.equations[:, 3].max()) == pytest.approx(SEARCH_INRADIUS[points], rel=1e-14)
+
+
+def test_the_critical_node_s_bound_holds_and_is_tighter_than_the_old_polytope() -> None:
+    """critical_gamma is above the node's value at every sampled Bloch vector and at most the
+    maximum over the vertices of the polytope it replaced (qhull's hull of a 4000-point
+    Fibonacci grid, scaled to contain the sphere), for tuned and diagonal transforms."""
+    from gtp.solvers.structured import CriticalTransform, _critical_values, _tuned
+
+    grid = fibonacci_grid(SEARCH_FINE)
+    hull = ConvexHull(grid)
+    polytope = grid[hull.vertices] / float(-hull.equations[:, 3].max()) * (1.0 + 1e-12)
+    rng = np.random.default_rng(8)
+    samples = rng.normal(size=(20000, 3))
+    samples /= np.linalg.norm(samples, axis=1, keepdims=True)
+    for design in [d for d in corpus(30) if d.network.n <= 20][:6]:
+        split = ModalSplit(design.network, design.pair)
+        for eps in (1e-4, 1e-2):
+            box = np.full(design.network.n, eps)
+            start = CriticalTransform(split.rho_centre)
+            for t in (start, _tuned(split, box, start)):
+                values = _critical_values(split, box, t)
+                bound = critical_gamma(split, box, t)
+                assert values(samples).max() <= bound <= values(polytope).max()
 
 
 def test_lyapunov_inequality_at_vertices_and_samples() -> None:
@@ -120,7 +145,7 @@ def test_critical_transform_on_a_nearly_parallel_critical_mode() -> None:
     weighting on the old rho grid (1e-3..1e3) left the critical node 17x above alpha and the
     bound 1130x; centring rho on (|W_a| / |W_b|)^2 and tuning the transform's mixing term brings
     the node within 5 % and the bound within 3x. The reported Lyapunov matrix still holds."""
-    from gtp.solvers.structured import CriticalTransform, _tuned, critical_gamma
+    from gtp.solvers.structured import CriticalTransform, _tuned
     from gtp.solvers.worst_case import worst_case
     from tests.corpus import hard_corpus
 
@@ -130,7 +155,7 @@ def test_critical_transform_on_a_nearly_parallel_critical_mode() -> None:
     alpha = worst_case(design.network, design.pair, np.full(design.network.n, eps)).alpha
     start = CriticalTransform(split.rho_centre)
     tuned = _tuned(split, eps, start)
-    assert critical_gamma(split, eps, tuned, 4000) <= 1.05 * alpha
+    assert critical_gamma(split, eps, tuned) <= 1.05 * alpha
     found = structured_bound(split, eps)
     assert alpha <= found.circular <= 3.0 * alpha
     _assert_lyapunov_on_samples(design, split, found, eps, seed=5, samples=200)

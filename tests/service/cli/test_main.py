@@ -13,6 +13,7 @@ import pytest
 
 from gtp.core.tasks import TASKS
 from gtp.service.cli.main import COMMANDS, build_parser, main
+from tests.corpus import large
 from tests.helpers import PAPER_JSON, modules_loaded_by, ring_design
 
 # What `gtp margins FILE` must not have imported when its runner starts: the other commands'
@@ -72,6 +73,27 @@ def test_a_ten_agent_margins_run_imports_no_other_task_s_solver(tmp_path: Path) 
     certified = json.loads(out)["certified"]
     assert certified["status"] == "certified" and certified["method"] == "riccati"  # the whole run
     assert loaded == ["casadi"]  # IPOPT's worst case (n <= 20), nothing else of the list
+
+
+# ... and on the margins bench's seeded 10-agent digraph (the structured certificate): none of
+# scipy's optimisers, qhull or special functions (~0.23 s of start-up CPU; gtp.solvers.scalar
+# and gtp.solvers.sphere do their work).
+NOT_IN_A_STRUCTURED_RUN = ("scipy.optimize", "scipy.spatial", "scipy.special")
+
+
+def test_a_ten_agent_structured_margins_run_imports_no_scipy_optimiser(tmp_path: Path) -> None:
+    design = tmp_path / "n10.json"
+    design.write_text(json.dumps(next(large((10,), seed=1)).document(1e-3, 100.0, 0.1)))
+    loaded, out = modules_loaded_by(
+        "from gtp.service.cli.main import main\n"
+        "try:\n"
+        f"    main(['margins', {str(design)!r}])\n"
+        "except SystemExit:\n"
+        "    pass\n", (*NOT_IN_A_MARGINS_RUN, *NOT_IN_A_STRUCTURED_RUN))
+    result = json.loads(out)
+    assert result["certified"]["method"] == "structured"  # the whole run, both margins
+    assert result["margin"]["guaranteed_bound"] > 0
+    assert loaded == []
 
 
 def _entry_point(argv: list[str], before: str = "") -> subprocess.CompletedProcess[str]:
