@@ -11,6 +11,7 @@ heavy dependencies lazily.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import sys
 import threading
@@ -87,6 +88,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     process ends without the interpreter's teardown, see :func:`_end_now`)."""
     words = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(_command(words)).parse_args(words)
+    if argv is None and args.command in TASKS:
+        keep_freed_memory()
     with warnings.catch_warnings():
         # Last resort: the numerics avoid overflow by validating input ranges first, but a
         # warning would still break the one-line stderr contract (GTP_DEBUG shows them).
@@ -96,6 +99,29 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv is None and args.command in TASKS and _alone():
         _end_now(code)
     return code
+
+
+# glibc malloc's M_TRIM_THRESHOLD and M_MMAP_THRESHOLD (mallopt's parameter numbers)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+KEPT_FREE = 64 << 20  # bytes of freed heap kept for reuse before any goes back to the system
+MAPPED_ABOVE = 32 << 20  # allocations from this size get their own mapping
+
+
+def keep_freed_memory() -> None:
+    """Let glibc's malloc keep freed memory for the next allocation. By default a block above
+    128 KB gets its own mapping, unmapped when freed, and a free heap top above twice that is
+    given back (both thresholds rise with the largest block freed so far, so the cost depends on
+    what ran before): the solvers' numpy temporaries (a 400 x n grid's values from n = 40, n x n
+    matrices) then come back as fresh pages call after call, a fault per 4 KB page. A 100-agent
+    `gtp margins` took 77 000 page faults and 0.23 s of system CPU (281 000 and 0.73 s before its
+    4000 x n arrays went), 21 600 and 0.10 s with these settings, the same peak RSS; 1000 agents
+    183 000 -> 144 000, 943 MB either way. Another C library than glibc: nothing changes."""
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):
+        return
+    mallopt(_M_MMAP_THRESHOLD, MAPPED_ABOVE)
+    mallopt(_M_TRIM_THRESHOLD, KEPT_FREE)
 
 
 def _alone() -> bool:

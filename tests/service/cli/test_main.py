@@ -126,6 +126,39 @@ def test_a_process_with_other_threads_or_another_command_tears_down() -> None:
     assert other.stderr.endswith("teardown")
 
 
+# Four 2 MB arrays made and freed 50 times: glibc's default thresholds give the freed heap top
+# back each time (the dynamic mmap threshold rises to 2 MB, the trim threshold to 4 MB), so
+# every round faults its 8 MB in again; kept, only the first round does.
+_FAULTS_OF_A_LOOP = (
+    "import resource, sys\n"
+    "import numpy as np\n"
+    "from gtp.service.cli.main import keep_freed_memory\n"
+    "if sys.argv[1] == 'kept':\n"
+    "    keep_freed_memory()\n"
+    "before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+    "for _ in range(50):\n"
+    "    arrays = [np.ones(1 << 18) for _ in range(4)]\n"
+    "    del arrays\n"
+    "print(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)\n"
+)
+
+
+def test_freed_memory_is_kept_for_the_next_allocation() -> None:
+    def faults(mode: str) -> int:
+        run = subprocess.run([sys.executable, "-c", _FAULTS_OF_A_LOOP, mode],
+                             capture_output=True, text=True, check=True)
+        return int(run.stdout)
+
+    assert faults("kept") * 10 < faults("default")
+
+
+def test_an_analysis_task_s_process_keeps_freed_memory_and_a_client_command_not() -> None:
+    mark = ("import gtp.service.cli.main as cli\n"
+            "cli.keep_freed_memory = lambda: sys.stderr.write('kept ')")
+    assert _entry_point(["spectrum", str(PAPER_JSON)], mark).stderr == "kept "
+    assert "kept" not in _entry_point(["jobs", "--url", "http://127.0.0.1:9"], mark).stderr
+
+
 def test_help_imports_no_command_and_no_schema() -> None:
     loaded, out = modules_loaded_by(
         "from gtp.service.cli.main import main\n"
