@@ -123,8 +123,8 @@ def test_the_cli_refuses_utf32_too(tmp_path: Path, capsys: pytest.CaptureFixture
 @pytest.mark.timeout(300)
 def test_healthz_stays_fast_while_two_huge_bodies_are_analysed(tmp_path: Path) -> None:
     """Two 12.7 MiB POST /v1/spectrum in flight: /healthz p99 under 0.5 s (it was 4.1 s while
-    the event loop parsed the bodies; a quiet machine gives ~10 ms, and a fresh-clone run at
-    load 4-5 on 2 cores gave 54.6 ms, so a 50 ms bar failed on load, not on a blocked loop)."""
+    the event loop parsed the bodies; a fresh-clone run at load 4-5 on 2 cores gave 54.6 ms, so
+    a 50 ms bar failed on load, not on a blocked loop)."""
     body = big_design()
     assert 12 * 2**20 < len(body) < 16 * 2**20
     answers: list[int] = []
