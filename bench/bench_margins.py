@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_margins.py                 # everything -> bench/results/margins.md
     .venv/bin/python bench/bench_margins.py --corpus 300    # corpus statistics only (JSON lines)
+    .venv/bin/python bench/bench_margins.py --hard 7 24     # the same, 24 hard designs of seed 7
     .venv/bin/python bench/bench_margins.py --scaling       # whole-process times only
     .venv/bin/python bench/bench_margins.py --scaling 5 10 100 --repeat 3   # medians of 3 runs
 
@@ -115,9 +116,9 @@ def designs(count: int) -> list[CorpusDesign]:
             + list(hard_corpus(HARD_LARGE, seed=81, low=100, high=300)))
 
 
-def run_corpus(count: int) -> list[dict[str, Any]]:
+def run_corpus(sample: list[CorpusDesign]) -> list[dict[str, Any]]:
     rows = []
-    for design in designs(count):
+    for design in sample:
         row = _one_design(design)
         rows.append(row)
         print(json.dumps(row), flush=True)
@@ -301,6 +302,9 @@ def main() -> int:
     parser.add_argument("--scaling", type=int, nargs="*", default=None, metavar="N",
                         help="process times only (default sizes: 5 ... 1000)")
     parser.add_argument("--count", type=int, default=300, help="corpus designs (default 300)")
+    parser.add_argument("--hard", type=int, nargs=2, default=None, metavar=("SEED", "COUNT"),
+                        help="corpus statistics on COUNT designs of the six hard families drawn "
+                             "with SEED instead (an out-of-sample check of the sample)")
     parser.add_argument("--repeat", type=int, default=1, metavar="K",
                         help="runs per size in --scaling (medians reported; default 1)")
     parser.add_argument("--report", nargs=3, metavar=("CORPUS", "SCALING", "LOAD"),
@@ -310,15 +314,18 @@ def main() -> int:
         corpus_rows, scaling_rows = ([json.loads(line) for line in Path(f).read_text().splitlines()
                                       if line.startswith("{")] for f in args.report[:2])
         return _write(report(corpus_rows, scaling_rows, args.report[2]))
+    if args.hard is not None:
+        run_corpus(list(hard_corpus(args.hard[1], seed=args.hard[0])))
+        return 0
     if args.corpus is not None:
-        run_corpus(args.corpus)
+        run_corpus(designs(args.corpus))
         return 0
     if args.scaling is not None:
         run_scaling(tuple(args.scaling) or SIZES, args.repeat)
         return 0
     load = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
     scaling = run_scaling(SIZES, args.repeat)
-    return _write(report(run_corpus(args.count), scaling, load))
+    return _write(report(run_corpus(designs(args.count)), scaling, load))
 
 
 def _write(text: str) -> int:
