@@ -92,6 +92,7 @@ ONE_SOLVE_MAX_AGENTS = 40
 CLARABEL_ONE_SOLVE_AGENTS = 12
 ONE_SOLVE_WORTH = 1.5
 ONE_SOLVE_TARGET = 1.2
+ONE_SOLVE_RETRY = 2.0  # the second target, where the first leaves the bound above ONE_SOLVE_WORTH
 SCS_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iters": 20000}
 # Above this eigenvalue condition number the one solve works in modal coordinates first
 # (:func:`modal_coordinates`). Measured: follower_edge n = 10 (3.5e3) at eps* 2.49 -> 1.32,
@@ -375,28 +376,37 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
                     split: ModalSplit | None = None) -> SdpCertificate | None:
     """One solve of the SDP's LMI at ``ONE_SOLVE_TARGET * lower`` (see SDP_MAX_AGENTS), then
     the polish; in the modal coordinates of ``split`` where a mode is ill-conditioned
-    (:func:`modal_coordinates`), and where that leaves the bound above ONE_SOLVE_WORTH times
-    ``lower`` once more in the agents' (neither is always the better: follower_edge n = 26
-    at 1.7e-3 2.46 -> 1.19 alpha in modal coordinates, at 3e-2 1.15 -> 1.73); the smaller.
-    None when no solution certifies anything finite."""
+    (:func:`modal_coordinates`). While the bound is still above ONE_SOLVE_WORTH times
+    ``lower``: once more in the agents' coordinates (neither is always the better:
+    follower_edge n = 26 at 1.7e-3 2.46 -> 1.19 alpha in modal coordinates, at 3e-2 1.15 ->
+    1.73), then at ``ONE_SOLVE_RETRY * lower`` (where the LMI is infeasible at the first target
+    its solution can certify far above it: follower_edge n = 24 at 1e-2 5.16 at 1.2 alpha,
+    1.52 at 2 alpha). The smallest; None when no solution certifies anything finite."""
     modal = modal_coordinates(split if split is not None else ModalSplit(network, pair))
-    first = _one_solve(network, pair, eps, lower, modal)
-    if modal is None or (first is not None and first.circular <= ONE_SOLVE_WORTH * lower):
-        return first
-    found = [c for c in (first, _one_solve(network, pair, eps, lower, None)) if c is not None]
-    return min(found, key=lambda c: c.circular, default=None)
+    attempts = [(modal, ONE_SOLVE_TARGET)]
+    if modal is not None:
+        attempts.append((None, ONE_SOLVE_TARGET))
+    attempts.append((modal, ONE_SOLVE_RETRY))
+    best: SdpCertificate | None = None
+    for coordinates, target in attempts:
+        solved = _one_solve(network, pair, eps, lower, coordinates, target)
+        if solved is not None and (best is None or solved.circular < best.circular):
+            best = solved
+        if best is not None and best.circular <= ONE_SOLVE_WORTH * lower:
+            break
+    return best
 
 
 def _one_solve(network: Network, pair: Pair, eps: NDArray[np.float64], lower: float,
-               modal: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None
-               ) -> SdpCertificate | None:
-    """The one solve in the coordinates ``w = S z`` of ``modal`` = (S, S^{-1}), or in the
-    agents' (None)."""
+               modal: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None,
+               target: float) -> SdpCertificate | None:
+    """The one solve at ``target * lower`` in the coordinates ``w = S z`` of ``modal`` =
+    (S, S^{-1}), or in the agents' (None)."""
     import cvxpy as cp
 
     n = network.n
     lft = _lft(network.laplacian, pair, eps)
-    gamma = ONE_SOLVE_TARGET * max(lower, 1e-300)
+    gamma = target * max(lower, 1e-300)
     eye = np.eye(n, dtype=np.complex128)
     into, back = modal if modal is not None else (eye, eye)
     centre, rows = into @ lft.centre @ back, lft.channels @ back

@@ -231,6 +231,19 @@ def test_one_solve_sdp_in_modal_coordinates_where_a_mode_is_ill_conditioned() ->
     _certifies_near_alpha(design.name, 2.0, 1.4, eps=3e-4)
 
 
+@pytest.mark.slow  # ~10 s CPU: three SCS solves on 24 agents
+def test_one_solve_sdp_tries_a_second_target_where_the_first_certifies_far_above_it() -> None:
+    """A follower design of another seed (n = 24, eps = 1e-2): at 1.2 alpha the LMI is
+    infeasible and its solution certifies 5.2x alpha; at 2 alpha one solve certifies ~1.5x."""
+    design = next(d for d in hard_corpus(40, seed=7) if d.name == "follower_edge-n24-d2-s700037")
+    box = np.full(design.network.n, 1e-2)
+    alpha = worst_case(design.network, design.pair, box).alpha
+    cert = certified_bound(design.network, design.pair, box, lower=alpha)
+    assert cert.structured is not None and cert.structured.circular > 5.0 * alpha
+    assert cert.method == "sdp" and cert.circular is not None
+    assert alpha <= cert.circular <= 1.7 * alpha
+
+
 def test_well_conditioned_designs_keep_the_agents_coordinates() -> None:
     assert modal_coordinates(ModalSplit(PAPER, PAPER_PAIR)) is None
 
