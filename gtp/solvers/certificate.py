@@ -387,9 +387,10 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
     if modal is not None:
         attempts.append((None, ONE_SOLVE_TARGET))
     attempts.append((modal, ONE_SOLVE_RETRY))
+    lft = _lft(network.laplacian, pair, eps)
     best: SdpCertificate | None = None
     for coordinates, target in attempts:
-        solved = _one_solve(network, pair, eps, lower, coordinates, target)
+        solved = _one_solve(network, pair, eps, lft, lower, coordinates, target)
         if solved is not None and (best is None or solved.circular < best.circular):
             best = solved
         if best is not None and best.circular <= ONE_SOLVE_WORTH * lower:
@@ -397,21 +398,20 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
     return best
 
 
-def _one_solve(network: Network, pair: Pair, eps: NDArray[np.float64], lower: float,
-               modal: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None,
+def _one_solve(network: Network, pair: Pair, eps: NDArray[np.float64], lft: _Lft,
+               lower: float, modal: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None,
                target: float) -> SdpCertificate | None:
-    """The one solve at ``target * lower`` in the coordinates ``w = S z`` of ``modal`` =
-    (S, S^{-1}), or in the agents' (None)."""
+    """The one solve at ``target * lower`` of the box's ``lft`` in the coordinates ``w = S z``
+    of ``modal`` = (S, S^{-1}), or in the agents' (None)."""
     import cvxpy as cp
 
     n = network.n
-    lft = _lft(network.laplacian, pair, eps)
     gamma = target * max(lower, 1e-300)
-    eye = np.eye(n, dtype=np.complex128)
-    into, back = modal if modal is not None else (eye, eye)
-    centre, rows = into @ lft.centre @ back, lft.channels @ back
-    lmi = _built(n, centre, centre.conj().T, rows, rows.conj().T, gamma,
-                 inputs=into if modal is not None else None)
+    centre, rows, into = lft.centre, lft.channels, None
+    if modal is not None:
+        into, back = modal
+        centre, rows = into @ centre @ back, rows @ back
+    lmi = _built(n, centre, centre.conj().T, rows, rows.conj().T, gamma, inputs=into)
     options = ({"solver": cp.CLARABEL, **CLARABEL_SETTINGS} if n <= CLARABEL_ONE_SOLVE_AGENTS
                else {"solver": cp.SCS, **SCS_SETTINGS})
     if not _solved(lmi.problem, **options):
@@ -419,8 +419,10 @@ def _one_solve(network: Network, pair: Pair, eps: NDArray[np.float64], lower: fl
     q, d, g = lmi.q, lmi.d, lmi.g
     if q.value is None or d.value is None or g.value is None:
         return None
-    found = Multiplier(back @ np.array(q.value) @ back.conj().T, np.array(d.value),
-                       np.array(g.value), gamma, eps)
+    q_found = np.array(q.value)
+    if modal is not None:
+        q_found = back @ q_found @ back.conj().T
+    found = Multiplier(q_found, np.array(d.value), np.array(g.value), gamma, eps)
     _, whole = certified_gamma(lft, gamma, found.q, found.d, found.g)
     polished = _polished_adjoint(network, pair, eps, found)
     if polished is not None and polished.circular < whole:
