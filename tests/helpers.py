@@ -133,14 +133,15 @@ def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray, steps: int = 4) 
     eigenvalue within 2x its distance, or a move longer than half the gap to its neighbours at
     the step's start: a near-degenerate cluster, where a coarse step jumps between branches)."""
     out = np.empty((len(deltas), 2))
+    nominal = full_eigenvalues(net, pair, np.zeros(net.n))  # every row starts there
     for row, delta in enumerate(deltas):
         targets = np.array([1j * pair.omega_a, 1j * pair.omega_b])
-        before = _full_eigenvalues(net, pair, 0.0 * delta)
+        before = nominal
         t, h = 0.0, 1.0 / steps
         while t < 1.0:
             h = min(h, 1.0 - t)
             end = 1.0 if t + h >= 1.0 - 1e-12 else t + h
-            ev = _full_eigenvalues(net, pair, end * delta)
+            ev = full_eigenvalues(net, pair, end * delta)
             dist = np.sort(np.abs(ev[None, :] - targets[:, None]), axis=1)
             gap = np.sort(np.abs(before[None, :] - targets[:, None]), axis=1)[:, 1]
             if np.all((dist[:, 0] <= 0.5 * dist[:, 1]) & (dist[:, 0] <= 0.5 * gap)) \
@@ -153,20 +154,41 @@ def mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray, steps: int = 4) 
     return out
 
 
-def _full_eigenvalues(net: Network, pair: Pair, delta: np.ndarray) -> np.ndarray:
+def rotation_basis(axis: np.ndarray, dimension: int) -> np.ndarray:
+    """Unitary d x d with columns r, conj r (and the axis in 3-D), r = (e1 + i e2) / sqrt 2 for an
+    orthonormal e1, e2 orthogonal to the axis (from numpy's SVD, not gtp's frame): every rotation
+    about the axis is diagonal in it."""
+    if dimension == 2:
+        e1, e2 = np.eye(2)
+    else:
+        e1, e2 = np.linalg.svd(np.asarray(axis)[None, :])[2][1:]
+    r = (e1 + 1j * e2) / np.sqrt(2.0)
+    return np.array([r, r.conj(), *([axis] if dimension == 3 else [])]).T
+
+
+def full_eigenvalues(net: Network, pair: Pair, delta: np.ndarray) -> np.ndarray:
+    """Every eigenvalue of the full dn x dn A(theta_f + delta) (net.system_matrix). A's d x d
+    blocks are -g_i delta_ij I - L_ij R(theta_i): in the test's own rotation basis (above) A is
+    block diagonal, which is asserted on every A (so a model without that structure fails here
+    rather than being split wrongly), and spec A is the union of the n x n diagonal blocks'
+    spectra; the second plane block is the first one's conjugate (A is real). The same numbers
+    as numpy on the whole A (tests/solvers/test_corpus.py checks it), 4-6x cheaper at n = 60."""
     th = pair.theta_f + delta
-    return np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th)))
+    a = net.system_matrix(th, gain_for_angle(pair.mu_a, th))
+    n, d = net.n, net.dimension
+    u = rotation_basis(net.axis, d)
+    blocks = np.einsum("ap,iajb,bq->pqij", u.conj(), a.reshape(n, d, n, d), u)
+    off = max(np.abs(blocks[p, q]).max() for p in range(d) for q in range(d) if p != q)
+    assert off <= 1e-12 * np.abs(a).max(), f"A is not block diagonal in the rotation basis: {off}"
+    plane = np.linalg.eigvals(blocks[0, 0])
+    axis = [np.linalg.eigvals(blocks[2, 2].real)] if d == 3 else []
+    return np.concatenate([plane, plane.conj(), *axis])
 
 
 def all_mode_rates_on(net: Network, pair: Pair, deltas: np.ndarray) -> np.ndarray:
     """Largest real part over EVERY eigenvalue of the full dn x dn A at each row of ``deltas``
-    (plain numpy, no block split: the independent all-mode brute force)."""
-    out = np.empty(len(deltas))
-    for row, delta in enumerate(deltas):
-        th = pair.theta_f + delta
-        out[row] = np.linalg.eigvals(net.system_matrix(th, gain_for_angle(pair.mu_a, th))
-                                     ).real.max()
-    return out
+    (plain numpy, no use of gtp's block split: the independent all-mode brute force)."""
+    return np.array([full_eigenvalues(net, pair, delta).real.max() for delta in deltas])
 
 
 # --- A fresh interpreter -----------------------------------------------------------------------

@@ -16,12 +16,13 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
+from gtp.analysis.network import gain_for_angle
 from gtp.analysis.sensitivity import circular_block, sensitivities
 from gtp.solvers.certificate import Certificate, certified_bound
 from gtp.solvers.margin import margin, sweep
 from gtp.solvers.worst_case import WorstCase, per_agent, worst_case
 from tests.corpus import HARD_NAMES, CorpusDesign, corpus, hard_corpus, issue_designs
-from tests.helpers import all_mode_rates_on, mode_rates_on
+from tests.helpers import all_mode_rates_on, full_eigenvalues, mode_rates_on
 
 MAX_VERTEX_AGENTS = 12
 
@@ -34,6 +35,24 @@ def brute_points(design: CorpusDesign, eps: float, samples: int) -> np.ndarray:
     if n <= MAX_VERTEX_AGENTS:
         points.append(np.array(list(itertools.product([-eps, eps], repeat=n))))
     return np.vstack(points)
+
+
+def test_brute_force_spectrum_is_numpys_on_the_whole_a() -> None:
+    """The brute force's spectrum (tests/helpers.full_eigenvalues: A split in the test's own
+    rotation basis) is numpy's on the whole dn x dn A, eigenvalue for eigenvalue, on 2-D and 3-D
+    designs (a follower cluster among them) at the nominal angle and inside boxes."""
+    designs = [d for d in HARD_SAMPLE if d.network.n <= 17] + list(itertools.islice(corpus(40), 6))
+    assert {d.network.dimension for d in designs} == {2, 3}
+    rng = np.random.default_rng(8)
+    for design, eps in itertools.product(designs, (0.0, 1e-3, 1e-2)):
+        net, pair = design.network, design.pair
+        delta = rng.uniform(-eps, eps, net.n)
+        theta = pair.theta_f + delta
+        a = net.system_matrix(theta, gain_for_angle(pair.mu_a, theta))
+        ours, whole = full_eigenvalues(net, pair, delta), np.linalg.eigvals(a)
+        apart = np.abs(ours[:, None] - whole[None, :])
+        assert ours.shape == whole.shape, design.name
+        assert max(apart.min(axis=0).max(), apart.min(axis=1).max()) <= 1e-10 * np.abs(a).max()
 
 
 def _checked(design: CorpusDesign, eps: float, samples: int = 200
