@@ -11,7 +11,7 @@ import pytest
 from gtp.analysis.network import Network, gain_for_angle
 from gtp.analysis.pattern import Pair
 from gtp.errors import InvalidDesign
-from gtp.solvers.margin import sweep
+from gtp.solvers.margin import _Warm
 from gtp.solvers.status import SolverStatus
 from gtp.solvers.worst_case import _eigenpair_nlp, per_agent, worst_case
 from tests.corpus import _hard_design
@@ -114,19 +114,24 @@ def test_mode_names_and_nominal_eigenvalue() -> None:
     assert wc.reason is None
 
 
-@pytest.mark.slow  # a 5-point sweep: ~6 s CPU
+@pytest.mark.slow  # the sweep's 5 worst cases, 1 s CPU (with its certificates 86 s)
 def test_a_2d_follower_design_labels_its_top_mode_without_an_axis_block() -> None:
     """A 2-D follower design of the hard corpus whose top eigenvalue in its sweep (numpy on the
     full 2n x 2n A) differs from the plane block's by more than 1e-9: it was taken for an
     axis-block mode, and 2-D has none (an argmin of an empty array ended the sweep). Every point
-    now answers with a label, alpha never falls, and each reported alpha is the full A's."""
+    now answers with a label, alpha never falls, and each reported alpha is the full A's.
+
+    The sweep's worst cases are its search's (margin._Warm at its log-spaced bounds: the points'
+    alpha and mode are these); its certificates, four SCS solves here (80 s CPU), play no part
+    in the labels and are tested in 2-D in tests/solvers/test_certificate.py."""
     design = _hard_design("follower_edge", 26, 2, 1800058)
     assert design is not None and design.network.dimension == 2
     net, pair = design.network, design.pair
-    points = sweep(net, pair, 1e-4, 3e-2, 5)
+    search = _Warm(net, pair)
+    points = [search(float(eps)) for eps in np.geomspace(1e-4, 3e-2, 5)]
     assert all(p.mode in ("a", "b", "other") for p in points)
     assert all(later.alpha >= earlier.alpha for earlier, later in itertools.pairwise(points))
-    wc = worst_case(net, pair, np.full(net.n, points[2].bound))
+    wc = worst_case(net, pair, points[2].bound)
     theta = pair.theta_f + wc.delta_theta
     full = np.linalg.eigvals(net.system_matrix(theta, gain_for_angle(pair.mu_a, theta)))
     assert wc.alpha == pytest.approx(full.real.max(), rel=1e-9)
