@@ -212,12 +212,14 @@ def test_one_solve_sdp_closes_the_gap_on_near_identical_cycles() -> None:
     _certifies_near_alpha("leader_cycles-n32-d2-s1800057", 4.0, 1.3)
 
 
+@pytest.mark.slow  # 2.5 s CPU
 def test_one_solve_sdp_by_clarabel_on_a_follower_design() -> None:
     """A follower whose eigenvalue sits inside the critical hull edge (n = 10, eps = 1e-2):
     Riccati 1.9x alpha; one Clarabel solve (~1 s) and the polish, below 1.4x."""
     _certifies_near_alpha("follower_edge-n10-d3-s1800064", 1.5, 1.4)
 
 
+@pytest.mark.slow  # 2.7 s CPU
 def test_one_solve_sdp_in_modal_coordinates_where_a_mode_is_ill_conditioned() -> None:
     """The same follower at eps = 3e-4 (its eps* 3.1e-4): mode b and the follower's mode are
     nearly parallel (eigenvalue condition 3.5e3), the structured bound is 2.5x alpha and

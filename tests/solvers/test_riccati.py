@@ -108,6 +108,7 @@ def _scale_design() -> CorpusDesign:
     return next(large((300,), seed=1))
 
 
+@pytest.mark.slow  # 4.6 s CPU
 def test_modal_form_at_scale_is_certified_and_far_below_the_structured_bound() -> None:
     """n = 300, eps = 1e-3 (one agent without error): the structured bound is ~40x the rate a
     constant error reaches (its fast block's Lyapunov metric); the modal P with closed-form
@@ -136,6 +137,7 @@ def test_modal_form_at_scale_is_certified_and_far_below_the_structured_bound() -
     assert structured.circular > 20.0 * found.circular
 
 
+@pytest.mark.slow  # 2.6 s CPU
 def test_the_certificate_takes_the_modal_form_above_the_riccati_size() -> None:
     design = _scale_design()
     box = np.full(design.network.n, 1e-3)
@@ -146,6 +148,7 @@ def test_the_certificate_takes_the_modal_form_above_the_riccati_size() -> None:
     assert np.array_equal(cert.lyapunov(), cert.riccati.lyapunov)
 
 
+@pytest.mark.slow  # 4.7 s CPU
 def test_modes_above_the_critical_bound_share_the_multipliers(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """n = 300, eps = 1e-2: for the critical pair's multipliers some stable modes' own entries
@@ -164,6 +167,7 @@ def test_modes_above_the_critical_bound_share_the_multipliers(
     assert mixed.circular == certified_rate(ch, mixed.lyapunov, mixed.scales, mixed.skew)
 
 
+@pytest.mark.slow  # 2.4 s CPU
 def test_a_full_p_on_the_slow_block_lowers_the_modal_rate(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """n = 300, eps = 3e-3: a full P on the critical pair and the slowest-binding stable modes
@@ -186,6 +190,7 @@ def test_a_full_p_on_the_slow_block_lowers_the_modal_rate(
     assert structured.critical <= full.circular
 
 
+@pytest.mark.slow  # 3.0 s CPU
 def test_joint_polish_lowers_the_rate_where_alternating_stalls(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """lognormal n = 12 at eps = 1e-2: the alternation stops at 1.22x alpha (a corner where the
