@@ -94,11 +94,6 @@ ONE_SOLVE_WORTH = 1.5
 ONE_SOLVE_TARGET = 1.2
 ONE_SOLVE_RETRY = 2.0  # the second target, where the first leaves the bound above ONE_SOLVE_WORTH
 SCS_SETTINGS = {"eps_abs": 1e-5, "eps_rel": 1e-5, "max_iters": 20000}
-# Above this eigenvalue condition number the one solve works in modal coordinates first
-# (:func:`modal_coordinates`). Measured: follower_edge n = 10 (3.5e3) at eps* 2.49 -> 1.32,
-# n = 26 (5.6e2) at 1e-2 1.20 -> 1.07; follower_cycle n = 15 / 17 (59 / 30) would move the other
-# way at 1e-2 (1.087 -> 1.10), so well-conditioned designs keep the agents' coordinates.
-MODAL_CONDITION = 100.0
 SDP_WORTH = 1.05  # run the SDP when structured alpha_upper / lower exceeds this
 SDP_DIGITS = 3  # significant digits of an SDP bound (bisection to REL_TOL = 1e-2)
 # The Riccati bound costs a few 2n x 2n Hamiltonian eigenproblems and L-BFGS-B steps of n x n
@@ -375,13 +370,13 @@ def sdp_bound(
 def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, lower: float,
                     split: ModalSplit | None = None) -> SdpCertificate | None:
     """One solve of the SDP's LMI at ``ONE_SOLVE_TARGET * lower`` (see SDP_MAX_AGENTS), then
-    the polish; in the modal coordinates of ``split`` where a mode is ill-conditioned
-    (:func:`modal_coordinates`). While the bound is still above ONE_SOLVE_WORTH times
-    ``lower``: once more in the agents' coordinates (neither is always the better:
-    follower_edge n = 26 at 1.7e-3 2.46 -> 1.19 alpha in modal coordinates, at 3e-2 1.15 ->
-    1.73), then at ``ONE_SOLVE_RETRY * lower`` (where the LMI is infeasible at the first target
-    its solution can certify far above it: follower_edge n = 24 at 1e-2 5.16 at 1.2 alpha,
-    1.52 at 2 alpha). The smallest; None when no solution certifies anything finite."""
+    the polish, in the modal coordinates of ``split`` (:func:`modal_coordinates`). While the
+    bound is still above ONE_SOLVE_WORTH times ``lower``: once more in the agents' coordinates
+    (neither is always the better: follower_edge n = 26 at 1.7e-3 2.46 -> 1.19 alpha in modal
+    coordinates, at 3e-2 1.15 -> 1.73), then at ``ONE_SOLVE_RETRY * lower`` (where the LMI is
+    infeasible at the first target its solution can certify far above it: follower_edge n = 24
+    at 1e-2 5.16 at 1.2 alpha, 1.52 at 2 alpha). The smallest; None when no solution certifies
+    anything finite."""
     modal = modal_coordinates(split if split is not None else ModalSplit(network, pair))
     attempts = [(modal, ONE_SOLVE_TARGET)]
     if modal is not None:
@@ -440,17 +435,19 @@ def _one_solve(network: Network, pair: Pair, eps: NDArray[np.float64], lft: _Lft
 def modal_coordinates(split: ModalSplit) -> tuple[NDArray[np.complex128],
                                                    NDArray[np.complex128]] | None:
     """``(S, S^{-1})`` with ``S = diag(1 / |W_j|) W`` (W = V^{-1}, the left eigenvectors of M0,
-    rows scaled to unit length) where some mode's eigenvalue condition number ``|W_j| |V_j|``
-    exceeds MODAL_CONDITION, else None (the agents' coordinates). In ``w = S z`` the nominal is
-    diagonal and the channels enter through rows of unit length: a mode nearly parallel to
-    another no longer spreads the LMI's entries over the orders of magnitude on which Clarabel
-    fails (follower_edge n = 10 at eps*: condition 3.5e3, a solver failure, then 1.32 alpha in
-    these coordinates). The LMI is congruent under every invertible S, so the certificate,
-    checked back in z, does not depend on the choice, only the solver's accuracy does."""
+    rows scaled to unit length); None where the modal basis is not finite. In ``w = S z`` the
+    nominal is diagonal and the channels enter through rows of unit length, so SCS's
+    first-order accuracy (eps 1e-5 of the data's scale, against rates of 1e-3) is spent on the
+    certificate rather than on undoing the basis: measured at eps*, one solve certifies
+    leader_cycles n = 34 1.39 -> 1.14 alpha (same CPU; eigenvalue condition 2.2), small_world
+    n = 47 (above ONE_SOLVE_MAX_AGENTS) 1.85 -> 1.15, and follower_edge n = 10 (mode b nearly
+    parallel to the follower's: condition 3.5e3) 2.49 -> 1.32, where Clarabel failed in the
+    agents' coordinates. The LMI is congruent
+    under every invertible S, so the certificate, checked back in z, does not depend on the
+    choice, only the solver's accuracy does."""
     v, w, _, _, _ = split.basis
     lengths = np.linalg.norm(w, axis=1)
-    condition = lengths * np.linalg.norm(v, axis=0)
-    if not (np.all(np.isfinite(condition)) and condition.max() > MODAL_CONDITION):
+    if not (np.all(np.isfinite(lengths)) and np.all(lengths > 0) and np.all(np.isfinite(v))):
         return None
     return (w / lengths[:, None]).astype(np.complex128), (v * lengths).astype(np.complex128)
 

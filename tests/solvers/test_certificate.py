@@ -246,8 +246,22 @@ def test_one_solve_sdp_tries_a_second_target_where_the_first_certifies_far_above
     assert alpha <= cert.circular <= 1.7 * alpha
 
 
-def test_well_conditioned_designs_keep_the_agents_coordinates() -> None:
-    assert modal_coordinates(ModalSplit(PAPER, PAPER_PAIR)) is None
+@pytest.mark.slow  # ~13 s CPU: one SCS solve on 34 agents and the polish
+def test_one_solve_sdp_in_modal_coordinates_on_a_well_conditioned_design() -> None:
+    """A leader with near-identical cycles of another seed (n = 34, eps = 3.2e-3, near its
+    eps*): every eigenvalue condition number below 3, structured and Riccati bounds above 5x
+    alpha; one SCS solve in the agents' coordinates certified 1.36x, in modal coordinates (where
+    the nominal is diagonal, SCS's first-order accuracy goes to the certificate) below 1.25x."""
+    design = next(d for d in hard_corpus(40, seed=7) if d.name == "leader_cycles-n34-d3-s700030")
+    split = ModalSplit(design.network, design.pair)
+    v, w, _, _, _ = split.basis
+    assert (np.linalg.norm(w, axis=1) * np.linalg.norm(v, axis=0)).max() < 3.0
+    box = np.full(design.network.n, 3.2e-3)
+    alpha = worst_case(design.network, design.pair, box).alpha
+    cert = certified_bound(design.network, design.pair, box, lower=alpha, split=split)
+    assert cert.structured is not None and cert.structured.circular > 5.0 * alpha
+    assert cert.method == "sdp" and cert.circular is not None
+    assert alpha <= cert.circular <= 1.25 * alpha
 
 
 def _certifies_near_alpha(name: str, structured_above: float, within: float,
