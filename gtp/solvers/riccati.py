@@ -177,8 +177,9 @@ def _schur_terms(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64]
 
 def certified_rate(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float64],
                    g: NDArray[np.float64]) -> float:
-    """The least gamma that (P, S, G) certifies: ``lambda_max(P^{-1} Z(0)) / 2`` plus a relative
-    margin (``inf`` unless P > 0 and S > 0)."""
+    """The least gamma that (P, S, G) certifies: ``lambda_max(P^{-1} Z(0)) / 2`` plus a margin,
+    relative (STRICT) or the rounding of the computation where that is larger (an
+    ill-conditioned P) (``inf`` unless P > 0 and S > 0)."""
     p = (p + p.conj().T) / 2.0
     if not (np.all(s > 0) and np.all(np.isfinite(s)) and np.all(np.isfinite(g))):
         return math.inf
@@ -188,7 +189,11 @@ def certified_rate(ch: Channels, p: NDArray[np.complex128], s: NDArray[np.float6
         return math.inf
     z, _ = _schur_terms(ch, p, s, g)
     top = largest_generalized(z, half) / 2.0
-    return top + STRICT * max(abs(top), 1e-300) if math.isfinite(top) else math.inf
+    if not math.isfinite(top):
+        return math.inf
+    # forming L^{-1} Z L^{-H} in floating point errs by up to ~ n u ||Z|| ||L^{-1}||^2
+    rounding = ch.n * np.finfo(float).eps * np.linalg.norm(z) * np.linalg.norm(half) ** 2 / 2
+    return top + max(STRICT * max(abs(top), 1e-300), float(rounding))
 
 
 def largest_generalized(s: NDArray[np.complexfloating], chol_inv: NDArray[np.complexfloating]
@@ -384,13 +389,17 @@ def riccati_bound(ch: Channels, start: NDArray[np.complex128], *, lower: float =
 
 def polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
     """``found`` improved by L-BFGS-B on the smoothed rate in (Q, log s, g) jointly, P = Q Q^H
-    (see the module docstring); ``found`` itself unless the polished rate is lower."""
+    (see the module docstring); ``found`` itself unless the polished rate is lower. Q = L R
+    with L the Cholesky factor of ``found``'s P and R from the identity, and the rate divided by
+    ``found``'s: L-BFGS-B's first steps and its tolerances then see a problem of unit scale
+    (measured at eps*: small_world n = 47 1.522 -> 1.507 alpha in the same evaluations)."""
     from scipy.optimize import minimize  # here: every margins run imports this module
 
     n, m = ch.n, len(found.scales)
-    smooth = _SmoothRate(ch)
     chol = np.linalg.cholesky((found.lyapunov + found.lyapunov.conj().T) / 2.0)
-    x = np.concatenate([chol.real.ravel(), chol.imag.ravel(), np.log(found.scales), found.skew])
+    smooth = _SmoothRate(ch, chol.astype(np.complex128), abs(found.circular))
+    eye = np.eye(n)
+    x = np.concatenate([eye.ravel(), np.zeros(n * n), np.log(found.scales), found.skew])
     bounds = [(None, None)] * (2 * n * n) + [(-LOG_SCALE_BOUND, LOG_SCALE_BOUND)] * m + [
         (None, None)] * m
     evaluations = int(np.clip(POLISH_WORK / n ** 3, *POLISH_EVALUATIONS)) // POLISH_STAGES
@@ -419,19 +428,26 @@ def polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
 
 
 class _SmoothRate:
-    """:func:`smoothed_top` of (P = Q Q^H, S, G) and its gradient in (Re Q, Im Q, log s, g):
-    for each generalized eigenvector v, with ``b = Y^H v``, ``d lambda`` gains
-    ``sum_k (|(C v)_k|^2 ds_k - |b_k|^2 ds_k / s_k^2 + 2 Re(conj b_k (-i) (C v)_k) dg_k / s_k)``."""
+    """:func:`smoothed_top` of (P = Q Q^H, S, G), divided by ``unit``, and its gradient in
+    (Re R, Im R, log s, g), ``Q = basis R`` (basis None: Q = R): for each generalized
+    eigenvector v, with ``b = Y^H v``, ``d lambda`` gains
+    ``sum_k (|(C v)_k|^2 ds_k - |b_k|^2 ds_k / s_k^2 + 2 Re(conj b_k (-i) (C v)_k) dg_k / s_k)``,
+    and ``d value = Re tr(dQ^H grad_q) = Re tr(dR^H basis^H grad_q)``."""
 
-    def __init__(self, ch: Channels) -> None:
+    def __init__(self, ch: Channels, basis: NDArray[np.complex128] | None = None,
+                 unit: float = 1.0) -> None:
         self.ch = ch
         self.into = ch.input_matrix()  # B
+        self.basis = basis
+        self.unit = max(unit, 1e-300)
 
     def unpack(self, x: NDArray[np.float64]) -> tuple[NDArray[np.complex128],
                                                       NDArray[np.float64], NDArray[np.float64]]:
+        """(Q, s, g)."""
         n2 = self.ch.n ** 2
         m = len(self.ch.agents)
-        q = (x[:n2] + 1j * x[n2:2 * n2]).reshape(self.ch.n, self.ch.n).astype(np.complex128)
+        r = (x[:n2] + 1j * x[n2:2 * n2]).reshape(self.ch.n, self.ch.n).astype(np.complex128)
+        q = r if self.basis is None else self.basis @ r
         return q, np.exp(x[2 * n2:2 * n2 + m]), x[2 * n2 + m:]
 
     def value(self, x: NDArray[np.float64], t: float) -> tuple[float, NDArray[np.float64]]:
@@ -449,8 +465,9 @@ class _SmoothRate:
         cv = ch.rows @ top.vectors
         grad_log = ((np.abs(cv) ** 2) @ top.weights * s - (np.abs(b) ** 2) @ top.weights / s) / 2
         grad_skew = (np.real(np.conj(b) * (-1j * cv)) @ top.weights) / s
-        return top.value, np.concatenate([top.grad_q.real.ravel(), top.grad_q.imag.ravel(),
-                                          grad_log, grad_skew])
+        grad_r = top.grad_q if self.basis is None else self.basis.conj().T @ top.grad_q
+        return top.value / self.unit, np.concatenate(
+            [grad_r.real.ravel(), grad_r.imag.ravel(), grad_log, grad_skew]) / self.unit
 
 
 def modal_bound(split: ModalSplit, structured: StructuredBound, eps: NDArray[np.float64]

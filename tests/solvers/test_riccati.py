@@ -9,7 +9,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from numpy.typing import NDArray
-from scipy.linalg import eigh
+from scipy.linalg import block_diag, eigh
 
 from gtp.analysis.sensitivity import circular_block
 from gtp.solvers.certificate import certified_bound
@@ -58,9 +58,18 @@ def test_the_reported_rate_is_the_lmi_of_the_returned_matrices() -> None:
     design = _design("follower_edge-n10-d3-s1800064")
     ch, found, _ = _bound(design, np.full(design.network.n, 1e-2))
     assert np.all(found.scales > 0) and np.linalg.eigvalsh(found.lyapunov)[0] > 0
-    assert np.linalg.eigvalsh(_lmi(ch, found, found.circular))[-1] < 0
+    # congruent by blockdiag(L^{-1}, S^{-1/2}) (P = L L^H), which keeps the inertia: unscaled, S
+    # spans 1e-5..1e3 and the top eigenvalue of a matrix of norm 1e3 is only known to ~1e-13
+    half = np.linalg.inv(np.linalg.cholesky(found.lyapunov))
+    scale = block_diag(half, np.diag(found.scales ** -0.5))
+
+    def top(gamma: float) -> float:
+        lmi = scale @ _lmi(ch, found, gamma) @ scale.conj().T
+        return float(np.linalg.eigvalsh((lmi + lmi.conj().T) / 2)[-1])
+
+    assert top(found.circular) < 0
     # and no slack beyond the rounding margin: slightly below, the LMI fails
-    assert np.linalg.eigvalsh(_lmi(ch, found, found.circular * (1 - 1e-6)))[-1] > 0
+    assert top(found.circular * (1 - 1e-6)) > 0
 
 
 @pytest.mark.parametrize(("name", "eps"), [
@@ -251,6 +260,29 @@ def test_the_smoothed_rate_and_its_gradient_are_the_definitions(through: str) ->
         assert slow_value == pytest.approx(fixed, rel=1e-12)
         assert np.allclose(slow_grad, _central_differences(lambda v: block.smoothed(v, t)[0], qx),
                            rtol=1e-6, atol=1e-6 * np.abs(slow_grad).max())
+
+
+def test_the_polish_variables_are_a_basis_times_r_and_the_rate_over_a_unit() -> None:
+    """The polish descends in R with Q = L R (L fixed) on the rate divided by a unit: the same
+    function of Q, scaled, and its gradient in R against central differences."""
+    rng = np.random.default_rng(6)
+    k, m, t, unit = 5, 8, 0.2, 0.37
+    a = (rng.normal(size=(k, k)) + 1j * rng.normal(size=(k, k)) - 3 * np.eye(k)).astype(complex)
+    ch = Channels(a, rng.normal(size=(m, k)) + 1j * rng.normal(size=(m, k)),
+                  rng.integers(0, k, m))
+    basis = (np.eye(k) + 0.3 * (rng.normal(size=(k, k)) + 1j * rng.normal(size=(k, k)))
+             ).astype(complex)
+    r = np.eye(k) + 0.1 * (rng.normal(size=(k, k)) + 1j * rng.normal(size=(k, k)))
+    tail = np.concatenate([rng.normal(size=m), rng.normal(size=m)])
+    x = np.concatenate([r.real.ravel(), r.imag.ravel(), tail])
+    scaled = _SmoothRate(ch, basis, unit)
+    q = basis @ r
+    plain = _SmoothRate(ch).value(np.concatenate([q.real.ravel(), q.imag.ravel(), tail]), t)[0]
+    value, grad = scaled.value(x, t)
+    assert value == pytest.approx(plain / unit, rel=1e-12)
+    assert np.allclose(scaled.unpack(x)[0], q)
+    assert np.allclose(grad, _central_differences(lambda v: scaled.value(v, t)[0], x),
+                       rtol=1e-6, atol=1e-6 * np.abs(grad).max())
 
 
 def test_the_multipliers_descend_twice_where_one_descent_stops_at_a_kink() -> None:
