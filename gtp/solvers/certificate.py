@@ -373,15 +373,15 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
     the polish, in the modal coordinates of ``split`` (:func:`modal_coordinates`). While the
     bound is still above ONE_SOLVE_WORTH times ``lower``: once more in the agents' coordinates
     (neither is always the better: follower_edge n = 26 at 1.7e-3 2.46 -> 1.19 alpha in modal
-    coordinates, at 3e-2 1.15 -> 1.73), then at ``ONE_SOLVE_RETRY * lower`` (where the LMI is
-    infeasible at the first target its solution can certify far above it: follower_edge n = 24
-    at 1e-2 5.16 at 1.2 alpha, 1.52 at 2 alpha). The smallest; None when no solution certifies
-    anything finite."""
+    coordinates, at 3e-2 1.15 -> 1.73), then both at ``ONE_SOLVE_RETRY * lower`` (where the
+    LMI is infeasible at the first target its solution can certify far above it: follower_edge
+    n = 24 at 1e-2 5.16 at 1.2 alpha, 1.52 at 2 alpha; follower_edge n = 17 of seed 8 at 1e-2
+    10.2 / 8.45 at 1.2 alpha, no solution / 1.97 at 2 alpha, modal / agents). The smallest;
+    None when no solution certifies anything finite."""
     modal = modal_coordinates(split if split is not None else ModalSplit(network, pair))
-    attempts = [(modal, ONE_SOLVE_TARGET)]
-    if modal is not None:
-        attempts.append((None, ONE_SOLVE_TARGET))
-    attempts.append((modal, ONE_SOLVE_RETRY))
+    frames = [modal, None] if modal is not None else [None]
+    attempts = [(frame, target) for target in (ONE_SOLVE_TARGET, ONE_SOLVE_RETRY)
+                for frame in frames]
     lft = _lft(network.laplacian, pair, eps)
     best: SdpCertificate | None = None
     for coordinates, target in attempts:

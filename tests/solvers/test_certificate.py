@@ -233,17 +233,20 @@ def test_one_solve_sdp_in_modal_coordinates_where_a_mode_is_ill_conditioned() ->
     _certifies_near_alpha(design.name, 2.0, 1.4, eps=3e-4)
 
 
-@pytest.mark.slow  # ~10 s CPU: three SCS solves on 24 agents
-def test_one_solve_sdp_tries_a_second_target_where_the_first_certifies_far_above_it() -> None:
-    """A follower design of another seed (n = 24, eps = 1e-2): at 1.2 alpha the LMI is
-    infeasible and its solution certifies 5.2x alpha; at 2 alpha one solve certifies ~1.5x."""
-    design = next(d for d in hard_corpus(40, seed=7) if d.name == "follower_edge-n24-d2-s700037")
+@pytest.mark.slow  # ~30 s CPU: four SCS solves on 17 agents
+def test_one_solve_sdp_tries_a_second_target_in_both_coordinates() -> None:
+    """A follower design of seed 8 (n = 17, eps = 1e-2, eigenvalue condition 1.9e3): the
+    structured bound is 3.8x alpha; at 1.2 alpha the LMI is infeasible and its solutions
+    certify 10x (modal) and 8.5x (agents); at 2 alpha SCS finds nothing in modal coordinates,
+    and in the agents' coordinates one solve certifies ~2x. (Seed 7's n = 24 follower: 5.2x at
+    1.2 alpha, 1.52x at 2 alpha in modal coordinates.)"""
+    design = next(d for d in hard_corpus(40, seed=8) if d.name == "follower_edge-n17-d2-s800034")
     box = np.full(design.network.n, 1e-2)
     alpha = worst_case(design.network, design.pair, box).alpha
     cert = certified_bound(design.network, design.pair, box, lower=alpha)
-    assert cert.structured is not None and cert.structured.circular > 5.0 * alpha
+    assert cert.structured is not None and cert.structured.circular > 3.0 * alpha
     assert cert.method == "sdp" and cert.circular is not None
-    assert alpha <= cert.circular <= 1.7 * alpha
+    assert alpha <= cert.circular <= 2.2 * alpha
 
 
 @pytest.mark.slow  # ~13 s CPU: one SCS solve on 34 agents and the polish
