@@ -295,3 +295,16 @@ def test_the_multipliers_descend_twice_where_one_descent_stops_at_a_kink() -> No
     cert = certified_bound(design.network, design.pair, box, lower=alpha)
     assert cert.method == "riccati" and cert.circular is not None
     assert alpha <= cert.circular <= 1.05 * alpha
+
+
+@pytest.mark.slow  # ~1.5 s CPU
+def test_the_polish_in_unit_scale_closes_a_wide_box_on_heavy_tailed_weights() -> None:
+    """Lognormal weights (sigma 1.5, n = 12) at eps = 1e-2: polished in Q's own coordinates, on
+    the raw rate (1e-2 1/s, under L-BFGS-B's absolute tolerances), the bound stopped at 1.27x
+    alpha; in R (Q = L R from R = I) on the rate over the start's, within 1.1x."""
+    design = _design("lognormal-n12-d3-s1800056")
+    box = np.full(design.network.n, 1e-2)
+    alpha = worst_case(design.network, design.pair, box).alpha
+    cert = certified_bound(design.network, design.pair, box, lower=alpha)
+    assert cert.method == "riccati" and cert.circular is not None
+    assert alpha <= cert.circular <= 1.1 * alpha
