@@ -90,6 +90,11 @@ SDP_MAX_AGENTS = 7
 # is only a candidate: the bound is what is verified of it, as for the bisection's.
 ONE_SOLVE_MAX_AGENTS = 40
 CLARABEL_ONE_SOLVE_AGENTS = 12
+# Up to here, where SCS's attempts leave the bound above ONE_SOLVE_WORTH, one Clarabel solve in
+# modal coordinates (interior point: accurate where SCS's first-order solutions certify nothing
+# near alpha; follower_edge n = 17 of seed 8 at eps*: SCS 59x-1.5e7x, Clarabel 1.22x alpha in
+# 21 s CPU and 530 MB; its cost grows like n^6)
+CLARABEL_FALLBACK_AGENTS = 18
 ONE_SOLVE_WORTH = 1.5
 ONE_SOLVE_TARGET = 1.2
 ONE_SOLVE_RETRY = 2.0  # the second target, where the first leaves the bound above ONE_SOLVE_WORTH
@@ -376,16 +381,20 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
     coordinates, at 3e-2 1.15 -> 1.73), then both at ``ONE_SOLVE_RETRY * lower`` (where the
     LMI is infeasible at the first target its solution can certify far above it: follower_edge
     n = 24 at 1e-2 5.16 at 1.2 alpha, 1.52 at 2 alpha; follower_edge n = 17 of seed 8 at 1e-2
-    10.2 / 8.45 at 1.2 alpha, no solution / 1.97 at 2 alpha, modal / agents). The smallest;
-    None when no solution certifies anything finite."""
+    10.2 / 8.45 at 1.2 alpha, no solution / 1.97 at 2 alpha, modal / agents); then, up to
+    CLARABEL_FALLBACK_AGENTS, by Clarabel. The smallest; None when no solution certifies
+    anything finite."""
     modal = modal_coordinates(split if split is not None else ModalSplit(network, pair))
     frames = [modal, None] if modal is not None else [None]
-    attempts = [(frame, target) for target in (ONE_SOLVE_TARGET, ONE_SOLVE_RETRY)
+    clarabel = network.n <= CLARABEL_ONE_SOLVE_AGENTS
+    attempts = [(frame, target, clarabel) for target in (ONE_SOLVE_TARGET, ONE_SOLVE_RETRY)
                 for frame in frames]
+    if not clarabel and network.n <= CLARABEL_FALLBACK_AGENTS:
+        attempts.append((modal, ONE_SOLVE_TARGET, True))
     lft = _lft(network.laplacian, pair, eps)
     best: SdpCertificate | None = None
-    for coordinates, target in attempts:
-        solved = _one_solve(network, pair, eps, lft, lower, coordinates, target)
+    for coordinates, target, interior in attempts:
+        solved = _one_solve(network, pair, eps, lft, lower, coordinates, target, interior)
         if solved is not None and (best is None or solved.circular < best.circular):
             best = solved
         if best is not None and best.circular <= ONE_SOLVE_WORTH * lower:
@@ -395,9 +404,9 @@ def one_solve_bound(network: Network, pair: Pair, eps: NDArray[np.float64], *, l
 
 def _one_solve(network: Network, pair: Pair, eps: NDArray[np.float64], lft: _Lft,
                lower: float, modal: tuple[NDArray[np.complex128], NDArray[np.complex128]] | None,
-               target: float) -> SdpCertificate | None:
+               target: float, clarabel: bool) -> SdpCertificate | None:
     """The one solve at ``target * lower`` of the box's ``lft`` in the coordinates ``w = S z``
-    of ``modal`` = (S, S^{-1}), or in the agents' (None)."""
+    of ``modal`` = (S, S^{-1}), or in the agents' (None), by Clarabel or by SCS."""
     import cvxpy as cp
 
     n = network.n
@@ -407,7 +416,7 @@ def _one_solve(network: Network, pair: Pair, eps: NDArray[np.float64], lft: _Lft
         into, back = modal
         centre, rows = into @ centre @ back, rows @ back
     lmi = _built(n, centre, centre.conj().T, rows, rows.conj().T, gamma, inputs=into)
-    options = ({"solver": cp.CLARABEL, **CLARABEL_SETTINGS} if n <= CLARABEL_ONE_SOLVE_AGENTS
+    options = ({"solver": cp.CLARABEL, **CLARABEL_SETTINGS} if clarabel
                else {"solver": cp.SCS, **SCS_SETTINGS})
     if not _solved(lmi.problem, **options):
         return None

@@ -233,20 +233,19 @@ def test_one_solve_sdp_in_modal_coordinates_where_a_mode_is_ill_conditioned() ->
     _certifies_near_alpha(design.name, 2.0, 1.4, eps=3e-4)
 
 
-@pytest.mark.slow  # ~30 s CPU: four SCS solves on 17 agents
-def test_one_solve_sdp_tries_a_second_target_in_both_coordinates() -> None:
+@pytest.mark.slow  # ~40 s CPU: four SCS solves and one Clarabel solve on 17 agents
+def test_one_solve_sdp_tries_both_coordinates_both_targets_then_clarabel() -> None:
     """A follower design of seed 8 (n = 17, eps = 1e-2, eigenvalue condition 1.9e3): the
-    structured bound is 3.8x alpha; at 1.2 alpha the LMI is infeasible and its solutions
-    certify 10x (modal) and 8.5x (agents); at 2 alpha SCS finds nothing in modal coordinates,
-    and in the agents' coordinates one solve certifies ~2x. (Seed 7's n = 24 follower: 5.2x at
-    1.2 alpha, 1.52x at 2 alpha in modal coordinates.)"""
+    structured bound is 3.8x alpha; at 1.2 alpha SCS's solutions certify 10x (modal) and 8.5x
+    (agents); at 2 alpha nothing in modal coordinates and 1.97x in the agents'; one Clarabel
+    solve (interior point, up to CLARABEL_FALLBACK_AGENTS) then certifies ~1.2x."""
     design = next(d for d in hard_corpus(40, seed=8) if d.name == "follower_edge-n17-d2-s800034")
     box = np.full(design.network.n, 1e-2)
     alpha = worst_case(design.network, design.pair, box).alpha
     cert = certified_bound(design.network, design.pair, box, lower=alpha)
     assert cert.structured is not None and cert.structured.circular > 3.0 * alpha
     assert cert.method == "sdp" and cert.circular is not None
-    assert alpha <= cert.circular <= 2.2 * alpha
+    assert alpha <= cert.circular <= 1.3 * alpha
 
 
 @pytest.mark.slow  # ~13 s CPU: one SCS solve on 34 agents and the polish
