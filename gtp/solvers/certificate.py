@@ -5,7 +5,8 @@ every size and eps); where it is not already tight, the full-matrix Riccati boun
 (:mod:`gtp.solvers.riccati`, O(n^3) per step) started from its Lyapunov matrix up to
 RICCATI_MAX_AGENTS, above it the same certificate with a modal P and closed-form multipliers
 (:func:`gtp.solvers.riccati.modal_bound`), and for small designs still not tight the SDP below
-(a Clarabel bisection up to SDP_MAX_AGENTS, one solve up to ONE_SOLVE_MAX_AGENTS); it reports the
+(a Clarabel bisection up to SDP_MAX_AGENTS, one solve up to ONE_SOLVE_MAX_AGENTS, and up to
+ONE_SOLVE_FAR_AGENTS where the bound is still far above alpha); it reports the
 smallest bound. A failure of any is a status with a reason, never an exception.
 
 SDP (cvxpy + Clarabel).
@@ -89,6 +90,13 @@ SDP_MAX_AGENTS = 7
 # for one solve at n = 32, SCS 2-8 s), then polished (:func:`_polished_adjoint`). Its solution
 # is only a candidate: the bound is what is verified of it, as for the bisection's.
 ONE_SOLVE_MAX_AGENTS = 40
+# Above it, up to ONE_SOLVE_FAR_AGENTS, only where the bound is still ONE_SOLVE_FAR times alpha
+# (SCS's iterations there cost 20-60 s CPU: leader_cycles n = 44 at eps* 3.12 -> 1.08 alpha in
+# 19 s, n = 57 4.79 -> 1.21 in 45 s, where modes decaying at 3e-4..1.4e-3 1/s sit within 0.003
+# rad/s of each critical frequency and the Riccati bound stalls far above the LMI's optimum).
+# A sweep does not run it (K bounds, K solves: see :func:`gtp.solvers.margin.sweep`).
+ONE_SOLVE_FAR_AGENTS = 60
+ONE_SOLVE_FAR = 2.5
 CLARABEL_ONE_SOLVE_AGENTS = 12
 # Up to here, where SCS's attempts leave the bound above ONE_SOLVE_WORTH, one Clarabel solve in
 # modal coordinates (interior point: accurate where SCS's first-order solutions certify nothing
@@ -517,9 +525,9 @@ def certified_bound(
     run_sdp = sdp if sdp is not None else (
         network.n <= SDP_MAX_AGENTS and np.all(eps > 0) and circular > SDP_WORTH * floor)
     solved = sdp_bound(network, pair, eps, lower=lower) if run_sdp else None
-    one_solve = sdp is not False and not sdp_size and (
-        network.n <= ONE_SOLVE_MAX_AGENTS and np.all(eps > 0) and lower > 0
-        and circular > ONE_SOLVE_WORTH * floor)
+    one_solve = sdp is not False and not sdp_size and bool(np.all(eps > 0)) and lower > 0 and (
+        (network.n <= ONE_SOLVE_MAX_AGENTS and circular > ONE_SOLVE_WORTH * floor)
+        or (network.n <= ONE_SOLVE_FAR_AGENTS and circular > ONE_SOLVE_FAR * floor))
     if one_solve:
         run_sdp, solved = True, one_solve_bound(network, pair, eps, lower=lower, split=split)
     if run_sdp and solved is None:

@@ -34,7 +34,7 @@ from gtp.analysis.network import Network
 from gtp.analysis.pattern import Pair
 from gtp.analysis.sensitivity import Sensitivity, sensitivities
 from gtp.errors import InvalidDesign
-from gtp.solvers.certificate import RICCATI_MAX_AGENTS, certified_bound
+from gtp.solvers.certificate import ONE_SOLVE_MAX_AGENTS, RICCATI_MAX_AGENTS, certified_bound
 from gtp.solvers.scalar import bracketed_root
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import DEFAULT_STARTS, WorstCase, witness_rate, worst_case
@@ -302,7 +302,9 @@ def sweep(network: Network, pair: Pair, eps_min: float, eps_max: float, count: i
 
     Monotone by construction: each worst case starts from the smaller bounds' witnesses (they
     lie in its box), so alpha and beta never fall; a certificate for a box also holds for every
-    smaller box, so alpha_upper at each bound is the smallest certified at it or above."""
+    smaller box, so alpha_upper at each bound is the smallest certified at it or above.
+    Above ONE_SOLVE_MAX_AGENTS the sweep's certificates are the structured and Riccati bounds:
+    the far one solve (20-60 s CPU each) is for a single bound."""
     if not 0 < eps_min <= eps_max < math.pi:
         raise InvalidDesign("sweep", f"needs 0 < EPS_MIN <= EPS_MAX < pi, got {eps_min:g}, "
                                      f"{eps_max:g}")
@@ -310,11 +312,13 @@ def sweep(network: Network, pair: Pair, eps_min: float, eps_max: float, count: i
         raise InvalidDesign("sweep", f"needs K >= 1 bounds, got {count}")
     split = split if split is not None else ModalSplit(network, pair)
     search = _Warm(network, pair)
+    # above ONE_SOLVE_MAX_AGENTS the only SDP is the far one solve, 20-60 s CPU per bound
+    sdp = None if network.n <= ONE_SOLVE_MAX_AGENTS else False
     points = []
     for eps in np.geomspace(eps_min, eps_max, count):
         wc = search(float(eps))
         cert = certified_bound(network, pair, np.full(network.n, eps), lower=wc.alpha,
-                               split=split)
+                               split=split, sdp=sdp)
         points.append(SweepPoint(float(eps), wc.alpha, wc.beta, cert.alpha_upper, wc.mode))
     best: float | None = None
     for k in range(len(points) - 1, -1, -1):

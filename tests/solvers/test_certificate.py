@@ -20,6 +20,7 @@ from gtp.solvers.certificate import (
     modal_coordinates,
     round_up,
 )
+from gtp.solvers.margin import sweep
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import per_agent, worst_case
 from tests.corpus import hard_corpus
@@ -246,6 +247,25 @@ def test_one_solve_sdp_tries_both_coordinates_both_targets_then_clarabel() -> No
     assert cert.structured is not None and cert.structured.circular > 3.0 * alpha
     assert cert.method == "sdp" and cert.circular is not None
     assert alpha <= cert.circular <= 1.3 * alpha
+
+
+@pytest.mark.slow  # ~40 s CPU: one SCS solve on 44 agents, the Riccati bound twice
+def test_one_solve_sdp_above_40_agents_only_where_the_bound_is_far_above_alpha() -> None:
+    """A leader with near-identical cycles of seed 8 (n = 44, eps = 2.2e-3, near its eps*):
+    slow modes within 0.003 rad/s of each critical frequency leave the structured and Riccati
+    bounds above 3x alpha; one SCS solve in modal coordinates certifies below 1.2x. A sweep
+    through the same bound does not run it (and keeps the looser bound)."""
+    design = next(d for d in hard_corpus(48, seed=8) if d.name == "leader_cycles-n44-d3-s800045")
+    net, pair = design.network, design.pair
+    box = np.full(net.n, 2.2e-3)
+    alpha = worst_case(net, pair, box).alpha
+    split = ModalSplit(net, pair)
+    cert = certified_bound(net, pair, box, lower=alpha, split=split)
+    assert cert.structured is not None and cert.structured.circular > 2.5 * alpha
+    assert cert.method == "sdp" and cert.circular is not None
+    assert alpha <= cert.circular <= 1.2 * alpha
+    (point,) = sweep(net, pair, 2.2e-3, 2.2e-3, 1, split=split)
+    assert point.alpha_upper is not None and point.alpha_upper > 2.5 * alpha
 
 
 @pytest.mark.slow  # ~13 s CPU: one SCS solve on 34 agents and the polish
