@@ -289,12 +289,7 @@ def test_the_multipliers_descend_twice_where_one_descent_stops_at_a_kink() -> No
     """A directed lattice (n = 21) at eps = 3.5e-4 (its eps* 3.54e-4): L-BFGS-B on the raw rate
     (1e-4..1e-3 1/s, under its absolute tolerances) stopped the multipliers at 1.11x alpha;
     with the descent on the normalised rate beside it the bound is within 1.05x."""
-    design = _design("lattice-n21-d2-s1800061")
-    box = np.full(design.network.n, 3.5e-4)
-    alpha = worst_case(design.network, design.pair, box).alpha
-    cert = certified_bound(design.network, design.pair, box, lower=alpha)
-    assert cert.method == "riccati" and cert.circular is not None
-    assert alpha <= cert.circular <= 1.05 * alpha
+    _riccati_within("lattice-n21-d2-s1800061", 3.5e-4, 1.05)
 
 
 @pytest.mark.slow  # ~1.5 s CPU
@@ -302,9 +297,13 @@ def test_the_polish_in_unit_scale_closes_a_wide_box_on_heavy_tailed_weights() ->
     """Lognormal weights (sigma 1.5, n = 12) at eps = 1e-2: polished in Q's own coordinates, on
     the raw rate (1e-2 1/s, under L-BFGS-B's absolute tolerances), the bound stopped at 1.27x
     alpha; in R (Q = L R from R = I) on the rate over the start's, within 1.1x."""
-    design = _design("lognormal-n12-d3-s1800056")
-    box = np.full(design.network.n, 1e-2)
+    _riccati_within("lognormal-n12-d3-s1800056", 1e-2, 1.1)
+
+
+def _riccati_within(name: str, eps: float, within: float) -> None:
+    design = _design(name)
+    box = np.full(design.network.n, eps)
     alpha = worst_case(design.network, design.pair, box).alpha
     cert = certified_bound(design.network, design.pair, box, lower=alpha)
     assert cert.method == "riccati" and cert.circular is not None
-    assert alpha <= cert.circular <= 1.1 * alpha
+    assert alpha <= cert.circular <= within * alpha
