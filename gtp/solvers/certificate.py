@@ -459,9 +459,8 @@ def modal_coordinates(split: ModalSplit) -> tuple[NDArray[np.complex128],
     leader_cycles n = 34 1.39 -> 1.14 alpha (same CPU; eigenvalue condition 2.2), small_world
     n = 47 (above ONE_SOLVE_MAX_AGENTS) 1.85 -> 1.15, and follower_edge n = 10 (mode b nearly
     parallel to the follower's: condition 3.5e3) 2.49 -> 1.32, where Clarabel failed in the
-    agents' coordinates. The LMI is congruent
-    under every invertible S, so the certificate, checked back in z, does not depend on the
-    choice, only the solver's accuracy does."""
+    agents' coordinates. The LMI is congruent under every invertible S, so the certificate,
+    checked back in z, does not depend on the choice, only the solver's accuracy does."""
     v, w, _, _, _ = split.basis
     lengths = np.linalg.norm(w, axis=1)
     if not (np.all(np.isfinite(lengths)) and np.all(lengths > 0) and np.all(np.isfinite(v))):

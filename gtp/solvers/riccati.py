@@ -429,13 +429,12 @@ def polish(ch: Channels, found: RiccatiCertificate) -> RiccatiCertificate:
 
 class _SmoothRate:
     """:func:`smoothed_top` of (P = Q Q^H, S, G), divided by ``unit``, and its gradient in
-    (Re R, Im R, log s, g), ``Q = basis R`` (basis None: Q = R): for each generalized
+    (Re R, Im R, log s, g), ``Q = basis R``: for each generalized
     eigenvector v, with ``b = Y^H v``, ``d lambda`` gains
     ``sum_k (|(C v)_k|^2 ds_k - |b_k|^2 ds_k / s_k^2 + 2 Re(conj b_k (-i) (C v)_k) dg_k / s_k)``,
     and ``d value = Re tr(dQ^H grad_q) = Re tr(dR^H basis^H grad_q)``."""
 
-    def __init__(self, ch: Channels, basis: NDArray[np.complex128] | None = None,
-                 unit: float = 1.0) -> None:
+    def __init__(self, ch: Channels, basis: NDArray[np.complex128], unit: float = 1.0) -> None:
         self.ch = ch
         self.into = ch.input_matrix()  # B
         self.basis = basis
@@ -447,7 +446,7 @@ class _SmoothRate:
         n2 = self.ch.n ** 2
         m = len(self.ch.agents)
         r = (x[:n2] + 1j * x[n2:2 * n2]).reshape(self.ch.n, self.ch.n).astype(np.complex128)
-        q = r if self.basis is None else self.basis @ r
+        q = self.basis @ r
         return q, np.exp(x[2 * n2:2 * n2 + m]), x[2 * n2 + m:]
 
     def value(self, x: NDArray[np.float64], t: float) -> tuple[float, NDArray[np.float64]]:
@@ -465,7 +464,7 @@ class _SmoothRate:
         cv = ch.rows @ top.vectors
         grad_log = ((np.abs(cv) ** 2) @ top.weights * s - (np.abs(b) ** 2) @ top.weights / s) / 2
         grad_skew = (np.real(np.conj(b) * (-1j * cv)) @ top.weights) / s
-        grad_r = top.grad_q if self.basis is None else self.basis.conj().T @ top.grad_q
+        grad_r = self.basis.conj().T @ top.grad_q
         return top.value / self.unit, np.concatenate(
             [grad_r.real.ravel(), grad_r.imag.ravel(), grad_log, grad_skew]) / self.unit
 

@@ -23,7 +23,7 @@ from gtp.solvers.certificate import (
 from gtp.solvers.margin import sweep
 from gtp.solvers.structured import ModalSplit
 from gtp.solvers.worst_case import per_agent, worst_case
-from tests.corpus import hard_corpus
+from tests.corpus import CorpusDesign, hard_corpus
 from tests.helpers import PAPER_AXIS as AXIS
 from tests.helpers import PAPER_L, PAPER_PAIR, random_design
 from tests.helpers import PAPER_NETWORK as PAPER
@@ -240,13 +240,7 @@ def test_one_solve_sdp_tries_both_coordinates_both_targets_then_clarabel() -> No
     structured bound is 3.8x alpha; at 1.2 alpha SCS's solutions certify 10x (modal) and 8.5x
     (agents); at 2 alpha nothing in modal coordinates and 1.97x in the agents'; one Clarabel
     solve (interior point, up to CLARABEL_FALLBACK_AGENTS) then certifies ~1.2x."""
-    design = next(d for d in hard_corpus(40, seed=8) if d.name == "follower_edge-n17-d2-s800034")
-    box = np.full(design.network.n, 1e-2)
-    alpha = worst_case(design.network, design.pair, box).alpha
-    cert = certified_bound(design.network, design.pair, box, lower=alpha)
-    assert cert.structured is not None and cert.structured.circular > 3.0 * alpha
-    assert cert.method == "sdp" and cert.circular is not None
-    assert alpha <= cert.circular <= 1.3 * alpha
+    _certifies_near_alpha("follower_edge-n17-d2-s800034", 3.0, 1.3, seed=8, count=40)
 
 
 @pytest.mark.slow  # ~40 s CPU: one SCS solve on 44 agents, the Riccati bound twice
@@ -255,16 +249,10 @@ def test_one_solve_sdp_above_40_agents_only_where_the_bound_is_far_above_alpha()
     slow modes within 0.003 rad/s of each critical frequency leave the structured and Riccati
     bounds above 3x alpha; one SCS solve in modal coordinates certifies below 1.2x. A sweep
     through the same bound does not run it (and keeps the looser bound)."""
-    design = next(d for d in hard_corpus(48, seed=8) if d.name == "leader_cycles-n44-d3-s800045")
+    design, alpha = _certifies_near_alpha("leader_cycles-n44-d3-s800045", 2.5, 1.2, eps=2.2e-3,
+                                          seed=8, count=48)
     net, pair = design.network, design.pair
-    box = np.full(net.n, 2.2e-3)
-    alpha = worst_case(net, pair, box).alpha
-    split = ModalSplit(net, pair)
-    cert = certified_bound(net, pair, box, lower=alpha, split=split)
-    assert cert.structured is not None and cert.structured.circular > 2.5 * alpha
-    assert cert.method == "sdp" and cert.circular is not None
-    assert alpha <= cert.circular <= 1.2 * alpha
-    (point,) = sweep(net, pair, 2.2e-3, 2.2e-3, 1, split=split)
+    (point,) = sweep(net, pair, 2.2e-3, 2.2e-3, 1)
     assert point.alpha_upper is not None and point.alpha_upper > 2.5 * alpha
 
 
@@ -274,21 +262,19 @@ def test_one_solve_sdp_in_modal_coordinates_on_a_well_conditioned_design() -> No
     eps*): every eigenvalue condition number below 3, structured and Riccati bounds above 5x
     alpha; one SCS solve in the agents' coordinates certified 1.36x, in modal coordinates (where
     the nominal is diagonal, SCS's first-order accuracy goes to the certificate) below 1.25x."""
-    design = next(d for d in hard_corpus(40, seed=7) if d.name == "leader_cycles-n34-d3-s700030")
-    split = ModalSplit(design.network, design.pair)
-    v, w, _, _, _ = split.basis
+    design, _ = _certifies_near_alpha("leader_cycles-n34-d3-s700030", 5.0, 1.25, eps=3.2e-3,
+                                      seed=7, count=40)
+    v, w, _, _, _ = ModalSplit(design.network, design.pair).basis
     assert (np.linalg.norm(w, axis=1) * np.linalg.norm(v, axis=0)).max() < 3.0
-    box = np.full(design.network.n, 3.2e-3)
-    alpha = worst_case(design.network, design.pair, box).alpha
-    cert = certified_bound(design.network, design.pair, box, lower=alpha, split=split)
-    assert cert.structured is not None and cert.structured.circular > 5.0 * alpha
-    assert cert.method == "sdp" and cert.circular is not None
-    assert alpha <= cert.circular <= 1.25 * alpha
 
 
 def _certifies_near_alpha(name: str, structured_above: float, within: float,
-                          eps: float = 1e-2) -> None:
-    design = next(d for d in hard_corpus(12) if d.name == name)
+                          eps: float = 1e-2, seed: int = 18, count: int = 12
+                          ) -> tuple[CorpusDesign, float]:
+    """The certificate of hard-corpus design ``name`` at ``eps`` is the SDP's, from above
+    ``structured_above`` to within ``within`` times alpha, and its Lyapunov matrix bounds the
+    growth at vertices and samples of the box; (design, alpha)."""
+    design = next(d for d in hard_corpus(count, seed=seed) if d.name == name)
     box = np.full(design.network.n, eps)
     alpha = worst_case(design.network, design.pair, box).alpha
     cert = certified_bound(design.network, design.pair, box, lower=alpha)
@@ -301,3 +287,4 @@ def _certifies_near_alpha(name: str, structured_above: float, within: float,
         delta = rng.choice([-1.0, 1.0], box.size) * box if k % 2 else rng.uniform(-box, box)
         m = circular_block(lap, pair.mu_a, pair.theta_f + delta)
         assert eigh(p @ m + m.conj().T @ p, p, eigvals_only=True)[-1] / 2 <= cert.circular
+    return design, alpha

@@ -243,7 +243,7 @@ def test_the_smoothed_rate_and_its_gradient_are_the_definitions(through: str) ->
     s, g = np.exp(rng.normal(size=m)), rng.normal(size=m)
     q = np.eye(k) + 0.1 * (rng.normal(size=(k, k)) + 1j * rng.normal(size=(k, k)))
     x = np.concatenate([q.real.ravel(), q.imag.ravel(), np.log(s), g])
-    smooth = _SmoothRate(ch)
+    smooth = _SmoothRate(ch, np.eye(k, dtype=complex))
     value, grad = smooth.value(x, t)
     p, b = q @ q.conj().T, ch.input_matrix()
     y = p @ b + 1j * rows.conj().T * g
@@ -277,7 +277,8 @@ def test_the_polish_variables_are_a_basis_times_r_and_the_rate_over_a_unit() -> 
     x = np.concatenate([r.real.ravel(), r.imag.ravel(), tail])
     scaled = _SmoothRate(ch, basis, unit)
     q = basis @ r
-    plain = _SmoothRate(ch).value(np.concatenate([q.real.ravel(), q.imag.ravel(), tail]), t)[0]
+    plain = _SmoothRate(ch, np.eye(k, dtype=complex)).value(
+        np.concatenate([q.real.ravel(), q.imag.ravel(), tail]), t)[0]
     value, grad = scaled.value(x, t)
     assert value == pytest.approx(plain / unit, rel=1e-12)
     assert np.allclose(scaled.unpack(x)[0], q)
